@@ -1,0 +1,90 @@
+"""The controller's ROS-free core: error computation, plug-ins, PID, fault handling.
+
+Pipeline for one control step k (docs/CONVENTIONS.md for channel order and units):
+
+    e_k = r − y_k                                  position error [m], 5 channels
+    e'_k = e_k + Σ error plug-ins (e_k, θ_k, Ω_k)    CRC / ZORC / notch / LMS act on the error (thesis Fig 3.2)
+    u_k = PID(e'_k)                                 command [A] (one-sample computation delay inside)
+    u'_k = u_k + Σ command plug-ins (y_k, θ_k, Ω_k) e.g. filtered cross-feedback (seed 002 eq 16)
+
+A non-finite displacement makes the core command zero current, latch a fault and say why; the node shell
+adds the stale-sensor watchdog (which needs wall-clock time).  A fault latches until :meth:`reset`.
+"""
+from __future__ import annotations
+
+import math
+from typing import Protocol
+
+import numpy as np
+
+from amb_plant.profiles import RigProfile
+from amb_controller.pid import DecentralisedPid
+
+
+class ErrorPlugin(Protocol):
+    """A plug-in on the position error: returns the correction added to the error (5 channels)."""
+
+    name: str
+
+    def update(self, error_m: np.ndarray, angle_rad: float, speed_hz: float) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+
+class CommandPlugin(Protocol):
+    """A plug-in on the current command: returns the current added to the PID output (5 channels)."""
+
+    name: str
+
+    def update(self, displacement_m: np.ndarray, angle_rad: float, speed_hz: float) -> np.ndarray: ...
+
+    def reset(self) -> None: ...
+
+
+class ControllerCore:
+    """PID plus plug-ins with fault handling; one :meth:`step` per control step."""
+
+    def __init__(self, profile: RigProfile, setpoint_m=None):
+        self.profile = profile
+        self.pid = DecentralisedPid(profile)
+        self.setpoint_m = np.zeros(5) if setpoint_m is None else np.asarray(setpoint_m, dtype=float)
+        self.error_plugins: list[ErrorPlugin] = []
+        self.command_plugins: list[CommandPlugin] = []
+        self.fault_reason = ''
+
+    @property
+    def mode(self) -> str:
+        return '+'.join(['pid'] + [p.name for p in self.error_plugins + self.command_plugins])
+
+    @property
+    def faulted(self) -> bool:
+        return bool(self.fault_reason)
+
+    def declare_fault(self, reason: str) -> None:
+        if not self.fault_reason:
+            self.fault_reason = reason
+
+    def reset(self) -> None:
+        self.fault_reason = ''
+        self.pid.reset()
+        for plugin in self.error_plugins + self.command_plugins:
+            plugin.reset()
+
+    def step(self, displacement_m: np.ndarray, angle_rad: float = 0.0, speed_hz: float = 0.0) -> np.ndarray:
+        """Command [A] for this step from the displacement sample [m]; zeros while faulted."""
+        if not self.fault_reason:
+            if not np.all(np.isfinite(displacement_m)):
+                bad = [name for name, v in zip(('xa', 'xb', 'ya', 'yb', 'z'), displacement_m)
+                       if not math.isfinite(v)]
+                self.declare_fault(f'non-finite displacement on {", ".join(bad)}')
+            elif not (math.isfinite(angle_rad) and math.isfinite(speed_hz)):
+                self.declare_fault('non-finite rotor angle or speed')
+        if self.fault_reason:
+            return np.zeros(5)
+        error = self.setpoint_m - displacement_m
+        for plugin in self.error_plugins:
+            error = error + plugin.update(error, angle_rad, speed_hz)
+        command = self.pid.update(error)
+        for plugin in self.command_plugins:
+            command = command + plugin.update(displacement_m, angle_rad, speed_hz)
+        return command

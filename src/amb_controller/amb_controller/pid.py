@@ -1,0 +1,85 @@
+"""Decentralised digital PID for the five bearing channels (thesis §2.3, G_c(s) = k_p + k_i/s + k_d·s).
+
+Per channel, with the position error e_k = r − y_k [m] sampled at T = 1/control_rate_hz:
+
+* proportional  p_k = k_p·e_k
+* integral      I_k = I_{k−1} + k_i·T·e_k, clamped to ±current_limit_a and frozen while the output
+  is saturated in the direction the error would push it (anti-windup by conditional integration)
+* derivative    d_k = a·d_{k−1} + (1 − a)·k_d·(e_k − e_{k−1})/T, a = exp(−2π·f_d·T)
+  (backward difference through a first-order low-pass with corner f_d = derivative_filter_hz)
+* output        u_k = clip(p_k + I_k + d_k, ±current_limit_a)
+
+The digital controller's computation delay is one sample: the command applied over step k is the u
+computed from the sample of step k−1 (the DSP samples at t_k and writes the DAC at t_{k+1}).
+Hence the linear transfer function from e to the command is
+
+    C(z) = z⁻¹·[k_p + k_i·T/(1 − z⁻¹) + k_d·(1 − a)/T·(1 − z⁻¹)/(1 − a·z⁻¹)]      (pid_transfer_function)
+
+Channel order xa, xb, ya, yb, z (docs/CONVENTIONS.md); radial channels share the profile's ``pid``
+gains, the axial channel uses ``axial_pid``.
+"""
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from amb_plant.profiles import PidGains, RigProfile
+
+
+def _gain_vectors(profile: RigProfile):
+    gains = [profile.radial_pid] * 4 + [profile.axial_pid]
+    return (np.array([g.kp for g in gains]), np.array([g.ki for g in gains]),
+            np.array([g.kd for g in gains]), np.array([g.derivative_filter_hz for g in gains]))
+
+
+class DecentralisedPid:
+    """Five independent PID channels with derivative filter, anti-windup and one-sample delay."""
+
+    def __init__(self, profile: RigProfile):
+        self.period_s = profile.control_period_s
+        self.limit_a = profile.current_limit_a
+        self.kp, self.ki, self.kd, f_d = _gain_vectors(profile)
+        self.derivative_pole = np.exp(-2.0 * math.pi * f_d * self.period_s)
+        self._ki_t = self.ki * self.period_s
+        self._kd_gain = (1.0 - self.derivative_pole) * self.kd / self.period_s
+        self.reset()
+
+    def reset(self) -> None:
+        self.integral = np.zeros(5)
+        self.derivative = np.zeros(5)
+        self.previous_error = np.zeros(5)
+        self.pending_output = np.zeros(5)
+        self._first = True
+
+    def update(self, error_m: np.ndarray) -> np.ndarray:
+        """Take the error of step k; return the command for step k (computed from step k−1)."""
+        output = self.pending_output
+        if self._first:
+            self.previous_error = error_m.copy()
+            self._first = False
+        proportional = self.kp * error_m
+        self.derivative = (self.derivative_pole * self.derivative
+                           + self._kd_gain * (error_m - self.previous_error))
+        self.previous_error = error_m
+        candidate = self.integral + self._ki_t * error_m
+        unsaturated = proportional + candidate + self.derivative
+        winding = (np.abs(unsaturated) > self.limit_a) & (np.sign(error_m * self.ki) == np.sign(unsaturated))
+        self.integral = np.clip(np.where(winding, self.integral, candidate), -self.limit_a, self.limit_a)
+        self.pending_output = np.clip(proportional + self.integral + self.derivative,
+                                      -self.limit_a, self.limit_a)
+        return output
+
+
+def pid_transfer_function(gains: PidGains, control_rate_hz: float):
+    """Discrete transfer function (python-control) of one channel, error -> command, delay included."""
+    import control
+
+    period = 1.0 / control_rate_hz
+    a = math.exp(-2.0 * math.pi * gains.derivative_filter_hz * period)
+    z = control.TransferFunction.z
+    z = control.TransferFunction([1, 0], [1], period)
+    zinv = 1 / z
+    c = (gains.kp + gains.ki * period / (1 - zinv)
+         + gains.kd * (1 - a) / period * (1 - zinv) / (1 - a * zinv))
+    return control.minreal(zinv * c, verbose=False)

@@ -1,0 +1,49 @@
+# Magnetically suspended centrifugal compressor of the thesis (seed 000), Table 2.1 / 2.2, §5.1.
+# Values the thesis does not give are ASSUMED, marked so, with the reason.
+/**:
+  ros__parameters:
+    profile_name: thesis_compressor
+    description: "NUAA 7.5 kW magnetically suspended centrifugal compressor (thesis Table 2.2), rated 833 Hz"
+    mass_kg: 3.9                          # Table 2.2
+    # ASSUMED: the thesis gives no inertias. Uniform steel shaft (7850 kg/m^3) of 0.30 m length (the
+    # correction planes sit at +-0.14 m) with the table's 3.9 kg -> radius 22.96 mm:
+    # I_r = m (3 r^2 + L^2) / 12, I_z = m r^2 / 2.
+    inertia_radial_kgm2: 0.02976
+    inertia_polar_kgm2: 0.001028
+    bearing_a_m: 0.08                     # l_bA, Table 2.2
+    bearing_b_m: 0.08                     # l_bB
+    sensor_a_m: 0.12                      # l_sA
+    sensor_b_m: 0.12                      # l_sB
+    correction_plane_a_m: 0.14            # l_cA
+    correction_plane_b_m: 0.14            # l_cB
+    correction_radius_m: 0.025            # ASSUMED: just outside the 23 mm shaft radius
+    position_stiffness_n_per_m: 2.38e5    # |k_s| of Table 2.2 (destabilising; thesis writes -2.38e5 in eq 2.4's form)
+    current_stiffness_n_per_a: 67.0       # k_i, Table 2.2
+    axial_position_stiffness_n_per_m: 1.5e5   # ASSUMED (no axial data in the thesis)
+    axial_current_stiffness_n_per_a: 60.0     # ASSUMED
+    control_rate_hz: 12500.0              # f_s, Table 2.2
+    amplifier_bandwidth_hz: 2000.0        # ASSUMED: thesis G_w(s) read as first order; typical PWM amplifier
+    current_limit_a: 6.0                  # rated coil current +-6 A (§5.1)
+    displacement_counts_per_m: 6.5534e6   # eq 5.1: 20 V/mm sensor, 16-bit +-10 V ADC
+    current_counts_per_a: 8329.4          # eq 5.2: 31 mOhm shunt x 8.2 x 10, 16-bit +-10 V ADC
+    adc_bits: 16
+    sensor_gain: 1.0                      # k_se folded into displacement_counts_per_m
+    backup_clearance_m: 2.5e-4            # ASSUMED: half of a 0.5 mm air gap
+    axial_backup_clearance_m: 2.5e-4      # ASSUMED
+    contact_stiffness_n_per_m: 1.0e7
+    contact_damping_ns_per_m: 2.0e3
+    gravity_m_s2: 9.81
+    gravity_direction: [0.0, -1.0, 0.0]   # horizontal shaft, y up
+    rated_speed_hz: 833.0                 # Table 2.1
+    sensor_noise_m: 0.0
+    coil_resistance_ohm: 1.0              # ASSUMED, for the AC loss proxy only
+    pid:                                  # radial channels xa, xb, ya, yb
+      kp: 10000.0                         # [A/m]
+      ki: 300000.0                        # [A/(m s)]
+      kd: 14.0                            # [A s/m]
+      derivative_filter_hz: 2500.0
+    axial_pid:
+      kp: 7500.0
+      ki: 200000.0
+      kd: 18.0
+      derivative_filter_hz: 2500.0
