@@ -26,7 +26,7 @@ setup(
             'speed_estimator_node = amb_controller.speed_estimator_node:main',
             'compare_suppression = amb_controller.compare_suppression:main',
             'speed_ramp = amb_controller.speed_ramp:main',
-            'root_locus_design = amb_controller.root_locus_design:main',
+            'root_locus_design = amb_controller.root_locus:main',
         ],
     },
 )

@@ -688,3 +688,34 @@ def _parse_qos(text: str) -> tuple[Qos, ...]:
         return tuple(out)
     except Exception:  # noqa: BLE001
         return ()
+
+
+def _main(argv: Sequence[str] | None = None) -> int:
+    """``python -m amb_balancing.bag_io recover <bag> [<out>]`` | ``info <bag>``."""
+    import argparse
+
+    ap = argparse.ArgumentParser(prog='python -m amb_balancing.bag_io')
+    sub = ap.add_subparsers(dest='cmd', required=True)
+    r = sub.add_parser('recover', help='rewrite a killed recording into a valid bag')
+    r.add_argument('bag')
+    r.add_argument('out', nargs='?')
+    i = sub.add_parser('info', help='topics and message counts')
+    i.add_argument('bag')
+    a = ap.parse_args(argv)
+    try:
+        if a.cmd == 'recover':
+            dst = recover(a.bag, a.out)
+            d = read_bag(dst, allow_non_amb=True, progress=False)
+            print(f'recovered {sum(len(v) for v in d.values())} messages into {dst}')
+        else:
+            d = read_bag(a.bag, allow_non_amb=True)
+            for t, v in d.items():
+                print(f'{t:28s} {v.msgtype:36s} {len(v):10d}')
+    except BagError as exc:
+        print(f'error: {exc}', file=sys.stderr)
+        return 2
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(_main())

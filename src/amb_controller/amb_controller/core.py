@@ -18,7 +18,7 @@ from typing import Protocol
 import numpy as np
 
 from amb_plant.profiles import RigProfile
-from amb_controller.pid import DecentralisedPid
+from amb_controller.pid import DecentralisedPid, all_finite
 
 
 class ErrorPlugin(Protocol):
@@ -73,7 +73,7 @@ class ControllerCore:
     def step(self, displacement_m: np.ndarray, angle_rad: float = 0.0, speed_hz: float = 0.0) -> np.ndarray:
         """Command [A] for this step from the displacement sample [m]; zeros while faulted."""
         if not self.fault_reason:
-            if not np.all(np.isfinite(displacement_m)):
+            if not all_finite(displacement_m):
                 bad = [name for name, v in zip(('xa', 'xb', 'ya', 'yb', 'z'), displacement_m)
                        if not math.isfinite(v)]
                 self.declare_fault(f'non-finite displacement on {", ".join(bad)}')

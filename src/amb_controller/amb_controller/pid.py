@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from amb_plant.profiles import PidGains, RigProfile
@@ -31,6 +32,43 @@ def _gain_vectors(profile: RigProfile):
     gains = [profile.radial_pid] * 4 + [profile.axial_pid]
     return (np.array([g.kp for g in gains]), np.array([g.ki for g in gains]),
             np.array([g.kd for g in gains]), np.array([g.derivative_filter_hz for g in gains]))
+
+
+@numba.njit(cache=True, nogil=True)
+def all_finite(values) -> bool:
+    """True when no element is NaN or infinite."""
+    for v in values:
+        if not math.isfinite(v):
+            return False
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def pid_kernel(error, integral, derivative, previous_error, pending, kp, ki_t, kd_gain, pole, limit,
+               out):
+    """One PID step for all channels (see amb_controller.pid); out ← pending; pending ← new output."""
+    for ch in range(error.shape[0]):
+        out[ch] = pending[ch]
+        e = error[ch]
+        proportional = kp[ch] * e
+        d = pole[ch] * derivative[ch] + kd_gain[ch] * (e - previous_error[ch])
+        derivative[ch] = d
+        previous_error[ch] = e
+        candidate = integral[ch] + ki_t[ch] * e
+        unsaturated = proportional + candidate + d
+        if abs(unsaturated) > limit and (e * ki_t[ch]) * unsaturated > 0.0:
+            candidate = integral[ch]
+        if candidate > limit:
+            candidate = limit
+        elif candidate < -limit:
+            candidate = -limit
+        integral[ch] = candidate
+        u = proportional + candidate + d
+        if u > limit:
+            u = limit
+        elif u < -limit:
+            u = -limit
+        pending[ch] = u
 
 
 class DecentralisedPid:
@@ -54,20 +92,12 @@ class DecentralisedPid:
 
     def update(self, error_m: np.ndarray) -> np.ndarray:
         """Take the error of step k; return the command for step k (computed from step k−1)."""
-        output = self.pending_output
         if self._first:
-            self.previous_error = error_m.copy()
+            self.previous_error[:] = error_m
             self._first = False
-        proportional = self.kp * error_m
-        self.derivative = (self.derivative_pole * self.derivative
-                           + self._kd_gain * (error_m - self.previous_error))
-        self.previous_error = error_m
-        candidate = self.integral + self._ki_t * error_m
-        unsaturated = proportional + candidate + self.derivative
-        winding = (np.abs(unsaturated) > self.limit_a) & (np.sign(error_m * self.ki) == np.sign(unsaturated))
-        self.integral = np.clip(np.where(winding, self.integral, candidate), -self.limit_a, self.limit_a)
-        self.pending_output = np.clip(proportional + self.integral + self.derivative,
-                                      -self.limit_a, self.limit_a)
+        output = np.empty(5)
+        pid_kernel(error_m, self.integral, self.derivative, self.previous_error, self.pending_output,
+                   self.kp, self._ki_t, self._kd_gain, self.derivative_pole, self.limit_a, output)
         return output
 
 
@@ -77,7 +107,6 @@ def pid_transfer_function(gains: PidGains, control_rate_hz: float):
 
     period = 1.0 / control_rate_hz
     a = math.exp(-2.0 * math.pi * gains.derivative_filter_hz * period)
-    z = control.TransferFunction.z
     z = control.TransferFunction([1, 0], [1], period)
     zinv = 1 / z
     c = (gains.kp + gains.ki * period / (1 - zinv)

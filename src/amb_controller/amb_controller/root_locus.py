@@ -78,6 +78,7 @@ class AxisPlant:
     position_stiffness_n_per_m: float
     current_stiffness_n_per_a: float
     amplifier_bandwidth_hz: float | None = None  # None: ideal current amplifier
+    loop_delay_s: float = 0.0  # pure loop delay used by the design conditions (digital: (n + 1/2)/f_ctrl)
 
     def __post_init__(self):
         self.mass_kg = _check_positive('mass_kg', self.mass_kg)
@@ -87,6 +88,16 @@ class AxisPlant:
                                                          self.current_stiffness_n_per_a)
         if self.amplifier_bandwidth_hz is not None:
             self.amplifier_bandwidth_hz = _check_positive('amplifier_bandwidth_hz', self.amplifier_bandwidth_hz)
+        self.loop_delay_s = float(self.loop_delay_s)
+        if not (math.isfinite(self.loop_delay_s) and self.loop_delay_s >= 0.0):
+            raise ValueError(f'loop_delay_s must be >= 0, got {self.loop_delay_s!r}')
+
+    def freq(self, s: complex, with_actuator: bool = False) -> complex:
+        """G(s) at one complex point; with_actuator adds the amplifier and the exact delay e^{-s τ}."""
+        g = complex(self.tf(with_actuator)(s))
+        if with_actuator and self.loop_delay_s > 0.0:
+            g *= complex(np.exp(-s * self.loop_delay_s))
+        return g
 
     def tf(self, with_amplifier: bool = True) -> ct.TransferFunction:
         """G(s) = k_i/(m s^2 - k_x) (eq 2), optionally times the first-order amplifier."""
@@ -170,7 +181,7 @@ def _real_axis_hit(p_a: complex, direction_rad: float) -> float:
 
 def required_lead_angle(plant: AxisPlant, p_a: complex, with_amplifier: bool = False) -> float:
     """φ [rad]: phase the compensator must add at P_A so that arg L(P_A) = -π (angle condition)."""
-    g = complex(plant.tf(with_amplifier)(p_a))
+    g = plant.freq(p_a, with_amplifier)
     phi = (-math.pi - np.angle(g)) % (2 * math.pi)
     if phi > math.pi:
         phi -= 2 * math.pi
@@ -179,7 +190,7 @@ def required_lead_angle(plant: AxisPlant, p_a: complex, with_amplifier: bool = F
 
 def _gain_for_magnitude(plant: AxisPlant, p_a: complex, z: float, p: float, with_amplifier: bool) -> float:
     """A_c from the magnitude condition |G_c(P_A) G(P_A)| = 1 (the gain step of §4.5)."""
-    g = complex(plant.tf(with_amplifier)(p_a))
+    g = plant.freq(p_a, with_amplifier)
     lead = (1 + p_a / z) / (1 + p_a / p)
     return 1.0 / abs(lead * g)
 
@@ -219,8 +230,8 @@ def ross_warren_lead(plant: AxisPlant, p_a: complex, static_error: float, constr
     phi = required_lead_angle(plant, p_a, with_amplifier)
     if not phi > 0.0:
         raise ValueError(f'no phase lead required at P_A (φ = {math.degrees(phi):.2f}°)')
-    g_pa = abs(complex(plant.tf(with_amplifier)(p_a)))
-    g_0 = abs(complex(plant.tf(with_amplifier)(0.0)))
+    g_pa = abs(plant.freq(p_a, with_amplifier))
+    g_0 = abs(plant.freq(0.0, with_amplifier))
     c = e_p * g_pa / g_0  # eq 11 right-hand side, = e C1/(|P_A+P1||P_A-P1| m) for the ideal plant
     p1, _p2 = plant.open_loop_poles()
     kr_target = e_p * plant.position_stiffness_n_per_m / plant.mass_kg  # "K_r" of §4.5 (= e C1/m)
@@ -270,24 +281,23 @@ def closed_loop(plant: AxisPlant, comp: LeadCompensator, with_amplifier: bool = 
     return ct.feedback(cd * delay * gd, 1)
 
 
-def prefilter(plant: AxisPlant, comp: LeadCompensator, cancel_real_pole: bool = True) -> ct.TransferFunction:
+def prefilter(plant: AxisPlant, comp: LeadCompensator, cancel_real_pole: bool = True,
+              with_amplifier: bool = False, loop=None) -> ct.TransferFunction:
     """Set-point pre-filter F(s) cancelling the lead's closed-loop zero (and the real closed-loop pole).
 
     The ideal-amplifier closed loop (eq 3) is T = k_i A_c (p/z)(s+z)/((m s^2-k_x)(s+p) + k_i A_c (p/z)(s+z)):
     it keeps the lead zero at -z near the dominant poles, which raises the overshoot.
-    F = (1/T(0))·(z/p3)(s+p3)/(s+z) removes it (p3 = real closed-loop pole), leaving the dominant pair
-    with DC gain 1; with cancel_real_pole=False, F = (1/T(0))·z/(s+z).
+    F = (1/T(0))·(z/p3)(s+p3)/(s+z) removes it (p3 = real closed-loop pole nearest -z), leaving the dominant
+    pair with DC gain 1; with cancel_real_pole=False, F = (1/T(0))·z/(s+z).  ``loop`` (continuous or
+    discrete closed loop) overrides the loop whose real pole is cancelled.
     """
-    t = closed_loop(plant, comp, with_amplifier=False, with_lag=False)
-    t0 = float(np.real(t(0.0)))
+    t = loop if loop is not None else closed_loop(plant, comp, with_amplifier=with_amplifier, with_lag=False)
+    t0 = float(np.real(ct.dcgain(t)))
     z = comp.zero_rad_s
-    if not cancel_real_pole:
+    real = [pp.real for pp in continuous_poles(t) if abs(pp.imag) < 1e-6 * max(1.0, abs(pp))]
+    if not cancel_real_pole or not real:
         return ct.tf([z / t0], [1.0, z])
-    poles = ct.poles(t)
-    real = [pp.real for pp in poles if abs(pp.imag) < 1e-6 * max(1.0, abs(pp))]
-    if not real:
-        return ct.tf([z / t0], [1.0, z])
-    p3 = -min(real, key=lambda r: abs(r + z))  # the real pole nearest the zero
+    p3 = -min(real, key=lambda r: abs(r + z))
     return ct.tf([z / (p3 * t0), z / t0], [1.0, z])
 
 
@@ -315,10 +325,9 @@ def dominant_pole(poles: np.ndarray) -> complex:
 
 
 def analyse(plant: AxisPlant, comp: LeadCompensator, control_rate_hz: float | None = None,
-            delay_samples: int = 1) -> dict:
+            delay_samples: int = 1, prefilter_with_amplifier: bool = False) -> dict:
     """Closed-loop poles and step metrics: ideal amplifier / real amplifier / digital, with and w/o pre-filter."""
     cases = {}
-    f = prefilter(plant, comp)
     variants = [('ideal amplifier', False, None)]
     if plant.amplifier_bandwidth_hz is not None:
         variants.append((f'amplifier {plant.amplifier_bandwidth_hz:g} Hz', True, None))
@@ -327,6 +336,8 @@ def analyse(plant: AxisPlant, comp: LeadCompensator, control_rate_hz: float | No
                          control_rate_hz))
     for name, amp, rate in variants:
         t = closed_loop(plant, comp, with_amplifier=amp, control_rate_hz=rate, delay_samples=delay_samples)
+        # pre-filter: from the ideal loop, or (design with actuator) from the loop analysed
+        f = prefilter(plant, comp, loop=t if prefilter_with_amplifier and amp else None)
         fd = f if rate is None else ct.sample_system(f, 1.0 / rate, method='tustin')
         poles = continuous_poles(t)
         stable = bool(np.all(poles.real < 0))
@@ -400,8 +411,8 @@ def design(plant: AxisPlant, overshoot: float, settling_s: float, static_error: 
 
 
 def _metrics_table(title: str, plant: AxisPlant, comp: LeadCompensator, overshoot: float, settling_s: float,
-                   control_rate_hz, delay_samples) -> tuple[list[str], dict]:
-    res = analyse(plant, comp, control_rate_hz, delay_samples)
+                   control_rate_hz, delay_samples, prefilter_with_amplifier=False) -> tuple[list[str], dict]:
+    res = analyse(plant, comp, control_rate_hz, delay_samples, prefilter_with_amplifier)
     lines = [f'#### Closed loop: {title}', '',
              '| case | dominant pole [1/s] | all poles [1/s] | overshoot | t_s (5 %) | t_s (2 %) | '
              'overshoot w/ pre-filter | t_s (5 %) w/ pre-filter |', '|---|---|---|---|---|---|---|---|']
@@ -431,7 +442,7 @@ def report(plant: AxisPlant, overshoot: float, settling_s: float, static_error: 
          f'Plant: m = {plant.mass_kg:g} kg, k_x = {plant.position_stiffness_n_per_m:g} N/m, '
          f'k_i = {plant.current_stiffness_n_per_a:g} N/A, amplifier '
          f'{"ideal" if plant.amplifier_bandwidth_hz is None else f"{plant.amplifier_bandwidth_hz:g} Hz"}'
-         f'{"" if not design_with_amplifier else " (included in the design)"}. '
+         f'{"" if not design_with_amplifier else f" (included in the design, loop delay {plant.loop_delay_s:.3g} s)"}. '
          f'Specs: σp ≤ {100*overshoot:g} %, t_s ≤ {1e3*settling_s:g} ms (5 % band, eq 4).', '',
          '## Poles', '', '| quantity | ours |' + (' paper | diff |' if paper else ''),
          '|---|---|' + ('---|---|' if paper else ''),
@@ -474,7 +485,8 @@ def report(plant: AxisPlant, overshoot: float, settling_s: float, static_error: 
             L.append(f'| K_r(P_A) = |P_A+P1||P_A-P1| | {comp.info["kr_pa_plant"]:.4g} | '
                      f'{PAPER_RESULTS["rw_kr_pa"]:.3g} | |')
         L.append('')
-        lines, res = _metrics_table(title, plant, comp, overshoot, settling_s, control_rate_hz, delay_samples)
+        lines, res = _metrics_table(title, plant, comp, overshoot, settling_s, control_rate_hz, delay_samples,
+                                    design_with_amplifier and comp.method != 'paper')
         L += lines
         out['compensators'][title] = {'gain_a_per_m': comp.gain_a_per_m, 'zero_rad_s': comp.zero_rad_s,
                                       'pole_rad_s': comp.pole_rad_s, 'method': comp.method,
@@ -528,7 +540,8 @@ def make_plots(plant: AxisPlant, d: dict, plots_dir: str, control_rate_hz=None, 
         w = 3 * max(abs(p_a), comp.zero_rad_s)
         ax.set_xlim(-max(1.2 * comp.pole_rad_s, w), 1.5 * plant.open_loop_poles()[1])
         ax.set_ylim(-w, w)
-        ax.legend(loc='upper left')
+        hl = [(h, lab) for h, lab in zip(*ax.get_legend_handles_labels()) if not lab.startswith('sys')]
+        ax.legend([h for h, _ in hl], [lab for _, lab in hl], loc='upper left')
         ax.set_title(f'Root locus, {comp.method}: zero {-comp.zero_rad_s:.0f}, pole {-comp.pole_rad_s:.0f} 1/s')
         fn = os.path.join(plots_dir, f'root_locus_{name}.png')
         fig.savefig(fn, dpi=120)
@@ -591,7 +604,11 @@ def main(argv=None) -> int:
     ap.add_argument('--plots', default=None, help='write root-locus and step plots into this directory')
     a = ap.parse_args(argv)
     try:
-        plant = AxisPlant(a.mass_kg, a.position_stiffness, a.current_stiffness, a.amplifier_bandwidth_hz)
+        delay_s = 0.0
+        if a.design_with_amplifier and a.control_rate_hz:
+            delay_s = (a.delay_samples + 0.5) / a.control_rate_hz  # computation delay + ZOH half sample
+        plant = AxisPlant(a.mass_kg, a.position_stiffness, a.current_stiffness, a.amplifier_bandwidth_hz,
+                          delay_s)
         text, out, d = report(plant, a.overshoot, a.settling_s, a.static_error, a.control_rate_hz,
                               a.delay_samples, a.lag, a.zeta_decimals, a.design_with_amplifier)
     except ValueError as exc:

@@ -31,9 +31,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from amb_plant.kernels import advance_kernel, measure_kernel
 from amb_plant.profiles import ProfileError, RigProfile
-from amb_plant.rotor_model import (AXIAL_I, AXIAL_V, AXIAL_Z, CURRENT_INDICES, N_STATES, RADIAL_Q,
-                                   RADIAL_V, RotorModel)
+from amb_plant.rotor_model import AXIAL_Z, N_STATES, RotorModel
 
 TWO_PI = 2.0 * math.pi
 
@@ -86,21 +86,27 @@ class SpeedSchedule:
             dt = times[j + 1] - times[j]
             angles[j + 1] = angles[j] + self.omega[j] * dt + 0.5 * slopes[j] * dt * dt
         self.angles = angles + initial_angle_rad
+        self._last_segment = 0
+        self._times_list = times.tolist()
+        self._slopes_list = slopes.tolist()
+        self._omega_list = self.omega.tolist()
+        self._angles_list = self.angles.tolist()
 
     @classmethod
     def constant(cls, speed_hz: float) -> 'SpeedSchedule':
         return cls([0.0], [speed_hz])
 
-    def _segment(self, t: float) -> int:
-        return max(0, int(np.searchsorted(self.times_s, t, side='right')) - 1)
-
     def evaluate(self, t: float) -> tuple[float, float, float]:
         """(angle [rad, unwrapped], speed [rad/s], acceleration [rad/s²]) at time t."""
-        j = self._segment(t)
-        tau = t - self.times_s[j]
-        slope = self.slopes[j]
-        return (self.angles[j] + self.omega[j] * tau + 0.5 * slope * tau * tau,
-                self.omega[j] + slope * tau, slope)
+        j = self._last_segment
+        times = self._times_list
+        if not (times[j] <= t and (j + 1 >= len(times) or t < times[j + 1])):
+            j = max(0, int(np.searchsorted(self.times_s, t, side='right')) - 1)
+            self._last_segment = j
+        tau = t - times[j]
+        slope = self._slopes_list[j]
+        omega = self._omega_list[j]
+        return (self._angles_list[j] + omega * tau + 0.5 * slope * tau * tau, omega + slope * tau, slope)
 
     @property
     def max_speed_hz(self) -> float:
@@ -130,7 +136,7 @@ def unbalance_to_eccentricity(profile: RigProfile, masses: list[UnbalanceMass]) 
     return {'static_m': static, 'couple_rad': couple}
 
 
-@dataclass
+@dataclass(slots=True)
 class Measurement:
     """What the plant publishes for one step (SI units)."""
 
@@ -157,7 +163,9 @@ class PlantSimulator:
     """The simulated rig (see module docstring)."""
 
     NOISE_BLOCK = 4096
-    SPEED_GRID_HZ = 1e-3   # ramps re-discretise on this speed grid (G(Ω) changes by < 1e-6 relative)
+    # During a ramp, Ad and Bd are interpolated linearly between exact discretisations on this speed grid;
+    # they depend on Ω only through the gyroscopic term, so the error is O((I_z/I_r·Δ·T)²) ≈ 1e-11.
+    RAMP_GRID_HZ = 1.0
 
     def __init__(self, profile: RigProfile, disturbances: Disturbances | None = None, seed: int = 0,
                  initial_state: str = 'resting'):
@@ -181,11 +189,15 @@ class PlantSimulator:
         self._gravity_q = np.array([profile.mass_kg * g[0], profile.mass_kg * g[1], 0.0, 0.0,
                                     profile.mass_kg * g[2]])
         self._gravity_q[4] += self.disturbances.axial_force_n
-        self._z_backup = self.model.z_bearing
+        self._z_backup = np.array(self.model.z_bearing)
         self._rebuild_unbalance()
         self._rebuild_runout()
-        self._speed_key = None
-        self._disc = None
+        self._constant_omega = None
+        self._ramp_low = None
+        self._flags = 0
+        self._work = np.zeros(10)
+        self._zero_noise = np.zeros(5)
+        self._friction = float(profile.extra.get('contact_friction', 0.1))
         if initial_state == 'resting':
             self._rest_on_backup_bearings()
         elif initial_state != 'centred':
@@ -212,8 +224,10 @@ class PlantSimulator:
 
     def _rebuild_unbalance(self) -> None:
         z_of = {'A': self.model.z_correction[0], 'B': self.model.z_correction[1]}
-        self._u_force = sum((m.phasor_kgm() for m in self.disturbances.masses), 0j)
-        self._u_moment = sum((z_of[m.plane] * m.phasor_kgm() for m in self.disturbances.masses), 0j)
+        force = sum((m.phasor_kgm() for m in self.disturbances.masses), 0j)
+        moment = sum((z_of[m.plane] * m.phasor_kgm() for m in self.disturbances.masses), 0j)
+        self._unbalance_force = np.array([force.real, force.imag])
+        self._unbalance_moment = np.array([moment.real, moment.imag])
 
     def _rebuild_runout(self) -> None:
         runout = self.disturbances.runout
@@ -225,6 +239,8 @@ class PlantSimulator:
             coeff[row_x, j] = h.amplitude_m * np.exp(1j * h.phase_rad)
             coeff[row_y, j] = h.amplitude_m * np.exp(1j * (h.phase_rad - h.order * 0.5 * math.pi))
         self._runout_coeff = coeff
+        self._runout_amp = np.abs(coeff)
+        self._runout_phase = np.angle(coeff)
 
     def attach_mass(self, mass: UnbalanceMass) -> None:
         """Attach (or with a negative mass remove) a point mass on the running rotor."""
@@ -254,6 +270,8 @@ class PlantSimulator:
         return (self._runout_coeff @ np.exp(1j * self._runout_orders * angle_rad)).real
 
     def _next_noise(self) -> np.ndarray:
+        if self.profile.sensor_noise_m == 0.0:
+            return self._zero_noise
         if self._noise_pos >= self._noise.shape[0]:
             self._noise = self.rng.standard_normal((self.NOISE_BLOCK, 5)) * self.profile.sensor_noise_m
             self._noise_pos = 0
@@ -263,74 +281,73 @@ class PlantSimulator:
 
     def measure(self) -> Measurement:
         """The ADC readings and encoder at the current step t_k (does not advance time)."""
-        t = self.time_s
+        t = self.step_index * self.period_s
         angle, omega, _ = self.disturbances.speed.evaluate(t)
-        true = self.model.sensor_output @ self.state
-        seen = true.copy()
-        seen[:4] -= self.runout_m(angle)
-        if self.profile.sensor_noise_m > 0.0:
-            seen += self._next_noise()
-        counts = np.clip(np.rint(seen * self._displacement_scale), self._adc_min, self._adc_max)
-        current_counts = np.clip(np.rint(self.state[list(CURRENT_INDICES)] * self._current_scale),
-                                 self._adc_min, self._adc_max)
+        displacement, true, currents = np.empty((3, 5))
+        measure_kernel(self.state, self.model.sensor_output, self._runout_amp, self._runout_phase,
+                       self._runout_orders, angle, self._next_noise(), self._displacement_scale,
+                       self._current_scale, self._adc_min, self._adc_max, displacement, true, currents)
         revolutions = math.floor(angle / TWO_PI)
-        return Measurement(step=self.step_index, time_s=t, displacement_m=counts / self._displacement_scale,
-                           true_displacement_m=true, currents_a=current_counts / self._current_scale,
-                           angle_rad=angle - revolutions * TWO_PI, revolutions=revolutions,
-                           speed_hz=omega / TWO_PI)
+        return Measurement(self.step_index, t, displacement, true, currents,
+                           angle - revolutions * TWO_PI, revolutions, omega / TWO_PI)
 
-    def _discretisation(self, omega: float):
-        key = round(omega / (TWO_PI * self.SPEED_GRID_HZ))
-        if key != self._speed_key:
-            self._speed_key = key
-            self._disc = self.model.discretise(key * TWO_PI * self.SPEED_GRID_HZ)
-        return self._disc
+    def _discretisations(self, omega: float, ramping: bool):
+        """(Ad0, Bd0, Ad1, Bd1, blend): exact at a constant speed, grid-interpolated during a ramp."""
+        if not ramping:
+            if omega != self._constant_omega:
+                self._constant_omega = omega
+                disc = self.model.discretise(omega)
+                self._constant = (disc.ad, disc.bd, disc.ad, disc.bd, 0.0)
+            return self._constant
+        grid = omega / (TWO_PI * self.RAMP_GRID_HZ)
+        low = math.floor(grid)
+        if low != self._ramp_low:
+            self._ramp_low = low
+            d0 = self.model.discretise(low * TWO_PI * self.RAMP_GRID_HZ)
+            d1 = self.model.discretise((low + 1) * TWO_PI * self.RAMP_GRID_HZ)
+            self._ramp_pair = (d0.ad, d0.bd, d1.ad, d1.bd)
+        return self._ramp_pair + (grid - low,)
 
-    def _unbalance_q(self, t_mid: float) -> tuple[np.ndarray, float]:
-        angle, omega, alpha = self.disturbances.speed.evaluate(t_mid)
-        q = np.zeros(5)
-        if self._u_force != 0j or self._u_moment != 0j:
-            rot = complex(math.cos(angle), math.sin(angle)) * complex(omega * omega, -alpha)
-            force = self._u_force * rot
-            moment = self._u_moment * rot       # Σ z·F
-            q[0], q[1] = force.real, force.imag
-            q[2], q[3] = -moment.imag, moment.real   # Q_α = −Σ z·F_y, Q_β = Σ z·F_x
-        return q, omega
-
-    def _contact_q(self, omega: float) -> np.ndarray:
+    def advance(self, command_a) -> None:
+        """Apply the coil-current command for step k over [t_k, t_{k+1}) and move to step k+1."""
+        command = np.asarray(command_a, dtype=float)
+        t_mid = (self.step_index + 0.5) * self.period_s
+        angle_mid, omega_mid, alpha_mid = self.disturbances.speed.evaluate(t_mid)
+        ad0, bd0, ad1, bd1, blend = self._discretisations(omega_mid, alpha_mid != 0.0)
         p = self.profile
-        q = np.zeros(5)
+        flags = advance_kernel(self.state, ad0, bd0, ad1, bd1, blend, command, p.current_limit_a,
+                               self._gravity_q, self._unbalance_force, self._unbalance_moment,
+                               angle_mid, omega_mid, alpha_mid, self._z_backup, p.backup_clearance_m,
+                               p.axial_backup_clearance_m, p.contact_stiffness_n_per_m,
+                               p.contact_damping_ns_per_m, self._friction, self._work)
+        if flags != self._flags:
+            self._record_transitions(flags, command)
+        self.step_index += 1
+
+    def _record_transitions(self, flags: int, command: np.ndarray) -> None:
+        changed = flags ^ self._flags
+        depth = self._contact_depths()
+        for bit, plane in enumerate(('A', 'B', 'z')):
+            if changed & (1 << bit):
+                self._contact_transition(plane, bool(flags & (1 << bit)), depth[plane])
+        limit = self.profile.current_limit_a
+        for ch, name in enumerate(('xa', 'xb', 'ya', 'yb', 'z')):
+            bit = 1 << (3 + ch)
+            if changed & bit:
+                on = bool(flags & bit)
+                self.events.append(PlantEvent('saturation' if on else 'saturation_end', self.step_index, name,
+                                              float(command[ch]),
+                                              f'current command {command[ch]:+.3f} A on {name} '
+                                              f'{"clipped to" if on else "back within"} ±{limit} A'))
+        self._flags = flags
+
+    def _contact_depths(self) -> dict[str, float]:
         s = self.state
-        c = p.backup_clearance_m
-        for plane, z in zip(('A', 'B'), self._z_backup):
-            x = s[0] + s[3] * z
-            y = s[1] - s[2] * z
-            r = math.hypot(x, y)
-            in_contact = r > c
-            if in_contact:
-                nx, ny = x / r, y / r
-                vx = s[4] + s[7] * z
-                vy = s[5] - s[6] * z
-                normal = p.contact_stiffness_n_per_m * (r - c) + p.contact_damping_ns_per_m * (vx * nx + vy * ny)
-                normal = max(normal, 0.0)
-                friction = p.extra.get('contact_friction', 0.1) * normal if omega > 0.0 else 0.0
-                # Friction on the rotor opposes its surface velocity (+θ direction: tangent (−ny, nx)).
-                fx = -normal * nx + friction * ny
-                fy = -normal * ny - friction * nx
-                q[0] += fx
-                q[1] += fy
-                q[2] += -z * fy
-                q[3] += z * fx
-            self._contact_transition(plane, in_contact, max(r - c, 0.0))
-        z_pos = s[AXIAL_Z]
-        in_axial = abs(z_pos) > p.axial_backup_clearance_m
-        if in_axial:
-            sign = math.copysign(1.0, z_pos)
-            normal = (p.contact_stiffness_n_per_m * (abs(z_pos) - p.axial_backup_clearance_m)
-                      + p.contact_damping_ns_per_m * s[AXIAL_V] * sign)
-            q[4] = -sign * max(normal, 0.0)
-        self._contact_transition('z', in_axial, max(abs(z_pos) - p.axial_backup_clearance_m, 0.0))
-        return q
+        clearance = self.profile.backup_clearance_m
+        depths = {plane: max(math.hypot(s[0] + s[3] * z, s[1] - s[2] * z) - clearance, 0.0)
+                  for plane, z in zip(('A', 'B'), self._z_backup)}
+        depths['z'] = max(abs(s[AXIAL_Z]) - self.profile.axial_backup_clearance_m, 0.0)
+        return depths
 
     def _contact_transition(self, plane: str, in_contact: bool, depth: float) -> None:
         if in_contact == self._contact[plane]:
@@ -348,26 +365,14 @@ class PlantSimulator:
     def in_contact(self) -> bool:
         return any(self._contact.values())
 
-    def advance(self, command_a) -> None:
-        """Apply the coil-current command for step k over [t_k, t_{k+1}) and move to step k+1."""
-        command = np.asarray(command_a, dtype=float)
-        limit = self.profile.current_limit_a
-        saturated = np.abs(command) > limit
-        if np.any(saturated != self._saturated):
-            for ch in np.flatnonzero(saturated != self._saturated):
-                name = ('xa', 'xb', 'ya', 'yb', 'z')[ch]
-                kind = 'saturation' if saturated[ch] else 'saturation_end'
-                self.events.append(PlantEvent(kind, self.step_index, name, float(command[ch]),
-                                              f'current command {command[ch]:+.3f} A on {name} '
-                                              f'{"clipped to" if saturated[ch] else "back within"} ±{limit} A'))
-            self._saturated = saturated
-        command = np.clip(command, -limit, limit)
-        t_mid = self.time_s + 0.5 * self.period_s
-        q_unbalance, omega_mid = self._unbalance_q(t_mid)
-        q_ext = self._gravity_q + q_unbalance + self._contact_q(omega_mid)
-        disc = self._discretisation(omega_mid)
-        self.state = disc.ad @ self.state + disc.bd @ np.concatenate((command, q_ext))
-        self.step_index += 1
+    @staticmethod
+    def warm_up(profile: RigProfile) -> None:
+        """Compile (or load from numba's cache) the step kernels before lock-step timing matters."""
+        scratch = PlantSimulator(profile, Disturbances(masses=[UnbalanceMass('A', 1e-6, 0.0, 0.01)],
+                                                       runout=[RunoutHarmonic('A', 1, 1e-7, 0.0)]),
+                                 initial_state='centred')
+        scratch.measure()
+        scratch.advance(np.zeros(5))
 
     def take_events(self) -> list[PlantEvent]:
         events, self.events = self.events, []
@@ -375,5 +380,4 @@ class PlantSimulator:
 
 
 __all__ = ['Disturbances', 'Measurement', 'PlantEvent', 'PlantSimulator', 'RunoutHarmonic',
-           'SpeedSchedule', 'UnbalanceMass', 'unbalance_to_eccentricity', 'RADIAL_Q', 'RADIAL_V',
-           'AXIAL_I']
+           'SpeedSchedule', 'UnbalanceMass', 'unbalance_to_eccentricity']

@@ -1,0 +1,409 @@
+"""balance_scenario: the whole field-balancing procedure of thesis chapter 4 on the simulated rig.
+
+    balance_scenario --profile thesis_compressor --speed-hz 250 --mass-a 596mg@-140 --mass-b 559mg@-125 \
+        --method zorc|notch|influence [--in-process] [--json out.json] [--plots dir] [--seed S]
+
+Prints the truth, the identified unbalance (with and without runout compensation), the correction masses
+(exact and rounded to the disc), and the 1× vibration before/after correction over a speed sweep
+(thesis Fig 4.10/4.11).
+
+Structure: the procedures below talk to a *rig* object with three methods,
+
+    rig.capture(speed_hz, control, revolutions, label) -> balancing.SyncCapture
+        control ∈ {'pid', 'notch', 'zorc'} (the last two switch zero-current control on)
+    rig.attach(plane, mass_kg, angle_rad)        attach a correction / trial mass (negative removes)
+    rig.touched_down -> bool
+
+:class:`InProcessRig` implements it with ``run_closed_loop`` (a fresh steady run per capture: the rotor
+is brought to speed from the centred state, zero-current control switched on, a settling time waited,
+then a whole number of revolutions recorded).  ``balancing_node`` implements the same interface on the
+ROS graph, so :func:`balance_without_trial_weights`, :func:`balance_influence` and :func:`speed_sweep`
+are shared.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import re
+import sys
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from amb_balancing import balancing as bal
+
+MASS_RE = re.compile(r'^\s*([0-9.eE+-]+)\s*(mg|g|kg)?\s*@\s*([0-9.eE+-]+)\s*(deg|rad)?\s*$')
+DEFAULT_SWEEP_HZ = (10.0, 20.0, 40.0, 60.0, 120.0, 150.0, 200.0, 250.0, 300.0)
+
+
+def parse_mass(text: str) -> tuple[float, float]:
+    """'596mg@-140' -> (5.96e-4 kg, −140° in rad).  Units mg (default), g, kg; deg (default) or rad."""
+    m = MASS_RE.match(text)
+    if not m:
+        raise argparse.ArgumentTypeError(f"mass must look like '596mg@-140', got {text!r}")
+    value, unit, angle, aunit = m.groups()
+    scale = {'mg': 1e-6, 'g': 1e-3, 'kg': 1.0, None: 1e-6}[unit]
+    ang = float(angle) if aunit == 'rad' else math.radians(float(angle))
+    return float(value) * scale, ang
+
+
+# ------------------------------------------------------------------------------------ in-process rig
+class InProcessRig:
+    """The simulated rig driven in-process (see module docstring)."""
+
+    def __init__(self, profile, masses=(), runout=(), seed: int = 0, settle_s: float = 0.3,
+                 canceller_time_constant_s: float = 0.02):
+        from amb_plant.simulator import RunoutHarmonic, UnbalanceMass  # noqa: F401 (types)
+
+        self.profile = profile
+        self.masses = list(masses)
+        self.runout = list(runout)
+        self.seed = seed
+        self.settle_s = settle_s
+        self.tc = canceller_time_constant_s
+        self.touched_down = False
+        self.n_captures = 0
+        self.events: list = []
+
+    def attach(self, plane: str, mass_kg: float, angle_rad: float, radius_m: float = 0.0) -> None:
+        from amb_plant.simulator import UnbalanceMass
+
+        self.masses.append(UnbalanceMass(plane, mass_kg, angle_rad, radius_m or self.profile.correction_radius_m))
+
+    def remove_last(self) -> None:
+        self.masses.pop()
+
+    def capture(self, speed_hz: float, control: str = 'pid', revolutions: int = 20, label: str = '',
+                min_revolutions: int | None = None, settle_s: float | None = None) -> bal.SyncCapture:
+        from amb_controller.closed_loop import run_closed_loop
+        from amb_controller.core import ControllerCore
+        from amb_plant.simulator import Disturbances, PlantSimulator, SpeedSchedule
+
+        p = self.profile
+        dist = Disturbances(masses=list(self.masses), runout=list(self.runout),
+                            speed=SpeedSchedule.constant(speed_hz))
+        plant = PlantSimulator(p, dist, seed=self.seed + self.n_captures, initial_state='centred')
+        self.n_captures += 1
+        core = ControllerCore(p)
+        zero_current = control in ('notch', 'zorc')
+        if zero_current:
+            core.error_plugins.extend(bal.zero_current_plugins(p, control, self.tc))
+        settle = self.settle_s if settle_s is None else settle_s
+        if not zero_current:
+            settle = min(settle, 0.2)
+        n_settle = int(round(settle * p.control_rate_hz))
+        n_capture = int(math.ceil((revolutions + 0.02) / speed_hz * p.control_rate_hz)) + 2
+        rec = run_closed_loop(plant, core, n_settle + n_capture)
+        events = plant.take_events()
+        self.events.extend(events)
+        touched = any(e.kind == 'touchdown' for e in events) or plant.in_contact or core.faulted
+        self.touched_down = self.touched_down or touched
+        return bal.capture_from_record(rec, start=n_settle, control='zero_current' if zero_current else 'pid',
+                                       min_revolutions=revolutions if min_revolutions is None else min_revolutions,
+                                       max_revolutions=revolutions, touched_down=touched,
+                                       label=label or f'{control}@{speed_hz:g}Hz')
+
+
+# -------------------------------------------------------------------------------------- procedures
+@dataclass
+class ZeroCurrentResult:
+    method: str
+    speed_hz: float
+    capture: bal.SyncCapture
+    identified_raw: bal.Unbalance                 # no runout compensation (thesis eq 4.38)
+    identified: bal.Unbalance                     # with the chosen compensation
+    runout_estimate: np.ndarray | None
+    correction: bal.Correction
+    rounded: bal.Correction
+    compensation: str
+    slow_roll: bal.SyncCapture | None = None
+    variants: dict = field(default_factory=dict)  # other identification formulas on the same capture
+
+
+def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = 'zorc',
+                                  compensation: str = 'slow_roll', slow_roll_hz: float = 30.0,
+                                  second_speed_hz: float = 40.0, revolutions: int = 20,
+                                  slow_roll_revolutions: int = 10, ident: str = 'zero_current',
+                                  holes: int = 36, mass_step_kg: float = 10e-6, round_mode: str = 'split',
+                                  margin: float = 0.2) -> ZeroCurrentResult:
+    """Zero-current identification (thesis §4.3, Fig 4.12) and the correction masses."""
+    bal.check_speed(profile, speed_hz, margin)
+    cap = rig.capture(speed_hz, method, revolutions, label=f'{method} zero-current @ {speed_hz:g} Hz')
+    raw = bal.identify(cap, profile, ident)
+    variants = {m: bal.identify(cap, profile, m) for m in ('zero_current', 'zero_current_thesis', 'general')}
+    slow = None
+    runout = None
+    if compensation == 'slow_roll':
+        slow = rig.capture(slow_roll_hz, 'pid', slow_roll_revolutions, label=f'slow roll @ {slow_roll_hz:g} Hz')
+        ident_u, runout = bal.identify_with_runout([slow, cap], profile, ident)
+    elif compensation == 'two_speed':
+        bal.check_speed(profile, second_speed_hz, margin)
+        cap2 = rig.capture(second_speed_hz, method, revolutions, label=f'{method} @ {second_speed_hz:g} Hz')
+        ident_u, runout = bal.identify_with_runout([cap2, cap], profile, ident)
+    elif compensation == 'none':
+        ident_u = raw
+    else:
+        raise ValueError(f"compensation must be 'slow_roll', 'two_speed' or 'none', got {compensation!r}")
+    ident_u.method = f'{method}/{ident}/{compensation}'
+    corr = bal.correction_from_unbalance(ident_u, profile)
+    rounded = bal.round_correction(corr, holes, mass_step_kg, round_mode)
+    return ZeroCurrentResult(method, speed_hz, cap, raw, ident_u, runout, corr, rounded, compensation, slow,
+                             variants)
+
+
+@dataclass
+class InfluenceResult:
+    speed_hz: float
+    correction: bal.Correction
+    matrix: np.ndarray
+    captures: list
+    two_speed: bool
+    second_speed_hz: float | None = None
+
+
+def balance_influence(rig, profile, speed_hz: float, trial_a: bal.TrialMass, trial_b: bal.TrialMass,
+                      two_speed: bool = False, second_speed_hz: float = 40.0, revolutions: int = 20,
+                      margin: float = 0.2, control: str = 'pid') -> InfluenceResult:
+    """Influence-coefficient method (eq 4.1–4.4) with trial masses, one or two speeds (§4.1.2).
+
+    ``control``: 'pid' (the thesis' procedure) or 'zorc'/'notch' (vibration vectors measured under
+    zero-current control).  Under PID the measured 1× runout is (T(Ω) − I)·R — the loop partly follows the
+    runout and T varies strongly with speed — so the §4.1.2 premise 'sensor error is speed independent'
+    does not hold and the two-speed difference does *not* cancel it; under zero-current control the
+    rotor ignores the runout, the measured runout is exactly −R at every speed, and it cancels.
+    """
+    for f in (speed_hz,) + ((second_speed_hz,) if two_speed else ()):
+        for fn, _ in bal.rigid_body_modes(profile, f):
+            if abs(f - fn) < margin * fn:
+                raise bal.BalancingRefused(f'speed {f:.1f} Hz is within {margin:.0%} of the rigid-body '
+                                           f'resonance at {fn:.1f} Hz', 'resonance')
+    r = profile.correction_radius_m
+    speeds = (speed_hz, second_speed_hz) if two_speed else (speed_hz,)
+    runs: dict[float, list] = {}
+    for f in speeds:
+        runs[f] = [rig.capture(f, control, revolutions, label=f'IC base @ {f:g} Hz')]
+    for trial in (trial_a, trial_b):
+        rig.attach(trial.plane, trial.mass_kg, trial.angle_rad)
+        for f in speeds:
+            runs[f].append(rig.capture(f, control, revolutions, label=f'IC trial {trial.plane} @ {f:g} Hz'))
+        rig.attach(trial.plane, -trial.mass_kg, trial.angle_rad)     # take the trial mass off
+    if two_speed:
+        corr, k = bal.influence_two_speed(runs[speed_hz], runs[second_speed_hz], trial_a, trial_b, r)
+    else:
+        corr, k = bal.influence_coefficients(*(c.displacement_forward for c in runs[speed_hz]),
+                                             trial_a, trial_b, r)
+    return InfluenceResult(speed_hz, corr, k, [c for v in runs.values() for c in v], two_speed,
+                           second_speed_hz if two_speed else None)
+
+
+def speed_sweep(rig, speeds_hz=DEFAULT_SWEEP_HZ, revolutions: int = 3, settle_s: float = 0.15) -> list[dict]:
+    """1× current and 1× displacement (x channels, both ends; thesis Fig 4.10/4.11) under PID at each speed."""
+    rows = []
+    for f in speeds_hz:
+        c = rig.capture(f, 'pid', revolutions, label=f'sweep @ {f:g} Hz', settle_s=settle_s)
+        d = c.of(1)
+        i = c.of(1, 'current')
+        t = c.true_displacement_phasors[0] if c.true_displacement_phasors is not None else np.full(4, np.nan)
+        rows.append({'speed_hz': f, 'i_xa_a': abs(i[0]), 'i_xb_a': abs(i[1]),
+                     'x_sa_m': abs(d[0]), 'x_sb_m': abs(d[1]),
+                     'x_sa_true_m': abs(t[0]), 'x_sb_true_m': abs(t[1])})
+    return rows
+
+
+def sweep_reduction(before: list[dict], after: list[dict]) -> list[dict]:
+    """Per speed: fractional fall of 1× current and 1× displacement (worst of the two ends)."""
+    out = []
+    for b, a in zip(before, after):
+        out.append({'speed_hz': b['speed_hz'],
+                    'current_fall': min(1 - a['i_xa_a'] / b['i_xa_a'], 1 - a['i_xb_a'] / b['i_xb_a']),
+                    'disp_fall': min(1 - a['x_sa_m'] / b['x_sa_m'], 1 - a['x_sb_m'] / b['x_sb_m']),
+                    'true_disp_fall': min(1 - a['x_sa_true_m'] / b['x_sa_true_m'],
+                                          1 - a['x_sb_true_m'] / b['x_sb_true_m'])})
+    return out
+
+
+def plot_sweep(before: list[dict], after: list[dict], directory: str, modes_hz=()) -> list[str]:
+    """Fig 4.10 (1× i_xA, i_xB) and Fig 4.11 (1× x_sA, x_sB) before/after, as PNG files."""
+    import os
+
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+
+    os.makedirs(directory, exist_ok=True)
+    f = [r['speed_hz'] for r in before]
+    paths = []
+    for key, unit, scale, title, name in (
+            (('i_xa_a', 'i_xb_a'), 'A', 1.0, '1× control current before/after balancing (cf. thesis Fig 4.10)',
+             'fig_4_10_current_1x.png'),
+            (('x_sa_m', 'x_sb_m'), 'µm', 1e6, '1× sensor displacement before/after balancing (cf. thesis Fig 4.11)',
+             'fig_4_11_displacement_1x.png')):
+        fig, ax = plt.subplots(figsize=(7, 4))
+        for k, style in zip(key, ('o-', 's-')):
+            end = k.split('_')[1][-1].upper()
+            ax.plot(f, [r[k] * scale for r in before], style, label=f'{end} before')
+            ax.plot(f, [r[k] * scale for r in after], style, mfc='none', label=f'{end} after')
+        for fn in modes_hz:
+            ax.axvline(fn, color='0.8', lw=0.8)
+        ax.set_xlabel('speed [Hz]')
+        ax.set_ylabel(f'1× amplitude [{unit}]')
+        ax.set_title(title, fontsize=9)
+        ax.grid(True, alpha=0.3)
+        ax.legend(fontsize=8)
+        path = os.path.join(directory, name)
+        fig.tight_layout()
+        fig.savefig(path, dpi=120)
+        plt.close(fig)
+        paths.append(path)
+    return paths
+
+
+# ------------------------------------------------------------------------------------------- CLI
+def _fmt(u: complex, radius: float) -> str:
+    return f'{abs(u) / radius * 1e6:8.1f} mg ∠ {math.degrees(np.angle(u)):7.1f}°'
+
+
+def run(args) -> dict:
+    from amb_plant.profiles import load_profile
+    from amb_plant.simulator import RunoutHarmonic, UnbalanceMass
+
+    profile = load_profile(args.profile)
+    r = profile.correction_radius_m
+    rng = np.random.default_rng(args.seed)
+    masses = []
+    for plane, spec in (('A', args.mass_a), ('B', args.mass_b)):
+        if spec:
+            m, a = parse_mass(spec)
+            masses.append(UnbalanceMass(plane, m, a, r))
+    runout = []
+    for plane in ('A', 'B'):
+        if args.runout_1x_um > 0:
+            runout.append(RunoutHarmonic(plane, 1, args.runout_1x_um * 1e-6, float(rng.uniform(-math.pi, math.pi))))
+        for k, amp in ((3, args.runout_harmonics_um), (5, 0.6 * args.runout_harmonics_um),
+                       (7, 0.3 * args.runout_harmonics_um)):
+            if amp > 0:
+                runout.append(RunoutHarmonic(plane, k, amp * 1e-6, float(rng.uniform(-math.pi, math.pi))))
+    truth = bal.Unbalance.from_masses(masses)
+    rig = InProcessRig(profile, masses, runout, seed=args.seed)
+    out: dict = {'profile': profile.name, 'speed_hz': args.speed_hz, 'method': args.method,
+                 'truth': truth.as_dict(r), 'runout': [vars(h) for h in runout],
+                 'rigid_body_modes_hz': [fn for fn, _ in bal.rigid_body_modes(profile, args.speed_hz)]}
+    print(f'profile {profile.name}; correction radius {r * 1e3:.1f} mm; speed {args.speed_hz:g} Hz; '
+          f'method {args.method}')
+    for p, u in zip('AB', truth.plane_kgm):
+        print(f'  truth      {p}: {_fmt(u, r)}')
+    if args.method in ('zorc', 'notch'):
+        res = balance_without_trial_weights(rig, profile, args.speed_hz, args.method, args.compensation,
+                                            args.slow_roll_hz, args.second_speed_hz, revolutions=args.revolutions)
+        corr = res.correction
+        out['zero_current_harmonics_a'] = res.capture.harmonic_current_amplitude()
+        out['identified_raw'] = res.identified_raw.as_dict(r)
+        out['identified'] = res.identified.as_dict(r)
+        out['variants'] = {k: v.as_dict(r) for k, v in res.variants.items()}
+        if masses:
+            out['error_raw'] = bal.compare(res.identified_raw, truth)
+            out['error'] = bal.compare(res.identified, truth)
+        for p, u in zip('AB', res.identified_raw.plane_kgm):
+            print(f'  identified {p}: {_fmt(u, r)}   (no runout compensation, thesis eq 4.38)')
+        for p, u in zip('AB', res.identified.plane_kgm):
+            print(f'  identified {p}: {_fmt(u, r)}   ({res.compensation} compensation)')
+        if res.runout_estimate is not None:
+            out['runout_estimate_um'] = [bal._polar(x * 1e6) for x in res.runout_estimate]
+        rounded = res.rounded
+    else:
+        trial = bal.TrialMass('A', args.trial_mg * 1e-6, 0.0), bal.TrialMass('B', args.trial_mg * 1e-6, 0.0)
+        ic = balance_influence(rig, profile, args.speed_hz, *trial, two_speed=args.two_speed,
+                               second_speed_hz=args.second_speed_hz, revolutions=args.revolutions,
+                               control=args.ic_control)
+        corr = ic.correction
+        rounded = bal.round_correction(corr, 36, 10e-6, 'split')
+    out['correction'] = corr.as_dict()
+    out['correction_rounded'] = rounded.as_dict()
+    for p, (m, a) in zip('AB', corr.per_plane()):
+        print(f'  correction {p}: {m * 1e6:8.1f} mg ∠ {math.degrees(a):7.1f}°')
+    print('  rounded:    ' + ', '.join(f'{p} {m * 1e6:.0f} mg∠{math.degrees(a):.0f}°' for p, m, a in rounded.masses))
+    if masses:
+        res_exact = bal.residual_unbalance(truth, corr)
+        res_round = bal.residual_unbalance(truth, rounded)
+        out['residual_ratio'] = res_exact['ratio']
+        out['residual_ratio_rounded'] = res_round['ratio']
+        print(f"  residual unbalance: exact A {res_exact['ratio']['A']:.2%} B {res_exact['ratio']['B']:.2%}; "
+              f"rounded A {res_round['ratio']['A']:.2%} B {res_round['ratio']['B']:.2%}")
+    if args.sweep:
+        speeds = [float(s) for s in args.sweep.split(',')]
+        before = speed_sweep(rig, speeds)
+        applied = rounded if args.apply_rounded else corr
+        for plane, m, a in applied.masses:
+            rig.attach(plane, m, a)
+        after = speed_sweep(rig, speeds)
+        red = sweep_reduction(before, after)
+        out['sweep'] = {'before': before, 'after': after, 'reduction': red,
+                        'applied': 'rounded' if args.apply_rounded else 'exact'}
+        print('  speed [Hz]   i_xA  i_xB [A] before -> after     x_sA  x_sB [µm] before -> after')
+        for b, a in zip(before, after):
+            print(f"  {b['speed_hz']:8.0f}   {b['i_xa_a']:.3f} {b['i_xb_a']:.3f} -> {a['i_xa_a']:.3f} {a['i_xb_a']:.3f}"
+                  f"      {b['x_sa_m'] * 1e6:6.2f} {b['x_sb_m'] * 1e6:6.2f} -> {a['x_sa_m'] * 1e6:6.2f} "
+                  f"{a['x_sb_m'] * 1e6:6.2f}")
+        if args.plots:
+            out['plots'] = plot_sweep(before, after, args.plots, out['rigid_body_modes_hz'])
+    return out
+
+
+def _jsonable(o):
+    if isinstance(o, dict):
+        return {str(k): _jsonable(v) for k, v in o.items()}
+    if isinstance(o, (list, tuple)):
+        return [_jsonable(v) for v in o]
+    if isinstance(o, complex):
+        return {'re': o.real, 'im': o.imag}
+    if isinstance(o, np.generic):
+        return o.item()
+    if isinstance(o, np.ndarray):
+        return _jsonable(o.tolist())
+    return o
+
+
+def build_parser() -> argparse.ArgumentParser:
+    ap = argparse.ArgumentParser(prog='balance_scenario', description=__doc__.split('\n')[0])
+    ap.add_argument('--profile', default='thesis_compressor')
+    ap.add_argument('--speed-hz', type=float, default=250.0)
+    ap.add_argument('--mass-a', default='596mg@-140', help="initial mass on plane A, e.g. '596mg@-140'")
+    ap.add_argument('--mass-b', default='559mg@-125')
+    ap.add_argument('--method', choices=('zorc', 'notch', 'influence'), default='zorc')
+    ap.add_argument('--compensation', choices=('slow_roll', 'two_speed', 'none'), default='slow_roll')
+    ap.add_argument('--two-speed', action='store_true', help='influence method: use two speeds (§4.1.2)')
+    ap.add_argument('--slow-roll-hz', type=float, default=30.0, help='slow roll / second IC speed [Hz]')
+    ap.add_argument('--second-speed-hz', type=float, default=40.0, help='second speed of the two-speed variants')
+    ap.add_argument('--ic-control', choices=('pid', 'zorc', 'notch'), default='pid',
+                    help='influence method: control during the vibration measurements')
+    ap.add_argument('--trial-mg', type=float, default=500.0)
+    ap.add_argument('--revolutions', type=int, default=20)
+    ap.add_argument('--runout-1x-um', type=float, default=0.5)
+    ap.add_argument('--runout-harmonics-um', type=float, default=3.0)
+    ap.add_argument('--sweep', default=','.join(f'{f:g}' for f in DEFAULT_SWEEP_HZ),
+                    help="comma-separated sweep speeds [Hz] ('' for none)")
+    ap.add_argument('--apply-rounded', action='store_true', help='attach the disc-rounded correction')
+    ap.add_argument('--in-process', action='store_true', default=True,
+                    help='run in-process (the only mode so far; the graph version uses balancing_node)')
+    ap.add_argument('--json', default='')
+    ap.add_argument('--plots', default='')
+    ap.add_argument('--seed', type=int, default=0)
+    return ap
+
+
+def main(argv=None) -> int:
+    args = build_parser().parse_args(argv)
+    try:
+        out = run(args)
+    except bal.BalancingRefused as exc:
+        print(f'balance_scenario: refused: {exc.reason}', file=sys.stderr)
+        return 2
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as fh:
+            json.dump(_jsonable(out), fh, indent=1)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

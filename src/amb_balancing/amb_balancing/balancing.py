@@ -1,0 +1,737 @@
+"""Field balancing of a rigid rotor on active magnetic bearings (thesis, seed 000, chapter 4). ROS-free core.
+
+Conventions are those of ``docs/CONVENTIONS.md``; what this module adds is written down here.
+
+Complex notation (thesis eq 4.34)
+---------------------------------
+η = x + j·y (translation of the geometric centre), v = β − j·α (tilt), so a point of the axis at axial
+position z moves by x(z) + j·y(z) = η + z·v.  A synchronous *forward* orbit η = H·e^{jθ} has x-phasor H and
+y-phasor −jH (CONVENTIONS: a·cos(θ + φ) ↔ a·e^{jφ}), so from the fitted channel phasors X, Y of one plane
+the forward component is H = (X + jY)/2 (the backward one, (X̄ − jȲ)/2 conjugated, is ≈ 0 on this isotropic
+rig and is only reported).
+
+Unbalance is described by one phasor per correction plane, U_P = Σ m·r·e^{jφ} [kg·m] in the rotor frame
+(φ from the rotor-angle zero in the direction of rotation), i.e. exactly ``UnbalanceMass.phasor_kgm()``.
+Static and couple unbalance: U_s = U_A + U_B, U_c = z_cA·U_A + z_cB·U_B (z signed, eq 4.41–4.43).  The thesis'
+ξ·e^{jθ_s} = U_s/m and σ·e^{jγ} = U_c/(I_r − I_z) (eq 2.5, 4.35).
+
+Synchronous equations of motion (eq 4.29–4.31 re-derived with the sign of CONVENTIONS, k_x > 0)
+---------------------------------------------------------------------------------------------------
+With bearing forces F_b = k_x·(η + z_b·v) + k_i·i_b (complex i_b = forward current phasor at bearing b)
+and the gyroscopic coupling of ``rotor_model`` (I_r·v̈ − j·I_z·Ω·v̇ = moment), the 1× steady state is
+
+    Ω²·[U_s, U_c]ᵀ = A(Ω)·[η, v]ᵀ − k_i·T_b·[i_A, i_B]ᵀ,        T_b = [[1, 1], [z_bA, z_bB]]
+    A(Ω) = −[[m·Ω² + 2k_x,          k_x·(z_bA + z_bB)               ],
+             [k_x·(z_bA + z_bB),    (I_r − I_z)·Ω² + k_x·(z_bA² + z_bB²)]]
+
+which holds under *any* controller.  The thesis' three no-trial-weight methods are special cases:
+
+* zero current (eq 4.19–4.22, 4.36–4.40): i = 0 ⇒ Ω²·U = A·[η, v].  The thesis additionally assumes
+  l_bA = l_bB (eq 4.33, decoupling translation and tilt), G = 0 (assumption 2) and writes eq 4.40 with
+  ξ = A_η·(mΩ² + 2k_s)/(mΩ²) and the phase read directly from the displacement.  Physically (eq 4.37)
+  η_g = −mΩ²/(mΩ² + 2k_x)·ξ: the geometric centre moves *opposite* to the mass centre above any
+  resonance, so with k_s = k_x > 0 the magnitude factor is right but the phase needs +π; with eq 2.4's
+  k_s = −2.38e5 the factor would be (mΩ² − 2k_x)/(mΩ²), 10 % off at 250 Hz.  ``method='zero_current_thesis'``
+  implements eq 4.40 under the thesis' assumptions (with the +π and k_s = k_x), ``'zero_current'`` the
+  exact 2×2 form above (gyroscopics, l_bA ≠ l_bB kept), ``'general'`` adds the measured residual current.
+* zero displacement (eq 4.12–4.14): η = v = 0 ⇒ Ω²·U = −k_i·T_b·i (ξ = k_i·A_i/(mΩ²), φ = φ_i + π).
+* zero force (eq 4.15–4.18): the bearing force vanishes ⇒ U_s = −m·η, U_c = −(I_r − I_z)·v (the thesis
+  writes φ_0 = φ_z; the geometric centre sits opposite the mass centre, so physically φ_0 = φ_z + π).
+
+η and v come from the two sensor planes: [S_A, S_B] = T_s·[η, v], T_s = [[1, z_sA], [1, z_sB]].
+
+Sensor runout
+-------------
+The ADC sees q_s − Θq_s (eq 2.8).  For harmonic order 1 the simulator's runout is a pure forward circle,
+R_P = A_1·e^{jφ_1} per sensor plane, indistinguishable at one speed from a synchronous response; the
+thesis simply neglects it (eq 4.38).  Two compensations are implemented:
+
+* slow roll: a capture at low speed under the ordinary PID, where the unbalance response is ∝ Ω².  Note that
+  on an AMB the levitated rotor partly follows the runout (the loop tracks the measured signal), so
+  S_slow = (T − I)·R + G_pid·U, not −R; ``runout_from_slow_roll`` inverts the loop model's T − I
+  (optionally removing the predicted slow-roll unbalance response of a first estimate);
+* model-based multi-speed (the two-speed idea of §4.1.2 applied to the model): every capture i gives
+  S_i = G_i·U − R with G_i the model's 2×2 map (zero-current rotor or PID loop), R shared;
+  ``identify_with_runout`` solves the stacked system in least squares for U and R together.
+
+Correction masses (eq 4.41–4.48)
+--------------------------------
+Adding C_P = m_P·r·e^{jφ_P} on each plane must cancel static and couple unbalance:
+T_c·[C_A, C_B] = −T_c·[U_A, U_B] with T_c = [[1, 1], [z_cA, z_cB]] (eq 4.43, 4.46 in complex form), i.e.
+C_P = −U_P: the same magnitude, 180° opposite (thesis §4.4).  Eq 4.44/4.47 write the couple with I_r·σ;
+with σ as defined above the product of inertia is (I_r − I_z)·σ.  ``round_correction`` places the masses
+on a real disc (n holes, a mass step): 'nearest' (one hole) or 'split' (two neighbouring holes).
+
+Trial-weight baselines (§4.1)
+-----------------------------
+``influence_coefficients`` (eq 4.1–4.4) with complex vibration vectors A, B = the forward 1× displacement
+phasors at sensor planes A and B, trial masses as complex mass phasors m·e^{jφ} [kg]; ``two_speed=True``
+uses the differences of the vectors at Ω_0 and Ω_1 (§4.1.2), which cancels speed-independent runout.
+
+Refusals
+--------
+:class:`BalancingRefused` with the reason: speed near a rigid-body resonance of the PID-levitated rotor
+(where the thesis says the output sensitivity peaks and zero-current control converges poorly, 70–100 Hz
+on its rig) or near a singularity of A(Ω) (a resonance of the zero-current rotor, possible e.g. for a disc
+rotor with I_z > I_r); too few revolutions; no (or a frozen) rotor angle; a rotor that touched down.
+"""
+from __future__ import annotations
+
+import cmath
+import math
+from dataclasses import dataclass, field
+from typing import Iterable, Sequence
+
+import numpy as np
+
+from amb_balancing.harmonics import fit_harmonics, whole_revolutions
+
+TWO_PI = 2.0 * math.pi
+PLANES = ('A', 'B')
+FIT_ORDERS = (1, 2, 3, 4, 5, 6, 7, 8)
+
+
+class BalancingRefused(RuntimeError):
+    """The procedure refuses to identify / balance; ``reason`` says why."""
+
+    def __init__(self, reason: str, code: str = ''):
+        self.reason = reason
+        self.code = code
+        super().__init__(reason)
+
+
+# ---------------------------------------------------------------------------------------- geometry
+@dataclass(frozen=True)
+class Geometry:
+    """The rotor data the identification needs (from a RigProfile)."""
+
+    mass_kg: float
+    inertia_radial_kgm2: float
+    inertia_polar_kgm2: float
+    z_bearing: tuple[float, float]
+    z_sensor: tuple[float, float]
+    z_correction: tuple[float, float]
+    k_x: float
+    k_i: float
+    radius_m: float
+
+    @classmethod
+    def from_profile(cls, profile) -> 'Geometry':
+        p = profile
+        return cls(p.mass_kg, p.inertia_radial_kgm2, p.inertia_polar_kgm2,
+                   (-p.bearing_a_m, p.bearing_b_m), (-p.sensor_a_m, p.sensor_b_m),
+                   (-p.correction_plane_a_m, p.correction_plane_b_m),
+                   p.position_stiffness_n_per_m, p.current_stiffness_n_per_a, p.correction_radius_m)
+
+    @property
+    def t_sensor(self) -> np.ndarray:
+        return np.array([[1.0, self.z_sensor[0]], [1.0, self.z_sensor[1]]])
+
+    @property
+    def t_bearing(self) -> np.ndarray:
+        return np.array([[1.0, 1.0], [self.z_bearing[0], self.z_bearing[1]]])
+
+    @property
+    def t_correction(self) -> np.ndarray:
+        return np.array([[1.0, 1.0], [self.z_correction[0], self.z_correction[1]]])
+
+
+def _geometry(profile_or_geometry) -> Geometry:
+    return profile_or_geometry if isinstance(profile_or_geometry, Geometry) else Geometry.from_profile(
+        profile_or_geometry)
+
+
+def zero_current_matrix(geom: Geometry, speed_hz: float, gyroscopic: bool = True) -> np.ndarray:
+    """A(Ω) of the module docstring: Ω²·[U_s, U_c] = A·[η, v] − k_i·T_b·i."""
+    w2 = (TWO_PI * speed_hz) ** 2
+    zb = geom.z_bearing
+    ip = geom.inertia_polar_kgm2 if gyroscopic else 0.0
+    s1 = zb[0] + zb[1]
+    s2 = zb[0] ** 2 + zb[1] ** 2
+    return -np.array([[geom.mass_kg * w2 + 2.0 * geom.k_x, geom.k_x * s1],
+                      [geom.k_x * s1, (geom.inertia_radial_kgm2 - ip) * w2 + geom.k_x * s2]], dtype=complex)
+
+
+def zero_current_response(profile, speed_hz: float) -> np.ndarray:
+    """2×2 complex G: forward sensor phasors [S_A, S_B] = G·[U_A, U_B] of the zero-current rotor (true, no runout)."""
+    g = _geometry(profile)
+    w2 = (TWO_PI * speed_hz) ** 2
+    return g.t_sensor @ np.linalg.solve(zero_current_matrix(g, speed_hz), w2 * g.t_correction)
+
+
+# ----------------------------------------------------------------------------------------- phasors
+def forward_phasors(channel_phasors) -> np.ndarray:
+    """[xa, xb, ya, yb] channel phasors -> forward phasors [A, B] = (X + jY)/2."""
+    c = np.asarray(channel_phasors, dtype=complex)
+    return np.array([(c[0] + 1j * c[2]) / 2.0, (c[1] + 1j * c[3]) / 2.0])
+
+
+def backward_phasors(channel_phasors) -> np.ndarray:
+    """Backward whirl phasors [A, B]: x = Re(B·e^{−jθ}) ... (0 for a circular forward orbit)."""
+    c = np.asarray(channel_phasors, dtype=complex)
+    return np.array([np.conj((c[0] - 1j * c[2]) / 2.0), np.conj((c[1] - 1j * c[3]) / 2.0)])
+
+
+def channel_phasors(forward) -> np.ndarray:
+    """Forward phasors [A, B] -> channel phasors [xa, xb, ya, yb] (x = H, y = −jH)."""
+    f = np.asarray(forward, dtype=complex)
+    return np.array([f[0], f[1], -1j * f[0], -1j * f[1]])
+
+
+@dataclass
+class SyncCapture:
+    """Synchronous (1× and harmonic) content of one capture at one steady speed."""
+
+    speed_hz: float
+    revolutions: int
+    n_samples: int
+    control: str                      # 'zero_current', 'pid', 'zero_displacement', 'zero_force'
+    displacement_phasors: np.ndarray  # (n_orders, 4) complex, measured (ADC) displacement [m]
+    current_phasors: np.ndarray       # (n_orders, 4) complex, measured coil currents [A]
+    orders: tuple[int, ...] = FIT_ORDERS
+    true_displacement_phasors: np.ndarray | None = None   # simulation only, for diagnostics
+    label: str = ''
+
+    def of(self, k: int = 1, what: str = 'displacement') -> np.ndarray:
+        table = {'displacement': self.displacement_phasors, 'current': self.current_phasors,
+                 'true_displacement': self.true_displacement_phasors}[what]
+        return table[self.orders.index(k)]
+
+    @property
+    def displacement_forward(self) -> np.ndarray:
+        return forward_phasors(self.of(1, 'displacement'))
+
+    @property
+    def current_forward(self) -> np.ndarray:
+        return forward_phasors(self.of(1, 'current'))
+
+    def harmonic_current_amplitude(self) -> dict[int, float]:
+        """max over the four radial channels of |I_k| for each fitted order [A]."""
+        return {k: float(np.max(np.abs(self.current_phasors[j]))) for j, k in enumerate(self.orders)}
+
+    def as_dict(self) -> dict:
+        d = self.displacement_forward
+        i = self.current_forward
+        return {'speed_hz': self.speed_hz, 'revolutions': self.revolutions, 'control': self.control,
+                'label': self.label,
+                'disp_1x_um': {'xa': abs(self.of(1)[0]) * 1e6, 'xb': abs(self.of(1)[1]) * 1e6},
+                'current_1x_a': {'xa': abs(self.of(1, 'current')[0]), 'xb': abs(self.of(1, 'current')[1])},
+                'disp_forward_um': [_polar(x * 1e6) for x in d],
+                'current_forward_a': [_polar(x) for x in i],
+                'current_harmonics_a': self.harmonic_current_amplitude()}
+
+
+def _polar(z: complex, unit_scale: float = 1.0) -> dict:
+    return {'mag': abs(z) * unit_scale, 'deg': math.degrees(cmath.phase(z))}
+
+
+def capture_from_arrays(displacement_m, currents_a, theta_rad, *, control: str = 'zero_current',
+                        min_revolutions: int = 10, max_revolutions: int | None = None,
+                        touched_down: bool = False, true_displacement_m=None, speed_hz: float | None = None,
+                        orders: Sequence[int] = FIT_ORDERS, label: str = '') -> SyncCapture:
+    """Fit the synchronous content of a capture (rows = samples, channels xa, xb, ya, yb[, z]).
+
+    ``theta_rad``: the *unwrapped* rotor angle of every sample (None if there is no rotor angle).
+    Raises :class:`BalancingRefused` for no rotor angle, too few revolutions or a touchdown.
+    """
+    if touched_down:
+        raise BalancingRefused('the rotor touched the backup bearings during the capture; '
+                               'a rubbing rotor does not obey the free-rotor model', 'touchdown')
+    if theta_rad is None:
+        raise BalancingRefused('no rotor angle: synchronous identification needs the once-per-revolution '
+                               'angle reference', 'no_angle')
+    theta = np.asarray(theta_rad, dtype=float)
+    if theta.size < 2 or not np.all(np.isfinite(theta)):
+        raise BalancingRefused('no rotor angle: the angle signal is missing or not finite', 'no_angle')
+    if np.any(np.diff(theta) < -1e-9) or theta[-1] - theta[0] < 1e-6:
+        raise BalancingRefused('no rotor angle: the angle does not advance (rotor at rest or angle frozen)',
+                               'no_angle')
+    sl = whole_revolutions(theta, max_revs=max_revolutions)
+    n_rev = int(round((theta[sl.stop - 1] - theta[sl.start]) / TWO_PI)) if sl.stop > sl.start else 0
+    n_rev = int(math.floor((theta[-1] - theta[0]) / TWO_PI + 1e-12)) if n_rev == 0 and sl.stop > sl.start else n_rev
+    if sl.stop - sl.start < 2 or n_rev < min_revolutions:
+        raise BalancingRefused(f'too few revolutions: {n_rev} whole revolutions captured, '
+                               f'at least {min_revolutions} needed', 'too_few_revolutions')
+    th = theta[sl]
+    disp = np.asarray(displacement_m, dtype=float)[sl, :4]
+    cur = np.asarray(currents_a, dtype=float)[sl, :4]
+    fd = fit_harmonics(disp, th, orders)
+    fc = fit_harmonics(cur, th, orders)
+    ft = None
+    if true_displacement_m is not None:
+        ft = fit_harmonics(np.asarray(true_displacement_m, dtype=float)[sl, :4], th, orders).phasor
+    if speed_hz is None:
+        speed_hz = float(np.median(np.diff(th))) / TWO_PI  # per sample; caller should pass the speed
+    return SyncCapture(float(speed_hz), n_rev, sl.stop - sl.start, control, fd.phasor, fc.phasor,
+                       tuple(orders), ft, label)
+
+
+def capture_from_record(record, *, start: int = 0, control: str = 'zero_current', min_revolutions: int = 10,
+                        max_revolutions: int | None = None, touched_down: bool = False,
+                        label: str = '') -> SyncCapture:
+    """:func:`capture_from_arrays` on an ``amb_controller.closed_loop.ClosedLoopRecord`` from row ``start``."""
+    theta = record.unwrapped_angle_rad[start:]
+    speed = float(np.mean(record.speed_hz[start:])) if len(record.speed_hz[start:]) else 0.0
+    return capture_from_arrays(record.displacement_m[start:], record.currents_a[start:], theta,
+                               control=control, min_revolutions=min_revolutions,
+                               max_revolutions=max_revolutions, touched_down=touched_down,
+                               true_displacement_m=record.true_displacement_m[start:], speed_hz=speed,
+                               label=label)
+
+
+# ----------------------------------------------------------------------------------- unbalance data
+@dataclass
+class Unbalance:
+    """Unbalance phasors on the two correction planes [kg·m], rotor frame."""
+
+    plane_kgm: np.ndarray            # complex [U_A, U_B]
+    method: str = ''
+    speed_hz: float = 0.0
+
+    @classmethod
+    def from_masses(cls, masses: Iterable, method: str = 'truth') -> 'Unbalance':
+        u = np.zeros(2, dtype=complex)
+        for m in masses:
+            u[PLANES.index(m.plane)] += m.phasor_kgm()
+        return cls(u, method)
+
+    def static_couple(self, geom: Geometry) -> tuple[complex, complex]:
+        us, uc = geom.t_correction @ self.plane_kgm
+        return complex(us), complex(uc)
+
+    def eccentricity(self, geom: Geometry) -> dict:
+        """ξ·e^{jθ_s} [m] and σ·e^{jγ} [rad] (eq 2.5, 4.35)."""
+        us, uc = self.static_couple(geom)
+        return {'static_m': us / geom.mass_kg,
+                'couple_rad': uc / (geom.inertia_radial_kgm2 - geom.inertia_polar_kgm2)}
+
+    def masses_at(self, radius_m: float) -> list[tuple[float, float]]:
+        """[(mass_kg, angle_rad)] per plane at a radius."""
+        return [(abs(u) / radius_m, cmath.phase(u)) for u in self.plane_kgm]
+
+    def as_dict(self, radius_m: float) -> dict:
+        return {p: {'mass_mg': abs(u) / radius_m * 1e6, 'angle_deg': math.degrees(cmath.phase(u)),
+                    'kgm': abs(u)} for p, u in zip(PLANES, self.plane_kgm)}
+
+
+def compare(identified: Unbalance, truth: Unbalance) -> dict:
+    """Per plane: relative magnitude error and angle error [deg]; plus the vector error relative to truth."""
+    out = {}
+    for j, p in enumerate(PLANES):
+        u, t = identified.plane_kgm[j], truth.plane_kgm[j]
+        out[p] = {'mag_err': abs(u) / abs(t) - 1.0 if abs(t) > 0 else float('inf'),
+                  'deg_err': math.degrees(cmath.phase(u / t)) if abs(t) > 0 and abs(u) > 0 else float('nan'),
+                  'vec_err': abs(u - t) / abs(t) if abs(t) > 0 else float('inf')}
+    return out
+
+
+# ---------------------------------------------------------------------------------- identification
+IDENT_METHODS = ('zero_current', 'zero_current_thesis', 'general', 'zero_displacement', 'zero_force')
+
+
+def identify(capture: SyncCapture, profile, method: str = 'zero_current', runout_forward=None) -> Unbalance:
+    """Unbalance on the correction planes from one capture (methods in the module docstring).
+
+    ``runout_forward``: estimated 1× sensor runout R [A, B] (forward, m) to add back (true = measured + R).
+    """
+    g = _geometry(profile)
+    speed = capture.speed_hz
+    w2 = (TWO_PI * speed) ** 2
+    s = capture.displacement_forward
+    if runout_forward is not None:
+        s = s + np.asarray(runout_forward, dtype=complex)
+    i = capture.current_forward
+    q = np.linalg.solve(g.t_sensor, s)          # [η, v]
+    if method == 'zero_current':
+        usc = zero_current_matrix(g, speed) @ q / w2
+    elif method == 'general':
+        usc = (zero_current_matrix(g, speed) @ q - g.k_i * g.t_bearing @ i) / w2
+    elif method == 'zero_current_thesis':
+        # eq 4.40 (l_bA = l_bB = mean, G = 0), with k_s = k_x > 0 and the +π of eq 4.37
+        lb = 0.5 * (abs(g.z_bearing[0]) + abs(g.z_bearing[1]))
+        m, ir = g.mass_kg, g.inertia_radial_kgm2
+        xi = -q[0] * (m * w2 + 2.0 * g.k_x) / (m * w2)
+        sigma = -q[1] * (ir * w2 + 2.0 * g.k_x * lb * lb) / (ir * w2)
+        usc = np.array([m * xi, ir * sigma])     # eq 4.47 with I_r·σ
+    elif method == 'zero_displacement':
+        usc = -g.k_i * g.t_bearing @ i / w2      # eq 4.14 generalised to both ends
+    elif method == 'zero_force':
+        usc = -np.array([g.mass_kg * q[0], (g.inertia_radial_kgm2 - g.inertia_polar_kgm2) * q[1]])  # eq 4.18
+    else:
+        raise ValueError(f'unknown identification method {method!r}; one of {IDENT_METHODS}')
+    return Unbalance(np.linalg.solve(g.t_correction, usc), method, speed)
+
+
+# ------------------------------------------------------------------------ PID loop frequency response
+def _pid_tf(gains, period_s: float, z: complex) -> complex:
+    a = math.exp(-TWO_PI * gains.derivative_filter_hz * period_s)
+    zi = 1.0 / z
+    return zi * (gains.kp + gains.ki * period_s / (1.0 - zi)
+                 + gains.kd * (1.0 - a) / period_s * (1.0 - zi) / (1.0 - a * zi))
+
+
+@dataclass
+class LoopResponse:
+    """Discrete closed-loop (PID) frequency response at one frequency (channel phasors)."""
+
+    frequency_hz: float
+    sensitivity: np.ndarray            # 5×5: error-plug-in output -> corrected error e' (e' = S·out)
+    unbalance_to_sensor: np.ndarray    # 2×2 forward: [U_A, U_B] -> true sensor forward phasors (at Ω = f)
+    unbalance_to_current: np.ndarray   # 2×2 forward: [U_A, U_B] -> coil-current forward phasors
+    runout_to_sensor: np.ndarray       # 2×2 forward: runout R -> measured sensor phasors (−(1 − T))
+
+
+def pid_loop_response(profile, frequency_hz: float, speed_hz: float | None = None) -> LoopResponse:
+    """Closed-loop response of the PID-levitated rig (exact discretisation, one-sample delay, ZOH)."""
+    from amb_plant.rotor_model import RotorModel  # local: keeps the core import light
+
+    speed_hz = frequency_hz if speed_hz is None else speed_hz
+    model = RotorModel(profile)
+    disc = model.discretise(TWO_PI * speed_hz)
+    period = profile.control_period_s
+    w = TWO_PI * frequency_hz
+    z = cmath.exp(1j * w * period)
+    gains = [profile.radial_pid] * 4 + [profile.axial_pid]
+    cz = np.diag([_pid_tf(gg, period, z) for gg in gains])
+    cs = model.sensor_output
+    bu, bw = disc.bd[:, :5], disc.bd[:, 5:]
+    n = disc.ad.shape[0]
+    resolvent = np.linalg.inv(z * np.eye(n) - disc.ad)
+    plant = cs @ resolvent @ bu
+    sens = np.linalg.inv(np.eye(5) + plant @ cz)
+    closed = np.linalg.inv(z * np.eye(n) - disc.ad + bu @ cz @ cs)
+    g = Geometry.from_profile(profile)
+    w2 = (TWO_PI * speed_hz) ** 2
+    hold = cmath.exp(1j * w * period / 2.0)   # unbalance evaluated at the mid-step and held
+    u_sensor = np.zeros((2, 2), dtype=complex)
+    u_current = np.zeros((2, 2), dtype=complex)
+    for j in range(2):
+        zc = g.z_correction[j]
+        q = np.array([w2, -1j * w2, 1j * w2 * zc, w2 * zc, 0.0]) * hold   # Q_x, Q_y, Q_α, Q_β, F_z
+        x = closed @ (bw @ q)
+        u_sensor[:, j] = forward_phasors((cs @ x)[:4])
+        u_current[:, j] = forward_phasors(x[[8, 9, 10, 11]])
+    # runout r (ADC sees y − r): y_meas = −T·(−r)... measured = true − r with true = P·C·(r − true)
+    comp = plant @ cz @ sens   # T = P C (I + P C)^-1 acting on the injected r
+    r_sensor = np.zeros((2, 2), dtype=complex)
+    for j in range(2):
+        r = channel_phasors(np.eye(2)[j])
+        rr = np.concatenate([r, [0.0]])
+        true = comp @ rr
+        r_sensor[:, j] = forward_phasors((true - rr)[:4])
+    return LoopResponse(frequency_hz, sens, u_sensor, u_current, r_sensor)
+
+
+# --------------------------------------------------------------------- runout-compensated identification
+def runout_from_slow_roll(slow: SyncCapture, profile, refine_with: Unbalance | None = None) -> np.ndarray:
+    """Runout estimate R [A, B] from a slow-roll capture under the ordinary PID.
+
+    Under PID the rotor partly *follows* the runout (the loop tracks the measured signal), so the measured
+    1× is S_slow = H_r·R + G_pid·U with H_r = T − I from the loop model, not simply −R.  The unbalance term
+    is ∝ Ω² and neglected unless ``refine_with`` (a first unbalance estimate) is given.
+    """
+    lr = pid_loop_response(profile, slow.speed_hz)
+    s = slow.displacement_forward
+    if refine_with is not None:
+        s = s - lr.unbalance_to_sensor @ refine_with.plane_kgm
+    return np.linalg.solve(lr.runout_to_sensor, s)
+
+
+def identify_with_runout(captures: Sequence[SyncCapture], profile, method: str = 'zero_current') -> tuple[Unbalance, np.ndarray]:
+    """Joint least squares for the plane unbalance U and the 1× runout R from several captures.
+
+    Zero-current captures: true = measured + R with Ω²·U = A·T_s⁻¹·true (− k_i·T_b·i for 'general');
+    PID captures (e.g. slow roll): measured = G_pid·U + H_r·R (H_r the loop's runout map).
+    """
+    g = _geometry(profile)
+    rows, rhs = [], []
+    for c in captures:
+        s = c.displacement_forward
+        if c.control == 'pid':
+            lr = pid_loop_response(profile, c.speed_hz)
+            rows.append(np.hstack([lr.unbalance_to_sensor, lr.runout_to_sensor]))
+            rhs.append(s)
+        else:
+            w2 = (TWO_PI * c.speed_hz) ** 2
+            a = zero_current_matrix(g, c.speed_hz) @ np.linalg.inv(g.t_sensor)
+            # w2·Tc·U − a·R = a·S − k_i·Tb·i
+            rows.append(np.hstack([w2 * g.t_correction, -a]))
+            b = a @ s
+            if method == 'general':
+                b = b - g.k_i * g.t_bearing @ c.current_forward
+            rhs.append(b)
+    m = np.vstack(rows)
+    scale = np.linalg.norm(m, axis=0)
+    sol, *_ = np.linalg.lstsq(m / scale, np.concatenate(rhs), rcond=None)
+    sol = sol / scale
+    return Unbalance(sol[:2], method + '+runout', captures[-1].speed_hz), sol[2:]
+
+
+# ----------------------------------------------------------------------------------- correction masses
+@dataclass
+class Correction:
+    """Correction masses per plane (mass [kg], angle [rad], rotor frame) at a radius."""
+
+    masses: list[tuple[str, float, float]]   # (plane, mass_kg, angle_rad); a plane may have several
+    radius_m: float
+    note: str = ''
+
+    def plane_kgm(self) -> np.ndarray:
+        u = np.zeros(2, dtype=complex)
+        for plane, m, a in self.masses:
+            u[PLANES.index(plane)] += m * self.radius_m * cmath.exp(1j * a)
+        return u
+
+    def per_plane(self) -> list[tuple[float, float]]:
+        """(mass_kg, angle_rad) of the resultant on each plane."""
+        return [(abs(u) / self.radius_m, cmath.phase(u)) for u in self.plane_kgm()]
+
+    def as_dict(self) -> dict:
+        return {'radius_m': self.radius_m, 'note': self.note,
+                'masses': [{'plane': p, 'mass_mg': m * 1e6, 'angle_deg': math.degrees(a)}
+                           for p, m, a in self.masses],
+                'resultant': {p: {'mass_mg': m * 1e6, 'angle_deg': math.degrees(a)}
+                              for p, (m, a) in zip(PLANES, self.per_plane())}}
+
+
+def correction_from_unbalance(unbalance: Unbalance, profile=None, radius_m: float | None = None) -> Correction:
+    """Eq 4.41–4.48: masses C_P = −U_P on planes A and B (magnitude m_P, angle φ_P)."""
+    if radius_m is None:
+        radius_m = _geometry(profile).radius_m
+    c = -np.asarray(unbalance.plane_kgm, dtype=complex)
+    return Correction([(p, abs(u) / radius_m, cmath.phase(u)) for p, u in zip(PLANES, c)], radius_m,
+                      f'from {unbalance.method}')
+
+
+def correction_from_static_couple(static_kgm: complex, couple_kgm2: complex, geom: Geometry) -> Correction:
+    """Eq 4.46/4.47: solve T_c·[C_A, C_B] = −[U_s, U_c] (complex form of the real 4×4 system)."""
+    c = -np.linalg.solve(geom.t_correction, np.array([static_kgm, couple_kgm2]))
+    return Correction([(p, abs(u) / geom.radius_m, cmath.phase(u)) for p, u in zip(PLANES, c)], geom.radius_m)
+
+
+def round_correction(correction: Correction, holes: int = 36, mass_step_kg: float = 10e-6,
+                     mode: str = 'split', hole_offset_rad: float = 0.0) -> Correction:
+    """Place the resultant correction of each plane on a disc with ``holes`` equally spaced holes.
+
+    'nearest': the whole mass in the nearest hole, rounded to the step; 'split': the vector split over the
+    two holes either side, each rounded to the step (much smaller residual).
+    """
+    pitch = TWO_PI / holes
+    out = []
+    for plane, (m, a) in zip(PLANES, correction.per_plane()):
+        rel = (a - hole_offset_rad) / pitch
+        if mode == 'nearest':
+            k = round(rel)
+            mm = round(m / mass_step_kg) * mass_step_kg
+            if mm > 0:
+                out.append((plane, mm, _wrap(hole_offset_rad + k * pitch)))
+        elif mode == 'split':
+            k0 = math.floor(rel)
+            a0, a1 = hole_offset_rad + k0 * pitch, hole_offset_rad + (k0 + 1) * pitch
+            # m e^{ja} = m0 e^{ja0} + m1 e^{ja1}
+            mat = np.array([[math.cos(a0), math.cos(a1)], [math.sin(a0), math.sin(a1)]])
+            m0, m1 = np.linalg.solve(mat, [m * math.cos(a), m * math.sin(a)])
+            for mk, ak in ((m0, a0), (m1, a1)):
+                mr = round(mk / mass_step_kg) * mass_step_kg
+                if mr > 0:
+                    out.append((plane, mr, _wrap(ak)))
+        else:
+            raise ValueError(f"mode must be 'nearest' or 'split', got {mode!r}")
+    return Correction(out, correction.radius_m,
+                      f'{correction.note}; rounded ({mode}, {holes} holes, step {mass_step_kg * 1e6:g} mg)')
+
+
+def _wrap(a: float) -> float:
+    return (a + math.pi) % TWO_PI - math.pi
+
+
+def residual_unbalance(truth: Unbalance, correction: Correction) -> dict:
+    """Residual U + C per plane [kg·m] and its ratio to the initial |U| per plane and overall."""
+    res = truth.plane_kgm + correction.plane_kgm()
+    return {'residual_kgm': res,
+            'ratio': {p: abs(r) / abs(u) if abs(u) > 0 else float('inf')
+                      for p, r, u in zip(PLANES, res, truth.plane_kgm)},
+            'ratio_total': float(np.linalg.norm(res) / np.linalg.norm(truth.plane_kgm))}
+
+
+# ---------------------------------------------------------------------------- trial-weight baselines
+@dataclass
+class TrialMass:
+    plane: str
+    mass_kg: float
+    angle_rad: float
+
+    @property
+    def phasor(self) -> complex:
+        return self.mass_kg * cmath.exp(1j * self.angle_rad)
+
+
+def influence_coefficients(base, trial_a, trial_b, mass_a: TrialMass, mass_b: TrialMass,
+                           radius_m: float) -> tuple[Correction, np.ndarray]:
+    """Eq 4.1–4.4.  ``base``, ``trial_a``, ``trial_b``: forward vibration vectors [A_sensor, B_sensor]
+    (complex, e.g. :attr:`SyncCapture.displacement_forward`, or two-speed differences).
+    Returns the correction (masses M_A, M_B) and the 2×2 influence matrix [[a_A, a_B], [b_A, b_B]] [m/kg].
+    """
+    base, ta, tb = (np.asarray(v, dtype=complex) for v in (base, trial_a, trial_b))
+    a_a, b_a = (ta - base) / mass_a.phasor          # eq 4.1
+    a_b, b_b = (tb - base) / mass_b.phasor          # eq 4.2
+    k = np.array([[a_a, a_b], [b_a, b_b]])
+    det = k[0, 0] * k[1, 1] - k[0, 1] * k[1, 0]
+    m_a = (-base[0] * b_b + a_b * base[1]) / det    # eq 4.4 (Cramer)
+    m_b = (-a_a * base[1] + b_a * base[0]) / det
+    return Correction([('A', abs(m_a), cmath.phase(m_a)), ('B', abs(m_b), cmath.phase(m_b))], radius_m,
+                      'influence coefficients'), k
+
+
+def influence_two_speed(captures0: Sequence[SyncCapture], captures1: Sequence[SyncCapture],
+                        mass_a: TrialMass, mass_b: TrialMass, radius_m: float) -> tuple[Correction, np.ndarray]:
+    """§4.1.2: the same as :func:`influence_coefficients` on the differences of the vibration vectors at
+    Ω_0 and Ω_1 (captures ordered base, trial A, trial B at each speed); speed-independent runout cancels."""
+    diffs = [c0.displacement_forward - c1.displacement_forward for c0, c1 in zip(captures0, captures1)]
+    corr, k = influence_coefficients(*diffs, mass_a, mass_b, radius_m)
+    corr.note = 'influence coefficients, two speeds'
+    return corr, k
+
+
+# ------------------------------------------------------------------------------------ speed checks
+def rigid_body_modes(profile, speed_hz: float = 0.0) -> list[tuple[float, float]]:
+    """(natural frequency [Hz], damping ratio) of the lightly damped radial modes of the PID-levitated rotor.
+
+    Continuous approximation: rotor + amplifiers + PID with its derivative filter, computation delay
+    neglected (it shifts the frequencies by a few per cent at most below 200 Hz).
+    """
+    from amb_plant.rotor_model import RotorModel
+
+    model = RotorModel(profile)
+    a, b = model.continuous_matrices(TWO_PI * speed_hz)
+    radial = list(range(12))
+    a_r = a[np.ix_(radial, radial)]
+    b_r = b[radial, 0:4]
+    c_r = model.sensor_output[:4, :][:, radial]
+    g = profile.radial_pid
+    wd = TWO_PI * g.derivative_filter_hz
+    n = 12
+    # controller states: integral (4), derivative-filter (4)
+    big = np.zeros((n + 8, n + 8))
+    big[:n, :n] = a_r
+    # u = −(kp·y + ki·xi + kd·wd·(y − xd)),  ẋi = y,  ẋd = wd·(y − xd)
+    k_y = -(g.kp + g.kd * wd) * c_r
+    big[:n, :n] += b_r @ k_y
+    big[:n, n:n + 4] = -g.ki * b_r
+    big[:n, n + 4:] = g.kd * wd * b_r
+    big[n:n + 4, :n] = c_r
+    big[n + 4:, :n] = wd * c_r
+    big[n + 4:, n + 4:] = -wd * np.eye(4)
+    ev = np.linalg.eigvals(big)
+    modes = []
+    for lam in ev:
+        if lam.imag > 1.0:
+            wn = abs(lam)
+            zeta = -lam.real / wn
+            if zeta < 0.7 and wn / TWO_PI < 1000.0:
+                modes.append((wn / TWO_PI, zeta))
+    return sorted(modes)
+
+
+def check_speed(profile, speed_hz: float, margin: float = 0.2) -> None:
+    """Raise :class:`BalancingRefused` if ``speed_hz`` is unsuitable for zero-current identification."""
+    if not (math.isfinite(speed_hz) and speed_hz > 0.0):
+        raise BalancingRefused(f'speed {speed_hz} Hz: the rotor must spin', 'no_speed')
+    g = _geometry(profile)
+    a = zero_current_matrix(g, speed_hz)
+    inertia = np.diag([g.mass_kg, g.inertia_radial_kgm2]) * (TWO_PI * speed_hz) ** 2
+    lam = np.linalg.eigvals(np.linalg.solve(-inertia, a))   # 1 + stiffness/inertia terms; 0 at resonance
+    if np.min(np.abs(lam)) < 0.2:
+        raise BalancingRefused(
+            f'speed {speed_hz:.1f} Hz is near a resonance of the zero-current rotor (A(Ω) nearly singular, '
+            f'normalised eigenvalue {np.min(np.abs(lam)):.3f}); the synchronous response is unbounded there',
+            'resonance')
+    for fn, zeta in rigid_body_modes(profile, speed_hz):
+        if abs(speed_hz - fn) < margin * fn:
+            raise BalancingRefused(
+                f'speed {speed_hz:.1f} Hz is within {margin:.0%} of the rigid-body resonance at {fn:.1f} Hz '
+                f'(damping {zeta:.2f}) of the levitated rotor; zero-current control and the identification '
+                f'are unreliable there (thesis §4.4: 70–100 Hz on its rig)', 'resonance')
+
+
+# -------------------------------------------------------------------- zero-current control plug-in
+class SynchronousCanceller:
+    """Zero-current control by a generalised notch (thesis eq 4.23–4.27), as an ErrorPlugin.
+
+    For each harmonic order k the plug-in adds −Re(W_k·e^{jkθ}) to the position error and adapts
+    W_k ← W_k + μ·S_k⁻¹·(2·e'·e^{−jkθ}), with e' the corrected error that the PID sees and S_k the loop's
+    5×5 sensitivity (e' = S·out) at k·Ω.  With orders (1,) this is the eq 4.23 notch per channel, with the
+    phase advance θ_f = −arg S_0(jΩ) of §4.3.1 generalised to the coupled four-channel loop (S⁻¹ instead of
+    e^{jθ_f}) and k_f ↔ μ·f_s; the closed loop from disturbance to e' then has zeros at ±jkΩ (eq 4.27),
+    so e' — and hence the coil current — has no component of those orders: zero-current control.
+    With orders (1, 3, 5, 7) it also removes the odd runout harmonics from the current, which is what
+    the thesis uses ZORC for (§4.3.1); it is used as the ZORC stand-in while no ZORC plug-in exists.
+    """
+
+    def __init__(self, profile, orders: Sequence[int] = (1,), time_constant_s: float = 0.02,
+                 name: str = 'notch', channels: Sequence[int] = (0, 1, 2, 3)):
+        self.profile = profile
+        self.name = name
+        self.orders = tuple(int(k) for k in orders)
+        self.mu = profile.control_period_s / time_constant_s
+        self.channels = np.array(channels)
+        self._speed_key = None
+        self._sinv: list[np.ndarray] = []
+        self.reset()
+
+    def reset(self) -> None:
+        self.w = np.zeros((len(self.orders), 5), dtype=complex)
+
+    def _design(self, speed_hz: float) -> None:
+        key = round(speed_hz, 1)
+        if key == self._speed_key:
+            return
+        self._speed_key = key
+        self._sinv = []
+        for k in self.orders:
+            s = pid_loop_response(self.profile, k * speed_hz, speed_hz).sensitivity
+            mask = np.zeros((5, 5))
+            mask[np.ix_(self.channels, self.channels)] = 1.0
+            sub = s[np.ix_(self.channels, self.channels)]
+            inv = np.zeros((5, 5), dtype=complex)
+            inv[np.ix_(self.channels, self.channels)] = np.linalg.inv(sub)
+            self._sinv.append(inv)
+
+    def update(self, error_m: np.ndarray, angle_rad: float, speed_hz: float) -> np.ndarray:
+        if speed_hz <= 1.0:
+            return np.zeros(5)
+        self._design(speed_hz)
+        rot = np.exp(1j * np.array(self.orders) * angle_rad)
+        out = -np.real(rot @ self.w)
+        corrected = error_m + out
+        for j in range(len(self.orders)):
+            self.w[j] += self.mu * (self._sinv[j] @ (2.0 * corrected * np.conj(rot[j])))
+        return out
+
+
+def zero_current_plugins(profile, method: str, time_constant_s: float = 0.02) -> list:
+    """Zero-current plug-ins for ``method`` 'notch' or 'zorc'.
+
+    Uses ``amb_controller.plugins.build_plugins`` when it exists and provides the method, else the
+    :class:`SynchronousCanceller` above (orders (1,) for 'notch', (1, 3, 5, 7) for the ZORC stand-in).
+    """
+    if method not in ('notch', 'zorc'):
+        raise ValueError(f"zero-current method must be 'notch' or 'zorc', got {method!r}")
+    try:  # pragma: no cover - depends on the other package's progress
+        from amb_controller.plugins import build_plugins  # type: ignore
+        plugins = build_plugins(profile, {'suppression.method': method})
+        if plugins:
+            return list(plugins)
+    except Exception:  # noqa: BLE001 - fall back to the local canceller
+        pass
+    orders = (1,) if method == 'notch' else (1, 3, 5, 7)
+    return [SynchronousCanceller(profile, orders, time_constant_s, name=f'{method}_zero_current')]
+
+
+__all__ = ['BalancingRefused', 'Geometry', 'SyncCapture', 'Unbalance', 'Correction', 'TrialMass',
+           'LoopResponse', 'SynchronousCanceller', 'capture_from_arrays', 'capture_from_record', 'identify',
+           'identify_with_runout', 'runout_from_slow_roll', 'pid_loop_response', 'zero_current_matrix',
+           'zero_current_response', 'correction_from_unbalance', 'correction_from_static_couple',
+           'round_correction', 'residual_unbalance', 'influence_coefficients', 'influence_two_speed',
+           'rigid_body_modes', 'check_speed', 'compare', 'forward_phasors', 'backward_phasors',
+           'channel_phasors', 'zero_current_plugins', 'IDENT_METHODS']

@@ -1,0 +1,294 @@
+"""recorder_node: record every AMB topic, raw CDR, to a rosbag2 MCAP bag without losing messages.
+
+Run::
+
+    ros2 run amb_balancing recorder_node --ros-args -p output_dir:=runs/run1
+    # or, with env.sh sourced:  recorder_node --ros-args -p output_dir:=runs/run1
+
+Parameters
+----------
+``topics`` (string[], default: every topic of docs/CONVENTIONS.md, see
+:data:`amb_balancing.bag_io.DEFAULT_TOPICS`; an entry may be ``name:pkg/msg/Type`` for other topics),
+``output_dir`` (string, default ``amb_bag_<YYYYmmdd_HHMMSS>``; must not exist),
+``split_size_bytes`` (int, 0 = one file; else roll over to a new bag part, see bag_io),
+``flush_period_s`` (float, 0.25: pending MCAP chunk written at least this often -- a SIGKILL loses
+at most this much), ``progress_every`` (int, 50: steps between acknowledgements, see below),
+``qos_depth`` (int, 0 = KEEP_ALL, else KEEP_LAST(depth)), ``burst`` (int, 200: messages taken
+directly from a ready subscription per executor callback -- the rclpy executor alone manages only
+~10k msg/s).
+
+Subscriptions are raw (``raw=True``: the CDR bytes are written, never deserialised), reliable,
+volatile, KEEP_ALL. Publishers must be reliable (a reliable subscription does not match a
+best-effort publisher). The offered QoS stored in the bag is the publisher's (from the graph) when
+known, else the subscription's. Bag log time = receive time on the node clock. On SIGINT/SIGTERM
+the node stops, drains every message still queued (until 0.3 s without one, at most 5 s), writes the bag's
+summary and metadata.yaml, logs the message count per topic and exits 0. A gap or repeat in the
+``step`` index of a step-indexed topic (:data:`amb_balancing.bag_io.STEP_TOPICS`) is logged as an
+ERROR at once and in the summary.
+
+After a SIGKILL the bag has no metadata.yaml/summary: run
+``python -m amb_balancing.bag_io recover <bag> [<out>]`` (or ``bag_io.recover()``); everything up to
+the last completed chunk (≤ ``flush_period_s`` before the kill) comes back as a valid bag.
+
+Recorder ↔ plant flow-control protocol (topic ``amb/recorder_progress``, std_msgs/UInt64)
+---------------------------------------------------------------------------------------
+* QoS of ``amb/recorder_progress``: reliable, KEEP_LAST(1), TRANSIENT_LOCAL (a late plant gets the
+  latest value at once).
+* Value ``READY = 2**64 − 1``: published once all subscriptions exist, before any data -- "recorder
+  up, nothing written yet".
+* Value ``k`` (< 2**64 − 1): every amb/displacement message with step ≤ k has been handed to the
+  bag writer. Published when the written step advances by ``progress_every`` steps, on a 20 ms
+  timer whenever it advanced at all, and after the final drain.
+* Plant side (to implement, parameter e.g. ``recorder_window`` W steps, 0 = off):
+  1. before step 0, wait until a progress message (READY or a number) has been received **and**
+     every recorded publisher reports ``get_subscription_count() >= 1`` (the recorder's reader is
+     matched, so nothing published from now on is missed on a volatile topic);
+  2. before publishing step k, wait (spinning) until ack ≥ k − W, treating READY as "−1"
+     (so steps 0 … W−1 go out freely). Use W ≥ 2·progress_every; measured (bench/bench_recorder.py,
+     5 topics): W = 2000 gives ~29k msg/s, W = 500 only ~3–10k msg/s (ack round trips stall the
+     plant). Larger W = more throughput, more memory in the DDS queues.
+  3. optional timeout: if no ack progress for several seconds, log an error and stop waiting.
+* Nothing is lost even without the window (reliable KEEP_ALL), but the window keeps the DDS
+  history bounded so the publisher never blocks/drops on resource limits when the recorder is
+  slower than the lock-step simulation.
+"""
+
+from __future__ import annotations
+
+import datetime
+import importlib
+import signal
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+from amb_balancing import bag_io
+
+READY = 2 ** 64 - 1
+PROGRESS_TOPIC = 'amb/recorder_progress'
+
+
+def _msg_class(msgtype: str) -> Any:
+    pkg, _, name = msgtype.split('/')
+    return getattr(importlib.import_module(f'{pkg}.msg'), name)
+
+
+def raw_step(raw: bytes) -> int | None:
+    """``step`` of a raw CDR Header-first AMB message (uint64 right after the header), or None."""
+    if len(raw) < 24 or raw[1] != 1:
+        return None
+    off = 12 + int.from_bytes(raw[12:16], 'little')
+    off = (off + 7) & ~7
+    if off + 12 > len(raw):
+        return None
+    return int.from_bytes(raw[off + 4:off + 12], 'little')
+
+
+def qos_to_rosbags(q: Any) -> Any:
+    """rclpy QoSProfile -> rosbags Qos (same enum numbering as rmw)."""
+    from rosbags.interfaces import (Qos, QosDurability, QosHistory, QosLiveliness,
+                                    QosReliability, QosTime)
+
+    def dur(d: Any) -> QosTime:
+        ns = int(d.nanoseconds)
+        return QosTime(ns // 1_000_000_000, ns % 1_000_000_000)
+
+    def enum(cls: Any, v: Any) -> Any:
+        try:
+            return cls(int(v))
+        except ValueError:
+            return cls.UNKNOWN
+
+    return Qos(history=enum(QosHistory, q.history), depth=int(q.depth),
+               reliability=enum(QosReliability, q.reliability),
+               durability=enum(QosDurability, q.durability), deadline=dur(q.deadline),
+               lifespan=dur(q.lifespan), liveliness=enum(QosLiveliness, q.liveliness),
+               liveliness_lease_duration=dur(q.liveliness_lease_duration),
+               avoid_ros_namespace_conventions=bool(q.avoid_ros_namespace_conventions))
+
+
+def main(args: list[str] | None = None) -> int:
+    import rclpy
+    from rclpy.node import Node
+    from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy
+    from rclpy.signals import SignalHandlerOptions
+    from std_msgs.msg import UInt64
+
+    rclpy.init(args=args, signal_handler_options=SignalHandlerOptions.NO)
+    stop = {'flag': False, 'sig': None}
+
+    def on_signal(signum: int, _frame: Any) -> None:
+        stop['flag'] = True
+        stop['sig'] = signum
+
+    signal.signal(signal.SIGINT, on_signal)
+    signal.signal(signal.SIGTERM, on_signal)
+
+    class Recorder(Node):
+        def __init__(self) -> None:
+            super().__init__('recorder')
+            self.declare_parameter('topics', list(bag_io.DEFAULT_TOPICS))
+            self.declare_parameter('output_dir', '')
+            self.declare_parameter('split_size_bytes', 0)
+            self.declare_parameter('flush_period_s', 0.25)
+            self.declare_parameter('progress_every', 50)
+            self.declare_parameter('qos_depth', 0)
+            self.declare_parameter('burst', 200)
+            gp = self.get_parameter
+            out = gp('output_dir').value or datetime.datetime.now().strftime('amb_bag_%Y%m%d_%H%M%S')
+            self.output = Path(out)
+            self.progress_every = max(1, int(gp('progress_every').value))
+            self.burst = max(0, int(gp('burst').value))
+            depth = int(gp('qos_depth').value)
+            self.sub_qos = QoSProfile(
+                history=HistoryPolicy.KEEP_ALL if depth == 0 else HistoryPolicy.KEEP_LAST,
+                depth=max(depth, 1), reliability=ReliabilityPolicy.RELIABLE,
+                durability=DurabilityPolicy.VOLATILE)
+            self.writer = bag_io.BagWriter(self.output, split_size_bytes=int(gp('split_size_bytes').value),
+                                           flush_period_s=float(gp('flush_period_s').value),
+                                           custom_data={'recorder': 'amb_balancing.recorder_node'})
+            self.writer.open()
+            self.counts: dict[str, int] = {}
+            self.last_step: dict[str, int] = {}
+            self.gaps: dict[str, int] = {}
+            self.types: dict[str, str] = {}
+            self.qos_done: set[str] = set()
+            self.subs = []
+            ns = self.get_namespace().rstrip('/')
+            for entry in gp('topics').value:
+                name, _, msgtype = entry.partition(':')
+                msgtype = msgtype or bag_io.DEFAULT_TOPICS.get(name, '')
+                if not msgtype:
+                    raise SystemExit(f'recorder: no type known for topic {name!r}; use name:pkg/msg/Type')
+                # the bag stores the topic name as given (relative names as in CONVENTIONS.md)
+                self.types[name] = msgtype
+                self.counts[name] = 0
+                cb = self._make_cb(name, msgtype, name in bag_io.STEP_TOPICS)
+                sub = self.create_subscription(_msg_class(msgtype), name, cb, self.sub_qos, raw=True)
+                cb.holder['sub'] = sub
+                self.subs.append(sub)
+            self._ns = ns
+            self.progress_qos = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1,
+                                           reliability=ReliabilityPolicy.RELIABLE,
+                                           durability=DurabilityPolicy.TRANSIENT_LOCAL)
+            self.progress_pub = self.create_publisher(UInt64, PROGRESS_TOPIC, self.progress_qos)
+            self.acked = -1
+            self.written = -1
+            self._pub_progress(READY)
+            self.create_timer(0.02, self._on_timer)
+            self.last_msg_time = time.monotonic()
+            self.get_logger().info(f'recording {len(self.types)} topics to {self.output}')
+
+        def _offered_qos(self, topic: str) -> list:
+            try:
+                infos = self.get_publishers_info_by_topic(topic)
+            except Exception:  # noqa: BLE001
+                infos = []
+            if infos:
+                return [qos_to_rosbags(i.qos_profile) for i in infos]
+            return [qos_to_rosbags(self.sub_qos)]
+
+        def _make_cb(self, topic: str, msgtype: str, stepped: bool):
+            writer = self.writer
+            clock = self.get_clock()
+            is_disp = topic == 'amb/displacement'
+            holder: dict[str, Any] = {}
+
+            def handle(raw: bytes) -> None:
+                if topic not in writer.counts:
+                    writer.add_topic(topic, msgtype, self._offered_qos(topic))
+                writer.write_raw(topic, raw, clock.now().nanoseconds)
+                self.counts[topic] += 1
+                if stepped:
+                    k = raw_step(raw)
+                    if k is not None:
+                        last = self.last_step.get(topic)
+                        if last is not None and k != last + 1:
+                            self.gaps[topic] = self.gaps.get(topic, 0) + 1
+                            self.get_logger().error(
+                                f'STEP GAP on {topic}: step {k} after {last} '
+                                f'({"missing " + str(k - last - 1) if k > last else "repeat/out of order"})')
+                        self.last_step[topic] = k
+                        if is_disp:
+                            self.written = k
+                            if k - self.acked >= self.progress_every:
+                                self._pub_progress(k)
+
+            def cb(raw: bytes) -> None:
+                handle(raw)
+                # burst: take what is already queued on this subscription directly (the executor
+                # rebuilds its wait set per message, which caps rclpy at ~10k msg/s)
+                sub = holder.get('sub')
+                if sub is not None:
+                    for _ in range(self.burst):
+                        with sub.handle:
+                            got = sub.handle.take_message(sub.msg_type, True)
+                        if got is None:
+                            break
+                        handle(got[0])
+                self.last_msg_time = time.monotonic()
+
+            cb.holder = holder  # type: ignore[attr-defined]
+            return cb
+
+        def _pub_progress(self, v: int) -> None:
+            m = UInt64()
+            m.data = v
+            self.progress_pub.publish(m)
+            if v != READY:
+                self.acked = v
+
+        def _on_timer(self) -> None:
+            if self.written > self.acked:
+                self._pub_progress(self.written)
+            self.writer.maybe_flush()
+
+        def finish(self) -> None:
+            if self.written > self.acked:
+                self._pub_progress(self.written)
+            self.writer.close()
+            log = self.get_logger()
+            total = sum(self.counts.values())
+            lines = [f'{t}: {n}' + (f' (last step {self.last_step[t]})' if t in self.last_step else '')
+                     for t, n in self.counts.items()]
+            log.info(f'bag {self.output} closed: {total} messages\n  ' + '\n  '.join(lines))
+            for t, g in self.gaps.items():
+                log.error(f'{t}: {g} step-index gap(s) -- see errors above')
+
+    node = None
+    rc = 0
+    try:
+        node = Recorder()
+        from rclpy.executors import SingleThreadedExecutor
+
+        ex = SingleThreadedExecutor()
+        ex.add_node(node)
+        while not stop['flag'] and rclpy.ok():
+            ex.spin_once(timeout_sec=0.1)
+        # drain: everything already delivered to our readers goes into the bag
+        # (until 0.3 s without a message, at most 5 s if the publishers keep going)
+        node.last_msg_time = t_stop = time.monotonic()
+        while (rclpy.ok() and time.monotonic() - node.last_msg_time < 0.3
+               and time.monotonic() - t_stop < 5.0):
+            ex.spin_once(timeout_sec=0.05)
+    except KeyboardInterrupt:
+        pass
+    except Exception as exc:  # noqa: BLE001
+        print(f'recorder_node: {type(exc).__name__}: {exc}', file=sys.stderr)
+        rc = 1
+    finally:
+        if node is not None:
+            try:
+                node.finish()
+            except Exception as exc:  # noqa: BLE001
+                print(f'recorder_node: closing the bag failed: {exc}', file=sys.stderr)
+                rc = 1
+            node.destroy_node()
+        if rclpy.ok():
+            rclpy.shutdown()
+    return rc
+
+
+if __name__ == '__main__':
+    sys.exit(main())

@@ -1,0 +1,223 @@
+"""controller_node: the real-time AMB controller (decentralised PID plus plug-ins).
+
+``ros2 run amb_controller controller_node --ros-args --params-file <profile.yaml>``
+
+For each step k it waits for ``amb/displacement`` and ``amb/rotor_angle`` of step k (and, in sensorless
+mode, ``amb/speed_estimate`` of step k − 1, so that lock-step results stay deterministic), runs
+amb_controller.core.ControllerCore and publishes ``amb/current_command`` for step k.
+
+Safety: a non-finite displacement, or no new displacement for ``stale_timeout_s`` of wall time once
+samples have been flowing, makes the controller command zero current, latch the fault, log why and
+publish it on ``amb/controller_status``.  ``reset_fault: true`` (a parameter set) clears the latch.
+
+Plug-ins are chosen by parameters (``suppression.method``, ``cross_feedback.enabled``) and may be switched
+while running; the change takes effect at the next step boundary.
+"""
+from __future__ import annotations
+
+import math
+import time
+
+import numpy as np
+
+from amb_plant import ros_common
+from amb_plant.profiles import ProfileError
+from amb_plant.ros_common import EVENT_QOS, STEP_QOS, fail, init_ros, stamp
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rcl_interfaces.msg import SetParametersResult  # noqa: E402
+
+from amb_interfaces.msg import ControllerStatus, CurrentCommand, Displacement, RotorAngle, SpeedEstimate  # noqa: E402
+
+from amb_controller.core import ControllerCore  # noqa: E402
+
+CONTROLLER_DEFAULTS = {
+    'stale_timeout_s': 0.5,          # wall time without a new displacement before zero current [s]
+    'status_period_steps': 1250,     # publish amb/controller_status at least this often (steps)
+    'speed_source': 'encoder',       # encoder | estimator
+    'setpoint_m': [0.0, 0.0, 0.0, 0.0, 0.0],
+    'reset_fault': False,
+}
+
+
+def _plugin_registry():
+    """(defaults, builder) of the optional plug-in modules; absent modules contribute nothing."""
+    registries = []
+    try:
+        from amb_controller import plugins
+        registries.append((plugins.SUPPRESSION_PARAMETER_DEFAULTS, plugins.build_plugins))
+    except ImportError:
+        pass
+    try:
+        from amb_controller import cross_feedback
+        registries.append((cross_feedback.CROSS_FEEDBACK_PARAMETER_DEFAULTS, cross_feedback.build_cross_feedback))
+    except ImportError:
+        pass
+    return registries
+
+
+class ControllerNode(Node):
+    def __init__(self, stop):
+        super().__init__('controller_node', automatically_declare_parameters_from_overrides=True)
+        self.stop = stop
+        self.registries = _plugin_registry()
+        ros_common.declare_defaults(self, CONTROLLER_DEFAULTS)
+        for defaults, _ in self.registries:
+            ros_common.declare_defaults(self, defaults)
+        try:
+            self.profile = ros_common.profile_from_node(self)
+            params = ros_common.all_parameters(self)
+            self._validate(params)
+            self.core = ControllerCore(self.profile, setpoint_m=params['setpoint_m'])
+            self._install_plugins(params)
+            ControllerCore(self.profile).step(np.zeros(5))   # compile the kernels before timing matters
+        except (ProfileError, ValueError) as error:
+            fail(self, str(error))
+        self.params = params
+        self.period_ns = ros_common.exact_period_ns(self.profile.control_rate_hz)
+        self.pub_cmd = self.create_publisher(CurrentCommand, 'amb/current_command', STEP_QOS)
+        self.pub_status = self.create_publisher(ControllerStatus, 'amb/controller_status', EVENT_QOS)
+        self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS)
+        self.create_subscription(RotorAngle, 'amb/rotor_angle', self._on_angle, STEP_QOS)
+        self.sensorless = params['speed_source'] == 'estimator'
+        if self.sensorless:
+            self.create_subscription(SpeedEstimate, 'amb/speed_estimate', self._on_estimate, STEP_QOS)
+        self.pending_displacement: dict[int, np.ndarray] = {}
+        self.pending_angle: dict[int, tuple[float, float]] = {}
+        self.estimates: dict[int, float] = {}
+        self.last_step = -1
+        self.last_sample_wall = None
+        self.pending_plugin_params = None
+        self.reported_fault = ''
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+        watchdog = max(0.01, float(params['stale_timeout_s']) / 5.0)
+        self.create_timer(watchdog, self._watchdog)
+        self._publish_status()
+
+    # -------------------------------------------------------------------------- configuration
+    def _validate(self, params) -> None:
+        stale = params['stale_timeout_s']
+        if isinstance(stale, bool) or not isinstance(stale, (int, float)) or not stale > 0.0:
+            raise ProfileError('stale_timeout_s', f'must be > 0, got {stale!r}')
+        if params['speed_source'] not in ('encoder', 'estimator'):
+            raise ProfileError('speed_source', f"must be 'encoder' or 'estimator', got {params['speed_source']!r}")
+        setpoint = params['setpoint_m']
+        if len(setpoint) != 5 or not all(math.isfinite(v) for v in setpoint):
+            raise ProfileError('setpoint_m', f'must be 5 finite values (xa, xb, ya, yb, z), got {list(setpoint)!r}')
+
+    def _install_plugins(self, params) -> None:
+        error_plugins, command_plugins = [], []
+        for _, build in self.registries:
+            errors, commands = build(self.profile, params)
+            error_plugins += list(errors)
+            command_plugins += list(commands)
+        self.core.error_plugins = error_plugins
+        self.core.command_plugins = command_plugins
+
+    def _on_set_parameters(self, changes) -> SetParametersResult:
+        params = dict(self.params)
+        params.update({p.name: p.value for p in changes})
+        if params.get('reset_fault'):
+            self.core.reset()
+            self.reported_fault = ''
+            params['reset_fault'] = False
+        try:
+            for _, build in self.registries:
+                build(self.profile, params)      # validate now; install at the next step boundary
+        except (ProfileError, ValueError) as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.params = params
+        self.pending_plugin_params = params
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------------------ callbacks
+    def _on_displacement(self, msg: Displacement) -> None:
+        self.last_sample_wall = time.monotonic()
+        self.pending_displacement[msg.step] = np.array([msg.x_sa_m, msg.x_sb_m, msg.y_sa_m, msg.y_sb_m, msg.z_m])
+        self._try_steps()
+
+    def _on_angle(self, msg: RotorAngle) -> None:
+        self.pending_angle[msg.step] = (msg.angle_rad, msg.speed_hz)
+        self._try_steps()
+
+    def _on_estimate(self, msg: SpeedEstimate) -> None:
+        self.estimates[msg.step] = msg.speed_hz if msg.locked else float('nan')
+        self._try_steps()
+
+    def _try_steps(self) -> None:
+        while True:
+            k = self.last_step + 1 if self.last_step >= 0 else min(self.pending_displacement, default=None)
+            if k is None or k not in self.pending_displacement or k not in self.pending_angle:
+                return
+            if self.sensorless and k > 0 and (k - 1) not in self.estimates:
+                return
+            self._step(k)
+
+    def _step(self, k: int) -> None:
+        if self.pending_plugin_params is not None:
+            self._install_plugins(self.pending_plugin_params)
+            self.pending_plugin_params = None
+            self.get_logger().info(f'step {k}: mode now {self.core.mode}')
+        displacement = self.pending_displacement.pop(k)
+        angle, speed = self.pending_angle.pop(k)
+        if self.sensorless:
+            estimate = self.estimates.pop(k - 1, float('nan'))
+            speed = estimate if math.isfinite(estimate) else 0.0
+        command = self.core.step(displacement, angle, speed)
+        msg = CurrentCommand()
+        stamp(msg.header, k, self.period_ns, self.profile.control_rate_hz)
+        msg.step = k
+        msg.i_xa_a, msg.i_xb_a, msg.i_ya_a, msg.i_yb_a, msg.i_z_a = command.tolist()
+        msg.fault = self.core.faulted
+        self.pub_cmd.publish(msg)
+        self.last_step = k
+        if self.core.fault_reason != self.reported_fault or k % int(self.params['status_period_steps']) == 0:
+            self._publish_status()
+
+    def _watchdog(self) -> None:
+        if self.last_sample_wall is None or self.core.faulted:
+            return
+        silent = time.monotonic() - self.last_sample_wall
+        if silent > float(self.params['stale_timeout_s']):
+            self.core.declare_fault(f'displacement stale for {silent:.3f} s (> stale_timeout_s '
+                                    f'{self.params["stale_timeout_s"]} s)')
+            msg = CurrentCommand()
+            msg.step = self.last_step + 1
+            msg.fault = True
+            self.pub_cmd.publish(msg)       # zero current
+            self._publish_status()
+
+    def _publish_status(self) -> None:
+        msg = ControllerStatus()
+        step = max(self.last_step, 0)
+        stamp(msg.header, step, self.period_ns, self.profile.control_rate_hz)
+        msg.step = step
+        msg.fault = self.core.faulted
+        msg.reason = self.core.fault_reason
+        msg.mode = self.core.mode
+        self.pub_status.publish(msg)
+        if self.core.fault_reason and self.core.fault_reason != self.reported_fault:
+            self.get_logger().error(f'commanding zero current: {self.core.fault_reason}')
+        self.reported_fault = self.core.fault_reason
+
+    def run(self) -> int:
+        executor = SingleThreadedExecutor()
+        executor.add_node(self)
+        while not self.stop:
+            executor.spin_once(timeout_sec=0.05)
+        self.get_logger().info(f'stopping on {self.stop.signal_name} after step {self.last_step}')
+        return 0
+
+
+def main(args=None) -> int:
+    stop = init_ros(args)
+    node = ControllerNode(stop)
+    try:
+        return node.run()
+    finally:
+        ros_common.shutdown(node)
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

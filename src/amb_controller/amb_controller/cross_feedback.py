@@ -1,0 +1,516 @@
+"""Filtered cross-feedback for gyroscopic-effect suppression (seed 002 eq 16–27, Table 1) and its analysis.
+
+ROS-free core; conventions of ``docs/CONVENTIONS.md``.
+
+Complex-coefficient rotation model (eq 6–10).  With φ = α + jβ the tilt equations
+I_r α̈ + I_z Ω β̇ = M_α, I_r β̈ − I_z Ω α̇ = M_β (the RotorModel's, identical to eq 9) become
+
+    J_r φ̈ − j J_z Ω φ̇ − K_n φ = −K_c g_a(s) [g_c(s) + j g_cr(s)] φ          (eq 10, 17, 19)
+
+K_n = k_h l_m (rotation negative stiffness), K_c = k_i k_s l_s (control moment per unit controller output
+before the amplifier gain A_a, which sits in g_a = A_a/(T_a s + 1)), g_c = K_p + K_d s/(T_f s + 1) + K_i/s.
+Forward whirl (nutation) is at positive frequency, backward whirl (precession) at negative frequency.
+Open loop without cross-feedback g_ol = K_c g_a g_c g_oe, g_oe = 1/(J_r s² − jJ_zΩ s − K_n) (eq 18); with it
+g_oc = K_c g_a g_oe (g_c + j g_cr) (eq 19), where (eq 16)
+
+    g_cr(s) = K_HΩ·g_HF(s) − K_LΩ·g_LF(s),   g_HF = s²/(s² + 2ξω_h s + ω_h²),  g_LF = ω_l²/(s² + 2ξω_l s + ω_l²)
+
+with K_HΩ = K_H·Ω̃ and K_LΩ = K_L·Ω̃ the products Table 1 schedules (Ω̃ in Hz, as the table's break points
+212/250/350 Hz show).  The values are read from the profile's ``seed002.*`` (Table 2 raw values):
+K_n = l_ma k_sa (l_ma + l_mb), K_c = l_ma k_ia (l_sb − l_sa) k_s: the paper's l_s = l_sb − l_sa (eq 8),
+the reading that reproduces its 350 Hz figures (f_p1 = 1.99 Hz at 174°, f_n1 = 249 Hz at 181.6°).
+
+Stability (eq 20–21).  ``closed_loop_poles`` gives the roots of the complex characteristic polynomial
+(exact).  ``double_frequency_bode`` applies the paper's criterion Z = P − (N_p+ + N_n+ − N_p− − N_n−): the
+phase curves of G_H(+jω) and G_H(−jω), ω ≥ 0, are scanned in L_p / L_n (|G_H| ≥ 1) for crossings of the
+(2k+1)π lines.  The integrator and the marginal poles of g_oe on the imaginary axis (at Ω ≠ 0 both
+gyroscopic modes of the open-loop are undamped) are handled by evaluating on s = δ + jω with δ → 0⁺, the
+standard small detour; the curves then start on the π line at ω = 0 (a half crossing, the paper's virtual
+ν·90° line), and P counts the poles right of the detour.  Orientation: a crossing counts + when, following
+the contour ω: −∞ → +∞, the phase increases (a counter-clockwise turn round −1): on the positive branch
+phase increasing with ω, on the negative branch (plotted against |ω|) phase decreasing.  Z = P − N_ccw,
+the argument principle.
+
+Design (eq 22–27).  At the nutation crossover ω_n1 of g_ol(+jω) the correction n1→n2 to the target phase
+(margin γ_n2) is c_nc e^{jφ_nc}; the high-pass corner ω_h is the one for which ∠(j K_c g_a g_oe g_HF) = φ_nc
+(eq 24; the printed "g_oc" in eq 23/24 is g_oe), K_HΩ = c_nc/|K_c g_a g_oe g_HF|.  Precession: with ω_l fixed
+the frequency ω_p11 ≥ ω_p1 is searched at which the correction −j K_LΩ K_c g_a g_oe g_LF(−jω), direction
+eq 25, carries g_ol(−jω) onto the unit circle at the target margin γ_p2; K_LΩ from eq 26.
+
+Time domain: :class:`FilteredCrossFeedback` is a ``CommandPlugin``.  Tilt from the sensors
+α = (y_sA − y_sB)/(l_sA + l_sB), β = (x_sB − x_sA)/(l_sA + l_sB); the complex law replaces the PID's
+g_c α by g_c α − g_cr β and g_c β by g_c β + g_cr α, i.e. with K = gain_scale_a_per_m (k_s·A_a: paper
+controller units → A/m, the factor relating the profile's PID to the paper's) and the PID's tilt mapping
+(i_y tilt part −C l_sA α at A, +C l_sB α at B; i_x +C l_sA β at A, −C l_sB β at B):
+
+    Δi_ya = +l_sA K g_cr[β],  Δi_yb = −l_sB K g_cr[β],  Δi_xa = +l_sA K g_cr[α],  Δi_xb = −l_sB K g_cr[α].
+
+On the profile's symmetric equivalent this is exactly K_c j g_cr of eq 19.  The filters are Tustin with
+pre-warping at their corners; like the PID the output is delayed one sample (computed from sample k−1).
+Gains are scheduled on the speed passed to ``update`` (encoder or estimator); NaN (estimator not locked)
+is treated as 0 Hz, where K_HΩ = K_LΩ = 0 (no cross-feedback).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import numpy as np
+
+from amb_plant.profiles import RigProfile
+
+TWO_PI = 2.0 * math.pi
+
+CROSS_FEEDBACK_PARAMETER_DEFAULTS = {
+    'cross_feedback.enabled': False,
+    'cross_feedback.speed_source': 'encoder',     # encoder | estimator
+    'cross_feedback.xi': 0.707,                   # ξ (Table 2)
+    'cross_feedback.omega_l_hz': 80.0,            # ω_l (Table 1)
+    'cross_feedback.k_l': 0.0075,                 # K_L (Table 1), K_LΩ = K_L·Ω̃[Hz]
+    'cross_feedback.gain_scale_a_per_m': 0.0,     # k_s·A_a; 0: profile pid.kp / seed002.kp
+    'cross_feedback.schedule': 'table1',          # table1 (only)
+}
+
+
+# ----------------------------------------------------------------------------------- gain schedule
+def table1_schedule(speed_hz: float, k_l: float = 0.0075, omega_l_hz: float = 80.0) -> dict:
+    """Seed 002 Table 1 at a speed [Hz]: K_HΩ, ω_h [Hz], ω_l [Hz], K_LΩ (products with Ω̃ in Hz)."""
+    s = max(0.0, float(speed_hz)) if math.isfinite(speed_hz) else 0.0
+    kh = 0.0408 * s if s <= 212.0 else 0.1988 + 0.0271 * s
+    wh = 128.0 if s <= 250.0 else -26.4854 + 0.6164 * s
+    return {'k_h_omega': kh, 'omega_h_hz': wh, 'omega_l_hz': omega_l_hz, 'k_l_omega': k_l * s}
+
+
+# --------------------------------------------------------------------------- complex-coefficient model
+@dataclass(frozen=True)
+class RotationModel:
+    """Coefficients of eq 10/18 (paper units: controller output in V before A_a)."""
+
+    j_r: float
+    j_z: float
+    k_n: float        # k_h l_m [N m/rad]
+    k_c: float        # k_i k_s l_s
+    a_a: float
+    t_a: float
+    kp: float
+    kd: float
+    ki: float
+    t_f: float
+
+    @classmethod
+    def from_profile(cls, profile: RigProfile, l_s_reading: str = 'difference') -> 'RotationModel':
+        e = profile.extra
+        if 'seed002.l_ma_m' in e:
+            l_ma, l_mb = e['seed002.l_ma_m'], e['seed002.l_mb_m']
+            l_sa, l_sb = e['seed002.l_sa_m'], e['seed002.l_sb_m']
+            l_s = l_sb - l_sa if l_s_reading == 'difference' else l_sb + l_sa
+            k_i = l_ma * e['seed002.k_ia_n_per_a']
+            k_h = l_ma * e['seed002.k_sa_n_per_m']
+            return cls(profile.inertia_radial_kgm2, profile.inertia_polar_kgm2, k_h * (l_ma + l_mb),
+                       k_i * e['seed002.k_s'] * l_s, e['seed002.a_a'], e['seed002.t_a_s'],
+                       e['seed002.kp'], e['seed002.kd'], e['seed002.ki'], e['seed002.t_f_s'])
+        # Any other profile: its own 4-DOF rotation coefficients with the PID in A/m (scale 1).
+        p = profile
+        k_n = p.position_stiffness_n_per_m * (p.bearing_a_m ** 2 + p.bearing_b_m ** 2)
+        k_c = p.current_stiffness_n_per_a * (p.bearing_a_m * p.sensor_a_m + p.bearing_b_m * p.sensor_b_m)
+        g = p.radial_pid
+        return cls(p.inertia_radial_kgm2, p.inertia_polar_kgm2, k_n, k_c, 1.0,
+                   1.0 / (TWO_PI * p.amplifier_bandwidth_hz), g.kp, g.kd, g.ki,
+                   1.0 / (TWO_PI * g.derivative_filter_hz))
+
+    # polynomials (numpy order: highest power first), complex coefficients allowed
+    def plant_den(self, speed_hz: float):
+        om = TWO_PI * speed_hz
+        return np.array([self.j_r, -1j * self.j_z * om, -self.k_n])
+
+    def g_c(self, s):
+        return self.kp + self.kd * s / (self.t_f * s + 1.0) + self.ki / s
+
+    def g_a(self, s):
+        return self.a_a / (self.t_a * s + 1.0)
+
+    def g_oe(self, s, speed_hz):
+        om = TWO_PI * speed_hz
+        return 1.0 / (self.j_r * s * s - 1j * self.j_z * om * s - self.k_n)
+
+    def open_loop(self, s, speed_hz: float, cf: dict | None = None, xi: float = 0.707):
+        """g_ol (cf None) or g_oc (cf = schedule dict) at complex s (array)."""
+        s = np.asarray(s, dtype=complex)
+        ctrl = self.g_c(s)
+        if cf is not None:
+            ctrl = ctrl + 1j * g_cr(s, cf, xi)
+        return self.k_c * self.g_a(s) * ctrl * self.g_oe(s, speed_hz)
+
+    def characteristic(self, speed_hz: float, cf: dict | None = None, xi: float = 0.707):
+        """Closed-loop characteristic polynomial (complex coefficients)."""
+        P = np.polynomial.polynomial
+        # work in ascending order with numpy.polynomial, convert at the end
+        den_plant = np.array([-self.k_n, -1j * self.j_z * TWO_PI * speed_hz, self.j_r])
+        den_amp = np.array([1.0, self.t_a])
+        den_pid = P.polymul([0.0, 1.0], [1.0, self.t_f])            # s (T_f s + 1)
+        num_pid = P.polyadd(P.polyadd(P.polymul([self.kp], den_pid), [0.0, 0.0, self.kd]),
+                            P.polymul([self.ki], [1.0, self.t_f]))
+        den = P.polymul(P.polymul(den_plant, den_amp), den_pid)
+        num = self.k_c * self.a_a * num_pid
+        if cf is not None:
+            wh, wl = TWO_PI * cf['omega_h_hz'], TWO_PI * cf['omega_l_hz']
+            dh = np.array([wh * wh, 2 * xi * wh, 1.0])
+            dl = np.array([wl * wl, 2 * xi * wl, 1.0])
+            # g_c + j g_cr = [num_pid dh dl + j den_pid (K_HΩ s² dl − K_LΩ wl² dh)] / (den_pid dh dl)
+            cr = P.polysub(cf['k_h_omega'] * P.polymul([0, 0, 1.0], dl), cf['k_l_omega'] * wl * wl * dh)
+            num = self.k_c * self.a_a * P.polyadd(P.polymul(P.polymul(num_pid, dh), dl),
+                                                  1j * P.polymul(den_pid, cr))
+            den = P.polymul(P.polymul(den, dh), dl)
+        return P.polyadd(den, num)
+
+    def closed_loop_poles(self, speed_hz: float, cf: dict | None = None, xi: float = 0.707):
+        return np.polynomial.polynomial.polyroots(self.characteristic(speed_hz, cf, xi))
+
+
+def g_cr(s, cf: dict, xi: float = 0.707):
+    wh, wl = TWO_PI * cf['omega_h_hz'], TWO_PI * cf['omega_l_hz']
+    hf = s * s / (s * s + 2 * xi * wh * s + wh * wh)
+    lf = wl * wl / (s * s + 2 * xi * wl * s + wl * wl)
+    return cf['k_h_omega'] * hf - cf['k_l_omega'] * lf
+
+
+# ------------------------------------------------------------------------ double-frequency Bode (eq 20)
+def double_frequency_bode(model: RotationModel, speed_hz: float, cf: dict | None = None, xi: float = 0.707,
+                          f_min_hz: float = 1e-3, f_max_hz: float = 1e4, n: int = 200000,
+                          delta: float = 1e-6) -> dict:
+    """Eq 20–21 crossing count on s = δ + jω (see module docstring). Returns counts, Z, crossovers."""
+    f = np.concatenate(([0.0], np.logspace(math.log10(f_min_hz), math.log10(f_max_hz), n)))
+    w = TWO_PI * f
+    out = {}
+    crossings = []
+    n_ccw = 0.0
+    for branch, sign in (('p', 1.0), ('n', -1.0)):
+        g = model.open_loop(delta + 1j * sign * w, speed_hz, cf, xi)
+        phase = np.unwrap(np.angle(g))
+        mag_db = 20 * np.log10(np.abs(g))
+        # (2k+1)π lines crossed between consecutive samples inside L (|G| >= 1)
+        k = np.floor((phase - math.pi) / TWO_PI)          # index of the line band
+        plus = minus = 0.0
+        # start on a line (ω = 0 is on the real axis): half crossing in the leaving direction
+        on_line = abs(((phase[0] - math.pi) / TWO_PI) - round((phase[0] - math.pi) / TWO_PI)) < 1e-6
+        if on_line and mag_db[0] >= 0.0:
+            leaving_up = phase[1] > phase[0]
+            inc = leaving_up if sign > 0 else not leaving_up
+            if inc:
+                plus += 0.5
+            else:
+                minus += 0.5
+            crossings.append((branch, 0.0, math.degrees(phase[0]), 0.5 if inc else -0.5))
+            k[0] = np.floor((phase[1] - math.pi) / TWO_PI)
+        for i in np.flatnonzero(np.diff(k) != 0):
+            if i == 0 and on_line:
+                continue
+            if mag_db[i] < 0.0 and mag_db[i + 1] < 0.0:
+                continue
+            up = phase[i + 1] > phase[i]
+            inc = up if sign > 0 else not up
+            count = abs(k[i + 1] - k[i])
+            if inc:
+                plus += count
+            else:
+                minus += count
+            crossings.append((branch, f[i], math.degrees(phase[i]), count if inc else -count))
+        out[f'N_{branch}+'] = plus
+        out[f'N_{branch}-'] = minus
+        n_ccw += plus - minus
+        # 0 dB crossovers with their phase
+        idx = np.flatnonzero(np.diff(np.sign(mag_db)) != 0)
+        out[f'crossovers_{branch}'] = [(float(f[i]), float(math.degrees(np.angle(g[i])))) for i in idx]
+    poles_ol = np.roots(np.polynomial.polynomial.polysub(
+        model.characteristic(speed_hz, cf, xi), _numerator(model, cf, xi))[::-1])
+    p_rhp = int(np.sum(poles_ol.real > delta))
+    out['P'] = p_rhp
+    out['Z'] = p_rhp - n_ccw
+    out['crossings'] = crossings
+    return out
+
+
+def _numerator(model: RotationModel, cf, xi):
+    """Open-loop numerator polynomial (ascending), consistent with ``characteristic``."""
+    zero = RotationModel(model.j_r, model.j_z, model.k_n, 0.0, model.a_a, model.t_a,
+                         model.kp, model.kd, model.ki, model.t_f)
+    return np.polynomial.polynomial.polysub(model.characteristic(0.0, cf, xi),
+                                            zero.characteristic(0.0, cf, xi))
+
+
+def rhp_count(model: RotationModel, speed_hz: float, cf: dict | None = None, xi: float = 0.707) -> int:
+    return int(np.sum(model.closed_loop_poles(speed_hz, cf, xi).real > 0.0))
+
+
+# --------------------------------------------------------------------------------- design (eq 22–27)
+def _crossover(fun, f_lo, f_hi, n=20000):
+    f = np.logspace(math.log10(f_lo), math.log10(f_hi), n)
+    g = fun(TWO_PI * f)
+    m = np.abs(g)
+    idx = np.flatnonzero(np.diff(np.sign(m - 1.0)) != 0)
+    return f, g, idx
+
+
+def design_cross_feedback(model: RotationModel, speed_hz: float, gamma_n_deg: float = 20.0,
+                          gamma_p_deg: float = 10.0, omega_l_hz: float = 80.0, xi: float = 0.707) -> dict:
+    """Nyquist-based design of K_HΩ, ω_h, K_LΩ at one speed (eq 22–26)."""
+    res = {'speed_hz': speed_hz}
+    # --- nutation: highest positive-frequency crossover of g_ol near J_z/J_r·Ω
+    f, g, idx = _crossover(lambda w: model.open_loop(1j * w, speed_hz), 1.0, 5000.0)
+    i_n = idx[-1]
+    f_n1, g_n1 = f[i_n], g[i_n]
+    phi_n1 = math.atan2(g_n1.imag, g_n1.real) % TWO_PI          # in (0, 2π)
+    # stable side of the positive branch: phase above π (the paper's 181.6° = margin +1.6°)
+    phi_n2 = math.pi + math.radians(gamma_n_deg)
+    corr = np.exp(1j * phi_n2) - np.exp(1j * phi_n1)
+    c_nc, phi_nc = abs(corr), math.atan2(corr.imag, corr.real)
+    w_n1 = TWO_PI * f_n1
+    base = model.k_c * model.g_a(1j * w_n1) * model.g_oe(1j * w_n1, speed_hz)
+    want = (phi_nc - np.angle(base) - math.pi / 2)               # required ∠g_HF(jω_n1)
+    want = (want + math.pi) % TWO_PI - math.pi
+    # ∠g_HF falls from π (ω_h ≫ ω) to 0 (ω_h ≪ ω): solve on a grid
+    wh = TWO_PI * np.logspace(0, 4, 40000)
+    hf = (1j * w_n1) ** 2 / ((1j * w_n1) ** 2 + 2 * xi * wh * 1j * w_n1 + wh * wh)
+    ang = np.angle(hf)
+    j = int(np.argmin(np.abs((ang - want + math.pi) % TWO_PI - math.pi)))
+    omega_h = wh[j]
+    k_h_omega = c_nc / abs(base * hf[j])
+    res.update(f_n1_hz=f_n1, phi_n1_deg=math.degrees(phi_n1), gamma_n1_deg=math.degrees(phi_n1 - math.pi),
+               omega_h_hz=omega_h / TWO_PI, k_h_omega=k_h_omega,
+               angle_error_deg=math.degrees(abs((ang[j] - want + math.pi) % TWO_PI - math.pi)))
+    # --- precession: crossover of g_ol(−jω)
+    f, g, idx = _crossover(lambda w: model.open_loop(-1j * w, speed_hz), 0.01, 100.0)
+    i_p = idx[-1]
+    f_p1, g_p1 = f[i_p], g[i_p]
+    phi_p1 = math.atan2(g_p1.imag, g_p1.real) % TWO_PI
+    # stable side of the negative branch: phase below π (the paper prints −∠, 174° = margin −6°)
+    phi_p2 = math.pi - math.radians(gamma_p_deg)
+    wl = TWO_PI * omega_l_hz
+    fp = np.logspace(math.log10(f_p1), math.log10(100.0), 40000)
+    s = -1j * TWO_PI * fp
+    gol = model.open_loop(s, speed_hz)
+    lf = wl * wl / (s * s + 2 * xi * wl * s + wl * wl)
+    shape = model.k_c * model.g_a(s) * model.g_oe(s, speed_hz) * lf
+    direction = np.angle(shape) - math.pi / 2                    # eq 25: ∠(−j·shape)
+    need = np.exp(1j * phi_p2) - gol
+    err = (np.angle(need) - direction + math.pi) % TWO_PI - math.pi
+    sign_change = np.flatnonzero((np.diff(np.sign(err)) != 0) & (np.abs(err[:-1]) < 1.0))
+    j = int(sign_change[0]) if sign_change.size else int(np.argmin(np.abs(err)))
+    c_pc, m_p = abs(need[j]), abs(shape[j])
+    res.update(f_p1_hz=f_p1, phi_p1_deg=math.degrees(phi_p1), gamma_p1_deg=math.degrees(math.pi - phi_p1),
+               f_p11_hz=float(fp[j]), k_l_omega=c_pc / m_p, omega_l_hz=omega_l_hz,
+               precession_angle_error_deg=math.degrees(abs(err[j])))
+    return res
+
+
+def analyse_speed(profile: RigProfile, speed_hz: float, params: dict | None = None) -> dict:
+    """Everything the paper prints for one speed: crossovers, Z without / with Table 1 gains, design."""
+    p = _params(profile, params)
+    model = RotationModel.from_profile(profile)
+    cf = table1_schedule(speed_hz, p['cross_feedback.k_l'], p['cross_feedback.omega_l_hz'])
+    xi = p['cross_feedback.xi']
+    without = double_frequency_bode(model, speed_hz, None, xi)
+    with_cf = double_frequency_bode(model, speed_hz, cf, xi)
+    return {
+        'speed_hz': speed_hz, 'table1': cf,
+        'without': {k: without[k] for k in ('P', 'N_p+', 'N_p-', 'N_n+', 'N_n-', 'Z', 'crossovers_p',
+                                            'crossovers_n')},
+        'without_rhp_poles': rhp_count(model, speed_hz, None, xi),
+        'with': {k: with_cf[k] for k in ('P', 'N_p+', 'N_p-', 'N_n+', 'N_n-', 'Z', 'crossovers_p',
+                                         'crossovers_n')},
+        'with_rhp_poles': rhp_count(model, speed_hz, cf, xi),
+        'design': design_cross_feedback(model, speed_hz, omega_l_hz=p['cross_feedback.omega_l_hz'], xi=xi),
+    }
+
+
+# ------------------------------------------------------------------------------------ time domain
+def _params(profile: RigProfile, params: dict | None) -> dict:
+    p = dict(CROSS_FEEDBACK_PARAMETER_DEFAULTS)
+    for key, value in profile.extra.items():
+        if key in p:
+            p[key] = value
+    for key, value in (params or {}).items():
+        full = key if key.startswith('cross_feedback.') else f'cross_feedback.{key}'
+        if full not in p:
+            raise ValueError(f'unknown cross-feedback parameter {key!r}')
+        p[full] = value
+    if p['cross_feedback.speed_source'] not in ('encoder', 'estimator'):
+        raise ValueError("cross_feedback.speed_source must be 'encoder' or 'estimator'")
+    if not p['cross_feedback.gain_scale_a_per_m']:
+        kp_paper = profile.extra.get('seed002.kp')
+        p['cross_feedback.gain_scale_a_per_m'] = (profile.radial_pid.kp / kp_paper) if kp_paper else 1.0
+    return p
+
+
+class _Biquad:
+    """Second-order section, transposed direct form II; coefficients set per step (scheduled)."""
+
+    __slots__ = ('s1', 's2')
+
+    def __init__(self):
+        self.s1 = 0.0
+        self.s2 = 0.0
+
+    def step(self, x, b0, b1, b2, a1, a2):
+        y = b0 * x + self.s1
+        self.s1 = b1 * x - a1 * y + self.s2
+        self.s2 = b2 * x - a2 * y
+        return y
+
+
+def _tustin_second_order(kind: str, w0: float, xi: float, period: float):
+    """Tustin with pre-warping at w0 of s²/(s²+2ξw0 s+w0²) ('hp') or w0²/(…) ('lp')."""
+    k = w0 / math.tan(0.5 * w0 * period)
+    k2 = k * k
+    w2 = w0 * w0
+    a0 = k2 + 2 * xi * w0 * k + w2
+    a1 = (2 * w2 - 2 * k2) / a0
+    a2 = (k2 - 2 * xi * w0 * k + w2) / a0
+    if kind == 'hp':
+        b = (k2 / a0, -2 * k2 / a0, k2 / a0)
+    else:
+        b = (w2 / a0, 2 * w2 / a0, w2 / a0)
+    return b + (a1, a2)
+
+
+class FilteredCrossFeedback:
+    """Filtered cross-feedback CommandPlugin (eq 16), gains scheduled on the speed it is given."""
+
+    name = 'cross_feedback'
+
+    def __init__(self, profile: RigProfile, params: dict | None = None):
+        p = _params(profile, params)
+        self.params = p
+        self.period_s = profile.control_period_s
+        self.xi = float(p['cross_feedback.xi'])
+        self.k_l = float(p['cross_feedback.k_l'])
+        self.omega_l_hz = float(p['cross_feedback.omega_l_hz'])
+        self.scale = float(p['cross_feedback.gain_scale_a_per_m'])
+        self.l_sa, self.l_sb = profile.sensor_a_m, profile.sensor_b_m
+        self._span = self.l_sa + self.l_sb
+        self._lp = _tustin_second_order('lp', TWO_PI * self.omega_l_hz, self.xi, self.period_s)
+        self._hp_key = None
+        self._hp = None
+        self.reset()
+
+    def reset(self) -> None:
+        self._filters = [_Biquad() for _ in range(4)]    # HF α, HF β, LF α, LF β
+        self._pending = np.zeros(5)
+
+    def gains(self, speed_hz: float) -> dict:
+        return table1_schedule(speed_hz, self.k_l, self.omega_l_hz)
+
+    def cross_signals(self, alpha: float, beta: float, speed_hz: float) -> tuple[float, float]:
+        """(g_cr[α], g_cr[β]) for this sample (advances the filters)."""
+        g = self.gains(speed_hz)
+        key = round(g['omega_h_hz'], 3)
+        if key != self._hp_key:
+            self._hp_key = key
+            self._hp = _tustin_second_order('hp', TWO_PI * key, self.xi, self.period_s)
+        hfa, hfb, lfa, lfb = self._filters
+        hp, lp = self._hp, self._lp
+        cr_a = g['k_h_omega'] * hfa.step(alpha, *hp) - g['k_l_omega'] * lfa.step(alpha, *lp)
+        cr_b = g['k_h_omega'] * hfb.step(beta, *hp) - g['k_l_omega'] * lfb.step(beta, *lp)
+        return cr_a, cr_b
+
+    def update(self, displacement_m, angle_rad: float, speed_hz: float) -> np.ndarray:
+        d = displacement_m
+        alpha = (d[2] - d[3]) / self._span
+        beta = (d[1] - d[0]) / self._span
+        cr_a, cr_b = self.cross_signals(alpha, beta, speed_hz)
+        out = self._pending
+        k = self.scale
+        self._pending = np.array([self.l_sa * k * cr_a, -self.l_sb * k * cr_a,
+                                  self.l_sa * k * cr_b, -self.l_sb * k * cr_b, 0.0])
+        return out
+
+
+def build_cross_feedback(profile: RigProfile, params: dict | None = None) -> FilteredCrossFeedback:
+    """The plugin for ``controller_node`` (``cross_feedback.*`` parameters; see the defaults dict)."""
+    return FilteredCrossFeedback(profile, params)
+
+
+# ------------------------------------------------------------ discrete closed loop of the 4-DOF model
+def closed_loop_matrix(profile: RigProfile, speed_hz: float, cross_feedback: bool) -> np.ndarray:
+    """State matrix of the linear discrete closed loop: RotorModel ZOH + decentralised PID (pid.py's
+    equations, one-sample delay, unsaturated) + (optionally) the cross-feedback at a fixed speed."""
+    from amb_plant.rotor_model import RotorModel
+
+    model = RotorModel(profile)
+    disc = model.discretise(TWO_PI * speed_hz)
+    n_p = disc.ad.shape[0]
+    T = profile.control_period_s
+    gains = [profile.radial_pid] * 4 + [profile.axial_pid]
+    kp = np.array([g.kp for g in gains])
+    ki = np.array([g.ki for g in gains])
+    kd = np.array([g.kd for g in gains])
+    a_d = np.exp(-TWO_PI * np.array([g.derivative_filter_hz for g in gains]) * T)
+    gd = (1 - a_d) * kd / T
+    c = model.sensor_output                       # y = C x ; e = −y
+    # PID states per channel: I, d, e_prev, pending  (4×5 = 20)
+    n_c = 20
+    n_f = 0
+    cf_rows = None
+    if cross_feedback:
+        plug = FilteredCrossFeedback(profile)
+        g = plug.gains(speed_hz)
+        hp = _tustin_second_order('hp', TWO_PI * g['omega_h_hz'], plug.xi, T)
+        lp = plug._lp
+        n_f = 8 + 5                                # 4 biquads × 2 states + pending (5)
+    n = n_p + n_c + n_f
+    A = np.zeros((n, n))
+    Bu = disc.bd[:, :5]
+    iI, idd, iep, ipe = (n_p + 5 * j for j in range(4))
+    # plant: x+ = Ad x + Bd u, u = pending (+ cf pending)
+    A[:n_p, :n_p] = disc.ad
+    A[:n_p, ipe:ipe + 5] = Bu
+    # e = −C x
+    E = -c
+    A[iI:iI + 5, :n_p] = np.diag(ki * T) @ E
+    A[iI:iI + 5, iI:iI + 5] = np.eye(5)
+    A[idd:idd + 5, idd:idd + 5] = np.diag(a_d)
+    A[idd:idd + 5, :n_p] = np.diag(gd) @ E
+    A[idd:idd + 5, iep:iep + 5] = -np.diag(gd)
+    A[iep:iep + 5, :n_p] = E
+    # pending+ = kp e + I+ + d+
+    A[ipe:ipe + 5, :] = A[iI:iI + 5, :] + A[idd:idd + 5, :]
+    A[ipe:ipe + 5, :n_p] += np.diag(kp) @ E
+    if cross_feedback:
+        base = n_p + n_c
+        span = profile.sensor_a_m + profile.sensor_b_m
+        tilt = np.zeros((2, n_p))
+        tilt[0] = (c[2] - c[3]) / span      # α
+        tilt[1] = (c[1] - c[0]) / span      # β
+        # biquad TDF-II: y = b0 u + s1 ; s1+ = b1 u − a1 y + s2 ; s2+ = b2 u − a2 y
+        outs = []
+        for j, (coef, sig) in enumerate(((hp, 0), (hp, 1), (lp, 0), (lp, 1))):
+            b0, b1, b2, a1, a2 = coef
+            s1, s2 = base + 2 * j, base + 2 * j + 1
+            y = np.zeros(n)
+            y[:n_p] = b0 * tilt[sig]
+            y[s1] = 1.0
+            A[s1] = b1 * np.pad(tilt[sig], (0, n - n_p)) - a1 * y
+            A[s1, s2] += 1.0
+            A[s2] = b2 * np.pad(tilt[sig], (0, n - n_p)) - a2 * y
+            outs.append(y)
+        cr_a = g['k_h_omega'] * outs[0] - g['k_l_omega'] * outs[2]
+        cr_b = g['k_h_omega'] * outs[1] - g['k_l_omega'] * outs[3]
+        k = plug.scale
+        ip = base + 8
+        A[ip + 0] = plug.l_sa * k * cr_a
+        A[ip + 1] = -plug.l_sb * k * cr_a
+        A[ip + 2] = plug.l_sa * k * cr_b
+        A[ip + 3] = -plug.l_sb * k * cr_b
+        A[:n_p, ip:ip + 5] += Bu
+    return A
+
+
+def discrete_stability(profile: RigProfile, speed_hz: float, cross_feedback: bool) -> dict:
+    """Spectral radius and the unstable modes (frequency [Hz], growth [1/s]) of the discrete closed loop."""
+    A = closed_loop_matrix(profile, speed_hz, cross_feedback)
+    lam = np.linalg.eigvals(A)
+    T = profile.control_period_s
+    s = np.log(lam[np.abs(lam) > 1e-12].astype(complex)) / T
+    unstable = sorted({(round(z.imag / TWO_PI, 2), round(z.real, 3)) for z in s if z.real > 0})
+    return {'spectral_radius': float(np.max(np.abs(lam))), 'stable': bool(np.max(np.abs(lam)) < 1.0),
+            'unstable_modes': unstable}

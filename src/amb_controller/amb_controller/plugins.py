@@ -1,0 +1,278 @@
+"""Registry of the harmonic-suppression plug-ins: ROS parameters → ErrorPlugin / CommandPlugin lists.
+
+``build_plugins(profile, params)`` takes a flat dict of ROS parameters (missing names take
+``SUPPRESSION_PARAMETER_DEFAULTS``, which the controller node declares) and returns
+``(error_plugins, command_plugins)`` for ControllerCore.  Parameters:
+
+| name | default | meaning |
+| --- | --- | --- |
+| suppression.method | none | none, crc, zorc, notch, lms |
+| suppression.channels | xa,xb,ya,yb | comma list (or string array) of channels the plug-in acts on |
+| suppression.enable_after_s | 0.0 | plug-in passes nothing for this long (counted in control steps) |
+| suppression.min_speed_hz | 20.0 | below this rotor speed the correction is zero |
+| suppression.design_speeds_hz | [250.0] | speeds at which the gain is checked against the exact bound |
+| suppression.check_stability | true | refuse a gain outside the bound (closed-loop eigenvalues) |
+| suppression.crc.gain / cutoff_hz / lead_samples / interp_taps | 0.2 / 2250 / 0 / 6 | ε, Q corner, C = z^m, interpolation |
+| suppression.zorc.gain / q_a / q_b / lead_samples / interp_taps | 0.3 / 0.25 / 0.5 / 0 / 6 | ε, Q = a z + b + a z⁻¹, C = z^m |
+| suppression.notch.gain | 60.0 | k_f [1/s] (time constant 2/(k_f·\\|S0\\|)) |
+| suppression.notch.auto_phase / phase_deg | true / 0.0 | θ_f = −arg S0(jΩ) per channel, or a fixed θ_f |
+| suppression.lms.harmonic | 1 | h: the LMS reference is at h × rotor frequency |
+| suppression.lms.mu1 | 2.0e-5 | μ1' of eq 18 (μ = f_r·μ1'/(1 − \\|e\\|/e_ref)) |
+| suppression.lms.variant | eq18 | eq18, eq17 or fixed (μ = mu1) |
+| suppression.lms.gamma | 25.0 | γ of eq 17 |
+| suppression.lms.error_ref_m | 0.0 | e_ref; 0 → the profile's backup clearance |
+| suppression.lms.phase_compensation | true | advance the reference by −arg S0(jhΩ) |
+
+A bad value raises ValueError naming the parameter; a gain outside its stability bound raises
+ValueError giving the bound (suppression_analysis.exact_gain_bound, the exact closed-loop eigenvalue
+bound; the thesis' sufficient eq 3.17/3.27 is reported alongside when it applies).
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import replace
+from typing import Any, Mapping
+
+import numpy as np
+
+from amb_plant.profiles import RigProfile
+from amb_controller.lms import VariableStepLms
+from amb_controller.notch import GeneralisedNotch, PhaseSchedule, default_speed_grid
+from amb_controller.repetitive import CHANNEL_NAMES, ConventionalRepetitive, ZeroPhaseOddRepetitive
+from amb_controller import suppression_analysis as sa
+
+METHODS = ('none', 'crc', 'zorc', 'notch', 'lms')
+
+SUPPRESSION_PARAMETER_DEFAULTS: dict[str, Any] = {
+    'suppression.method': 'none',
+    'suppression.channels': 'xa,xb,ya,yb',
+    'suppression.enable_after_s': 0.0,
+    'suppression.min_speed_hz': 20.0,
+    'suppression.design_speeds_hz': [250.0],
+    'suppression.check_stability': True,
+    'suppression.crc.gain': 0.2,
+    'suppression.crc.cutoff_hz': 2250.0,
+    'suppression.crc.lead_samples': 0,
+    'suppression.crc.interp_taps': 6,
+    'suppression.zorc.gain': 0.3,
+    'suppression.zorc.q_a': 0.25,
+    'suppression.zorc.q_b': 0.5,
+    'suppression.zorc.lead_samples': 0,
+    'suppression.zorc.interp_taps': 6,
+    'suppression.notch.gain': 60.0,
+    'suppression.notch.auto_phase': True,
+    'suppression.notch.phase_deg': 0.0,
+    'suppression.lms.harmonic': 1,
+    'suppression.lms.mu1': 2.0e-5,
+    'suppression.lms.variant': 'eq18',
+    'suppression.lms.gamma': 25.0,
+    'suppression.lms.error_ref_m': 0.0,
+    'suppression.lms.phase_compensation': True,
+}
+
+
+class StabilityBoundError(ValueError):
+    """A gain outside the closed-loop stability bound; ``bound`` holds the limit."""
+
+    def __init__(self, parameter: str, value: float, bound: float, detail: str):
+        self.parameter = parameter
+        self.value = value
+        self.bound = bound
+        super().__init__(f"parameter '{parameter}' = {value:g} is outside its stability bound: "
+                         f"0 < {parameter} < {bound:.4g} ({detail})")
+
+
+class DelayedStart:
+    """Wraps a plug-in: zero correction (and the plug-in is not fed) for the first ``n_steps`` steps."""
+
+    def __init__(self, plugin, n_steps: int):
+        self.plugin = plugin
+        self.n_steps = int(n_steps)
+        self.name = plugin.name
+        self._count = 0
+
+    def update(self, error_m, angle_rad, speed_hz):
+        if self._count < self.n_steps:
+            self._count += 1
+            return np.zeros(5)
+        return self.plugin.update(error_m, angle_rad, speed_hz)
+
+    def reset(self) -> None:
+        self._count = 0
+        self.plugin.reset()
+
+    def __getattr__(self, item):
+        return getattr(self.plugin, item)
+
+
+# ---------------------------------------------------------------------------------- helpers
+def _get(params: Mapping[str, Any], name: str):
+    return params[name] if name in params else SUPPRESSION_PARAMETER_DEFAULTS[name]
+
+
+def _number(params, name, kind=float, minimum=None, maximum=None, strict_min=False):
+    raw = _get(params, name)
+    if isinstance(raw, bool) or not isinstance(raw, (int, float)):
+        raise ValueError(f"parameter '{name}': must be a number, got {raw!r}")
+    if kind is int and not float(raw).is_integer():
+        raise ValueError(f"parameter '{name}': must be a whole number, got {raw!r}")
+    value = kind(raw)
+    if not math.isfinite(value):
+        raise ValueError(f"parameter '{name}': must be finite, got {raw!r}")
+    if minimum is not None and (value < minimum or (strict_min and value == minimum)):
+        raise ValueError(f"parameter '{name}': must be {'>' if strict_min else '>='} {minimum}, got {raw!r}")
+    if maximum is not None and value > maximum:
+        raise ValueError(f"parameter '{name}': must be <= {maximum}, got {raw!r}")
+    return value
+
+
+def _bool(params, name):
+    raw = _get(params, name)
+    if not isinstance(raw, bool):
+        raise ValueError(f"parameter '{name}': must be true or false, got {raw!r}")
+    return raw
+
+
+def _choice(params, name, choices):
+    raw = _get(params, name)
+    if not isinstance(raw, str) or raw.strip().lower() not in choices:
+        raise ValueError(f"parameter '{name}': must be one of {', '.join(choices)}, got {raw!r}")
+    return raw.strip().lower()
+
+
+def channel_mask(raw, name: str = 'suppression.channels') -> np.ndarray:
+    """'xa,xb' or ['xa', 'xb'] → boolean mask over (xa, xb, ya, yb, z)."""
+    if isinstance(raw, str):
+        items = [s.strip().lower() for s in raw.split(',') if s.strip()]
+    elif isinstance(raw, (list, tuple)) and all(isinstance(s, str) for s in raw):
+        items = [s.strip().lower() for s in raw]
+    else:
+        raise ValueError(f"parameter '{name}': must be a comma list of channel names, got {raw!r}")
+    if not items:
+        raise ValueError(f"parameter '{name}': names no channel")
+    mask = np.zeros(5, dtype=bool)
+    for item in items:
+        if item not in CHANNEL_NAMES:
+            raise ValueError(f"parameter '{name}': unknown channel {item!r}; channels are {', '.join(CHANNEL_NAMES)}")
+        mask[CHANNEL_NAMES.index(item)] = True
+    return mask
+
+
+def _speeds(params, name='suppression.design_speeds_hz') -> list[float]:
+    raw = _get(params, name)
+    if isinstance(raw, (int, float)) and not isinstance(raw, bool):
+        raw = [raw]
+    if (not isinstance(raw, (list, tuple)) or not raw
+            or any(isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v <= 0
+                   for v in raw)):
+        raise ValueError(f"parameter '{name}': must be a non-empty list of speeds > 0 Hz, got {raw!r}")
+    return [float(v) for v in raw]
+
+
+def check_gain(profile: RigProfile, spec: sa.FilterSpec, parameter: str, speeds_hz, channels) -> None:
+    """Raise StabilityBoundError if ``spec.gain`` destabilises the loop at any of ``speeds_hz``."""
+    radial = tuple(int(c) for c in np.flatnonzero(channels[:4]))
+    for speed in speeds_hz:
+        loop = sa.LoopModel(profile, speed)
+        s = replace(spec, speed_hz=speed)
+        if loop.spectral_radius(s, radial) < 1.0 - 1e-9:
+            continue
+        bound = sa.exact_gain_bound(loop, s, radial)
+        raise StabilityBoundError(parameter, spec.gain, bound,
+                                  f'closed-loop eigenvalues of {profile.name} at {speed:g} Hz')
+
+
+# ------------------------------------------------------------------------------------ build
+def build_plugins(profile: RigProfile, params: Mapping[str, Any]):
+    """(error_plugins, command_plugins) for ``suppression.method`` (see module docstring)."""
+    unknown = [k for k in params if k.startswith('suppression.') and k not in SUPPRESSION_PARAMETER_DEFAULTS]
+    if unknown:
+        raise ValueError(f"parameter '{unknown[0]}': unknown suppression parameter")
+    method = _choice(params, 'suppression.method', METHODS)
+    if method == 'none':
+        return [], []
+    mask = channel_mask(_get(params, 'suppression.channels'))
+    fs = profile.control_rate_hz
+    min_speed = _number(params, 'suppression.min_speed_hz', minimum=0.0, strict_min=True)
+    delay_s = _number(params, 'suppression.enable_after_s', minimum=0.0)
+    speeds = _speeds(params)
+    check = _bool(params, 'suppression.check_stability')
+    if method in ('notch', 'lms') and mask[4]:
+        raise ValueError("parameter 'suppression.channels': the notch and LMS act on radial channels only")
+    if mask[4] and check:
+        raise ValueError("parameter 'suppression.channels': the stability check covers the radial loop only; "
+                         "drop 'z' or set suppression.check_stability false")
+
+    if method in ('crc', 'zorc'):
+        pre = f'suppression.{method}.'
+        gain = _number(params, pre + 'gain', minimum=0.0, strict_min=True)
+        lead = _number(params, pre + 'lead_samples', int, minimum=0)
+        taps = _number(params, pre + 'interp_taps', int, minimum=2, maximum=16)
+        if taps % 2:
+            raise ValueError(f"parameter '{pre}interp_taps': must be even, got {taps}")
+        top = max(speeds)
+        half = fs / top / (1.0 if method == 'crc' else 2.0)
+        if half - lead - taps // 2 - 2 < 1:
+            raise ValueError(f"parameter '{pre}lead_samples': with {taps} interpolation taps the delay of "
+                             f"{half:.2f} samples at {top:g} Hz leaves no causal margin")
+        if method == 'crc':
+            cutoff = _number(params, pre + 'cutoff_hz', minimum=0.0, strict_min=True, maximum=0.5 * fs)
+            plugin = ConventionalRepetitive(fs, gain, mask, min_speed, lead, taps, cutoff)
+            spec = sa.FilterSpec('crc', gain, speeds[0], fs, lead, crc_cutoff_hz=cutoff, interp_taps=taps)
+        else:
+            q_a = _number(params, pre + 'q_a', minimum=0.0)
+            q_b = _number(params, pre + 'q_b', minimum=0.0, strict_min=True)
+            if 2.0 * q_a > q_b + 1e-12:
+                raise ValueError(f"parameter '{pre}q_a': Q(z) needs 2a <= b (eq 3.22), got a={q_a}, b={q_b}")
+            plugin = ZeroPhaseOddRepetitive(fs, gain, mask, min_speed, lead, taps, q_a, q_b)
+            spec = sa.FilterSpec('zorc', gain, speeds[0], fs, lead, zorc_a=q_a, zorc_b=q_b, interp_taps=taps)
+        if check:
+            check_gain(profile, spec, pre + 'gain', speeds, mask)
+    elif method == 'notch':
+        gain = _number(params, 'suppression.notch.gain', minimum=0.0, strict_min=True)
+        grid = default_speed_grid(profile, min_speed)
+        if _bool(params, 'suppression.notch.auto_phase'):
+            phase = PhaseSchedule.from_profile(profile, grid, 1)
+        else:
+            fixed = math.radians(_number(params, 'suppression.notch.phase_deg'))
+            phase = PhaseSchedule([1.0], np.full((1, 4), fixed))
+        plugin = GeneralisedNotch(fs, gain, mask, phase, min_speed)
+        if check:
+            _check_modulated(profile, 'notch', gain, 1, phase, speeds, mask, 'suppression.notch.gain')
+    else:
+        harmonic = _number(params, 'suppression.lms.harmonic', int, minimum=1)
+        mu1 = _number(params, 'suppression.lms.mu1', minimum=0.0, strict_min=True)
+        variant = _choice(params, 'suppression.lms.variant', ('eq18', 'eq17', 'fixed'))
+        gamma = _number(params, 'suppression.lms.gamma', minimum=0.0)
+        e_ref = _number(params, 'suppression.lms.error_ref_m', minimum=0.0) or profile.backup_clearance_m
+        grid = default_speed_grid(profile, min_speed)
+        for speed in speeds:
+            if harmonic * speed >= 0.5 * fs:
+                raise ValueError(f"parameter 'suppression.lms.harmonic': {harmonic} x {speed:g} Hz is above Nyquist")
+        phase = (PhaseSchedule.from_profile(profile, grid, harmonic)
+                 if _bool(params, 'suppression.lms.phase_compensation') else None)
+        plugin = VariableStepLms(fs, harmonic, mu1, mask, phase, e_ref, variant, gamma, min_speed)
+        if check:
+            # nominal step (|e| → 0): μ = f_r·μ1' (eq 17/18) or μ1 (fixed); eq 18 may grow it up to 10×
+            _check_modulated(profile, 'lms', mu1, harmonic, phase, speeds, mask, 'suppression.lms.mu1',
+                             per_speed=(variant != 'fixed'))
+    if delay_s > 0.0:
+        plugin = DelayedStart(plugin, int(round(delay_s * fs)))
+    return [plugin], []
+
+
+def _check_modulated(profile, method, gain, harmonic, phase, speeds, mask, parameter, per_speed=False):
+    radial = tuple(int(c) for c in np.flatnonzero(mask[:4]))
+    for speed in speeds:
+        theta = float(np.mean(phase(speed)[list(radial)])) if phase is not None else 0.0
+        effective = gain * speed if per_speed else gain
+        spec = sa.FilterSpec(method, effective, speed, profile.control_rate_hz, harmonic=harmonic,
+                             phase_rad=theta)
+        loop = sa.LoopModel(profile, speed)
+        if loop.spectral_radius(spec, radial) < 1.0 - 1e-9:
+            continue
+        bound = sa.exact_gain_bound(loop, spec, radial, upper=effective)
+        if per_speed:
+            bound /= speed
+        raise StabilityBoundError(parameter, gain, bound,
+                                  f'closed-loop eigenvalues of {profile.name} at {speed:g} Hz, harmonic {harmonic}')

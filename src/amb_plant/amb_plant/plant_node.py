@@ -1,0 +1,335 @@
+"""plant_node: the simulated rig and the graph's time master.
+
+``ros2 run amb_plant plant_node --ros-args --params-file <profile.yaml> [--params-file <scenario params>]``
+
+Lock-step (default): for each control step k the node publishes ``amb/rotor_angle``, ``amb/displacement``,
+``amb/coil_currents`` and ``amb/true_displacement`` for k, then waits until a ``amb/current_command``
+with ``step == k`` arrives, applies it over [k, k+1) and goes on.  Results are therefore independent of
+machine speed.  With ``realtime: true`` it instead paces steps by the wall clock and holds the latest
+command (hardware-like; Python cannot keep a 12.5 kHz deadline, overruns are counted and reported).
+
+Recorder flow control: with ``recorder_window_steps: W > 0`` the node does not publish step k until the
+recorder has acknowledged step k − W on ``amb/recorder_progress`` (std_msgs/UInt64), so a slow recorder
+slows the graph down instead of losing data.
+
+Parameters: every rig-profile parameter (amb_plant.profiles), the disturbances as flat arrays
+(amb_plant.scenario.disturbances_to_parameters), and those in ``PLANT_DEFAULTS``.
+The numerical work is amb_plant.simulator.PlantSimulator; this module only wires it.
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+
+from amb_plant import ros_common
+from amb_plant.ros_common import EVENT_QOS, STEP_QOS, fail, init_ros, stamp
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rosgraph_msgs.msg import Clock  # noqa: E402
+from std_msgs.msg import UInt64  # noqa: E402
+
+from amb_interfaces.msg import CoilCurrents, CurrentCommand, Displacement, PlantEvent, RotorAngle  # noqa: E402
+from amb_interfaces.srv import AttachMass  # noqa: E402
+
+from amb_plant.profiles import ProfileError  # noqa: E402
+from amb_plant.scenario import disturbances_from_parameters  # noqa: E402
+from amb_plant.simulator import PlantSimulator, UnbalanceMass  # noqa: E402
+
+PLANT_DEFAULTS = {
+    'duration_s': 1.0,              # simulated time to run [s]; the node exits when done
+    'seed': 0,
+    'initial_state': 'resting',
+    'realtime': False,
+    'command_timeout_s': 20.0,      # lock-step: give up if the controller is silent this long (wall) [s]
+    'startup_timeout_s': 30.0,      # wait this long (wall) for the controller to appear [s]
+    'clock_decimation': 125,        # publish /clock every N steps (0 = never)
+    'publish_truth': True,
+    'recorder_window_steps': 0,     # > 0: wait for amb/recorder_progress (see module docstring)
+    'summary_file': '',             # JSON summary written at exit
+    'trace_file': '',               # .npz of every published sample and received command
+    'settle_tolerance_m': 5.0e-6,
+}
+
+RECORDER_READY = 2 ** 64 - 1     # amb_balancing.recorder_node's "subscribed, nothing written yet"
+
+EVENT_KINDS = {'touchdown': PlantEvent.TOUCHDOWN, 'liftoff': PlantEvent.LIFTOFF,
+               'saturation': PlantEvent.SATURATION, 'saturation_end': PlantEvent.SATURATION_END,
+               'mass_changed': PlantEvent.MASS_CHANGED}
+
+
+class RunStatistics:
+    """Online summary of a run: lift-off, settling, extremes, event counts (for the report)."""
+
+    def __init__(self, period_s: float, tolerance_m: float, clearance_m: float):
+        self.period_s = period_s
+        self.tolerance_m = tolerance_m
+        self.clearance_m = clearance_m
+        self.liftoff_step = None
+        self.last_outside_step = -1
+        self.touchdowns_after_liftoff = 0
+        self.max_true_radial_m = 0.0
+        self.max_abs_current_a = 0.0
+        self.saturations = 0
+        self.steps = 0
+
+    def sample(self, step: int, measured: np.ndarray, true: np.ndarray, currents: np.ndarray) -> None:
+        self.steps = step + 1
+        if np.max(np.abs(measured[:4])) > self.tolerance_m:
+            self.last_outside_step = step
+        if self.liftoff_step is not None:
+            self.max_true_radial_m = max(self.max_true_radial_m, float(np.max(np.abs(true[:4]))))
+            self.max_abs_current_a = max(self.max_abs_current_a, float(np.max(np.abs(currents))))
+
+    def event(self, kind: str, step: int) -> None:
+        if kind == 'liftoff' and self.liftoff_step is None:
+            self.liftoff_step = step
+        elif kind == 'touchdown' and self.liftoff_step is not None:
+            self.touchdowns_after_liftoff += 1
+        elif kind == 'saturation':
+            self.saturations += 1
+
+    def as_dict(self) -> dict:
+        settled = self.last_outside_step + 1
+        return {
+            'steps': self.steps,
+            'sim_time_s': self.steps * self.period_s,
+            'liftoff_time_s': None if self.liftoff_step is None else self.liftoff_step * self.period_s,
+            'settle_time_s': settled * self.period_s if settled < self.steps else None,
+            'settle_tolerance_m': self.tolerance_m,
+            'touchdowns_after_liftoff': self.touchdowns_after_liftoff,
+            'max_true_radial_after_liftoff_m': self.max_true_radial_m,
+            'max_abs_current_after_liftoff_a': self.max_abs_current_a,
+            'saturation_events': self.saturations,
+        }
+
+
+class PlantNode(Node):
+    def __init__(self, stop):
+        super().__init__('plant_node', automatically_declare_parameters_from_overrides=True)
+        ros_common.declare_defaults(self, PLANT_DEFAULTS)
+        self.stop = stop
+        try:
+            self.profile = ros_common.profile_from_node(self)
+            params = ros_common.all_parameters(self)
+            disturbances = disturbances_from_parameters(params, self.profile)
+            self.duration_s = float(params['duration_s'])
+            if not math.isfinite(self.duration_s) or self.duration_s <= 0.0:
+                raise ProfileError('duration_s', f'must be > 0, got {self.duration_s}')
+            self.plant = PlantSimulator(self.profile, disturbances, seed=int(params['seed']),
+                                        initial_state=str(params['initial_state']))
+            PlantSimulator.warm_up(self.profile)
+        except ProfileError as error:
+            fail(self, str(error))
+        self.params = params
+        p = self.profile
+        self.n_steps = int(round(self.duration_s * p.control_rate_hz))
+        self.period_ns = ros_common.exact_period_ns(p.control_rate_hz)
+        self.pub_angle = self.create_publisher(RotorAngle, 'amb/rotor_angle', STEP_QOS)
+        self.pub_disp = self.create_publisher(Displacement, 'amb/displacement', STEP_QOS)
+        self.pub_curr = self.create_publisher(CoilCurrents, 'amb/coil_currents', STEP_QOS)
+        self.pub_true = (self.create_publisher(Displacement, 'amb/true_displacement', STEP_QOS)
+                         if params['publish_truth'] else None)
+        self.pub_events = self.create_publisher(PlantEvent, 'amb/plant_events', EVENT_QOS)
+        self.pub_clock = self.create_publisher(Clock, '/clock', 10)
+        self.create_subscription(CurrentCommand, 'amb/current_command', self._on_command, STEP_QOS)
+        self.recorder_window = int(params['recorder_window_steps'])
+        self.recorder_progress = -1
+        self.recorder_ready = False
+        self.create_subscription(UInt64, 'amb/recorder_progress', self._on_progress, EVENT_QOS)
+        self.create_service(AttachMass, 'amb/attach_mass', self._on_attach_mass)
+        self.command_step = -1
+        self.command = np.zeros(5)
+        self.stats = RunStatistics(p.control_period_s, float(params['settle_tolerance_m']), p.backup_clearance_m)
+        self.trace = {'step': [], 'displacement_m': [], 'true_displacement_m': [], 'currents_a': [],
+                      'command_a': [], 'angle_rad': [], 'revolutions': []} if params['trace_file'] else None
+        self.executor_ = SingleThreadedExecutor()
+        self.executor_.add_node(self)
+
+    # ----------------------------------------------------------------------------- callbacks
+    def _on_command(self, msg: CurrentCommand) -> None:
+        self.command_step = msg.step
+        self.command = np.array([msg.i_xa_a, msg.i_xb_a, msg.i_ya_a, msg.i_yb_a, msg.i_z_a])
+
+    def _on_progress(self, msg: UInt64) -> None:
+        self.recorder_ready = True
+        if msg.data != RECORDER_READY:
+            self.recorder_progress = max(self.recorder_progress, msg.data)
+
+    def _on_attach_mass(self, request, response):
+        radius = request.radius_m if request.radius_m > 0.0 else self.profile.correction_radius_m
+        try:
+            self.plant.attach_mass(UnbalanceMass(request.plane, request.mass_kg, request.angle_rad, radius))
+        except ProfileError as error:
+            response.success = False
+            response.message = str(error)
+            return response
+        response.success = True
+        response.message = (f'attached {request.mass_kg * 1e6:.1f} mg at {math.degrees(request.angle_rad):.1f} deg '
+                            f'on plane {request.plane} from step {self.plant.step_index}')
+        self.get_logger().info(response.message)
+        return response
+
+    # ------------------------------------------------------------------------------ publishing
+    def _publish(self, meas) -> None:
+        rate = self.profile.control_rate_hz
+        angle = RotorAngle()
+        stamp(angle.header, meas.step, self.period_ns, rate)
+        angle.step = meas.step
+        angle.angle_rad = meas.angle_rad
+        angle.revolutions = meas.revolutions
+        angle.speed_hz = meas.speed_hz
+        self.pub_angle.publish(angle)
+        for publisher, values in ((self.pub_disp, meas.displacement_m), (self.pub_true, meas.true_displacement_m)):
+            if publisher is None:
+                continue
+            msg = Displacement()
+            msg.header.stamp = angle.header.stamp
+            msg.step = meas.step
+            msg.x_sa_m, msg.x_sb_m, msg.y_sa_m, msg.y_sb_m, msg.z_m = values.tolist()
+            publisher.publish(msg)
+        curr = CoilCurrents()
+        curr.header.stamp = angle.header.stamp
+        curr.step = meas.step
+        curr.i_xa_a, curr.i_xb_a, curr.i_ya_a, curr.i_yb_a, curr.i_z_a = meas.currents_a.tolist()
+        self.pub_curr.publish(curr)
+        decimation = int(self.params['clock_decimation'])
+        if decimation > 0 and meas.step % decimation == 0:
+            clock = Clock()
+            clock.clock = angle.header.stamp
+            self.pub_clock.publish(clock)
+
+    def _publish_events(self) -> None:
+        for event in self.plant.take_events():
+            msg = PlantEvent()
+            stamp(msg.header, event.step, self.period_ns, self.profile.control_rate_hz)
+            msg.step = event.step
+            msg.kind = EVENT_KINDS[event.kind]
+            msg.channel = event.channel
+            msg.value = float(event.value)
+            msg.description = event.description
+            self.pub_events.publish(msg)
+            self.stats.event(event.kind, event.step)
+            log = self.get_logger().warning if event.kind in ('touchdown', 'saturation') else self.get_logger().info
+            log(f'step {event.step}: {event.description}')
+
+    # ------------------------------------------------------------------------------------ loop
+    def _spin_until(self, condition, timeout_s: float, what: str) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while not condition():
+            if self.stop:
+                return False
+            if time.monotonic() > deadline:
+                fail(self, f'timed out after {timeout_s:.1f} s waiting for {what}', code=3)
+            self.executor_.spin_once(timeout_sec=0.05)
+        return True
+
+    def _wait_for_graph(self) -> bool:
+        timeout = float(self.params['startup_timeout_s'])
+        ok = self._spin_until(lambda: self.pub_disp.get_subscription_count() > 0
+                              and self.count_publishers('amb/current_command') > 0,
+                              timeout, 'a controller (subscriber of amb/displacement, publisher of '
+                              'amb/current_command)')
+        if ok and self.recorder_window > 0:
+            step_publishers = [self.pub_angle, self.pub_disp, self.pub_curr] + (
+                [self.pub_true] if self.pub_true is not None else [])
+            ok = self._spin_until(lambda: self.recorder_ready
+                                  and all(pub.get_subscription_count() >= 1 for pub in step_publishers)
+                                  and self.pub_disp.get_subscription_count() >= 2
+                                  and self.pub_angle.get_subscription_count() >= 2, timeout, 'the recorder')
+        return ok
+
+    def run(self) -> int:
+        p = self.profile
+        if not self._wait_for_graph():
+            return self._finish(interrupted=True)
+        self.get_logger().info(f'{p.name}: {self.n_steps} steps of {p.control_period_s * 1e6:.1f} us '
+                               f'({self.duration_s} s simulated), lock-step={not self.params["realtime"]}')
+        if self.params['realtime']:
+            return self._run_realtime()
+        timeout = float(self.params['command_timeout_s'])
+        start = time.monotonic()
+        for k in range(self.n_steps):
+            if self.recorder_window > 0 and k - self.recorder_window > self.recorder_progress:
+                if not self._spin_until(lambda: k - self.recorder_window <= self.recorder_progress, timeout,
+                                        f'the recorder to acknowledge step {k - self.recorder_window}'):
+                    return self._finish(interrupted=True)
+            meas = self.plant.measure()
+            self._publish(meas)
+            if not self._spin_until(lambda: self.command_step == k, timeout, f'the current command of step {k}'):
+                return self._finish(interrupted=True)
+            self._record(meas, self.command)
+            self.plant.advance(self.command)
+            self._publish_events()
+        self.wall_time_s = time.monotonic() - start
+        if self.recorder_window > 0:
+            self._spin_until(lambda: self.recorder_progress >= self.n_steps - 1, timeout, 'the recorder to finish')
+        return self._finish(interrupted=False)
+
+    def _run_realtime(self) -> int:
+        period = self.profile.control_period_s
+        start = time.monotonic()
+        overruns = 0
+        for k in range(self.n_steps):
+            if self.stop:
+                return self._finish(interrupted=True)
+            meas = self.plant.measure()
+            self._publish(meas)
+            deadline = start + (k + 1) * period
+            while True:
+                self.executor_.spin_once(timeout_sec=max(0.0, deadline - time.monotonic()))
+                if time.monotonic() >= deadline:
+                    break
+            if time.monotonic() > deadline + period:
+                overruns += 1
+            self._record(meas, self.command)
+            self.plant.advance(self.command)
+            self._publish_events()
+        self.wall_time_s = time.monotonic() - start
+        self.overruns = overruns
+        return self._finish(interrupted=False)
+
+    def _record(self, meas, command) -> None:
+        self.stats.sample(meas.step, meas.displacement_m, meas.true_displacement_m, meas.currents_a)
+        if self.trace is not None:
+            for key in ('displacement_m', 'true_displacement_m', 'currents_a'):
+                self.trace[key].append(getattr(meas, key))
+            self.trace['command_a'].append(command.copy())
+            self.trace['step'].append(meas.step)
+            self.trace['angle_rad'].append(meas.angle_rad)
+            self.trace['revolutions'].append(meas.revolutions)
+
+    def _finish(self, interrupted: bool) -> int:
+        self._publish_events()
+        summary = self.stats.as_dict()
+        summary.update({'profile': self.profile.name, 'interrupted': interrupted,
+                        'stop_signal': self.stop.signal_name,
+                        'wall_time_s': getattr(self, 'wall_time_s', None),
+                        'steps_per_s': (summary['steps'] / self.wall_time_s
+                                        if getattr(self, 'wall_time_s', None) else None),
+                        'realtime_overruns': getattr(self, 'overruns', None)})
+        if self.params['summary_file']:
+            with open(self.params['summary_file'], 'w', encoding='utf-8') as stream:
+                json.dump(summary, stream, indent=2)
+        if self.trace is not None:
+            np.savez(self.params['trace_file'], **{k: np.asarray(v) for k, v in self.trace.items()})
+        self.get_logger().info('run ' + ('interrupted' if interrupted else 'complete') + ': '
+                               + json.dumps(summary))
+        return 0
+
+
+def main(args=None) -> int:
+    stop = init_ros(args)
+    node = PlantNode(stop)
+    try:
+        code = node.run()
+    finally:
+        ros_common.shutdown(node)
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

@@ -1,0 +1,223 @@
+"""Scenario files: what a run does to a rig (ROS-free).
+
+A scenario YAML (validated by :func:`load_scenario`)::
+
+    scenario:
+      name: default
+      profile: thesis_compressor        # profile name or path to a profile YAML
+      duration_s: 2.0                   # simulated time [s]
+      seed: 1                           # noise seed
+      initial_state: resting            # resting (on the backup bearings) | centred
+      disturbances:
+        masses:                         # point masses (unbalance), rotor-frame angle
+          - {plane: A, mass_kg: 596.0e-6, angle_deg: -140.0}       # radius_m defaults to the profile's
+        runout:                         # sensor-track runout, thesis eq 2.7
+          - {plane: A, order: 1, amplitude_m: 2.0e-6, phase_deg: 30.0}
+        speed:                          # piecewise-linear speed schedule
+          times_s: [0.0, 0.3, 1.3]
+          speeds_hz: [0.0, 0.0, 250.0]
+        axial_force_n: 0.0
+      plant: {}                         # extra plant_node parameters (e.g. publish_truth: true)
+      controller: {}                    # extra controller_node parameters (e.g. suppression: {method: zorc})
+      nodes: [plant_node, controller_node]   # executables to start; recorder_node is added by --bag
+      extra_nodes: []                   # further {package, executable, parameters} entries
+      report:
+        settle_tolerance_m: 5.0e-6      # "settled" = every radial channel within this of its set-point
+        settle_within_s: 0.2
+
+The plant receives the disturbances as flat ROS parameters (parallel arrays), see
+:func:`disturbances_to_parameters` / :func:`disturbances_from_parameters`.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+from typing import Any, Mapping
+
+from amb_plant.profiles import ProfileError, RigProfile, flatten_parameters, load_yaml
+from amb_plant.simulator import Disturbances, RunoutHarmonic, SpeedSchedule, UnbalanceMass
+
+_PLANES = ('A', 'B')
+
+
+@dataclass
+class Scenario:
+    name: str
+    profile: str
+    duration_s: float
+    seed: int
+    initial_state: str
+    disturbances: Mapping[str, Any]
+    plant: dict[str, Any] = field(default_factory=dict)
+    controller: dict[str, Any] = field(default_factory=dict)
+    nodes: list[str] = field(default_factory=lambda: ['plant_node', 'controller_node'])
+    extra_nodes: list[dict[str, Any]] = field(default_factory=list)
+    report: dict[str, Any] = field(default_factory=dict)
+    source_path: str = ''
+
+
+def _require(mapping: Mapping[str, Any], key: str, where: str, source: str):
+    if key not in mapping:
+        raise ProfileError(f'{where}{key}', 'is missing', source)
+    return mapping[key]
+
+
+def _float(value: Any, name: str, source: str, minimum: float | None = None) -> float:
+    if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value):
+        raise ProfileError(name, f'must be a finite number, got {value!r}', source)
+    if minimum is not None and value < minimum:
+        raise ProfileError(name, f'must be >= {minimum}, got {value!r}', source)
+    return float(value)
+
+
+def scenario_from_mapping(document: Mapping[str, Any], source: str = '') -> Scenario:
+    """Validate a parsed scenario document."""
+    if not isinstance(document, Mapping) or 'scenario' not in document:
+        raise ProfileError('scenario', 'top-level key "scenario" is missing', source)
+    sc = document['scenario']
+    if not isinstance(sc, Mapping):
+        raise ProfileError('scenario', 'must be a mapping', source)
+    known = {'name', 'profile', 'duration_s', 'seed', 'initial_state', 'disturbances', 'plant', 'controller',
+             'nodes', 'extra_nodes', 'report'}
+    unknown = sorted(set(sc) - known)
+    if unknown:
+        raise ProfileError(f'scenario.{unknown[0]}', f'unknown key (known: {sorted(known)})', source)
+    duration = _float(_require(sc, 'duration_s', 'scenario.', source), 'scenario.duration_s', source)
+    if duration <= 0.0:
+        raise ProfileError('scenario.duration_s', f'must be > 0, got {duration}', source)
+    seed = sc.get('seed', 0)
+    if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+        raise ProfileError('scenario.seed', f'must be a non-negative integer, got {seed!r}', source)
+    initial = sc.get('initial_state', 'resting')
+    if initial not in ('resting', 'centred'):
+        raise ProfileError('scenario.initial_state', f"must be 'resting' or 'centred', got {initial!r}", source)
+    profile = _require(sc, 'profile', 'scenario.', source)
+    if not isinstance(profile, str) or not profile:
+        raise ProfileError('scenario.profile', 'must be a profile name or path', source)
+    disturbances = sc.get('disturbances', {}) or {}
+    if not isinstance(disturbances, Mapping):
+        raise ProfileError('scenario.disturbances', 'must be a mapping', source)
+    nodes = sc.get('nodes', ['plant_node', 'controller_node'])
+    if not isinstance(nodes, list) or not all(isinstance(n, str) for n in nodes) or 'plant_node' not in nodes:
+        raise ProfileError('scenario.nodes', f'must be a list of executables including plant_node, got {nodes!r}',
+                           source)
+    for key in ('plant', 'controller', 'report'):
+        if not isinstance(sc.get(key, {}) or {}, Mapping):
+            raise ProfileError(f'scenario.{key}', 'must be a mapping', source)
+    scenario = Scenario(name=str(sc.get('name', 'scenario')), profile=profile, duration_s=duration, seed=seed,
+                        initial_state=initial, disturbances=disturbances,
+                        plant=flatten_parameters(sc.get('plant', {}) or {}),
+                        controller=flatten_parameters(sc.get('controller', {}) or {}),
+                        nodes=list(nodes), extra_nodes=list(sc.get('extra_nodes', []) or []),
+                        report=dict(sc.get('report', {}) or {}), source_path=source)
+    # Validate the disturbances now so a bad file fails before any process starts.
+    disturbances_from_mapping(disturbances, None, source)
+    return scenario
+
+
+def load_scenario(path: str) -> Scenario:
+    try:
+        document = load_yaml(path)
+    except FileNotFoundError:
+        raise ProfileError('scenario', f'no such file: {path}') from None
+    except Exception as error:  # noqa: BLE001 - YAML errors of any kind name the file
+        raise ProfileError('scenario', f'not valid YAML: {error}', path) from None
+    return scenario_from_mapping(document, source=path)
+
+
+def disturbances_from_mapping(d: Mapping[str, Any], profile: RigProfile | None, source: str = '') -> Disturbances:
+    """Scenario ``disturbances`` mapping -> :class:`Disturbances` (radius defaults to the profile's)."""
+    masses = []
+    for n, entry in enumerate(d.get('masses', []) or []):
+        where = f'disturbances.masses[{n}]'
+        if not isinstance(entry, Mapping):
+            raise ProfileError(where, 'must be a mapping {plane, mass_kg, angle_deg[, radius_m]}', source)
+        plane = _require(entry, 'plane', where + '.', source)
+        if plane not in _PLANES:
+            raise ProfileError(f'{where}.plane', f"must be 'A' or 'B', got {plane!r}", source)
+        mass = _float(_require(entry, 'mass_kg', where + '.', source), f'{where}.mass_kg', source)
+        angle = _float(_require(entry, 'angle_deg', where + '.', source), f'{where}.angle_deg', source)
+        radius = entry.get('radius_m', profile.correction_radius_m if profile else 1.0)
+        radius = _float(radius, f'{where}.radius_m', source)
+        if radius <= 0.0:
+            raise ProfileError(f'{where}.radius_m', f'must be > 0, got {radius}', source)
+        masses.append(UnbalanceMass(plane, mass, math.radians(angle), radius))
+    runout = []
+    for n, entry in enumerate(d.get('runout', []) or []):
+        where = f'disturbances.runout[{n}]'
+        if not isinstance(entry, Mapping):
+            raise ProfileError(where, 'must be a mapping {plane, order, amplitude_m, phase_deg}', source)
+        plane = _require(entry, 'plane', where + '.', source)
+        if plane not in _PLANES:
+            raise ProfileError(f'{where}.plane', f"must be 'A' or 'B', got {plane!r}", source)
+        order = _require(entry, 'order', where + '.', source)
+        if isinstance(order, bool) or not isinstance(order, int) or order < 1:
+            raise ProfileError(f'{where}.order', f'must be an integer >= 1, got {order!r}', source)
+        amplitude = _float(_require(entry, 'amplitude_m', where + '.', source), f'{where}.amplitude_m', source, 0.0)
+        phase = _float(entry.get('phase_deg', 0.0), f'{where}.phase_deg', source)
+        runout.append(RunoutHarmonic(plane, order, amplitude, math.radians(phase)))
+    speed = d.get('speed', {'times_s': [0.0], 'speeds_hz': [0.0]}) or {}
+    if not isinstance(speed, Mapping):
+        raise ProfileError('disturbances.speed', 'must be a mapping {times_s, speeds_hz}', source)
+    times = speed.get('times_s', [0.0])
+    speeds = speed.get('speeds_hz', [0.0])
+    for name, values in (('times_s', times), ('speeds_hz', speeds)):
+        if not isinstance(values, list) or not values:
+            raise ProfileError(f'disturbances.speed.{name}', f'must be a non-empty list, got {values!r}', source)
+        for v in values:
+            _float(v, f'disturbances.speed.{name}', source)
+    try:
+        schedule = SpeedSchedule(times, speeds)
+    except ProfileError as error:
+        raise ProfileError(f'disturbances.{error.parameter}', str(error).split(': ', 1)[1], source) from None
+    if profile is not None and schedule.max_speed_hz >= 0.5 * profile.control_rate_hz:
+        raise ProfileError('disturbances.speed.speeds_hz', 'exceeds the Nyquist rate of the control loop', source)
+    axial = _float(d.get('axial_force_n', 0.0), 'disturbances.axial_force_n', source)
+    return Disturbances(masses=masses, runout=runout, speed=schedule, axial_force_n=axial)
+
+
+def disturbances_to_parameters(d: Mapping[str, Any]) -> dict[str, Any]:
+    """Scenario ``disturbances`` mapping -> flat ROS parameters of plant_node (parallel arrays)."""
+    masses = d.get('masses', []) or []
+    runout = d.get('runout', []) or []
+    speed = d.get('speed', {}) or {}
+    params: dict[str, Any] = {
+        'unbalance.planes': [str(m['plane']) for m in masses],
+        'unbalance.masses_kg': [float(m['mass_kg']) for m in masses],
+        'unbalance.angles_deg': [float(m['angle_deg']) for m in masses],
+        'unbalance.radii_m': [float(m.get('radius_m', 0.0)) for m in masses],
+        'runout.planes': [str(r['plane']) for r in runout],
+        'runout.orders': [int(r['order']) for r in runout],
+        'runout.amplitudes_m': [float(r['amplitude_m']) for r in runout],
+        'runout.phases_deg': [float(r.get('phase_deg', 0.0)) for r in runout],
+        'speed.times_s': [float(t) for t in speed.get('times_s', [0.0])],
+        'speed.speeds_hz': [float(s) for s in speed.get('speeds_hz', [0.0])],
+        'axial_force_n': float(d.get('axial_force_n', 0.0)),
+    }
+    return params
+
+
+def disturbances_from_parameters(params: Mapping[str, Any], profile: RigProfile) -> Disturbances:
+    """Flat plant_node parameters (see :func:`disturbances_to_parameters`) -> :class:`Disturbances`."""
+    def array(name, default=()):
+        value = params.get(name, list(default))
+        return list(value) if value is not None else []
+
+    planes = array('unbalance.planes')
+    lengths = {n: len(array(n)) for n in ('unbalance.masses_kg', 'unbalance.angles_deg', 'unbalance.radii_m')}
+    for name, length in lengths.items():
+        if length != len(planes):
+            raise ProfileError(name, f'has {length} entries but unbalance.planes has {len(planes)}')
+    masses = [{'plane': p, 'mass_kg': m, 'angle_deg': a, **({'radius_m': r} if r > 0.0 else {})}
+              for p, m, a, r in zip(planes, array('unbalance.masses_kg'), array('unbalance.angles_deg'),
+                                    array('unbalance.radii_m'))]
+    rplanes = array('runout.planes')
+    for name in ('runout.orders', 'runout.amplitudes_m', 'runout.phases_deg'):
+        if len(array(name)) != len(rplanes):
+            raise ProfileError(name, f'has {len(array(name))} entries but runout.planes has {len(rplanes)}')
+    runout = [{'plane': p, 'order': int(o), 'amplitude_m': a, 'phase_deg': ph}
+              for p, o, a, ph in zip(rplanes, array('runout.orders'), array('runout.amplitudes_m'),
+                                     array('runout.phases_deg'))]
+    speed = {'times_s': array('speed.times_s', [0.0]), 'speeds_hz': array('speed.speeds_hz', [0.0])}
+    return disturbances_from_mapping({'masses': masses, 'runout': runout, 'speed': speed,
+                                      'axial_force_n': params.get('axial_force_n', 0.0)}, profile)

@@ -1,0 +1,184 @@
+"""Shared pytest fixtures for the AMB toolkit (repo-level ``test/``).
+
+Fixtures
+--------
+repo_root      Path of the checkout.
+install_dir    Path of the colcon install space; skips (fails under CI=true) if it is missing.
+ros_env        dict: a copy of os.environ with a ROS_DOMAIN_ID unique to this test (and to
+               concurrently running pytest processes), ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST.
+               The same values are also set on os.environ for the duration of the test, so an
+               in-process ``rclpy.init()`` and ``subprocess.Popen(..., env=ros_env)`` agree.
+ros_exe        ros_exe(pkg, exe) -> absolute path of install/<pkg>/lib/<pkg>/<exe>.
+ros_proc       ros_proc(argv, **popen_kwargs) -> Popen started with env=ros_env in its own
+               process group, stdout+stderr to a log file (``proc.log_path``); terminated
+               (SIGINT, then SIGKILL) at teardown.
+
+Everything here expects the environment of ``env.sh`` (``make test`` sources it).
+"""
+
+from __future__ import annotations
+
+import errno
+import fcntl
+import hashlib
+import os
+import signal
+import subprocess
+import sys
+import tempfile
+from pathlib import Path
+
+import pytest
+
+REPO_ROOT = Path(__file__).resolve().parent.parent
+INSTALL_DIR = REPO_ROOT / 'install'
+DOMAIN_MIN, DOMAIN_MAX = 1, 200
+_LOCK_DIR = Path(tempfile.gettempdir()) / 'amb-ros-domain-locks'
+
+
+def _install_problem() -> str | None:
+    if not (INSTALL_DIR / 'amb_interfaces').is_dir():
+        return (f'{INSTALL_DIR} has no colcon install space: run `make setup` '
+                '(scripts/setup.sh) first, then `make test` (or `source env.sh; pytest`).')
+    amen = os.environ.get('AMENT_PREFIX_PATH', '').split(os.pathsep)
+    if str(INSTALL_DIR / 'amb_interfaces') not in amen:
+        return ('the install space is not on AMENT_PREFIX_PATH: run the tests via `make test` '
+                'or `source env.sh` first.')
+    return None
+
+
+def _need_install():
+    problem = _install_problem()
+    if problem is not None:
+        if os.environ.get('CI', '').lower() in ('1', 'true', 'yes'):
+            pytest.fail(problem, pytrace=False)
+        pytest.skip(problem)
+
+
+# pytest.ini loads this file twice: as a plugin (`-p conftest`, so that src/*/test see the
+# fixtures too) and as test/'s own conftest. Fixtures may be defined twice; hooks only once.
+if not getattr(sys, '_amb_conftest_hooks', False):
+    sys._amb_conftest_hooks = True
+
+    def pytest_report_header(config):
+        problem = _install_problem()
+        return [f'amb install space: {"OK" if problem is None else "NOT USABLE - " + problem}',
+                f'RMW_IMPLEMENTATION={os.environ.get("RMW_IMPLEMENTATION", "")} '
+                f'ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")}']
+
+    def pytest_runtest_setup(item):
+        # Tests marked @pytest.mark.ros need the install space even without using ros_env.
+        if item.get_closest_marker('ros') is not None:
+            _need_install()
+
+
+@pytest.fixture(scope='session')
+def repo_root() -> Path:
+    return REPO_ROOT
+
+
+@pytest.fixture(scope='session')
+def install_dir() -> Path:
+    _need_install()
+    return INSTALL_DIR
+
+
+def _acquire_domain(nodeid: str):
+    """Lock a ROS domain id in DOMAIN_MIN..DOMAIN_MAX, starting from a hash of nodeid + pid.
+
+    The lock is an flock() on a per-id file, so it is shared between concurrent pytest
+    processes (xdist workers, two checkouts) and released automatically if a process dies.
+    """
+    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
+    span = DOMAIN_MAX - DOMAIN_MIN + 1
+    start = int(hashlib.sha1(f'{nodeid}:{os.getpid()}'.encode()).hexdigest(), 16) % span
+    for k in range(span):
+        domain = DOMAIN_MIN + (start + k) % span
+        fd = os.open(_LOCK_DIR / f'{domain}.lock', os.O_RDWR | os.O_CREAT, 0o666)
+        try:
+            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+        except OSError as exc:
+            os.close(fd)
+            if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
+                continue
+            raise
+        return domain, fd
+    raise RuntimeError(f'all ROS domain ids {DOMAIN_MIN}..{DOMAIN_MAX} are locked in {_LOCK_DIR}')
+
+
+@pytest.fixture
+def ros_env(request, install_dir, monkeypatch) -> dict:
+    domain, fd = _acquire_domain(request.node.nodeid)
+    try:
+        monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+        monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
+        monkeypatch.setenv('RMW_IMPLEMENTATION', os.environ.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp')
+        monkeypatch.setenv('PYTHONUNBUFFERED', '1')
+        yield dict(os.environ)
+    finally:
+        os.close(fd)  # releases the flock
+
+
+@pytest.fixture(scope='session')
+def ros_exe(install_dir):
+    def _exe(pkg: str, exe: str) -> str:
+        path = install_dir / pkg / 'lib' / pkg / exe
+        if not (path.is_file() and os.access(path, os.X_OK)):
+            raise FileNotFoundError(f'{path} is missing or not executable (rebuild: make build)')
+        return str(path)
+    return _exe
+
+
+@pytest.fixture
+def ros_proc(ros_env, tmp_path):
+    procs: list[subprocess.Popen] = []
+
+    def _start(argv, **kwargs) -> subprocess.Popen:
+        argv = [str(a) for a in argv]
+        log_path = tmp_path / f'proc{len(procs)}_{Path(argv[0]).name}.log'
+        kwargs.setdefault('env', ros_env)
+        kwargs.setdefault('stdin', subprocess.DEVNULL)
+        if 'stdout' not in kwargs:
+            log = open(log_path, 'wb')  # noqa: SIM115 - closed at teardown
+            kwargs['stdout'] = log
+            kwargs.setdefault('stderr', subprocess.STDOUT)
+        kwargs.setdefault('start_new_session', True)
+        proc = subprocess.Popen(argv, **kwargs)
+        proc.log_path = log_path
+        procs.append(proc)
+        return proc
+
+    yield _start
+
+    for proc in procs:
+        if proc.poll() is None:
+            try:
+                os.killpg(proc.pid, signal.SIGINT)
+                proc.wait(timeout=5)
+            except (ProcessLookupError, subprocess.TimeoutExpired):
+                try:
+                    os.killpg(proc.pid, signal.SIGKILL)
+                except ProcessLookupError:
+                    pass
+                proc.wait(timeout=5)
+        if proc.stdout is not None and not isinstance(proc.stdout, int):
+            try:
+                proc.stdout.close()
+            except Exception:  # noqa: BLE001
+                pass
+
+
+def read_log(proc) -> str:
+    """Text logged so far by a ros_proc() process (for assertion messages)."""
+    try:
+        return Path(proc.log_path).read_text(errors='replace')
+    except (OSError, AttributeError):
+        return ''
+
+
+# make `from conftest import read_log` unnecessary: expose it as a fixture too
+@pytest.fixture
+def proc_log():
+    return read_log
+
