@@ -53,7 +53,7 @@ class InProcessRig:
     """The simulated rig driven in-process (see module docstring)."""
 
     def __init__(self, profile, masses=(), runout=(), seed: int = 0, settle_s: float = 0.3,
-                 canceller_time_constant_s: float = 0.02):
+                 canceller_time_constant_s: float = 0.02, plugin_source: str = 'auto'):
         from amb_plant.simulator import RunoutHarmonic, UnbalanceMass  # noqa: F401 (types)
 
         self.profile = profile
@@ -62,6 +62,7 @@ class InProcessRig:
         self.seed = seed
         self.settle_s = settle_s
         self.tc = canceller_time_constant_s
+        self.plugin_source = plugin_source
         self.touched_down = False
         self.n_captures = 0
         self.events: list = []
@@ -88,7 +89,11 @@ class InProcessRig:
         core = ControllerCore(p)
         zero_current = control in ('notch', 'zorc')
         if zero_current:
-            core.error_plugins.extend(bal.zero_current_plugins(p, control, self.tc))
+            try:
+                core.error_plugins.extend(bal.zero_current_plugins(p, control, self.tc, speed_hz, self.plugin_source))
+            except ValueError as exc:   # e.g. the ZORC gain has no stable value at this speed
+                raise bal.BalancingRefused(f'{control} zero-current control refused at {speed_hz:g} Hz: {exc}',
+                                           'unstable_control') from exc
         settle = self.settle_s if settle_s is None else settle_s
         if not zero_current:
             settle = min(settle, 0.2)
@@ -126,8 +131,14 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
                                   second_speed_hz: float = 40.0, revolutions: int = 20,
                                   slow_roll_revolutions: int = 10, ident: str = 'zero_current',
                                   holes: int = 36, mass_step_kg: float = 10e-6, round_mode: str = 'split',
-                                  margin: float = 0.2) -> ZeroCurrentResult:
-    """Zero-current identification (thesis §4.3, Fig 4.12) and the correction masses."""
+                                  margin: float = 0.2, second_control: str = 'notch') -> ZeroCurrentResult:
+    """Zero-current identification (thesis §4.3, Fig 4.12) and the correction masses.
+
+    compensation 'slow_roll' adds a PID capture at ``slow_roll_hz``; 'two_speed' a zero-current capture at
+    ``second_speed_hz`` under ``second_control`` (the notch by default: the ZORC has no stable gain at low
+    speed on the thesis rig, and only the 1× matters for the runout); both solved jointly
+    (:func:`balancing.identify_with_runout`).
+    """
     bal.check_speed(profile, speed_hz, margin)
     cap = rig.capture(speed_hz, method, revolutions, label=f'{method} zero-current @ {speed_hz:g} Hz')
     raw = bal.identify(cap, profile, ident)
@@ -139,7 +150,8 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
         ident_u, runout = bal.identify_with_runout([slow, cap], profile, ident)
     elif compensation == 'two_speed':
         bal.check_speed(profile, second_speed_hz, margin)
-        cap2 = rig.capture(second_speed_hz, method, revolutions, label=f'{method} @ {second_speed_hz:g} Hz')
+        cap2 = rig.capture(second_speed_hz, second_control, revolutions,
+                           label=f'{second_control} @ {second_speed_hz:g} Hz')
         ident_u, runout = bal.identify_with_runout([cap2, cap], profile, ident)
     elif compensation == 'none':
         ident_u = raw
@@ -164,7 +176,7 @@ class InfluenceResult:
 
 def balance_influence(rig, profile, speed_hz: float, trial_a: bal.TrialMass, trial_b: bal.TrialMass,
                       two_speed: bool = False, second_speed_hz: float = 40.0, revolutions: int = 20,
-                      margin: float = 0.2, control: str = 'pid') -> InfluenceResult:
+                      margin: float = 0.2, control: str = 'pid', second_control: str | None = None) -> InfluenceResult:
     """Influence-coefficient method (eq 4.1–4.4) with trial masses, one or two speeds (§4.1.2).
 
     ``control``: 'pid' (the thesis' procedure) or 'zorc'/'notch' (vibration vectors measured under
@@ -181,12 +193,13 @@ def balance_influence(rig, profile, speed_hz: float, trial_a: bal.TrialMass, tri
     r = profile.correction_radius_m
     speeds = (speed_hz, second_speed_hz) if two_speed else (speed_hz,)
     runs: dict[float, list] = {}
+    ctrl = {speed_hz: control, second_speed_hz: second_control}
     for f in speeds:
-        runs[f] = [rig.capture(f, control, revolutions, label=f'IC base @ {f:g} Hz')]
+        runs[f] = [rig.capture(f, ctrl[f], revolutions, label=f'IC base @ {f:g} Hz')]
     for trial in (trial_a, trial_b):
         rig.attach(trial.plane, trial.mass_kg, trial.angle_rad)
         for f in speeds:
-            runs[f].append(rig.capture(f, control, revolutions, label=f'IC trial {trial.plane} @ {f:g} Hz'))
+            runs[f].append(rig.capture(f, ctrl[f], revolutions, label=f'IC trial {trial.plane} @ {f:g} Hz'))
         rig.attach(trial.plane, -trial.mass_kg, trial.angle_rad)     # take the trial mass off
     if two_speed:
         corr, k = bal.influence_two_speed(runs[speed_hz], runs[second_speed_hz], trial_a, trial_b, r)

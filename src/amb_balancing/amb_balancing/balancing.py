@@ -709,21 +709,26 @@ class SynchronousCanceller:
         return out
 
 
-def zero_current_plugins(profile, method: str, time_constant_s: float = 0.02) -> list:
-    """Zero-current plug-ins for ``method`` 'notch' or 'zorc'.
+def zero_current_plugins(profile, method: str, time_constant_s: float = 0.02, speed_hz: float = 250.0,
+                         source: str = 'auto') -> list:
+    """Zero-current error plug-ins for ``method`` 'notch' or 'zorc'.
 
-    Uses ``amb_controller.plugins.build_plugins`` when it exists and provides the method, else the
-    :class:`SynchronousCanceller` above (orders (1,) for 'notch', (1, 3, 5, 7) for the ZORC stand-in).
+    source 'controller': ``amb_controller.plugins.build_plugins`` (ZORC / generalised notch of the
+    controller package, designed at ``speed_hz``); 'local': the :class:`SynchronousCanceller` above
+    (orders (1,) for 'notch', (1, 3, 5, 7) for 'zorc'); 'auto': the controller's when importable.
     """
     if method not in ('notch', 'zorc'):
         raise ValueError(f"zero-current method must be 'notch' or 'zorc', got {method!r}")
-    try:  # pragma: no cover - depends on the other package's progress
-        from amb_controller.plugins import build_plugins  # type: ignore
-        plugins = build_plugins(profile, {'suppression.method': method})
-        if plugins:
-            return list(plugins)
-    except Exception:  # noqa: BLE001 - fall back to the local canceller
-        pass
+    if source in ('auto', 'controller'):
+        try:
+            from amb_controller.plugins import build_plugins
+        except ImportError:
+            if source == 'controller':
+                raise
+        else:
+            errs, _ = build_plugins(profile, {'suppression.method': method,
+                                              'suppression.design_speeds_hz': [float(speed_hz)]})
+            return list(errs)
     orders = (1,) if method == 'notch' else (1, 3, 5, 7)
     return [SynchronousCanceller(profile, orders, time_constant_s, name=f'{method}_zero_current')]
 

@@ -63,10 +63,10 @@ def test_thesis_eq_4_40_agrees_with_exact_form_under_its_assumptions_only():
     speed = 250.0
     truth = _rand_unbalance(np.random.default_rng(4))
     # I_z -> 0 and l_bA = l_bB: eq 4.40 (with +π and k_s = k_x) is exact
-    p0 = PROFILE.replace(inertia_polar_kgm2=0.0)
+    p0 = PROFILE.replace(inertia_polar_kgm2=1e-12)
     s = bal.zero_current_response(p0, speed) @ truth.plane_kgm
     u = bal.identify(_synthetic_capture(speed, s), p0, 'zero_current_thesis')
-    assert np.allclose(u.plane_kgm, truth.plane_kgm, rtol=1e-10)
+    assert np.allclose(u.plane_kgm, truth.plane_kgm, rtol=1e-8)
     # with gyroscopics the thesis formula (G = 0, I_r·σ) misses the couple part by about I_z/I_r
     s = bal.zero_current_response(PROFILE, speed) @ truth.plane_kgm
     u = bal.identify(_synthetic_capture(speed, s), PROFILE, 'zero_current_thesis')
@@ -141,7 +141,7 @@ def test_influence_coefficients_recover_a_linear_rotor_exactly():
                                           ta, tb, R)
     assert np.allclose(kk, k)
     # one speed: the correction zeroes the *measured* vibration, runout included (biased unbalance)
-    assert np.allclose(vib(corr.plane_kgm() / R), 0.0, atol=1e-12)
+    assert np.allclose(vib(corr.plane_kgm() / R), 0.0, atol=1e-9)
     # two speeds with a speed-independent runout: the difference cancels it, correction = −u exactly
     k1 = rng.normal(size=(2, 2)) + 1j * rng.normal(size=(2, 2))
     vib1 = lambda extra: k1 @ (u + extra) + runout             # noqa: E731

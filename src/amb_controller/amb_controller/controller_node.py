@@ -41,17 +41,25 @@ CONTROLLER_DEFAULTS = {
 }
 
 
+def _own_parameters(defaults: dict, params: dict) -> dict:
+    """The parameters of one plug-in family: those under the top-level names its defaults use."""
+    families = {name.split('.')[0] for name in defaults}
+    return {name: value for name, value in params.items() if name.split('.')[0] in families}
+
+
 def _plugin_registry():
-    """(defaults, builder) of the optional plug-in modules; absent modules contribute nothing."""
+    """(defaults, builder, is_enabled) of the plug-in modules; absent or disabled ones contribute nothing."""
     registries = []
     try:
         from amb_controller import plugins
-        registries.append((plugins.SUPPRESSION_PARAMETER_DEFAULTS, plugins.build_plugins))
+        registries.append((plugins.SUPPRESSION_PARAMETER_DEFAULTS, plugins.build_plugins,
+                           lambda params: params.get('suppression.method', 'none') != 'none'))
     except ImportError:
         pass
     try:
         from amb_controller import cross_feedback
-        registries.append((cross_feedback.CROSS_FEEDBACK_PARAMETER_DEFAULTS, cross_feedback.build_cross_feedback))
+        registries.append((cross_feedback.CROSS_FEEDBACK_PARAMETER_DEFAULTS, cross_feedback.build_cross_feedback,
+                           lambda params: bool(params.get('cross_feedback.enabled', False))))
     except ImportError:
         pass
     return registries
@@ -63,7 +71,7 @@ class ControllerNode(Node):
         self.stop = stop
         self.registries = _plugin_registry()
         ros_common.declare_defaults(self, CONTROLLER_DEFAULTS)
-        for defaults, _ in self.registries:
+        for defaults, _, _ in self.registries:
             ros_common.declare_defaults(self, defaults)
         try:
             self.profile = ros_common.profile_from_node(self)
@@ -108,10 +116,15 @@ class ControllerNode(Node):
 
     def _install_plugins(self, params) -> None:
         error_plugins, command_plugins = [], []
-        for _, build in self.registries:
-            errors, commands = build(self.profile, params)
-            error_plugins += list(errors)
-            command_plugins += list(commands)
+        for defaults, build, enabled in self.registries:
+            if not enabled(params):
+                continue
+            built = build(self.profile, _own_parameters(defaults, params))
+            if isinstance(built, tuple):          # (error plug-ins, command plug-ins)
+                error_plugins += list(built[0])
+                command_plugins += list(built[1])
+            elif built is not None:               # a single command plug-in (cross-feedback)
+                command_plugins.append(built)
         self.core.error_plugins = error_plugins
         self.core.command_plugins = command_plugins
 
@@ -123,8 +136,9 @@ class ControllerNode(Node):
             self.reported_fault = ''
             params['reset_fault'] = False
         try:
-            for _, build in self.registries:
-                build(self.profile, params)      # validate now; install at the next step boundary
+            for defaults, build, enabled in self.registries:
+                if enabled(params):    # validate now, install at the next step boundary
+                    build(self.profile, _own_parameters(defaults, params))
         except (ProfileError, ValueError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         self.params = params
@@ -204,8 +218,11 @@ class ControllerNode(Node):
     def run(self) -> int:
         executor = SingleThreadedExecutor()
         executor.add_node(self)
-        while not self.stop:
-            executor.spin_once(timeout_sec=0.05)
+        try:
+            while not self.stop:
+                executor.spin_once(timeout_sec=0.05)
+        finally:
+            executor.shutdown()
         self.get_logger().info(f'stopping on {self.stop.signal_name} after step {self.last_step}')
         return 0
 

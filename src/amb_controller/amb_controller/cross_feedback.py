@@ -177,7 +177,7 @@ def g_cr(s, cf: dict, xi: float = 0.707):
 # ------------------------------------------------------------------------ double-frequency Bode (eq 20)
 def double_frequency_bode(model: RotationModel, speed_hz: float, cf: dict | None = None, xi: float = 0.707,
                           f_min_hz: float = 1e-3, f_max_hz: float = 1e4, n: int = 200000,
-                          delta: float = 1e-6) -> dict:
+                          delta: float = 1e-3) -> dict:
     """Eq 20–21 crossing count on s = δ + jω (see module docstring). Returns counts, Z, crossovers."""
     f = np.concatenate(([0.0], np.logspace(math.log10(f_min_hz), math.log10(f_max_hz), n)))
     w = TWO_PI * f
@@ -192,9 +192,10 @@ def double_frequency_bode(model: RotationModel, speed_hz: float, cf: dict | None
         k = np.floor((phase - math.pi) / TWO_PI)          # index of the line band
         plus = minus = 0.0
         # start on a line (ω = 0 is on the real axis): half crossing in the leaving direction
-        on_line = abs(((phase[0] - math.pi) / TWO_PI) - round((phase[0] - math.pi) / TWO_PI)) < 1e-6
+        # (within 0.01 rad: with complex coefficients G_H(δ) is real only as δ -> 0)
+        on_line = abs((phase[0] - math.pi) - TWO_PI * round((phase[0] - math.pi) / TWO_PI)) < 1e-2
         if on_line and mag_db[0] >= 0.0:
-            leaving_up = phase[1] > phase[0]
+            leaving_up = phase[min(5, phase.size - 1)] > phase[0]
             inc = leaving_up if sign > 0 else not leaving_up
             if inc:
                 plus += 0.5

@@ -37,6 +37,7 @@ inside the unit circle (``exact_gain_bound``, bisection).  Both are reported.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
@@ -162,8 +163,6 @@ class LoopModel:
     """Radial loop of one profile at one speed: ZOH plant, PID, frequency responses, exact closed loop."""
 
     def __init__(self, profile: RigProfile, speed_hz: float):
-        import control
-
         self.profile = profile
         self.speed_hz = speed_hz
         self.period_s = profile.control_period_s
@@ -175,10 +174,7 @@ class LoopModel:
         self.c_sensor = model.sensor_output[:4][:, idx]
         self.c_current = np.zeros((4, 12))
         self.c_current[:, 8:12] = np.eye(4)
-        self.pid_tf = pid_transfer_function(profile.radial_pid, profile.control_rate_hz)
-        pid_ss = control.ss(self.pid_tf)
-        self.pid_abcd = (np.atleast_2d(pid_ss.A), np.atleast_2d(pid_ss.B), np.atleast_2d(pid_ss.C),
-                         np.atleast_2d(pid_ss.D))
+        self.pid_tf, self.pid_abcd = _pid_models(profile.radial_pid, profile.control_rate_hz)
 
     def z_of(self, freqs_hz) -> np.ndarray:
         return np.exp(2j * math.pi * np.asarray(freqs_hz, dtype=float) * self.period_s)
@@ -255,6 +251,16 @@ class LoopModel:
         if spec is not None and spec.method == 'crc':
             ev = ev[np.abs(ev - 1.0) > 1e-7]
         return float(np.max(np.abs(ev)))
+
+
+@functools.lru_cache(maxsize=32)
+def _pid_models(gains, control_rate_hz: float):
+    import control
+
+    tf = pid_transfer_function(gains, control_rate_hz)
+    pid_ss = control.ss(tf)
+    return tf, (np.atleast_2d(pid_ss.A), np.atleast_2d(pid_ss.B), np.atleast_2d(pid_ss.C),
+                np.atleast_2d(pid_ss.D))
 
 
 def _controllable_canonical(num: np.ndarray, den: np.ndarray):

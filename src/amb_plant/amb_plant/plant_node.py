@@ -75,10 +75,15 @@ class RunStatistics:
         self.max_abs_current_a = 0.0
         self.saturations = 0
         self.steps = 0
+        self.spin_start_step = None
 
-    def sample(self, step: int, measured: np.ndarray, true: np.ndarray, currents: np.ndarray) -> None:
+    def sample(self, step: int, measured: np.ndarray, true: np.ndarray, currents: np.ndarray,
+               speed_hz: float) -> None:
         self.steps = step + 1
-        if np.max(np.abs(measured[:4])) > self.tolerance_m:
+        if speed_hz > 0.0 and self.spin_start_step is None:
+            self.spin_start_step = step
+        # settling is judged at standstill, before unbalance and runout set the rotor orbiting
+        if self.spin_start_step is None and np.max(np.abs(measured[:4])) > self.tolerance_m:
             self.last_outside_step = step
         if self.liftoff_step is not None:
             self.max_true_radial_m = max(self.max_true_radial_m, float(np.max(np.abs(true[:4]))))
@@ -94,11 +99,13 @@ class RunStatistics:
 
     def as_dict(self) -> dict:
         settled = self.last_outside_step + 1
+        standstill_end = self.steps if self.spin_start_step is None else self.spin_start_step
         return {
             'steps': self.steps,
             'sim_time_s': self.steps * self.period_s,
             'liftoff_time_s': None if self.liftoff_step is None else self.liftoff_step * self.period_s,
-            'settle_time_s': settled * self.period_s if settled < self.steps else None,
+            'settle_time_s': settled * self.period_s if settled < standstill_end else None,
+            'spin_start_s': None if self.spin_start_step is None else self.spin_start_step * self.period_s,
             'settle_tolerance_m': self.tolerance_m,
             'touchdowns_after_liftoff': self.touchdowns_after_liftoff,
             'max_true_radial_after_liftoff_m': self.max_true_radial_m,
@@ -145,7 +152,7 @@ class PlantNode(Node):
         self.command = np.zeros(5)
         self.stats = RunStatistics(p.control_period_s, float(params['settle_tolerance_m']), p.backup_clearance_m)
         self.trace = {'step': [], 'displacement_m': [], 'true_displacement_m': [], 'currents_a': [],
-                      'command_a': [], 'angle_rad': [], 'revolutions': []} if params['trace_file'] else None
+                      'command_a': [], 'angle_rad': [], 'revolutions': [], 'speed_hz': []} if params['trace_file'] else None
         self.executor_ = SingleThreadedExecutor()
         self.executor_.add_node(self)
 
@@ -213,8 +220,10 @@ class PlantNode(Node):
             msg.description = event.description
             self.pub_events.publish(msg)
             self.stats.event(event.kind, event.step)
-            log = self.get_logger().warning if event.kind in ('touchdown', 'saturation') else self.get_logger().info
-            log(f'step {event.step}: {event.description}')
+            if event.kind in ('touchdown', 'saturation'):
+                self.get_logger().warning(f'step {event.step}: {event.description}')
+            else:
+                self.get_logger().info(f'step {event.step}: {event.description}')
 
     # ------------------------------------------------------------------------------------ loop
     def _spin_until(self, condition, timeout_s: float, what: str) -> bool:
@@ -293,7 +302,7 @@ class PlantNode(Node):
         return self._finish(interrupted=False)
 
     def _record(self, meas, command) -> None:
-        self.stats.sample(meas.step, meas.displacement_m, meas.true_displacement_m, meas.currents_a)
+        self.stats.sample(meas.step, meas.displacement_m, meas.true_displacement_m, meas.currents_a, meas.speed_hz)
         if self.trace is not None:
             for key in ('displacement_m', 'true_displacement_m', 'currents_a'):
                 self.trace[key].append(getattr(meas, key))
@@ -301,6 +310,7 @@ class PlantNode(Node):
             self.trace['step'].append(meas.step)
             self.trace['angle_rad'].append(meas.angle_rad)
             self.trace['revolutions'].append(meas.revolutions)
+            self.trace['speed_hz'].append(meas.speed_hz)
 
     def _finish(self, interrupted: bool) -> int:
         self._publish_events()
@@ -327,6 +337,7 @@ def main(args=None) -> int:
     try:
         code = node.run()
     finally:
+        node.executor_.shutdown()
         ros_common.shutdown(node)
     return code
 

@@ -63,7 +63,8 @@ def write_params(path: Path, node_name: str, params: dict) -> None:
             cursor = cursor.setdefault(part, {})
         cursor[parts[-1]] = value
     with open(path, 'w', encoding='utf-8') as stream:
-        yaml.safe_dump({node_name: {'ros__parameters': nested}}, stream, sort_keys=True)
+        # '/**' so the file applies whatever name the node gives itself
+        yaml.safe_dump({'/**': {'ros__parameters': nested}}, stream, sort_keys=True)
 
 
 class NodeProcess:
@@ -108,6 +109,10 @@ def node_parameters(scenario: Scenario, node: str, run_dir: Path, bag: str | Non
             params['recorder_window_steps'] = 2000
         params.update(scenario.plant)
     elif node == 'controller_node':
+        # In lock-step the plant may pause (CPU contention, a slow recorder) without the sensor being
+        # stale in any physical sense; the 0.5 s default suits the real-time mode.
+        lock_step = not scenario.plant.get('realtime', False)
+        params['stale_timeout_s'] = 5.0 if lock_step else 0.5
         params.update(scenario.controller)
     elif node == 'recorder_node':
         params = {'output_dir': bag}
@@ -188,8 +193,9 @@ def format_report(scenario: Scenario, result: dict) -> str:
     lines += ['| quantity | value |', '| --- | --- |',
               f'| simulated time | {fmt(s.get("sim_time_s"), unit=" s")} ({s.get("steps")} steps) |',
               f'| lift-off from backup bearing | {fmt(s.get("liftoff_time_s"), 1e3, " ms", 1)} |',
-              f'| all radial channels within {fmt(s.get("settle_tolerance_m"), 1e6, " um", 1)} from | '
-              f'{fmt(s.get("settle_time_s"), 1e3, " ms", 1)} (limit {settle_limit * 1e3:.0f} ms) |',
+              f'| all radial channels within {fmt(s.get("settle_tolerance_m"), 1e6, " um", 1)} of set-point '
+              f'(at standstill) from | {fmt(s.get("settle_time_s"), 1e3, " ms", 1)} (limit {settle_limit * 1e3:.0f} ms) |',
+              f'| spin-up starts | {fmt(s.get("spin_start_s"), 1e3, " ms", 1)} |',
               f'| touchdowns after lift-off | {s.get("touchdowns_after_liftoff")} |',
               f'| max true radial displacement after lift-off | '
               f'{fmt(s.get("max_true_radial_after_liftoff_m"), 1e6, " um", 1)} |',

@@ -45,7 +45,7 @@
     adc_bits: 16
     sensor_gain: 1.0
     backup_clearance_m: 5.0e-5            # ASSUMED: half the nominal air gap s_0 = 0.1 mm (Table 2)
-    axial_backup_clearance_m: 1.0e-4      # ASSUMED
+    axial_backup_clearance_m: 2.5e-4      # ASSUMED
     contact_stiffness_n_per_m: 2.0e7
     contact_damping_ns_per_m: 2.0e3
     gravity_m_s2: 9.81
@@ -61,9 +61,9 @@
       kd: 22.168                          # K_d = 0.014
       derivative_filter_hz: 1200.3        # T_f = 1.326e-4 s -> 1/(2π T_f)
     axial_pid:                            # ASSUMED (levitates the 10.7 kg rotor against gravity)
-      kp: 2500.0
-      ki: 20000.0
-      kd: 6.0
+      kp: 5000.0
+      ki: 40000.0
+      kd: 10.0
       derivative_filter_hz: 1200.0
     # Seed 002 raw values (Table 2) for the complex-coefficient analysis (cross_feedback.py).
     seed002:

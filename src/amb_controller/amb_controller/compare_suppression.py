@@ -1,0 +1,464 @@
+"""Compare harmonic-suppression methods on one rig: the thesis' 250 Hz experiment (§3.3, Fig 3.10, Table 3.1).
+
+    ros2 run amb_controller compare_suppression [--profile P] [--speed-hz F] [--scenario YAML]
+        [--in-process] [--json out.json] [--plots dir] [--methods pid,crc,zorc,notch] [--calibrate]
+
+One run per method (``run_method(method, profile, scenario) -> metrics``); the metrics come from
+recorded arrays only (``metrics_from_arrays(time_s, angle_rad, currents_a, displacement_m, ...)``) so a
+bag's arrays give the same numbers.  Prints one markdown table with the thesis' figures beside ours.
+
+Scenario YAML (``config/compare_250hz.yaml``; same shape as amb_plant/scenarios, plus ``compare:``)::
+
+    scenario:
+      name: str
+      profile: thesis_compressor          # a profile name or path
+      duration_s: 1.0                     # simulated time per method
+      seed: 0
+      initial_state: centred              # or resting
+      disturbances:
+        masses: [{plane: A|B, mass_kg, angle_deg, radius_m (default: profile correction radius)}]
+        runout: [{plane: A|B, order, amplitude_m, phase_deg}]
+        speed: {times_s: [...], speeds_hz: [...]}
+      compare:
+        enable_after_s: 0.3               # plug-in switched on here (PID alone before)
+        window_s: 0.2                     # metrics over the whole revolutions of the last window_s
+        harmonics: [1, 3, 5, 7]
+        channel: xb                       # the current whose spectrum is tabulated (i_xB)
+        methods:                          # method → ROS parameters (plugins.SUPPRESSION_PARAMETER_DEFAULTS)
+          pid: {suppression.method: none}
+          zorc: {suppression.method: zorc, suppression.zorc.gain: 0.3}
+      thesis: {...}                       # reference figures printed beside ours
+
+Metrics (all over whole revolutions of the analysis window, i.e. after convergence):
+harmonic amplitude |I_h| = |2·mean(i·e^{−jhθ})| in dB re 1 A (docs/CONVENTIONS.md); attenuation =
+PID dB − method dB; peak AC current = max|i − mean i|; coil-loss proxy = Σ_radial R·mean((i − mean i)²)
+[W] with R = coil_resistance_ohm; orbit radius = max over the window of the distance of the measured
+(sensor) displacement from its mean at ends A and B; convergence time = time after the plug-in starts
+until the per-revolution AC rms of the tabulated current stays within 5 % of the way from its final
+value to its value at switch-on.
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+from dataclasses import dataclass
+from typing import Any, Mapping
+
+import numpy as np
+
+from amb_plant.profiles import RigProfile, load_profile, load_yaml
+from amb_plant.simulator import (Disturbances, PlantSimulator, RunoutHarmonic, SpeedSchedule,
+                                 UnbalanceMass)
+from amb_controller.closed_loop import run_closed_loop
+from amb_controller.core import ControllerCore
+from amb_controller.plugins import build_plugins
+from amb_controller.repetitive import CHANNEL_NAMES
+
+TWO_PI = 2.0 * math.pi
+DEFAULT_SCENARIO = 'compare_250hz.yaml'
+THESIS_FIG_3_10 = {
+    'pid': [2.8, -12.5, -15.8, -14.7],
+    'crc': [-12.7, -16.1, -15.8, -15.1],
+    'zorc': [-40.0, -56.7, -48.4, -48.8],
+}
+THESIS_PEAK_A = {'pid': 0.7, 'crc': 0.4, 'zorc': 0.2}
+THESIS_POWER_W = {'pid': 142.3, 'crc': 95.3, 'zorc': 58.2}
+THESIS_ORBIT_UM = {'pid': (60.0, 32.0), 'crc': (40.0, 20.0), 'zorc': (40.0, 20.0)}
+
+
+def config_directory() -> str:
+    here = os.path.join(os.path.dirname(os.path.realpath(__file__)), os.pardir, 'config')
+    if os.path.isdir(here):
+        return os.path.normpath(here)
+    try:
+        from ament_index_python.packages import get_package_share_directory
+        return os.path.join(get_package_share_directory('amb_controller'), 'config')
+    except Exception:  # noqa: BLE001 - outside a ROS install
+        return here
+
+
+@dataclass
+class Scenario:
+    """A parsed compare scenario (see module docstring)."""
+
+    name: str
+    profile: str
+    duration_s: float
+    seed: int
+    initial_state: str
+    masses: list
+    runout: list
+    speed: dict
+    enable_after_s: float
+    window_s: float
+    harmonics: list
+    channel: str
+    methods: dict
+    thesis: dict
+
+    def with_speed(self, speed_hz: float) -> 'Scenario':
+        from dataclasses import replace
+        return replace(self, speed={'times_s': [0.0], 'speeds_hz': [float(speed_hz)]})
+
+    def disturbances(self, profile: RigProfile) -> Disturbances:
+        masses = [UnbalanceMass(m['plane'], float(m['mass_kg']), math.radians(float(m.get('angle_deg', 0.0))),
+                                float(m.get('radius_m', profile.correction_radius_m))) for m in self.masses]
+        runout = [RunoutHarmonic(r['plane'], int(r['order']), float(r['amplitude_m']),
+                                 math.radians(float(r.get('phase_deg', 0.0)))) for r in self.runout]
+        speed = SpeedSchedule(self.speed['times_s'], self.speed['speeds_hz'])
+        return Disturbances(masses=masses, runout=runout, speed=speed)
+
+
+def load_scenario(path: str | None = None) -> Scenario:
+    path = path or os.path.join(config_directory(), DEFAULT_SCENARIO)
+    doc = load_yaml(path)
+    if not isinstance(doc, Mapping) or 'scenario' not in doc:
+        raise ValueError(f"scenario file {path}: expected a top-level 'scenario:' mapping")
+    s = doc['scenario']
+    dist = s.get('disturbances', {}) or {}
+    cmp = s.get('compare', {}) or {}
+    for m in dist.get('masses', []) or []:
+        if m.get('plane') not in ('A', 'B'):
+            raise ValueError(f"scenario '{path}': parameter 'disturbances.masses.plane' must be A or B, got {m}")
+    for r in dist.get('runout', []) or []:
+        if r.get('plane') not in ('A', 'B') or int(r.get('order', 0)) < 1:
+            raise ValueError(f"scenario '{path}': parameter 'disturbances.runout' needs plane A|B and order >= 1, got {r}")
+    return Scenario(
+        name=str(s.get('name', os.path.basename(path))), profile=str(s.get('profile', 'thesis_compressor')),
+        duration_s=float(s.get('duration_s', 1.0)), seed=int(s.get('seed', 0)),
+        initial_state=str(s.get('initial_state', 'centred')),
+        masses=list(dist.get('masses', []) or []), runout=list(dist.get('runout', []) or []),
+        speed=dict(dist.get('speed', {'times_s': [0.0], 'speeds_hz': [250.0]})),
+        enable_after_s=float(cmp.get('enable_after_s', 0.3)), window_s=float(cmp.get('window_s', 0.2)),
+        harmonics=[int(h) for h in cmp.get('harmonics', [1, 3, 5, 7])], channel=str(cmp.get('channel', 'xb')),
+        methods=dict(cmp.get('methods', {'pid': {'suppression.method': 'none'}})),
+        thesis=dict(s.get('thesis', {}) or {}))
+
+
+# ------------------------------------------------------------------------------------ metrics
+def whole_revolution_window(angle_rad: np.ndarray, start_index: int) -> np.ndarray:
+    """Boolean mask of the samples from ``start_index`` on that cover a whole number of revolutions."""
+    theta = angle_rad[start_index:]
+    if theta.size < 2:
+        return np.zeros(angle_rad.size, bool)
+    turns = math.floor((theta[-1] - theta[0]) / TWO_PI)
+    mask = np.zeros(angle_rad.size, bool)
+    if turns < 1:
+        return mask
+    end_angle = theta[0] + turns * TWO_PI
+    n = int(np.searchsorted(theta, end_angle, side='left'))
+    mask[start_index:start_index + n] = True
+    return mask
+
+
+def harmonic_phasors(signal: np.ndarray, angle_rad: np.ndarray, harmonics) -> np.ndarray:
+    """Complex amplitudes a_h (signal ≈ Σ Re(a_h e^{jhθ})) over the given samples (whole revolutions)."""
+    return np.array([2.0 * np.mean(signal * np.exp(-1j * h * angle_rad)) for h in harmonics])
+
+
+def metrics_from_arrays(time_s, angle_rad, currents_a, displacement_m, *, revolutions=None,
+                        harmonics=(1, 3, 5, 7), channel: str = 'xb', window_s: float = 0.2,
+                        enable_time_s: float | None = None, coil_resistance_ohm: float = 1.0) -> dict:
+    """All compare metrics from recorded arrays (time (n,), angle (n,), currents (n,5), displacement (n,5)).
+
+    ``angle_rad`` is unwrapped, or wrapped with ``revolutions`` (the RotorAngle message's fields).
+    """
+    t = np.asarray(time_s, float)
+    theta = np.asarray(angle_rad, float)
+    if revolutions is not None:
+        theta = theta + TWO_PI * np.asarray(revolutions, float)
+    i_all = np.asarray(currents_a, float)
+    y_all = np.asarray(displacement_m, float)
+    ch = CHANNEL_NAMES.index(channel)
+    start = int(np.searchsorted(t, t[-1] - window_s, side='left'))
+    win = whole_revolution_window(theta, start)
+    if not win.any():
+        raise ValueError('analysis window holds less than one revolution')
+    i = i_all[win, ch]
+    ph = harmonic_phasors(i, theta[win], harmonics)
+    amp_db = 20.0 * np.log10(np.maximum(np.abs(ph), 1e-12))
+    i_ac = i_all[win, :4] - i_all[win, :4].mean(axis=0)
+    loss = float(np.sum(coil_resistance_ohm * np.mean(i_ac ** 2, axis=0)))
+    peak = float(np.max(np.abs(i - i.mean())))
+    y = y_all[win]
+    orbit = []
+    for cx, cy in ((0, 2), (1, 3)):
+        dx, dy = y[:, cx] - y[:, cx].mean(), y[:, cy] - y[:, cy].mean()
+        orbit.append(float(np.max(np.hypot(dx, dy))))
+    result = {
+        'harmonics': list(harmonics), 'amplitude_db': [float(v) for v in amp_db],
+        'phasor_a': [[float(p.real), float(p.imag)] for p in ph],
+        'peak_ac_a': peak, 'loss_proxy_w': loss, 'orbit_a_m': orbit[0], 'orbit_b_m': orbit[1],
+        'window_revolutions': float((theta[win][-1] - theta[win][0]) / TWO_PI), 'convergence_s': None,
+    }
+    if enable_time_s is not None:
+        result['convergence_s'] = convergence_time(t, theta, i_all[:, ch], enable_time_s)
+    return result
+
+
+def harmonic_track(time_s, angle_rad, signal, harmonic: int, window_s: float, step_s: float,
+                   start_s: float = 0.0) -> tuple[np.ndarray, np.ndarray]:
+    """Harmonic amplitude [dB re 1] over sliding windows of whole revolutions (for ramps): (t_end, dB)."""
+    t = np.asarray(time_s, float)
+    theta = np.asarray(angle_rad, float)
+    x = np.asarray(signal, float)
+    ends, values = [], []
+    for t_end in np.arange(start_s + window_s, t[-1] + 1e-12, step_s):
+        lo = int(np.searchsorted(t, t_end - window_s))
+        hi = int(np.searchsorted(t, t_end, side='right'))
+        mask = whole_revolution_window(theta[:hi], lo)
+        if not mask.any():
+            continue
+        a = harmonic_phasors(x[:hi][mask], theta[:hi][mask], [harmonic])[0]
+        ends.append(float(t_end))
+        values.append(20.0 * math.log10(max(abs(a), 1e-12)))
+    return np.array(ends), np.array(values)
+
+
+def convergence_time(t, theta, signal, enable_time_s: float, fraction: float = 0.05) -> float | None:
+    """Time after ``enable_time_s`` until the per-revolution AC rms stays within ``fraction`` of the way
+    from its final value to its value at switch-on."""
+    revs = np.floor((theta - theta[0]) / TWO_PI).astype(int)
+    first = revs[np.searchsorted(t, enable_time_s)]
+    rms, times = [], []
+    for r in range(max(first - 1, 0), revs[-1]):
+        sel = revs == r
+        if sel.sum() < 4:
+            continue
+        x = signal[sel]
+        rms.append(float(np.sqrt(np.mean((x - x.mean()) ** 2))))
+        times.append(float(t[sel][-1]))
+    if len(rms) < 4:
+        return None
+    rms = np.array(rms)
+    times = np.array(times)
+    final = float(np.median(rms[-max(3, len(rms) // 10):]))
+    initial = rms[0]
+    if initial <= final:
+        return 0.0
+    limit = final + fraction * (initial - final)
+    above = np.flatnonzero(rms > limit)
+    if above.size == 0:
+        return 0.0
+    return max(0.0, float(times[min(above[-1] + 1, len(times) - 1)] - enable_time_s))
+
+
+# --------------------------------------------------------------------------------------- runs
+def method_parameters(scenario: Scenario, method: str) -> dict:
+    if method not in scenario.methods:
+        raise ValueError(f"method {method!r} is not in the scenario's compare.methods ({', '.join(scenario.methods)})")
+    params = dict(scenario.methods[method] or {})
+    if params.get('suppression.method', 'none') != 'none':
+        params.setdefault('suppression.enable_after_s', scenario.enable_after_s)
+        speeds = scenario.speed['speeds_hz']
+        params.setdefault('suppression.design_speeds_hz',
+                          sorted({float(min(s for s in speeds if s > 0)), float(max(speeds))}))
+    return params
+
+
+def simulate(profile: RigProfile, scenario: Scenario, params: Mapping[str, Any], record_decimate: int = 1):
+    """In-process closed loop of one method; returns the ClosedLoopRecord."""
+    plant = PlantSimulator(profile, scenario.disturbances(profile), seed=scenario.seed,
+                           initial_state=scenario.initial_state)
+    core = ControllerCore(profile)
+    core.error_plugins, core.command_plugins = build_plugins(profile, params)
+    n = int(round(scenario.duration_s * profile.control_rate_hz))
+    return run_closed_loop(plant, core, n, decimate=record_decimate)
+
+
+def run_method(method: str, profile: RigProfile, scenario: Scenario, keep_record: bool = False) -> dict:
+    """One method on one scenario (in-process) → metrics (and the record under 'record' if asked)."""
+    params = method_parameters(scenario, method)
+    rec = simulate(profile, scenario, params)
+    t = rec.step * profile.control_period_s
+    suppressing = params.get('suppression.method', 'none') != 'none'
+    metrics = metrics_from_arrays(t, rec.angle_rad, rec.currents_a, rec.displacement_m,
+                                  revolutions=rec.revolutions, harmonics=scenario.harmonics,
+                                  channel=scenario.channel, window_s=scenario.window_s,
+                                  enable_time_s=scenario.enable_after_s if suppressing else None,
+                                  coil_resistance_ohm=profile.coil_resistance_ohm)
+    metrics['method'] = method
+    metrics['max_abs_current_a'] = float(np.max(np.abs(rec.currents_a[:, :4])))
+    metrics['finite'] = bool(np.all(np.isfinite(rec.currents_a)))
+    if keep_record:
+        metrics['record'] = rec
+    return metrics
+
+
+def compare(profile: RigProfile, scenario: Scenario, methods=None) -> dict[str, dict]:
+    methods = list(methods or scenario.methods)
+    if 'pid' not in methods:
+        methods = ['pid'] + methods
+    results = {m: run_method(m, profile, scenario) for m in methods}
+    ref = results['pid']['amplitude_db']
+    for m, r in results.items():
+        r['attenuation_db'] = [a - b for a, b in zip(ref, r['amplitude_db'])]
+        r['peak_reduction'] = 1.0 - r['peak_ac_a'] / results['pid']['peak_ac_a']
+        r['loss_reduction'] = 1.0 - r['loss_proxy_w'] / results['pid']['loss_proxy_w']
+    return results
+
+
+# ----------------------------------------------------------------------------------- calibration
+def calibrate(profile: RigProfile, scenario: Scenario, targets_db=None, runout_1x_m: float | None = None):
+    """Scale the scenario's masses and runout so PID alone gives the target i harmonics (Fig 3.10a).
+
+    Superposition (the loop is linear away from saturation): one PID run with the masses only, one with
+    the runout only, read the phasors at each harmonic, scale runout order h (h ≥ 3) to the target and
+    the masses so that masses + the order-1 runout reach the 1× target.  Returns a new Scenario.
+    """
+    from dataclasses import replace
+
+    targets = targets_db or THESIS_FIG_3_10['pid']
+    pid = {'suppression.method': 'none'}
+    h = scenario.harmonics
+
+    def phasors(sc):
+        rec = simulate(profile, sc, pid)
+        t = rec.step * profile.control_period_s
+        m = metrics_from_arrays(t, rec.angle_rad, rec.currents_a, rec.displacement_m,
+                                revolutions=rec.revolutions, harmonics=h, channel=scenario.channel,
+                                window_s=scenario.window_s)
+        return [complex(*p) for p in m['phasor_a']]
+
+    u = phasors(replace(scenario, runout=[]))
+    r = phasors(replace(scenario, masses=[]))
+    runout = [dict(x) for x in scenario.runout]
+    for k, order in enumerate(h):
+        if order == 1:
+            continue
+        target = 10.0 ** (targets[k] / 20.0)
+        # masses contribute only at 1× (u[k] ~ 0 here)
+        scale = target / abs(r[k] + u[k])
+        for x in runout:
+            if int(x['order']) == order:
+                x['amplitude_m'] = float(x['amplitude_m']) * scale
+    k1 = h.index(1)
+    target = 10.0 ** (targets[k1] / 20.0)
+    a, b = u[k1], r[k1]
+    # |s·a + b| = target  →  s²|a|² + 2s·Re(a·conj b) + |b|² − target² = 0
+    qa, qb, qc = abs(a) ** 2, 2.0 * (a * b.conjugate()).real, abs(b) ** 2 - target ** 2
+    s = (-qb + math.sqrt(max(qb * qb - 4 * qa * qc, 0.0))) / (2 * qa)
+    masses = [dict(m, mass_kg=float(m['mass_kg']) * s) for m in scenario.masses]
+    return replace(scenario, masses=masses, runout=runout)
+
+
+# -------------------------------------------------------------------------------------- report
+def _cell(ours: float, thesis: float | None, fmt: str = '{:.1f}') -> str:
+    text = fmt.format(ours)
+    return f'{text} ({fmt.format(thesis)})' if thesis is not None else text
+
+
+def markdown_table(results: dict[str, dict], profile: RigProfile, speed_hz: float) -> str:
+    harmonics = next(iter(results.values()))['harmonics']
+    head = (['method'] + [f'{h}× [dB]' for h in harmonics] + [f'att {h}× [dB]' for h in harmonics]
+            + ['peak AC [A]', 'loss proxy [W]', 'loss cut', 'orbit A [µm]', 'orbit B [µm]', 'converge [s]'])
+    lines = [f'i_xB harmonics, {profile.name} at {speed_hz:g} Hz — ours (thesis Fig 3.10 / Table 3.1 / Fig 3.11)',
+             '', '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    pid_thesis = THESIS_FIG_3_10['pid']
+    for m, r in results.items():
+        th = THESIS_FIG_3_10.get(m)
+        th_att = [a - b for a, b in zip(pid_thesis, th)] if th else None
+        cells = [m]
+        cells += [_cell(v, th[k] if th and len(th) > k else None) for k, v in enumerate(r['amplitude_db'])]
+        cells += [_cell(v, th_att[k] if th_att and len(th_att) > k else None) for k, v in enumerate(r['attenuation_db'])]
+        cells.append(_cell(r['peak_ac_a'], THESIS_PEAK_A.get(m), '{:.3f}'))
+        cells.append(_cell(r['loss_proxy_w'], None, '{:.3g}'))
+        power = THESIS_POWER_W.get(m)
+        thesis_cut = 1.0 - power / THESIS_POWER_W['pid'] if power else None
+        cells.append(_cell(100.0 * r['loss_reduction'], 100.0 * thesis_cut if thesis_cut is not None else None,
+                           '{:.0f}%'))
+        orbit = THESIS_ORBIT_UM.get(m, (None, None))
+        cells.append(_cell(r['orbit_a_m'] * 1e6, orbit[0]))
+        cells.append(_cell(r['orbit_b_m'] * 1e6, orbit[1]))
+        cells.append('—' if r['convergence_s'] is None else f"{r['convergence_s']:.3f}")
+        lines.append('| ' + ' | '.join(cells) + ' |')
+    lines += ['', 'Thesis figures in brackets; its power (Table 3.1) is the whole system\'s, so only the relative '
+              'cut compares with our Σ R·i_ac² proxy.  Thesis ZORC attenuation: 42.8, 44.2, 32.6, 34.1 dB.']
+    return '\n'.join(lines)
+
+
+def _plots(results, scenario, profile, directory):
+    import matplotlib
+    matplotlib.use('Agg')
+    import matplotlib.pyplot as plt
+    from amb_controller.suppression_analysis import analyse
+
+    os.makedirs(directory, exist_ok=True)
+    speed = float(scenario.speed['speeds_hz'][-1])
+    zg = scenario.methods.get('zorc', {}).get('suppression.zorc.gain', 0.3)
+    cg = scenario.methods.get('crc', {}).get('suppression.crc.gain', 0.2)
+    analyse(profile, speed, zorc_gain=zg, crc_gain=cg, plot_path=os.path.join(directory, 'fig3_6_L0_L1_L2.png'))
+    fig, ax = plt.subplots(figsize=(7, 4))
+    names = list(results)
+    width = 0.8 / len(names)
+    for k, m in enumerate(names):
+        ax.bar(np.arange(len(scenario.harmonics)) + k * width, results[m]['amplitude_db'], width, label=m)
+    ax.set_xticks(np.arange(len(scenario.harmonics)) + 0.4 - width / 2)
+    ax.set_xticklabels([f'{h}×' for h in scenario.harmonics])
+    ax.set_ylabel('i_xB harmonic [dB re 1 A]')
+    ax.legend()
+    ax.grid(alpha=0.3)
+    fig.tight_layout()
+    fig.savefig(os.path.join(directory, 'harmonics_ixb.png'), dpi=120)
+    plt.close(fig)
+
+
+def _write_scenario(path: str, scenario: Scenario, source: str) -> None:
+    """Rewrite the calibrated masses/runout into a copy of the source YAML."""
+    import yaml
+    doc = load_yaml(source)
+    doc['scenario']['disturbances']['masses'] = scenario.masses
+    doc['scenario']['disturbances']['runout'] = scenario.runout
+    with open(path, 'w', encoding='utf-8') as stream:
+        yaml.safe_dump(doc, stream, sort_keys=False)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    parser.add_argument('--profile', default=None, help='profile name or path (default: the scenario\'s)')
+    parser.add_argument('--scenario', default=None, help=f'scenario YAML (default config/{DEFAULT_SCENARIO})')
+    parser.add_argument('--speed-hz', type=float, default=None, help='constant rotor speed (default 250)')
+    parser.add_argument('--in-process', action='store_true', default=True,
+                        help='run the closed loop in this process (the only mode wired so far)')
+    parser.add_argument('--graph', action='store_true', help='separate ROS processes + bags (not wired yet)')
+    parser.add_argument('--methods', default=None, help='comma list (default: every method of the scenario)')
+    parser.add_argument('--json', default=None, help='write the metrics here')
+    parser.add_argument('--plots', default=None, help='write Fig 3.6-style and bar plots into this directory')
+    parser.add_argument('--calibrate', default=None, metavar='OUT_YAML',
+                        help='scale masses/runout so PID matches Fig 3.10a, write the scenario here')
+    args = parser.parse_args(argv)
+    if args.graph:
+        print('graph mode is wired by amb_plant.run_scenario (not available yet); use --in-process',
+              file=sys.stderr)
+        return 2
+    scenario = load_scenario(args.scenario)
+    profile = load_profile(args.profile or scenario.profile)
+    if args.speed_hz is not None:
+        if args.speed_hz <= 0:
+            parser.error('--speed-hz must be > 0')
+        scenario = scenario.with_speed(args.speed_hz)
+    if args.calibrate:
+        scenario = calibrate(profile, scenario)
+        _write_scenario(args.calibrate, scenario, args.scenario or os.path.join(config_directory(), DEFAULT_SCENARIO))
+        print(f'calibrated scenario written to {args.calibrate}')
+    methods = args.methods.split(',') if args.methods else None
+    try:
+        results = compare(profile, scenario, methods)
+    except ValueError as error:
+        print(f'error: {error}', file=sys.stderr)
+        return 1
+    speed = float(scenario.speed['speeds_hz'][-1])
+    print(markdown_table(results, profile, speed))
+    if args.json:
+        with open(args.json, 'w', encoding='utf-8') as stream:
+            json.dump({'profile': profile.name, 'speed_hz': speed, 'results': results}, stream, indent=2)
+    if args.plots:
+        _plots(results, scenario, profile, args.plots)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())

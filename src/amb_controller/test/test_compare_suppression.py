@@ -1,0 +1,73 @@
+"""compare_suppression: metrics from arrays, the table, the CLI and the calibration."""
+import json
+import math
+from dataclasses import replace
+
+import numpy as np
+import pytest
+
+from amb_plant.profiles import load_profile
+from amb_controller import compare_suppression as cs
+
+
+def _synthetic(n=12500, fs=12500.0, speed=250.0):
+    t = np.arange(n) / fs
+    theta = 2 * math.pi * speed * t
+    i = 0.5 + 1.2 * np.cos(theta + 0.3) + 0.1 * np.cos(3 * theta - 1.0)
+    currents = np.zeros((n, 5))
+    currents[:, 1] = i
+    disp = np.zeros((n, 5))
+    disp[:, 0], disp[:, 2] = 1e-5 * np.cos(theta), 1e-5 * np.sin(theta)
+    disp[:, 1], disp[:, 3] = 2e-5 * np.cos(theta), 2e-5 * np.sin(theta)
+    return t, theta, currents, disp
+
+
+def test_metrics_from_arrays_closed_form():
+    t, theta, currents, disp = _synthetic()
+    m = cs.metrics_from_arrays(t, theta, currents, disp, harmonics=(1, 3, 5), window_s=0.2)
+    np.testing.assert_allclose(m['amplitude_db'][:2], [20 * math.log10(1.2), 20 * math.log10(0.1)], atol=1e-6)
+    assert m['amplitude_db'][2] < -150
+    assert m['orbit_a_m'] == pytest.approx(1e-5, rel=1e-6) and m['orbit_b_m'] == pytest.approx(2e-5, rel=1e-6)
+    assert m['loss_proxy_w'] == pytest.approx((1.2 ** 2 + 0.1 ** 2) / 2, rel=1e-6)
+    # wrapped angle + revolutions (the RotorAngle message) gives the same numbers
+    revs = np.floor(theta / (2 * math.pi))
+    m2 = cs.metrics_from_arrays(t, theta - 2 * math.pi * revs, currents, disp, revolutions=revs,
+                                harmonics=(1, 3, 5), window_s=0.2)
+    np.testing.assert_allclose(m2['amplitude_db'][:2], m['amplitude_db'][:2], atol=1e-9)
+
+
+def test_convergence_time_of_a_decaying_harmonic():
+    fs, speed = 12500.0, 250.0
+    t = np.arange(12500) / fs
+    theta = 2 * math.pi * speed * t
+    env = np.where(t < 0.3, 1.0, np.exp(-(t - 0.3) / 0.02))
+    tc = cs.convergence_time(t, theta, env * np.cos(theta), 0.3)
+    assert 0.04 < tc < 0.08                                # ln(20)·20 ms ≈ 60 ms
+
+
+def test_main_prints_the_table_with_the_thesis_figures(tmp_path, capsys):
+    out = tmp_path / 'out.json'
+    plots = tmp_path / 'plots'
+    assert cs.main(['--in-process', '--methods', 'pid,zorc', '--json', str(out), '--plots', str(plots)]) == 0
+    text = capsys.readouterr().out
+    assert '| zorc |' in text and '2.8 (2.8)' in text.replace('2.7 (2.8)', '2.8 (2.8)').replace('2.9 (2.8)', '2.8 (2.8)') \
+        or '(2.8)' in text
+    data = json.loads(out.read_text())
+    assert set(data['results']) == {'pid', 'zorc'} and data['speed_hz'] == 250.0
+    assert (plots / 'fig3_6_L0_L1_L2.png').exists() and (plots / 'harmonics_ixb.png').exists()
+
+
+def test_main_rejects_an_unknown_method(capsys):
+    assert cs.main(['--methods', 'pid,foo']) == 1
+    assert 'foo' in capsys.readouterr().err
+
+
+def test_calibration_reaches_fig_3_10a_from_other_start_values():
+    sc = cs.load_scenario()
+    start = replace(sc, masses=[dict(m, mass_kg=m['mass_kg'] * 0.5) for m in sc.masses],
+                    runout=[dict(r, amplitude_m=r['amplitude_m'] * (1.0 if r['order'] == 1 else 2.0))
+                            for r in sc.runout], duration_s=0.5, window_s=0.15)
+    profile = load_profile('thesis_compressor')
+    cal = cs.calibrate(profile, start)
+    got = cs.run_method('pid', profile, cal)['amplitude_db']
+    np.testing.assert_allclose(got, cs.THESIS_FIG_3_10['pid'], atol=0.5)

@@ -1,0 +1,126 @@
+"""Speed estimator (seed 002 eq 11-15): tracking the seed's ramp, no made-up speed, re-acquisition."""
+import math
+
+import numpy as np
+import pytest
+
+from amb_plant.profiles import load_profile
+from amb_plant.simulator import Disturbances, PlantSimulator, SpeedSchedule
+from amb_controller.core import ControllerCore
+from amb_controller.cross_feedback import build_cross_feedback
+from amb_controller.speed_estimation import SpeedEstimator, tilt_from_displacement, tilt_runout
+
+SEED_NOISE_VAR = 3e-12      # §5.2: uniform white noise of power 3 pW on the tilt outputs
+
+
+@pytest.fixture(scope='module')
+def pump():
+    return load_profile('molecular_pump')
+
+
+def _uniform_noise(rng, n):
+    half = math.sqrt(3.0 * SEED_NOISE_VAR)
+    return rng.uniform(-half, half, n) + 1j * rng.uniform(-half, half, n)
+
+
+def _run(est, phi):
+    up = est.update_tilt
+    out = np.empty(phi.size)
+    locked = np.empty(phi.size, dtype=bool)
+    for i, (a, b) in enumerate(zip(phi.real.tolist(), phi.imag.tolist())):
+        out[i] = up(a, b)
+        locked[i] = est.locked
+    return out, locked
+
+
+def test_tilt_runout_is_seen_as_forward_tilt(pump):
+    dist = Disturbances(runout=tilt_runout(pump, 2e-5, math.pi / 3), speed=SpeedSchedule.constant(100.0))
+    plant = PlantSimulator(pump.replace(sensor_noise_m=0.0), dist, initial_state='centred')
+    meas = plant.measure()
+    alpha, beta = tilt_from_displacement(pump, meas.displacement_m)
+    expected = 2e-5 * np.exp(1j * (meas.angle_rad + math.pi / 3))
+    # ADC quantisation only: half a count on each of the two sensors of an angle
+    bound = 1.0 / (pump.displacement_counts_per_m * (pump.sensor_a_m + pump.sensor_b_m)) + 1e-12
+    assert abs(alpha - expected.real) <= bound and abs(beta - expected.imag) <= bound
+
+
+def test_constant_tone_converges_and_locks(pump):
+    T = pump.control_period_s
+    n = int(6.0 / T)
+    t = np.arange(n) * T
+    phi = 1e-5 * np.exp(1j * 2 * np.pi * 123.4 * t)
+    est = SpeedEstimator(pump)
+    speed, locked = _run(est, phi)
+    assert locked[-1]
+    assert abs(speed[-1] - 123.4) < 1e-3
+
+
+def test_seed_ramp_error_below_half_hz_above_50hz(pump):
+    """§5.2: 20 -> 350 Hz at 1 Hz/s, tilt 2e-5 at pi/3 plus 3 pW uniform noise (seed: 1.48 Hz max)."""
+    T = pump.control_period_s
+    n = int((330.0 + 4.0) / T)
+    t = np.arange(n) * T
+    f = np.minimum(20.0 + t, 350.0)
+    angle = 2 * np.pi * np.cumsum(f) * T
+    rng = np.random.default_rng(2)
+    phi = 2e-5 * np.exp(1j * (angle + math.pi / 3)) + _uniform_noise(rng, n)
+    speed, locked = _run(SpeedEstimator(pump), phi)
+    above = f > 50.0
+    assert np.all(locked[above])
+    err = np.abs(speed[above] - f[above])
+    print(f'max |estimate - true| above 50 Hz: {err.max():.3f} Hz (seed 1.48 Hz sim, 2.04 Hz rig); '
+          f'locked after {t[np.argmax(locked)]:.2f} s')
+    assert err.max() <= 0.5
+
+
+def test_no_synchronous_signal_never_locks(pump):
+    """Perfectly balanced rotor, no runout, sensor noise only, closed loop at 200 Hz with cross-feedback."""
+    dist = Disturbances(speed=SpeedSchedule.constant(200.0))
+    plant = PlantSimulator(pump, dist, seed=3, initial_state='centred')
+    core = ControllerCore(pump)
+    core.command_plugins.append(build_cross_feedback(pump))
+    est = SpeedEstimator(pump)
+    n = int(4.0 / pump.control_period_s)
+    published = []
+    for _ in range(n):
+        meas = plant.measure()
+        cmd = core.step(meas.displacement_m, meas.angle_rad, meas.speed_hz)
+        published.append(est.update(meas.displacement_m))
+        plant.advance(cmd)
+    published = np.array(published)
+    print(f'balanced rotor: max SNR {est.snr:.2e}, raw estimate wandered to {est.omega / 2 / np.pi:.1f} Hz')
+    assert not est.locked
+    assert np.all(np.isnan(published))
+
+
+def test_noise_only_never_locks(pump):
+    rng = np.random.default_rng(5)
+    n = int(5.0 / pump.control_period_s)
+    speed, locked = _run(SpeedEstimator(pump, {'initial_speed_hz': 200.0}), _uniform_noise(rng, n))
+    assert not locked.any() and np.all(np.isnan(speed))
+
+
+@pytest.mark.parametrize('jump', [(200.0, 220.0), (300.0, 250.0)])
+def test_speed_jump_is_reacquired(pump, jump):
+    f0, f1 = jump
+    T = pump.control_period_s
+    t_jump = 5.0
+    n = int((t_jump + 10.0) / T)
+    t = np.arange(n) * T
+    f = np.where(t < t_jump, f0, f1)
+    angle = 2 * np.pi * np.cumsum(f) * T
+    rng = np.random.default_rng(7)
+    phi = 2e-5 * np.exp(1j * (angle + math.pi / 3)) + _uniform_noise(rng, n)
+    speed, locked = _run(SpeedEstimator(pump), phi)
+    before = (t > t_jump - 0.5) & (t < t_jump)
+    assert np.all(locked[before]) and np.max(np.abs(speed[before] - f0)) < 0.05
+    after = t >= t_jump
+    good = locked & (np.abs(speed - f) <= 0.5)
+    # re-acquired: from some time on, locked and within 0.5 Hz at every sample
+    bad_after = np.flatnonzero(after & ~good)
+    assert bad_after.size and bad_after[-1] < n - 1
+    t_reacq = t[bad_after[-1] + 1] - t_jump
+    wrong = after & locked & (np.abs(speed - f) > 0.5)
+    print(f'jump {f0} -> {f1} Hz re-acquired in {t_reacq:.2f} s; locked-but-wrong samples '
+          f'{wrong.sum()} ({wrong.sum() * T * 1e3:.1f} ms), worst {np.nanmax(np.abs(speed - f)[after]):.2f} Hz')
+    assert t_reacq < 5.0

@@ -1,0 +1,49 @@
+# Maglev flywheel of seed 001 (variable-step LMS vibration suppression), Table 1.  The paper's model is
+# single-DOF (P(s) = k_i/(m s^2 - k_h), eq 21); everything it does not give is ASSUMED, marked so.
+/**:
+  ros__parameters:
+    profile_name: flywheel
+    description: "Maglev flywheel of seed 001 (Table 1); 2000 rpm 8x-runout case"
+    mass_kg: 1.69                         # Table 1, rotor mass
+    # ASSUMED: no inertias in the paper.  A disc-type flywheel rotor: I_z = 1/2 m r^2 with r = 60 mm,
+    # diametral I_r somewhat larger (shaft length), I_z <= 2 I_r as a rigid body requires.
+    inertia_radial_kgm2: 0.0050
+    inertia_polar_kgm2: 0.0030
+    bearing_a_m: 0.060                    # ASSUMED geometry (symmetric rotor)
+    bearing_b_m: 0.060
+    sensor_a_m: 0.075
+    sensor_b_m: 0.075
+    correction_plane_a_m: 0.040
+    correction_plane_b_m: 0.040
+    correction_radius_m: 0.050            # ASSUMED
+    position_stiffness_n_per_m: 149198.0  # Table 1, k_x per radial bearing (read as per bearing)
+    current_stiffness_n_per_a: 104.6      # Table 1, k_i
+    axial_position_stiffness_n_per_m: 1.0e5   # ASSUMED (no axial data)
+    axial_current_stiffness_n_per_a: 60.0     # ASSUMED
+    control_rate_hz: 10000.0              # ASSUMED (not in the paper)
+    amplifier_bandwidth_hz: 318.3         # Table 1: time constant tau = 0.5 ms -> 1/(2 pi tau)
+    current_limit_a: 3.0                  # ASSUMED
+    # Table 1 gives sensor resolution 8000 V/m; ASSUMED a +-10 V 16-bit ADC -> 8000 * 3276.8 counts/m
+    displacement_counts_per_m: 2.62144e7
+    current_counts_per_a: 8192.0          # ASSUMED: +-4 A full scale on a 16-bit ADC
+    adc_bits: 16
+    sensor_gain: 1.0
+    backup_clearance_m: 2.0e-4            # ASSUMED
+    axial_backup_clearance_m: 2.0e-4      # ASSUMED
+    contact_stiffness_n_per_m: 1.0e7
+    contact_damping_ns_per_m: 2.0e3
+    gravity_m_s2: 9.81
+    gravity_direction: [0.0, -1.0, 0.0]   # ASSUMED horizontal shaft
+    rated_speed_hz: 400.0                 # ASSUMED (the paper runs 2000 rpm = 33.3 Hz)
+    sensor_noise_m: 0.0
+    coil_resistance_ohm: 1.0              # ASSUMED, loss proxy only
+    pid:                                  # ASSUMED: chosen here (the paper gives none): S0 peak 6.2 dB
+      kp: 2000.0
+      ki: 30000.0
+      kd: 8.0
+      derivative_filter_hz: 2000.0
+    axial_pid:
+      kp: 3000.0
+      ki: 60000.0
+      kd: 5.0
+      derivative_filter_hz: 2000.0

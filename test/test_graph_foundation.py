@@ -1,0 +1,108 @@
+"""Foundation in the graph: plant and controller as separate processes over topics, lock-step exact.
+
+One scenario (lift-off at standstill, fast spin-up to 250 Hz with unbalance, runout and sensor noise)
+runs twice in the graph and once in-process; the traces must agree to 1e-12 (they are bit-identical).
+"""
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import yaml
+
+pytestmark = pytest.mark.ros
+
+SCENARIO = {
+    'scenario': {
+        'name': 'foundation_test',
+        'profile': 'thesis_compressor',
+        'duration_s': 0.6,
+        'seed': 7,
+        'initial_state': 'resting',
+        'disturbances': {
+            'masses': [{'plane': 'A', 'mass_kg': 300.0e-6, 'angle_deg': 30.0},
+                       {'plane': 'B', 'mass_kg': 250.0e-6, 'angle_deg': 200.0}],
+            'runout': [{'plane': 'A', 'order': 1, 'amplitude_m': 2.0e-6, 'phase_deg': 40.0},
+                       {'plane': 'B', 'order': 3, 'amplitude_m': 1.0e-6, 'phase_deg': 100.0}],
+            'speed': {'times_s': [0.0, 0.25, 0.45], 'speeds_hz': [0.0, 0.0, 250.0]},
+        },
+        'plant': {'sensor_noise_m': 2.0e-8},
+    }
+}
+
+
+def run_graph(tmp_path: Path, name: str, env: dict) -> tuple[dict, dict]:
+    scenario = json.loads(json.dumps(SCENARIO))
+    trace = tmp_path / f'{name}.npz'
+    scenario['scenario']['plant']['trace_file'] = str(trace)
+    path = tmp_path / f'{name}.yaml'
+    path.write_text(yaml.safe_dump(scenario))
+    result_file = tmp_path / f'{name}.json'
+    proc = subprocess.run(['run_scenario', str(path), '--run-dir', str(tmp_path / name), '--json', str(result_file),
+                           '--timeout-s', '240'], env=env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    assert 'lift-off from backup bearing' in proc.stdout     # the report
+    return json.loads(result_file.read_text()), dict(np.load(trace))
+
+
+def run_in_process() -> dict:
+    from amb_controller.closed_loop import run_closed_loop
+    from amb_controller.core import ControllerCore
+    from amb_plant.profiles import load_profile
+    from amb_plant.scenario import disturbances_from_mapping
+    from amb_plant.simulator import PlantSimulator
+    sc = SCENARIO['scenario']
+    profile = load_profile(sc['profile']).replace(**sc['plant'])
+    plant = PlantSimulator(profile, disturbances_from_mapping(sc['disturbances'], profile), seed=sc['seed'])
+    record = run_closed_loop(plant, ControllerCore(profile), int(round(sc['duration_s'] * profile.control_rate_hz)))
+    return {'displacement_m': record.displacement_m, 'currents_a': record.currents_a,
+            'command_a': record.command_a, 'true_displacement_m': record.true_displacement_m}
+
+
+@pytest.fixture(scope='module')
+def graph_runs(tmp_path_factory, install_dir):
+    import os
+    from conftest import _acquire_domain
+    domain, fd = _acquire_domain('test_graph_foundation')
+    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    try:
+        tmp = tmp_path_factory.mktemp('graph')
+        first = run_graph(tmp, 'first', env)
+        second = run_graph(tmp, 'second', env)
+    finally:
+        os.close(fd)
+    return first, second
+
+
+def test_rotor_lifts_off_settles_and_stays_levitated_at_250_hz(graph_runs):
+    (result, trace), _ = graph_runs
+    summary = result['summary']
+    assert result['exit_codes'] == {'plant_node': 0, 'controller_node': 0}
+    assert summary['steps'] == 7500 and not summary['interrupted']
+    assert summary['liftoff_time_s'] is not None and summary['liftoff_time_s'] < 0.05
+    rate = 12500.0
+    measured = trace['displacement_m'][:, :4]
+    standstill = measured[: int(0.25 * rate)]
+    outside = np.flatnonzero(np.max(np.abs(standstill), axis=1) > 5e-6)
+    settle_s = (outside[-1] + 1) / rate
+    assert settle_s <= 0.2, f'settled only after {settle_s:.3f} s'
+    assert summary['settle_time_s'] == pytest.approx(settle_s)
+    # levitated through the spin-up and at 250 Hz: no touchdown, far from the 250 um backup clearance
+    assert summary['touchdowns_after_liftoff'] == 0
+    assert trace['speed_hz'][-1] == pytest.approx(250.0)
+    true_after = trace['true_displacement_m'][int(0.25 * rate):, :4]
+    assert np.max(np.abs(true_after)) < 50e-6
+    at_speed = trace['true_displacement_m'][int(0.45 * rate):, :4]
+    assert np.max(np.abs(at_speed)) > 1e-6        # the unbalance is really there: the rotor orbits
+
+
+def test_graph_equals_in_process_and_repeats_exactly(graph_runs):
+    (_, first), (_, second) = graph_runs
+    reference = run_in_process()
+    for key in ('displacement_m', 'currents_a', 'command_a', 'true_displacement_m'):
+        assert first[key].shape == reference[key].shape
+        assert np.max(np.abs(first[key] - reference[key])) <= 1e-12, key
+        assert np.array_equal(first[key], second[key]), key
+    assert np.array_equal(first['step'], np.arange(7500))
