@@ -50,8 +50,8 @@ def test_main_prints_the_table_with_the_thesis_figures(tmp_path, capsys):
     plots = tmp_path / 'plots'
     assert cs.main(['--in-process', '--methods', 'pid,zorc', '--json', str(out), '--plots', str(plots)]) == 0
     text = capsys.readouterr().out
-    assert '| zorc |' in text and '2.8 (2.8)' in text.replace('2.7 (2.8)', '2.8 (2.8)').replace('2.9 (2.8)', '2.8 (2.8)') \
-        or '(2.8)' in text
+    assert '| zorc |' in text and '| pid |' in text
+    assert '(2.8)' in text and '(-40.0)' in text and '(142' not in text    # thesis figures beside ours
     data = json.loads(out.read_text())
     assert set(data['results']) == {'pid', 'zorc'} and data['speed_hz'] == 250.0
     assert (plots / 'fig3_6_L0_L1_L2.png').exists() and (plots / 'harmonics_ixb.png').exists()

@@ -1,0 +1,94 @@
+#!/usr/bin/env python3
+"""Lock-step rates from one run, side by side:
+
+* the graph: plant_node + controller_node (PID) as separate processes (run_scenario, no recorder);
+* the transport's ceiling: a raw rclpy ping-pong with the same messages and QoS (bench_pingpong.py,
+  executor variant, which is how the nodes wait);
+* the in-process simulation (same core classes, no ROS) — goal ≥ 125,000 steps/s (10 × real time).
+
+    python bench/bench_lockstep.py [--graph-steps 6000] [--inprocess-steps 200000]
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import random
+import re
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+import yaml
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def in_process_rate(steps: int) -> float:
+    from amb_controller.closed_loop import run_closed_loop
+    from amb_controller.core import ControllerCore
+    from amb_plant.profiles import load_profile
+    from amb_plant.scenario import disturbances_from_mapping, load_scenario
+    from amb_plant.simulator import PlantSimulator
+
+    scenario = load_scenario(str(ROOT / 'src/amb_plant/scenarios/default.yaml'))
+    profile = load_profile(scenario.profile)
+    disturbances = scenario.disturbances
+
+    def fresh():
+        return (PlantSimulator(profile, disturbances_from_mapping(disturbances, profile)), ControllerCore(profile))
+
+    run_closed_loop(*fresh(), 2000, record=False)       # compile / load the kernels
+    plant, controller = fresh()
+    start = time.perf_counter()
+    run_closed_loop(plant, controller, steps, record=False)
+    return steps / (time.perf_counter() - start)
+
+
+def graph_rate(steps: int, env: dict) -> float:
+    with tempfile.TemporaryDirectory() as tmp:
+        scenario = yaml.safe_load((ROOT / 'src/amb_plant/scenarios/default.yaml').read_text())
+        scenario['scenario']['duration_s'] = steps / 12500.0
+        path = Path(tmp) / 'bench.yaml'
+        path.write_text(yaml.safe_dump(scenario))
+        result = Path(tmp) / 'result.json'
+        subprocess.run(['run_scenario', str(path), '--run-dir', str(Path(tmp) / 'run'), '--json', str(result)],
+                       env=env, check=True, stdout=subprocess.DEVNULL)
+        return json.loads(result.read_text())['summary']['steps_per_s']
+
+
+def pingpong_rate(steps: int, env: dict) -> float | None:
+    proc = subprocess.run([sys.executable, str(ROOT / 'bench/bench_pingpong.py'), '--variants', 'executor',
+                           '-n', str(steps)], env=env, capture_output=True, text=True)
+    rates = re.findall(r'([0-9][0-9,.]*)\s*steps/s', proc.stdout)
+    if not rates:
+        numbers = [float(x.replace(',', '')) for x in re.findall(r'\|\s*([0-9][0-9,]*\.?[0-9]*)\s*\|', proc.stdout)]
+        return max(numbers) if numbers else None
+    return float(rates[-1].replace(',', ''))
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--graph-steps', type=int, default=6000)
+    parser.add_argument('--pingpong-steps', type=int, default=5000)
+    parser.add_argument('--inprocess-steps', type=int, default=200000)
+    args = parser.parse_args()
+    env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(150, 199)), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
+    inproc = in_process_rate(args.inprocess_steps)
+    graph = graph_rate(args.graph_steps, env)
+    ceiling = pingpong_rate(args.pingpong_steps, env)
+    print('| measurement (one run) | steps/s | vs baseline |')
+    print('| --- | --- | --- |')
+    print(f'| raw rclpy ping-pong, same messages and QoS (ceiling) | {ceiling or float("nan"):,.0f} | 1.00 |')
+    if ceiling:
+        print(f'| lock-step graph, plant_node + controller_node (PID) | {graph:,.0f} | {graph / ceiling:.2f} '
+              f'(goal >= 0.80) |')
+    print(f'| in-process closed loop, same core classes | {inproc:,.0f} | {inproc / 12500.0:.1f} x real time '
+          f'(goal >= 10 x: 125,000) |')
+    return 0
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())
