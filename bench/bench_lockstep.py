@@ -51,6 +51,7 @@ def graph_rate(steps: int, env: dict) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         scenario = yaml.safe_load((ROOT / 'src/amb_plant/scenarios/default.yaml').read_text())
         scenario['scenario']['duration_s'] = steps / 12500.0
+        scenario['scenario']['plant'] = {'publish_truth': False}   # the ping-pong's three topics
         path = Path(tmp) / 'bench.yaml'
         path.write_text(yaml.safe_dump(scenario))
         result = Path(tmp) / 'result.json'

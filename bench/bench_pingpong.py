@@ -14,7 +14,7 @@ Variants (a variant = wait mechanism x QoS x Fast DDS builtin transport):
   --wait executor   SingleThreadedExecutor.spin_once(timeout) with subscription callbacks
          spin_once  rclpy.spin_once(node, timeout_sec=...) (global executor; re-adds the node)
          events     rclpy.experimental.EventsExecutor (C++ events executor) spin_once
-         mt         MultiThreadedExecutor.spin_once
+         mt         MultiThreadedExecutor.spin_once (stalls in rclpy 7.1.x; not in the default matrix)
          waitset    hand-rolled rcl WaitSet + take_message (no executor, no callbacks)
          poll       busy take_message loop (burns a core per process; 2 cores here)
   --qos reliable | best_effort   (KEEP_LAST, depth --depth, volatile)
@@ -50,8 +50,10 @@ MATRIX = {
     'events_be': ('events', 'best_effort', 'DEFAULT'),
     'poll': ('poll', 'reliable', 'DEFAULT'),
 }
-DEFAULT_VARIANTS = ['executor', 'spin_once', 'events', 'mt', 'waitset', 'executor_be',
-                    'waitset_be', 'executor_udp', 'waitset_udp', 'events_be', 'poll']
+# 'mt' is left out: MultiThreadedExecutor.spin_once() in rclpy 7.1.x stalls in this lock-step
+# use (the executor caches its wait generator across spin_once calls); run it with --variants mt.
+DEFAULT_VARIANTS = ['executor', 'spin_once', 'events', 'waitset', 'executor_be', 'waitset_be',
+                    'events_be', 'executor_udp', 'waitset_udp', 'waitset_shm', 'poll']
 
 
 def make_qos(kind: str, depth: int):
@@ -302,7 +304,7 @@ def main(argv=None) -> int:
     ap.add_argument('--depth', type=int, default=10)
     ap.add_argument('--transport', choices=TRANSPORTS, default='DEFAULT')
     ap.add_argument('--domain', type=int, default=0, help='ROS_DOMAIN_ID (default: random 201..230)')
-    ap.add_argument('--max-seconds', type=float, default=120.0)
+    ap.add_argument('--max-seconds', type=float, default=60.0)
     ap.add_argument('--resend-after', type=float, default=0.2,
                     help='re-publish a step if no answer after this many seconds (best-effort losses)')
     ap.add_argument('--discovery-timeout', type=float, default=20.0)

@@ -421,6 +421,8 @@ def plot_fig36(result: dict, path: str) -> None:
         ax.plot(f, 20.0 * np.log10(np.abs(result[key]) + 1e-12), label=label, lw=1.0)
     for k in range(1, 10):
         ax.axvline(k * result['speed_hz'], color='0.85', lw=0.6, zorder=0)
+    floor = float(np.min(20.0 * np.log10(np.abs(result['L0'])))) - 60.0
+    ax.set_ylim(bottom=floor)
     ax.set_xlabel('frequency [Hz]')
     ax.set_ylabel('|I/D| [dB re 1 A/m]')
     ax.set_title(f"d → i_xB at {result['speed_hz']:.0f} Hz (cf. thesis Fig 3.6)")
