@@ -66,10 +66,10 @@ if [[ "$(cat "$build_stamp" 2>/dev/null)" == "$build_hash" && "${AMB_FORCE_BUILD
 else
     log "colcon build --symlink-install"
     rm -f "$build_stamp"
-    # .venv is on AMENT_PREFIX_PATH for run time; colcon would warn that it has no
-    # local_setup.* files, so leave it out for the build (CMAKE_PREFIX_PATH has it).
-    amb_ament_path="$(printf '%s' "$AMENT_PREFIX_PATH" | tr ':' '\n' | { grep -vxF "$VENV" || true; } | paste -sd: -)"
-    if ! AMENT_PREFIX_PATH="$amb_ament_path" colcon build \
+    # .venv must stay on AMENT_PREFIX_PATH (rosidl finds its typesupports through the
+    # ament index there). An empty local_setup.sh stops colcon warning that it has none.
+    [[ -e "$VENV/local_setup.sh" ]] || echo '# placeholder: keeps colcon quiet about .venv on AMENT_PREFIX_PATH' > "$VENV/local_setup.sh"
+    if ! colcon build \
         --base-paths src \
         --build-base build --install-base install \
         --symlink-install \

@@ -120,7 +120,7 @@ def test_domain_isolation_env(ros_env):
 
 @pytest.mark.parametrize('pkg,exe', [(p, e) for p, es in EXECUTABLES.items() for e in es])
 def test_entry_point_resolves(install_dir, pkg, exe):
-    """The console script's target imports and is callable (skipped until its module exists)."""
+    """The console script's target module exists, imports and is callable."""
     import importlib.util
     from importlib.metadata import distribution
 
@@ -128,6 +128,5 @@ def test_entry_point_resolves(install_dir, pkg, exe):
            if ep.group == 'console_scripts'}
     assert exe in eps, f'{exe} not among {sorted(eps)}'
     module = eps[exe].value.split(':')[0]
-    if importlib.util.find_spec(module) is None:
-        pytest.skip(f'{module} not written yet')
+    assert importlib.util.find_spec(module) is not None, f'{module} is missing'
     assert callable(eps[exe].load())

@@ -36,7 +36,7 @@ Recorder ↔ plant flow-control protocol (topic ``amb/recorder_progress``, std_m
   latest value at once).
 * Value ``READY = 2**64 − 1``: published once all subscriptions exist, before any data -- "recorder
   up, nothing written yet".
-* Value ``k`` (< 2**64 − 1): every amb/displacement message with step ≤ k has been handed to the
+* Value ``k`` (< 2**64 − 1): every message of every step-indexed topic (amb/displacement, ...) with step ≤ k has been handed to the
   bag writer. Published when the written step advances by ``progress_every`` steps, on a 20 ms
   timer whenever it advanced at all, and after the final drain.
 * Plant side (to implement, parameter e.g. ``recorder_window`` W steps, 0 = off):
@@ -192,7 +192,6 @@ def main(args: list[str] | None = None) -> int:
         def _make_cb(self, topic: str, msgtype: str, stepped: bool):
             writer = self.writer
             clock = self.get_clock()
-            is_disp = topic == 'amb/displacement'
             holder: dict[str, Any] = {}
 
             def handle(raw: bytes) -> None:
@@ -210,10 +209,14 @@ def main(args: list[str] | None = None) -> int:
                                 f'STEP GAP on {topic}: step {k} after {last} '
                                 f'({"missing " + str(k - last - 1) if k > last else "repeat/out of order"})')
                         self.last_step[topic] = k
-                        if is_disp:
-                            self.written = k
-                            if k - self.acked >= self.progress_every:
-                                self._pub_progress(k)
+                        if 'amb/displacement' in self.last_step:
+                            # acknowledge a step only once every step-indexed topic seen has it written
+                            # (an ack that followed amb/displacement alone let the other topics' tail be
+                            # lost when the graph stopped right after the last ack)
+                            written = min(self.last_step.values())
+                            self.written = written
+                            if written - self.acked >= self.progress_every:
+                                self._pub_progress(written)
 
             def cb(raw: bytes) -> None:
                 handle(raw)

@@ -1,7 +1,13 @@
 """Compare harmonic-suppression methods on one rig: the thesis' 250 Hz experiment (§3.3, Fig 3.10, Table 3.1).
 
     ros2 run amb_controller compare_suppression [--profile P] [--speed-hz F] [--scenario YAML]
-        [--in-process] [--json out.json] [--plots dir] [--methods pid,crc,zorc,notch] [--calibrate]
+        [--in-process | --graph DIR] [--json out.json] [--plots dir] [--methods pid,crc,zorc,notch]
+        [--calibrate OUT_YAML]
+
+In-process (default): run_closed_loop with the very core classes the nodes wrap.  ``--graph DIR``: each
+method through amb_plant.run_scenario (plant_node, controller_node with the method's ``suppression.*``
+parameters, recorder) into a bag ``DIR/<scenario>_<method>_bag``, read back (amb_balancing.bag_io) and
+analysed by the same ``metrics_from_arrays``.
 
 One run per method (``run_method(method, profile, scenario) -> metrics``); the metrics come from
 recorded arrays only (``metrics_from_arrays(time_s, angle_rad, currents_a, displacement_m, ...)``) so a
@@ -40,6 +46,7 @@ value to its value at switch-on.
 from __future__ import annotations
 
 import argparse
+import functools
 import json
 import math
 import os
@@ -50,8 +57,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from amb_plant.profiles import RigProfile, load_profile, load_yaml
-from amb_plant.simulator import (Disturbances, PlantSimulator, RunoutHarmonic, SpeedSchedule,
-                                 UnbalanceMass)
+from amb_plant.simulator import Disturbances, PlantSimulator
 from amb_controller.closed_loop import run_closed_loop
 from amb_controller.core import ControllerCore
 from amb_controller.plugins import build_plugins
@@ -103,13 +109,13 @@ class Scenario:
         from dataclasses import replace
         return replace(self, speed={'times_s': [0.0], 'speeds_hz': [float(speed_hz)]})
 
+    def disturbance_mapping(self) -> dict:
+        return {'masses': self.masses, 'runout': self.runout, 'speed': self.speed}
+
     def disturbances(self, profile: RigProfile) -> Disturbances:
-        masses = [UnbalanceMass(m['plane'], float(m['mass_kg']), math.radians(float(m.get('angle_deg', 0.0))),
-                                float(m.get('radius_m', profile.correction_radius_m))) for m in self.masses]
-        runout = [RunoutHarmonic(r['plane'], int(r['order']), float(r['amplitude_m']),
-                                 math.radians(float(r.get('phase_deg', 0.0)))) for r in self.runout]
-        speed = SpeedSchedule(self.speed['times_s'], self.speed['speeds_hz'])
-        return Disturbances(masses=masses, runout=runout, speed=speed)
+        """The same parser (and validation) as amb_plant.scenario, so both modes see one disturbance."""
+        from amb_plant.scenario import disturbances_from_mapping
+        return disturbances_from_mapping(self.disturbance_mapping(), profile, self.name)
 
 
 def load_scenario(path: str | None = None) -> Scenario:
@@ -288,11 +294,73 @@ def run_method(method: str, profile: RigProfile, scenario: Scenario, keep_record
     return metrics
 
 
-def compare(profile: RigProfile, scenario: Scenario, methods=None) -> dict[str, dict]:
+def bag_arrays(bag: str, control_rate_hz: float) -> dict[str, np.ndarray]:
+    """time, unwrapped angle, coil currents (n,5) and measured displacement (n,5) of a bag, by step."""
+    from amb_balancing.bag_io import read_bag
+
+    topics = ('amb/rotor_angle', 'amb/coil_currents', 'amb/displacement')
+    data = read_bag(bag, topics, required=topics)
+    steps = [np.asarray(data[t]['step'], dtype=np.int64) for t in topics]
+    common = functools.reduce(np.intersect1d, steps)
+    if common.size == 0:
+        raise ValueError(f'bag {bag}: no control step present on every topic')
+
+    def rows(topic, fields):
+        order = np.argsort(np.asarray(data[topic]['step'], dtype=np.int64), kind='stable')
+        st = np.asarray(data[topic]['step'], dtype=np.int64)[order]
+        keep = np.searchsorted(st, common)
+        return data[topic].columns(fields)[order][keep]
+
+    ang = rows('amb/rotor_angle', ('angle_rad', 'revolutions'))
+    return {'time_s': common / control_rate_hz,
+            'angle_rad': ang[:, 0] + TWO_PI * ang[:, 1],
+            'currents_a': rows('amb/coil_currents', ('i_xa_a', 'i_xb_a', 'i_ya_a', 'i_yb_a', 'i_z_a')),
+            'displacement_m': rows('amb/displacement', ('x_sa_m', 'x_sb_m', 'y_sa_m', 'y_sb_m', 'z_m'))}
+
+
+def run_method_graph(method: str, profile: RigProfile, scenario: Scenario, out_dir: str,
+                     timeout_s: float | None = None) -> dict:
+    """One method as separate processes (plant_node, controller_node, recorder) → bag → the same metrics."""
+    from pathlib import Path
+
+    from amb_plant import run_scenario as rs
+    from amb_plant.scenario import scenario_from_mapping
+
+    params = method_parameters(scenario, method)
+    doc = {'scenario': {'name': f'{scenario.name}_{method}', 'profile': profile.source_path or profile.name,
+                        'duration_s': scenario.duration_s, 'seed': scenario.seed,
+                        'initial_state': scenario.initial_state, 'disturbances': scenario.disturbance_mapping(),
+                        'controller': params}}
+    graph_scenario = scenario_from_mapping(doc, source=f'{scenario.name}:{method}')
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    bag = str(out / f'{scenario.name}_{method}_bag')
+    result = rs.run(graph_scenario, bag, out / f'{scenario.name}_{method}.run', timeout_s)
+    if not result['ok']:
+        raise RuntimeError(f'graph run of {method} failed: exit codes {result["exit_codes"]} '
+                           f'(logs in {result["run_dir"]})')
+    arrays = bag_arrays(bag, profile.control_rate_hz)
+    suppressing = params.get('suppression.method', 'none') != 'none'
+    metrics = metrics_from_arrays(**arrays, harmonics=scenario.harmonics, channel=scenario.channel,
+                                  window_s=scenario.window_s,
+                                  enable_time_s=scenario.enable_after_s if suppressing else None,
+                                  coil_resistance_ohm=profile.coil_resistance_ohm)
+    metrics.update({'method': method, 'bag': bag,
+                    'max_abs_current_a': float(np.max(np.abs(arrays['currents_a'][:, :4]))),
+                    'finite': bool(np.all(np.isfinite(arrays['currents_a'])))})
+    return metrics
+
+
+def compare(profile: RigProfile, scenario: Scenario, methods=None, graph_dir: str | None = None,
+            timeout_s: float | None = None) -> dict[str, dict]:
+    """Every method (PID first, the reference): in-process, or as a ROS graph with bags in ``graph_dir``."""
     methods = list(methods or scenario.methods)
     if 'pid' not in methods:
         methods = ['pid'] + methods
-    results = {m: run_method(m, profile, scenario) for m in methods}
+    if graph_dir is None:
+        results = {m: run_method(m, profile, scenario) for m in methods}
+    else:
+        results = {m: run_method_graph(m, profile, scenario, graph_dir, timeout_s) for m in methods}
     ref = results['pid']['amplitude_db']
     for m, r in results.items():
         r['attenuation_db'] = [a - b for a, b in zip(ref, r['amplitude_db'])]
@@ -390,7 +458,8 @@ def _plots(results, scenario, profile, directory):
     speed = float(scenario.speed['speeds_hz'][-1])
     zg = scenario.methods.get('zorc', {}).get('suppression.zorc.gain', 0.3)
     cg = scenario.methods.get('crc', {}).get('suppression.crc.gain', 0.2)
-    analyse(profile, speed, zorc_gain=zg, crc_gain=cg, plot_path=os.path.join(directory, 'fig3_6_L0_L1_L2.png'))
+    analyse(profile, speed, zorc_gain=zg, crc_gain=cg, plot_path=os.path.join(directory, 'fig3_6_L0_L1_L2.png'),
+            exact_bounds=False)
     fig, ax = plt.subplots(figsize=(7, 4))
     names = list(results)
     width = 0.8 / len(names)
@@ -421,19 +490,19 @@ def main(argv=None) -> int:
     parser.add_argument('--profile', default=None, help='profile name or path (default: the scenario\'s)')
     parser.add_argument('--scenario', default=None, help=f'scenario YAML (default config/{DEFAULT_SCENARIO})')
     parser.add_argument('--speed-hz', type=float, default=None, help='constant rotor speed (default 250)')
-    parser.add_argument('--in-process', action='store_true', default=True,
-                        help='run the closed loop in this process (the only mode wired so far)')
-    parser.add_argument('--graph', action='store_true', help='separate ROS processes + bags (not wired yet)')
+    parser.add_argument('--in-process', action='store_true',
+                        help='run the closed loop in this process (the default)')
+    parser.add_argument('--graph', metavar='DIR', default=None,
+                        help='run each method as separate ROS processes (run_scenario), one bag per method in DIR')
+    parser.add_argument('--timeout-s', type=float, default=None, help='wall-clock limit per graph run')
     parser.add_argument('--methods', default=None, help='comma list (default: every method of the scenario)')
     parser.add_argument('--json', default=None, help='write the metrics here')
     parser.add_argument('--plots', default=None, help='write Fig 3.6-style and bar plots into this directory')
     parser.add_argument('--calibrate', default=None, metavar='OUT_YAML',
                         help='scale masses/runout so PID matches Fig 3.10a, write the scenario here')
     args = parser.parse_args(argv)
-    if args.graph:
-        print('graph mode is wired by amb_plant.run_scenario (not available yet); use --in-process',
-              file=sys.stderr)
-        return 2
+    if args.graph and args.in_process:
+        parser.error('--graph and --in-process exclude each other')
     scenario = load_scenario(args.scenario)
     profile = load_profile(args.profile or scenario.profile)
     if args.speed_hz is not None:
@@ -446,8 +515,8 @@ def main(argv=None) -> int:
         print(f'calibrated scenario written to {args.calibrate}')
     methods = args.methods.split(',') if args.methods else None
     try:
-        results = compare(profile, scenario, methods)
-    except ValueError as error:
+        results = compare(profile, scenario, methods, graph_dir=args.graph, timeout_s=args.timeout_s)
+    except (ValueError, RuntimeError) as error:
         print(f'error: {error}', file=sys.stderr)
         return 1
     speed = float(scenario.speed['speeds_hz'][-1])

@@ -62,6 +62,13 @@ def _plugin_registry():
                            lambda params: bool(params.get('cross_feedback.enabled', False))))
     except ImportError:
         pass
+    try:
+        from amb_controller import excitation
+        # last: the error it records must be the one the PID sees (after the suppression plug-ins)
+        registries.append((excitation.EXCITATION_PARAMETER_DEFAULTS, excitation.build_excitation,
+                           lambda params: str(params.get('excitation.channel', 'none')).strip().lower() != 'none'))
+    except ImportError:
+        pass
     return registries
 
 

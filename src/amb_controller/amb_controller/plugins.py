@@ -78,8 +78,12 @@ class StabilityBoundError(ValueError):
         self.parameter = parameter
         self.value = value
         self.bound = bound
-        super().__init__(f"parameter '{parameter}' = {value:g} is outside its stability bound: "
-                         f"0 < {parameter} < {bound:.4g} ({detail})")
+        if bound > 0.0:
+            text = f'0 < {parameter} < {bound:.4g}'
+        else:
+            text = (f'no {parameter} > 0 is stable (bound 0): S0 is out of phase at the harmonics there; '
+                    'raise suppression.min_speed_hz / the design speed, or add a phase lead')
+        super().__init__(f"parameter '{parameter}' = {value:g} is outside its stability bound: {text} ({detail})")
 
 
 class DelayedStart:
@@ -102,6 +106,8 @@ class DelayedStart:
         self.plugin.reset()
 
     def __getattr__(self, item):
+        if item == 'plugin':
+            raise AttributeError(item)
         return getattr(self.plugin, item)
 
 

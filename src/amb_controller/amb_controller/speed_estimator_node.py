@@ -1,81 +1,186 @@
-"""ROS 2 shell of the sensorless speed estimator (seed 002 eq 11–15; core in ``speed_estimation``).
+"""speed_estimator_node: ROS 2 shell of the sensorless speed estimator (seed 002 eq 11–15; core in
+``speed_estimation``).
+
+``ros2 run amb_controller speed_estimator_node --ros-args --params-file <profile.yaml> [--params-file ...]``
 
 Subscribes ``amb/displacement`` (amb_interfaces/Displacement), publishes ``amb/speed_estimate``
-(amb_interfaces/SpeedEstimate) once per sample, stamped with the sample's ``step`` and header: the estimate
-computed *from* sample k carries step k; a controller in sensorless mode uses, at step k, the estimate with
-step k−1 (lock-step determinism, as ``speed_ramp.SensorlessController`` does in-process).
+(amb_interfaces/SpeedEstimate) once per sample, both with ``ros_common.STEP_QOS``, stamped with the sample's
+``step`` and header: the estimate computed *from* sample k carries step k; a controller in sensorless mode
+(``speed_source: estimator``) uses, at step k, the estimate with step k−1 (lock-step determinism, as
+``speed_ramp.SensorlessController`` does in-process).  ``speed_hz`` is NaN and ``locked`` false while not
+locked; a non-finite sample is not fed to the estimator (its estimate is published NaN, not locked).
 
-Parameters: ``profile`` (name or path; default: the ``profile_name`` parameter of the params file, else
-``molecular_pump``) and every ``speed_estimator.*`` of ``SPEED_ESTIMATOR_PARAMETER_DEFAULTS`` (ε, θ, k_e,
-lock thresholds), defaulting to the profile's values.  ``speed_hz`` is NaN while not locked.
+Parameters (declared from the overrides, so the same profile params file as plant_node/controller_node
+works):
+* the rig profile: if the parameters carry ``profile_name`` (a profile params file), they are validated as
+  the profile (``ros_common.profile_from_node``); else ``profile`` (a name or a path, default
+  ``molecular_pump``) is loaded;
+* every ``speed_estimator.*`` of ``SPEED_ESTIMATOR_PARAMETER_DEFAULTS`` (ε, θ, k_e, lock thresholds),
+  defaulting to the profile's values; an unknown ``speed_estimator.*`` name is an error;
+* ``trace_file``: if set, an .npz of every estimate (step, speed_hz, locked, raw_speed_hz, snr) written
+  at exit.
 
-    speed_estimator_node --ros-args --params-file molecular_pump.yaml
+A bad or unknown profile or estimator parameter stops the node with a message naming the parameter
+(exit code 2).  SIGINT/SIGTERM stop it cleanly (exit 0) after the samples already received are processed.
 """
 from __future__ import annotations
 
 import math
-import sys
+import time
 
 import numpy as np
 
+from amb_plant import ros_common
+from amb_plant.profiles import ProfileError, load_profile
+from amb_plant.ros_common import STEP_QOS, fail, init_ros
 
-def main(argv=None):
-    import rclpy
-    from rclpy.node import Node
-    from amb_interfaces.msg import Displacement, SpeedEstimate
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
 
-    from amb_plant.profiles import load_profile
-    from amb_controller.speed_estimation import SPEED_ESTIMATOR_PARAMETER_DEFAULTS, SpeedEstimator
+from amb_interfaces.msg import Displacement, SpeedEstimate  # noqa: E402
 
-    class SpeedEstimatorNode(Node):
-        def __init__(self):
-            super().__init__('speed_estimator')
-            self.declare_parameter('profile', '')
-            self.declare_parameter('profile_name', '')
-            name = (self.get_parameter('profile').value or self.get_parameter('profile_name').value
-                    or 'molecular_pump')
-            profile = load_profile(name)
-            params = {}
-            for key, default in SPEED_ESTIMATOR_PARAMETER_DEFAULTS.items():
-                value = profile.extra.get(key, default)
-                params[key] = float(self.declare_parameter(key, float(value)).value)
-            self.estimator = SpeedEstimator(profile, params)
-            self.publisher = self.create_publisher(SpeedEstimate, 'amb/speed_estimate', 10)
-            self.create_subscription(Displacement, 'amb/displacement', self.on_displacement, 10)
-            self.get_logger().info(f'speed estimator on profile {profile.name}: '
-                                   f'eps={self.estimator.epsilon} theta={self.estimator.theta} '
-                                   f'k_e={self.estimator.k_e}')
-            self._was_locked = False
+from amb_controller.speed_estimation import SPEED_ESTIMATOR_PARAMETER_DEFAULTS, SpeedEstimator  # noqa: E402
 
-        def on_displacement(self, msg):
-            d = np.array([msg.x_sa_m, msg.x_sb_m, msg.y_sa_m, msg.y_sb_m, msg.z_m])
-            if not np.all(np.isfinite(d)):
-                speed = math.nan
+ESTIMATOR_NODE_DEFAULTS = {
+    'profile': '',          # profile name or path, used when the parameters are not a profile themselves
+    'trace_file': '',       # .npz of every estimate, written at exit
+}
+
+# checks of the estimator parameters: (test, what it must be)
+_CHECKS = {
+    'speed_estimator.epsilon': (lambda v: v > 0.0, 'a finite number > 0'),
+    'speed_estimator.theta_rad': (lambda v: True, 'a finite number'),
+    'speed_estimator.k_e': (lambda v: v > 0.0, 'a finite number > 0'),
+    'speed_estimator.initial_speed_hz': (lambda v: v >= 0.0, 'a finite number >= 0'),
+    'speed_estimator.max_speed_hz': (lambda v: v >= 0.0, 'a finite number >= 0 (0: 1.5 x rated_speed_hz)'),
+    'speed_estimator.snr_lock': (lambda v: v > 0.0, 'a finite number > 0'),
+    'speed_estimator.snr_unlock': (lambda v: v > 0.0, 'a finite number > 0'),
+    'speed_estimator.max_accel_hz_s': (lambda v: v > 0.0, 'a finite number > 0'),
+    'speed_estimator.average_s': (lambda v: v > 0.0, 'a finite number > 0'),
+    'speed_estimator.hold_s': (lambda v: v >= 0.0, 'a finite number >= 0'),
+}
+
+
+def estimator_parameters(params: dict, profile) -> dict:
+    """The ``speed_estimator.*`` parameters of a flat dict, validated (ProfileError names the parameter)."""
+    own = {name: value for name, value in params.items() if name.startswith('speed_estimator.')}
+    merged = dict(SPEED_ESTIMATOR_PARAMETER_DEFAULTS)
+    merged.update({k: v for k, v in profile.extra.items() if k in merged})
+    for name, value in own.items():
+        if name not in SPEED_ESTIMATOR_PARAMETER_DEFAULTS:
+            raise ProfileError(name, f'unknown speed-estimator parameter (known: '
+                                     f'{sorted(SPEED_ESTIMATOR_PARAMETER_DEFAULTS)})')
+        merged[name] = value
+    for name, value in merged.items():
+        check, what = _CHECKS[name]
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) \
+                or not check(float(value)):
+            raise ProfileError(name, f'must be {what}, got {value!r}')
+    if merged['speed_estimator.snr_unlock'] > merged['speed_estimator.snr_lock']:
+        raise ProfileError('speed_estimator.snr_unlock', f"must be <= speed_estimator.snr_lock "
+                                                          f"({merged['speed_estimator.snr_lock']}), got "
+                                                          f"{merged['speed_estimator.snr_unlock']}")
+    return {name: float(value) for name, value in merged.items()}
+
+
+class SpeedEstimatorNode(Node):
+    def __init__(self, stop):
+        super().__init__('speed_estimator', automatically_declare_parameters_from_overrides=True)
+        self.stop = stop
+        ros_common.declare_defaults(self, ESTIMATOR_NODE_DEFAULTS)
+        try:
+            params = ros_common.all_parameters(self)
+            if params.get('profile_name'):
+                self.profile = ros_common.profile_from_node(self)
             else:
-                speed = self.estimator.update(d)
-            out = SpeedEstimate()
-            out.header = msg.header
-            out.step = msg.step
-            out.speed_hz = float(speed)
-            out.locked = bool(self.estimator.locked)
-            self.publisher.publish(out)
-            if out.locked != self._was_locked:
-                self._was_locked = out.locked
-                self.get_logger().info(f'step {msg.step}: {"locked" if out.locked else "lost lock"} '
-                                       f'at {self.estimator.omega / (2 * math.pi):.2f} Hz')
+                name = params['profile'] or 'molecular_pump'
+                if not isinstance(name, str):
+                    raise ProfileError('profile', f'must be a profile name or path, got {name!r}')
+                self.profile = load_profile(name)
+            est_params = estimator_parameters(params, self.profile)
+            self.estimator = SpeedEstimator(self.profile, est_params)
+        except (ProfileError, ValueError) as error:
+            fail(self, str(error))
+        self.trace_file = str(params['trace_file'] or '')
+        self.trace = {'step': [], 'speed_hz': [], 'locked': [], 'raw_speed_hz': [], 'snr': []} \
+            if self.trace_file else None
+        self.publisher = self.create_publisher(SpeedEstimate, 'amb/speed_estimate', STEP_QOS)
+        self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS)
+        self.samples = 0
+        self.last_step = None
+        self._was_locked = False
+        self._warned_nonfinite = False
+        e = self.estimator
+        self.get_logger().info(f'speed estimator on profile {self.profile.name}: eps={e.epsilon} '
+                               f'theta={e.theta} k_e={e.k_e} hold={e.hold_steps} steps')
 
-    rclpy.init(args=argv if argv is not None else sys.argv)
-    node = SpeedEstimatorNode()
+    def _on_displacement(self, msg: Displacement) -> None:
+        if self.last_step is not None and msg.step != self.last_step + 1:
+            self.get_logger().warning(f'sample step {msg.step} after {self.last_step}: '
+                                      f'{"gap" if msg.step > self.last_step else "out of order"}')
+        self.last_step = msg.step
+        d = np.array([msg.x_sa_m, msg.x_sb_m, msg.y_sa_m, msg.y_sb_m, msg.z_m])
+        if np.all(np.isfinite(d)):
+            speed = self.estimator.update(d)
+            locked = bool(self.estimator.locked)
+        else:
+            speed, locked = math.nan, False
+            if not self._warned_nonfinite:
+                self._warned_nonfinite = True
+                self.get_logger().warning(f'step {msg.step}: non-finite displacement, estimate not updated')
+        out = SpeedEstimate()
+        out.header = msg.header
+        out.step = msg.step
+        out.speed_hz = float(speed) if locked else math.nan
+        out.locked = locked
+        self.publisher.publish(out)
+        self.samples += 1
+        if self.trace is not None:
+            self.trace['step'].append(msg.step)
+            self.trace['speed_hz'].append(out.speed_hz)
+            self.trace['locked'].append(locked)
+            self.trace['raw_speed_hz'].append(self.estimator.omega / (2 * math.pi))
+            self.trace['snr'].append(self.estimator.snr)
+        if locked != self._was_locked:
+            self._was_locked = locked
+            self.get_logger().info(f'step {msg.step}: {"locked" if locked else "lost lock"} '
+                                   f'at {self.estimator.omega / (2 * math.pi):.2f} Hz')
+
+    def run(self) -> int:
+        executor = SingleThreadedExecutor()
+        executor.add_node(self)
+        try:
+            while not self.stop:
+                executor.spin_once(timeout_sec=0.05)
+            # process what has arrived already (the last samples of a lock-step run): until 0.2 s pass
+            # without a new sample, at most 1 s
+            start = quiet_since = time.monotonic()
+            while time.monotonic() - quiet_since < 0.2 and time.monotonic() - start < 1.0:
+                before = self.samples
+                executor.spin_once(timeout_sec=0.05)
+                if self.samples != before:
+                    quiet_since = time.monotonic()
+        finally:
+            executor.shutdown()
+        if self.trace is not None:
+            np.savez(self.trace_file, step=np.asarray(self.trace['step'], dtype=np.int64),
+                     speed_hz=np.asarray(self.trace['speed_hz'], dtype=float),
+                     locked=np.asarray(self.trace['locked'], dtype=bool),
+                     raw_speed_hz=np.asarray(self.trace['raw_speed_hz'], dtype=float),
+                     snr=np.asarray(self.trace['snr'], dtype=float))
+        self.get_logger().info(f'stopping on {self.stop.signal_name} after {self.samples} samples '
+                               f'(last step {self.last_step})')
+        return 0
+
+
+def main(args=None) -> int:
+    stop = init_ros(args)
+    node = SpeedEstimatorNode(stop)
     try:
-        rclpy.spin(node)
-    except KeyboardInterrupt:
-        pass
+        return node.run()
     finally:
-        node.destroy_node()
-        if rclpy.ok():
-            rclpy.shutdown()
-    return 0
+        ros_common.shutdown(node)
 
 
 if __name__ == '__main__':
-    sys.exit(main())
+    raise SystemExit(main())

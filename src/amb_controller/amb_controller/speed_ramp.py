@@ -1,7 +1,15 @@
 """Seed 002 §5.2 speed ramp: sensorless speed estimation and gyroscopic-effect suppression.
 
 ``speed_ramp --profile molecular_pump --from-hz 20 --to-hz 350 --rate-hz-s 1 [--in-process] [--json out.json]
-[--plots dir] [--speed-source encoder|estimator] [--no-cross-feedback] [--hold-s 4] [--window-s 2]``
+[--plots dir] [--speed-source encoder|estimator] [--no-cross-feedback] [--hold-s 4] [--window-s 2]
+[--lead-s 0] [--run-dir DIR] [--timeout-s S]``
+
+Without ``--in-process`` the ramp runs in the ROS graph (:func:`speed_ramp_graph`): plant_node,
+controller_node (``speed_source``, ``cross_feedback.enabled``) and speed_estimator_node as processes,
+started by ``amb_plant.run_scenario.run``; the report comes from the plant's trace (true speed,
+displacement) and the estimator's (``trace_file``: step, speed_hz, locked).  The graph runs only a few
+hundred lock-step steps per second, so the full seed ramp (3.3 M steps) takes hours there; use a short
+ramp (``--from-hz 100 --to-hz 101 --lead-s 1.5``).  The comparison without cross-feedback is in-process only.
 
 The scenario of §5.2: speed ramps at ``rate`` from ``from`` to ``to`` and holds; a synchronous tilt of
 2e-5 rad at π/3 (the paper's "dynamic unbalance added on the plant output", modelled as order-1 sensor
@@ -25,6 +33,7 @@ import copy
 import json
 import math
 import os
+import re
 import sys
 import time
 
@@ -38,6 +47,32 @@ from amb_controller.speed_estimation import SpeedEstimator, tilt_from_displaceme
 
 SEED_TILT_RAD = 2e-5
 SEED_TILT_PHASE_RAD = math.pi / 3
+
+
+def speed_points(from_hz, to_hz, rate_hz_s, hold_s, lead_s=0.0) -> tuple[list, list]:
+    """(times_s, speeds_hz) of the ramp: hold ``from`` for ``lead_s``, ramp at ``rate``, hold ``to``."""
+    ramp_s = abs(to_hz - from_hz) / rate_hz_s
+    times, speeds = [0.0], [from_hz]
+    if lead_s > 0.0:
+        times.append(lead_s)
+        speeds.append(from_hz)
+    times += [lead_s + ramp_s, lead_s + ramp_s + max(hold_s, 1e-3)]
+    speeds += [to_hz, to_hz]
+    return [float(t) for t in times], [float(v) for v in speeds]
+
+
+def ramp_steps(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s=0.0) -> int:
+    return int(round((lead_s + abs(to_hz - from_hz) / rate_hz_s + hold_s) / profile.control_period_s))
+
+
+def scenario_disturbances(profile, from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0, lead_s=0.0,
+                          tilt_rad=SEED_TILT_RAD, tilt_phase_rad=SEED_TILT_PHASE_RAD) -> dict:
+    """The scenario-file ``disturbances`` mapping of the ramp (what the graph's plant_node receives)."""
+    times, speeds = speed_points(from_hz, to_hz, rate_hz_s, hold_s, lead_s)
+    runout = [{'plane': r.plane, 'order': int(r.order), 'amplitude_m': float(r.amplitude_m),
+               'phase_deg': float(math.degrees(r.phase_rad))}
+              for r in (tilt_runout(profile, tilt_rad, tilt_phase_rad) if tilt_rad > 0 else [])]
+    return {'runout': runout, 'speed': {'times_s': times, 'speeds_hz': speeds}}
 
 
 def make_scenario(profile, from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
@@ -158,12 +193,15 @@ def alpha_peaks(profile, displacement_m, speed_hz) -> dict:
 
 def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
                window_s=2.0, speed_source='encoder', cross_feedback=True, seed=0, compare_off=True,
-               estimator_params=None, log=print) -> dict:
+               estimator_params=None, log=print, lead_s=0.0) -> dict:
+    from amb_plant.scenario import disturbances_from_mapping
     profile = load_profile(profile_name)
-    dist = make_scenario(profile, from_hz, to_hz, rate_hz_s, hold_s)
+    # through the scenario mapping, exactly as the graph's plant_node gets it (speed_ramp_graph)
+    dist = disturbances_from_mapping(scenario_disturbances(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s),
+                                     profile)
     plant = PlantSimulator(profile, dist, seed=seed, initial_state='centred')
     ctrl = build(profile, cross_feedback, speed_source, estimator_params)
-    n_ramp = int(round((abs(to_hz - from_hz) / rate_hz_s + hold_s) / profile.control_period_s))
+    n_ramp = ramp_steps(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s)
     n_tail = int(round(window_s / profile.control_period_s))
     t0 = time.perf_counter()
     rec = run(plant, ctrl, n_ramp, full_rate_tail=n_tail)
@@ -191,11 +229,137 @@ def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz
     return result
 
 
+# ------------------------------------------------------------------------------------------ graph mode
+def _estimator_overrides(estimator_params) -> dict:
+    return {(k if k.startswith('speed_estimator.') else f'speed_estimator.{k}'): float(v)
+            for k, v in (estimator_params or {}).items()}
+
+
+def graph_scenario(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
+                   lead_s=0.0, speed_source='estimator', cross_feedback=True, seed=0, estimator_params=None,
+                   plant_trace='', estimator_trace='', name='speed_ramp') -> dict:
+    """Scenario document (for ``amb_plant.scenario.scenario_from_mapping``) of the ramp in the graph.
+
+    The seed's tilt runout and the profile's sensor noise, rotor centred (levitated) at the start speed,
+    as :func:`speed_ramp` in-process; controller ``speed_source`` and ``cross_feedback.enabled``; the
+    estimator an extra node given the whole profile (plus any ``speed_estimator.*`` overrides).
+    """
+    from amb_plant.profiles import profile_to_parameters
+    profile = load_profile(profile_name)
+    n = ramp_steps(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s)
+    estimator = profile_to_parameters(profile)
+    estimator.update(_estimator_overrides(estimator_params))
+    if estimator_trace:
+        estimator['trace_file'] = str(estimator_trace)
+    plant = {'trace_file': str(plant_trace)} if plant_trace else {}
+    return {'scenario': {
+        'name': name, 'profile': profile_name, 'duration_s': n * profile.control_period_s, 'seed': int(seed),
+        'initial_state': 'centred',
+        'disturbances': scenario_disturbances(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s),
+        'plant': plant,
+        'controller': {'speed_source': speed_source, 'cross_feedback': {'enabled': bool(cross_feedback)}},
+        'extra_nodes': [{'package': 'amb_controller', 'executable': 'speed_estimator_node',
+                         'parameters': estimator}],
+    }}
+
+
+def in_process_reference(document: dict, estimator_params=None) -> dict:
+    """The graph scenario ``document`` in-process through :class:`SensorlessController`: full-rate record
+    (the same plant construction as plant_node: profile + ``disturbances_from_mapping``)."""
+    from amb_plant.scenario import disturbances_from_mapping
+    sc = document['scenario']
+    profile = load_profile(sc['profile'])
+    plant = PlantSimulator(profile, disturbances_from_mapping(sc['disturbances'], profile), seed=sc['seed'],
+                           initial_state=sc['initial_state'])
+    ctrl = build(profile, sc['controller']['cross_feedback']['enabled'], sc['controller']['speed_source'],
+                 estimator_params)
+    n = int(round(sc['duration_s'] * profile.control_rate_hz))
+    return run(plant, ctrl, n, decimate=1, full_rate_tail=n)
+
+
+def graph_record(plant_trace: dict, estimator_trace: dict, period_s: float) -> dict:
+    """``run()``-style record (full rate) from the plant's and the estimator's trace files."""
+    steps = np.asarray(plant_trace['step'])
+    est = np.full(steps.size, math.nan)
+    locked = np.zeros(steps.size, dtype=bool)
+    e_steps = np.asarray(estimator_trace['step'], dtype=np.int64)
+    ok = (e_steps >= 0) & (e_steps < steps.size)
+    est[e_steps[ok]] = np.asarray(estimator_trace['speed_hz'])[ok]
+    locked[e_steps[ok]] = np.asarray(estimator_trace['locked'])[ok]
+    covered = np.zeros(steps.size, dtype=bool)
+    covered[e_steps[ok]] = True
+    return {'time_s': steps * period_s, 'true_hz': np.asarray(plant_trace['speed_hz'], dtype=float),
+            'estimate_hz': est, 'locked': locked, 'covered': covered,
+            'tail_displacement_m': np.asarray(plant_trace['displacement_m']),
+            'true_displacement_m': np.asarray(plant_trace['true_displacement_m'])}
+
+
+def speed_ramp_graph(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
+                     window_s=2.0, speed_source='estimator', cross_feedback=True, seed=0, lead_s=0.0,
+                     estimator_params=None, run_dir=None, timeout_s=None, log=print) -> dict:
+    """The ramp in the ROS graph (module docstring); the report of :func:`speed_ramp` from the traces.
+
+    Touchdowns: the rotor starts centred, so there is no lift-off and plant_node's summary
+    ``touchdowns_after_liftoff`` never counts; ``touchdowns`` are the plant's touchdown events as it logs
+    them (``step k: rotor touched the backup bearing at P``), and ``max_true_radial_m`` the largest true
+    radial displacement at the sensor planes (compare ``backup_clearance_m``).
+    """
+    import tempfile
+    from pathlib import Path
+    from amb_plant.run_scenario import run as run_graph
+    from amb_plant.scenario import scenario_from_mapping
+    profile = load_profile(profile_name)
+    run_dir = Path(run_dir or tempfile.mkdtemp(prefix='amb-speed-ramp-'))
+    run_dir.mkdir(parents=True, exist_ok=True)
+    plant_trace, est_trace = run_dir / 'plant_trace.npz', run_dir / 'estimator_trace.npz'
+    doc = graph_scenario(profile_name, from_hz, to_hz, rate_hz_s, hold_s, lead_s, speed_source, cross_feedback,
+                         seed, estimator_params, plant_trace, est_trace)
+    scenario = scenario_from_mapping(doc, source='speed_ramp graph scenario')
+    n = int(round(scenario.duration_s * profile.control_rate_hz))
+    if log:
+        log(f'speed_ramp (graph): {n} steps ({scenario.duration_s:.2f} s simulated) in {run_dir}')
+    t0 = time.perf_counter()
+    res = run_graph(scenario, None, run_dir, timeout_s)
+    wall = time.perf_counter() - t0
+    result = {'mode': 'graph', 'profile': profile.name, 'from_hz': from_hz, 'to_hz': to_hz, 'rate_hz_s': rate_hz_s,
+              'lead_s': lead_s, 'hold_s': hold_s, 'speed_source': speed_source, 'cross_feedback': cross_feedback,
+              'steps': n, 'wall_s': wall, 'ok': res['ok'], 'exit_codes': res['exit_codes'],
+              'plant_summary': res['summary'], 'run_dir': str(run_dir),
+              'steps_per_s': (res['summary'] or {}).get('steps_per_s') or n / wall}
+    if not (plant_trace.exists() and est_trace.exists()):
+        raise RuntimeError(f'graph run failed (exit codes {res["exit_codes"]}); logs in {run_dir}')
+    rec = graph_record(dict(np.load(plant_trace)), dict(np.load(est_trace)), profile.control_period_s)
+    result['estimates_missing'] = int(np.sum(~rec['covered']))
+    result['error_bands'] = error_bands(rec)
+    above = rec['true_hz'] > 50.0
+    err = np.abs(rec['estimate_hz'] - rec['true_hz'])[above]
+    result['max_error_above_50hz'] = float(np.max(np.where(np.isfinite(err), err, np.inf))) if err.size else math.nan
+    radial = np.max(np.abs(rec['true_displacement_m'][:, :4]), axis=1)
+    result['max_true_radial_m'] = float(np.max(radial)) if radial.size else math.nan
+    result['backup_clearance_m'] = profile.backup_clearance_m
+    log_path = run_dir / 'plant_node.log'
+    log_text = log_path.read_text(errors='replace') if log_path.exists() else ''
+    result['touchdowns'] = [(int(k), plane) for k, plane in
+                            re.findall(r'step (\d+): rotor touched the backup bearing at (\w+)', log_text)]
+    n_tail = min(int(round(window_s / profile.control_period_s)), rec['tail_displacement_m'].shape[0])
+    result['peaks_with'] = (alpha_peaks(profile, rec['tail_displacement_m'][-n_tail:], to_hz)
+                            if cross_feedback and n_tail >= 1000 else None)
+    result['stability_at_end'] = {'without': discrete_stability(profile, to_hz, False),
+                                  'with': discrete_stability(profile, to_hz, True)}
+    result['_record'] = rec
+    result['_scenario'] = doc
+    return result
+
+
 def _print(result, out=sys.stdout):
     w = out.write
     w(f"profile {result['profile']}: {result['from_hz']} -> {result['to_hz']} Hz at {result['rate_hz_s']} Hz/s, "
       f"speed source {result['speed_source']}, cross-feedback {'on' if result['cross_feedback'] else 'off'}\n")
     w(f"  {result['steps']} steps in {result['wall_s']:.1f} s ({result['steps_per_s']:.0f} steps/s)\n")
+    if result.get('mode') == 'graph':
+        w(f"  graph run in {result['run_dir']}: node exit codes {result['exit_codes']}, "
+          f"estimates missing {result['estimates_missing']}, max true radial displacement "
+          f"{result['max_true_radial_m'] * 1e6:.2f} um (backup clearance {result['backup_clearance_m'] * 1e6:.0f} um)\n")
     w('  estimation error |estimate - true| by band (seed: 1.48 Hz max sim, 2.04 Hz rig):\n')
     for b in result['error_bands']:
         w(f"    {b['band_hz'][0]:>4}-{b['band_hz'][1]:<4} Hz  max {b['max_hz']:.3f} Hz  rms {b['rms_hz']:.3f} Hz"
@@ -244,25 +408,40 @@ def main(argv=None):
     ap.add_argument('--to-hz', type=float, default=350.0)
     ap.add_argument('--rate-hz-s', type=float, default=1.0)
     ap.add_argument('--hold-s', type=float, default=4.0)
+    ap.add_argument('--lead-s', type=float, default=0.0, help='hold the start speed this long before the ramp')
     ap.add_argument('--window-s', type=float, default=2.0)
-    ap.add_argument('--speed-source', choices=('encoder', 'estimator'), default='encoder')
+    ap.add_argument('--speed-source', choices=('encoder', 'estimator'), default=None,
+                    help='default: encoder in-process, estimator in the graph')
     ap.add_argument('--no-cross-feedback', action='store_true')
-    ap.add_argument('--in-process', action='store_true', help='run in-process (the only mode so far)')
+    ap.add_argument('--in-process', action='store_true', help='run in-process instead of in the ROS graph')
+    ap.add_argument('--run-dir', help='graph mode: parameter files, logs and traces (default: a temp dir)')
+    ap.add_argument('--timeout-s', type=float, default=None, help='graph mode: wall-clock limit')
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--json')
     ap.add_argument('--plots')
     a = ap.parse_args(argv)
-    if not a.in_process:
-        print('speed_ramp: graph mode is not implemented yet; running in-process', file=sys.stderr)
-    result = speed_ramp(a.profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.window_s, a.speed_source,
-                        not a.no_cross_feedback, a.seed)
+    if a.in_process:
+        result = speed_ramp(a.profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.window_s,
+                            a.speed_source or 'encoder', not a.no_cross_feedback, a.seed, lead_s=a.lead_s)
+    else:
+        n = ramp_steps(load_profile(a.profile), a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.lead_s)
+        if n > 100_000:
+            print(f'speed_ramp: {n} steps in the graph at a few hundred steps/s take about '
+                  f'{n / 500 / 60:.0f} min; --in-process is ~100x faster', file=sys.stderr)
+        try:
+            result = speed_ramp_graph(a.profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.window_s,
+                                      a.speed_source or 'estimator', not a.no_cross_feedback, a.seed, a.lead_s,
+                                      run_dir=a.run_dir, timeout_s=a.timeout_s)
+        except (ValueError, FileNotFoundError, RuntimeError) as error:
+            print(f'speed_ramp: {error}', file=sys.stderr)
+            return 2
     _print(result)
     if a.plots:
         _plots(result, a.plots)
     if a.json:
         with open(a.json, 'w', encoding='utf-8') as fh:
             json.dump({k: v for k, v in result.items() if not k.startswith('_')}, fh, indent=2, default=float)
-    return 0
+    return 0 if result.get('ok', True) else 1
 
 
 if __name__ == '__main__':

@@ -305,7 +305,7 @@ def _divide_one_plus(poly: np.ndarray) -> np.ndarray:
 
 
 def exact_gain_bound(loop: LoopModel, spec: FilterSpec, channels=(0, 1, 2, 3), upper: float = None,
-                     tol: float = 1e-3) -> float:
+                     tol: float = 5e-3) -> float:
     """Largest gain with every closed-loop eigenvalue inside the unit circle (bisection from 0)."""
     from dataclasses import replace
 
@@ -370,7 +370,8 @@ def sensitivity_peak_db(loop: LoopModel, freqs_hz=None) -> np.ndarray:
 
 # ------------------------------------------------------------------------------- report / plot
 def analyse(profile: RigProfile, speed_hz: float, zorc_gain: float = 0.5, crc_gain: float = 0.5,
-            lead_samples: int = 0, channel: int = 1, n_points: int = 4000, plot_path: str | None = None):
+            lead_samples: int = 0, channel: int = 1, n_points: int = 4000, plot_path: str | None = None,
+            exact_bounds: bool = True):
     """Fig 3.6 data and the stability numbers for one profile and speed (channel 1 = xb)."""
     loop = LoopModel(profile, speed_hz)
     fs = profile.control_rate_hz
@@ -387,7 +388,7 @@ def analyse(profile: RigProfile, speed_hz: float, zorc_gain: float = 0.5, crc_ga
     q = zorc_q_response(z)
     c = z ** lead_samples
     r = reconstruction_spectrum(s0d, q, c, zorc_gain)
-    f_all = np.linspace(1.0, 0.5 * fs - 1.0, 3000)
+    f_all = np.linspace(1.0, 0.5 * fs - 1.0, 1500)
     s0_all = np.diagonal(loop.responses(f_all)['S0'], axis1=1, axis2=2)
     z_all = loop.z_of(f_all)
     suff = [sufficient_gain_bound(s0_all[:, ch], zorc_q_response(z_all), z_all ** lead_samples)
@@ -401,8 +402,8 @@ def analyse(profile: RigProfile, speed_hz: float, zorc_gain: float = 0.5, crc_ga
         's0_peak_db': [float(v) for v in 20.0 * np.log10(np.max(np.abs(s0_all), axis=0))],
         'sufficient_bound': min(b for b, _ in suff),
         'sufficient_fails_from_hz': (min(worst_bad) if worst_bad else None),
-        'zorc_exact_bound': exact_gain_bound(loop, zorc),
-        'crc_exact_bound': exact_gain_bound(loop, crc),
+        'zorc_exact_bound': exact_gain_bound(loop, zorc) if exact_bounds else None,
+        'crc_exact_bound': exact_gain_bound(loop, crc) if exact_bounds else None,
     }
     if plot_path:
         plot_fig36(result, plot_path)

@@ -71,3 +71,15 @@ def test_calibration_reaches_fig_3_10a_from_other_start_values():
     cal = cs.calibrate(profile, start)
     got = cs.run_method('pid', profile, cal)['amplitude_db']
     np.testing.assert_allclose(got, cs.THESIS_FIG_3_10['pid'], atol=0.5)
+
+
+@pytest.mark.ros
+@pytest.mark.slow
+def test_graph_mode_gives_the_in_process_metrics(ros_env, tmp_path):
+    """plant_node + controller_node (suppression.method = zorc) + recorder → bag → the same numbers."""
+    sc = replace(cs.load_scenario(), duration_s=0.5, enable_after_s=0.25, window_s=0.15)
+    profile = load_profile('thesis_compressor')
+    graph = cs.run_method_graph('zorc', profile, sc, str(tmp_path), timeout_s=240.0)
+    local = cs.run_method('zorc', profile, sc)
+    np.testing.assert_allclose(graph['amplitude_db'], local['amplitude_db'], atol=1e-6)
+    assert graph['peak_ac_a'] == pytest.approx(local['peak_ac_a'], rel=1e-9)

@@ -124,6 +124,7 @@ def test_zorc_follows_a_speed_ramp_200_to_300_hz():
         rec = cs.simulate(profile(), sc, cs.method_parameters(sc, method))
         assert np.all(np.isfinite(rec.currents_a))
         assert np.max(np.abs(rec.currents_a[:, :4])) < profile().current_limit_a
+        assert np.max(np.abs(rec.true_displacement_m[:, :4])) < profile().backup_clearance_m
         t = rec.step * profile().control_period_s
         tracks[method] = cs.harmonic_track(t, rec.unwrapped_angle_rad, rec.currents_a[:, 1], 1,
                                            window_s=0.1, step_s=0.25, start_s=0.5)

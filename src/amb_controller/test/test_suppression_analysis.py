@@ -81,7 +81,7 @@ def test_thesis_sufficient_condition_and_report():
 
 def test_fig_3_6_plot_is_written(tmp_path):
     path = tmp_path / 'fig36.png'
-    sa.analyse(load_profile('thesis_compressor'), 250.0, n_points=400, plot_path=str(path))
+    sa.analyse(load_profile('thesis_compressor'), 250.0, n_points=400, plot_path=str(path), exact_bounds=False)
     assert path.stat().st_size > 10_000
 
 

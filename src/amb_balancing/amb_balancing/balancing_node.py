@@ -1,0 +1,551 @@
+"""balancing_node: zero-current unbalance identification on the running graph (or from a bag).
+
+``ros2 run amb_balancing balancing_node --ros-args --params-file <profile.yaml> -p method:=zorc [-p attach:=true]``
+
+On request (parameter set ``start: true``, or once automatically at the simulated time ``auto_start_s``) it
+
+1. refuses unless rotor angles arrive, the rotor spins, has not touched down and the speed is not near a
+   resonance (``balancing.check_speed``);
+2. switches the controller (``<controller_node>/set_parameters``) to zero-current control,
+   ``suppression.method`` = ``method`` (zorc | notch), with ``suppression.design_speeds_hz`` = [speed];
+3. waits ``settle_s`` of simulated time (counted in ``amb/displacement`` steps), captures a whole number of
+   revolutions (``revolutions``) of ``amb/displacement``, ``amb/coil_currents`` and ``amb/rotor_angle``;
+4. identifies the unbalance and the correction masses with the shared procedure
+   ``balance_scenario.balance_without_trial_weights`` (the same code as the in-process path; this node is
+   just another *rig*: :class:`GraphRig`), publishes ``amb/balancing_result``
+   (amb_interfaces/BalancingResult), logs a summary and writes it to ``result_file`` (JSON);
+5. with ``attach: true`` attaches the correction of each plane through ``amb/attach_mass``;
+6. switches the controller back to its previous ``suppression.*`` values.
+
+A refusal is logged with its reason, written to ``result_file`` (``ok: false``) and nothing is published.
+std_srvs is not available in this environment, so the trigger is the parameter ``start`` (not a Trigger
+service); the parameter set is rejected with the reason while a run is in progress.
+
+Runout compensation: the graph cannot change the plant's speed schedule, so only ``compensation: none``
+(thesis eq 4.38, runout neglected) is available on the graph; slow-roll / two-speed compensation is in the
+in-process ``balance_scenario``.
+
+Bag mode: ``-p bag:=<dir>`` reads a recording (amb_balancing.bag_io) made under zero-current control,
+takes the last ``revolutions`` whole revolutions of ``bag_window_s`` ('t0:t1', default the whole bag),
+identifies, publishes / prints / writes the result and exits (exit code 0; 2 on a refusal or a bad bag).
+
+The rig geometry comes from the profile parameters (``--params-file <profile.yaml>``, read with
+``ros_common.profile_from_node``) or, if those are not given, from the parameter ``profile`` (a profile
+name or YAML path).
+"""
+from __future__ import annotations
+
+import json
+import math
+import time
+
+import numpy as np
+
+from amb_plant import ros_common
+from amb_plant.ros_common import EVENT_QOS, STEP_QOS, fail, init_ros, stamp
+
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.parameter import Parameter, parameter_value_to_python  # noqa: E402
+from rclpy.parameter_client import AsyncParameterClient  # noqa: E402
+from rcl_interfaces.msg import SetParametersResult  # noqa: E402
+
+from amb_interfaces.msg import BalancingResult, CoilCurrents, Displacement, PlantEvent, RotorAngle  # noqa: E402
+from amb_interfaces.srv import AttachMass  # noqa: E402
+
+from amb_plant.profiles import ProfileError, load_profile  # noqa: E402
+
+from amb_balancing import balancing as bal  # noqa: E402
+from amb_balancing.balance_scenario import _jsonable, balance_without_trial_weights  # noqa: E402
+from amb_balancing.harmonics import unwrapped_angle  # noqa: E402
+
+BALANCING_DEFAULTS = {
+    'method': 'zorc',                 # zero-current control plug-in of the controller: zorc | notch
+    'ident': 'zero_current',          # identification formula (balancing.IDENT_METHODS)
+    'revolutions': 20,                # whole revolutions captured
+    'settle_s': 0.15,                 # simulated time between switching to zero current and the capture [s]
+    'attach': False,                  # attach the computed correction through amb/attach_mass
+    'attach_rounded': False,          # attach the disc-rounded correction instead of the exact one
+    'start': False,                   # set true to start a run
+    'auto_start_s': -1.0,             # >= 0: start once when the simulated time reaches this [s]
+    'exit_after_run': False,          # exit after the first run (graph mode)
+    'margin': 0.2,                    # resonance margin of balancing.check_speed
+    'speed_tolerance': 0.01,          # relative speed change allowed during the capture
+    'controller_node': 'controller_node',
+    'timeout_s': 20.0,                # wall time without graph progress (or a service answer) before refusing
+    'result_file': '',                # JSON summary of the last run (result or refusal)
+    'bag': '',                        # identify from this bag instead of the graph, then exit
+    'bag_window_s': '',               # 't0:t1' window of the bag [s] ('' = whole bag)
+    'profile': '',                    # profile name/path when the profile parameters are not given
+    'holes': 36,                      # disc for the rounded correction
+    'mass_step_kg': 10.0e-6,
+}
+
+CURRENT_FIELDS = ('i_xa_a', 'i_xb_a', 'i_ya_a', 'i_yb_a', 'i_z_a')
+DISP_FIELDS = ('x_sa_m', 'x_sb_m', 'y_sa_m', 'y_sb_m', 'z_m')
+
+
+class GraphRig:
+    """The ``rig`` interface of balance_scenario (capture / attach / touched_down) on the ROS graph."""
+
+    def __init__(self, node: 'BalancingNode'):
+        self.node = node
+        self.touched_down = False
+        self.captures: list[dict] = []
+        self.attached: list[dict] = []
+
+    def attach(self, plane: str, mass_kg: float, angle_rad: float, radius_m: float = 0.0) -> None:
+        self.attached.append(self.node.attach_mass(plane, mass_kg, angle_rad, radius_m))
+
+    def capture(self, speed_hz: float, control: str = 'pid', revolutions: int = 20, label: str = '',
+                min_revolutions: int | None = None, settle_s: float | None = None) -> bal.SyncCapture:
+        node = self.node
+        rate = node.profile.control_rate_hz
+        current = node.speed_hz
+        tol = node.params['speed_tolerance']
+        if current is None or abs(current - speed_hz) > tol * max(speed_hz, 1e-9):
+            raise bal.BalancingRefused(f'the graph runs at {current} Hz, not the requested {speed_hz:g} Hz '
+                                       '(balancing_node cannot change the plant speed)', 'speed_mismatch')
+        zero_current = control in ('notch', 'zorc')
+        if zero_current:
+            node.switch_controller(control, speed_hz)
+        settle = float(node.params['settle_s'] if settle_s is None else settle_s)
+        switch_step = node.last_step
+        n_settle = int(round(settle * rate))
+        n_capture = int(math.ceil((revolutions + 0.02) / speed_hz * rate)) + 2
+        first = switch_step + n_settle + 1
+        last = first + n_capture - 1
+        node.get_logger().info(f'{label or control}: settling {settle:g} s, then capturing steps {first}..{last} '
+                               f'({revolutions} revolutions at {speed_hz:g} Hz)')
+        node.record_window = (first, last)
+        # every topic up to `last` (their callbacks may lag each other by hundreds of steps); if one topic
+        # never arrives (no rotor angle), stop 500 steps later and let capture_from_arrays refuse
+        node.spin_until(lambda: min(node.last_step, node.last_angle_step, node.last_current_step) >= last
+                        or node.last_step >= last + 500, f'the capture up to step {last}')
+        node.record_window = None
+        steps = np.arange(first, last + 1)
+        disp = np.array([node.rec_disp.get(k, [np.nan] * 5) for k in steps])
+        curr = np.array([node.rec_curr.get(k, [np.nan] * 5) for k in steps])
+        have_angle = [k in node.rec_angle for k in steps]
+        ok = np.all(np.isfinite(disp[:, :4]), axis=1) & np.array(have_angle)
+        theta = None
+        speeds = np.array([node.rec_angle[k][1] for k in steps if k in node.rec_angle])
+        if np.any(ok):
+            steps, disp, curr = steps[ok], disp[ok], curr[ok]
+            theta = np.array([node.rec_angle[k][0] for k in steps])
+            curr = np.where(np.isfinite(curr), curr, 0.0)
+        node.clear_recording()
+        touched = node.touched_between(switch_step, last) or node.in_contact
+        self.touched_down = self.touched_down or touched
+        if theta is not None and speeds.size and np.ptp(speeds) > tol * max(abs(np.mean(speeds)), 1e-9):
+            raise bal.BalancingRefused(f'the speed changed during the capture ({speeds.min():.2f}..{speeds.max():.2f} '
+                                       'Hz); the identification needs a steady speed', 'speed_not_steady')
+        cap = bal.capture_from_arrays(disp, curr, theta, control='zero_current' if zero_current else 'pid',
+                                      min_revolutions=revolutions if min_revolutions is None else min_revolutions,
+                                      max_revolutions=revolutions, touched_down=touched,
+                                      speed_hz=float(np.mean(speeds)) if speeds.size else speed_hz,
+                                      label=label or f'{control}@{speed_hz:g}Hz')
+        self.captures.append({'label': cap.label, 'first_step': int(first), 'last_step': int(last),
+                              'window_s': [first / rate, (last + 1) / rate]})
+        return cap
+
+
+class BagRig:
+    """The rig interface on a recorded bag: one capture from a window, nothing can be attached."""
+
+    def __init__(self, path: str, window: str, profile, node: 'BalancingNode'):
+        from amb_balancing import analyze, bag_io
+
+        self.node = node
+        self.touched_down = False
+        self.attached: list[dict] = []
+        self.captures: list[dict] = []
+        self.rate = profile.control_rate_hz
+        data = bag_io.read_bag(path, topics=('amb/rotor_angle', 'amb/displacement', 'amb/coil_currents',
+                                             'amb/plant_events'),
+                               required=('amb/rotor_angle', 'amb/displacement'), progress=False)
+        ra = data['amb/rotor_angle']
+        order = np.argsort(ra['step'].astype(np.int64), kind='stable')
+        steps = ra['step'].astype(np.int64)[order]
+        t0, t1 = analyze.parse_window(window) if window else (None, None)
+        t = steps / self.rate
+        keep = np.ones(len(steps), dtype=bool)
+        if t0 is not None:
+            keep &= t >= t0
+        if t1 is not None:
+            keep &= t < t1
+        self.steps = steps[keep]
+        self.theta = unwrapped_angle(ra['angle_rad'][order], ra['revolutions'][order])[keep]
+        self.speed = ra['speed_hz'][order][keep]
+        self.disp = analyze._aligned(data, 'amb/displacement', DISP_FIELDS, self.steps)
+        curr = analyze._aligned(data, 'amb/coil_currents', CURRENT_FIELDS, self.steps)
+        self.curr = np.zeros_like(self.disp) if curr is None else np.where(np.isfinite(curr), curr, 0.0)
+        good = np.all(np.isfinite(self.disp[:, :4]), axis=1)
+        self.steps, self.theta, self.speed, self.disp, self.curr = (
+            a[good] for a in (self.steps, self.theta, self.speed, self.disp, self.curr))
+        events = data.get('amb/plant_events')
+        self.touchdown_steps = []
+        if events is not None and len(events):
+            kinds = events['kind'].astype(int)
+            self.touchdown_steps = [int(s) for s, k in zip(events['step'], kinds) if k == PlantEvent.TOUCHDOWN]
+        self.speed_hz = float(np.mean(self.speed)) if len(self.speed) else 0.0
+
+    def attach(self, plane, mass_kg, angle_rad, radius_m=0.0) -> None:
+        raise bal.BalancingRefused('cannot attach masses to a recording', 'bag')
+
+    def capture(self, speed_hz, control='pid', revolutions=20, label='', min_revolutions=None,
+                settle_s=None) -> bal.SyncCapture:
+        if len(self.steps) == 0:
+            raise bal.BalancingRefused('no samples with rotor angle and displacement in the bag window', 'no_angle')
+        lo, hi = int(self.steps[0]), int(self.steps[-1])
+        touched = any(lo <= s <= hi for s in self.touchdown_steps)
+        self.touched_down = touched
+        cap = bal.capture_from_arrays(self.disp, self.curr, self.theta,
+                                      control='zero_current' if control in ('notch', 'zorc') else 'pid',
+                                      min_revolutions=revolutions if min_revolutions is None else min_revolutions,
+                                      max_revolutions=revolutions, touched_down=touched, speed_hz=self.speed_hz,
+                                      label=label or f'bag {control}@{speed_hz:g}Hz')
+        self.captures.append({'label': cap.label, 'first_step': lo, 'last_step': hi,
+                              'window_s': [lo / self.rate, (hi + 1) / self.rate]})
+        return cap
+
+
+class BalancingNode(Node):
+    def __init__(self, stop):
+        super().__init__('balancing_node', automatically_declare_parameters_from_overrides=True)
+        ros_common.declare_defaults(self, BALANCING_DEFAULTS)
+        self.stop = stop
+        params = ros_common.all_parameters(self)
+        try:
+            if params.get('profile'):
+                self.profile = load_profile(str(params['profile']))
+            else:
+                self.profile = ros_common.profile_from_node(self)
+            self._validate(params)
+        except ProfileError as error:
+            fail(self, f'{error} (give the profile parameters with --params-file <profile.yaml>, or -p profile:=NAME)')
+        self.params = params
+        self.period_ns = ros_common.exact_period_ns(self.profile.control_rate_hz)
+        self.pub_result = self.create_publisher(BalancingResult, 'amb/balancing_result', EVENT_QOS)
+        self.executor_ = SingleThreadedExecutor()
+        self.executor_.add_node(self)
+        self.last_step = -1
+        self.last_angle_step = -1
+        self.last_current_step = -1
+        self.speed_hz = None
+        self.last_progress_wall = time.monotonic()
+        self.record_window = None
+        self.clear_recording()
+        self.events: list[tuple[int, int]] = []   # (step, kind) of TOUCHDOWN / LIFTOFF
+        self.in_contact = False
+        self.busy = False
+        self.requested = False
+        self.auto_done = False
+        self.runs = 0
+        if params['bag']:
+            return
+        self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS)
+        self.create_subscription(RotorAngle, 'amb/rotor_angle', self._on_angle, STEP_QOS)
+        self.create_subscription(CoilCurrents, 'amb/coil_currents', self._on_currents, STEP_QOS)
+        self.create_subscription(PlantEvent, 'amb/plant_events', self._on_event, EVENT_QOS)
+        self.attach_client = self.create_client(AttachMass, 'amb/attach_mass')
+        self.param_client = AsyncParameterClient(self, str(params['controller_node']))
+        self.add_on_set_parameters_callback(self._on_set_parameters)
+
+    # --------------------------------------------------------------------------- configuration
+    @staticmethod
+    def _validate(params) -> None:
+        if params['method'] not in ('zorc', 'notch'):
+            raise ProfileError('method', f"must be 'zorc' or 'notch', got {params['method']!r}")
+        if params['ident'] not in bal.IDENT_METHODS:
+            raise ProfileError('ident', f'must be one of {bal.IDENT_METHODS}, got {params["ident"]!r}')
+        revs = params['revolutions']
+        if isinstance(revs, bool) or not isinstance(revs, int) or revs < 1:
+            raise ProfileError('revolutions', f'must be a whole number >= 1, got {revs!r}')
+        for name in ('settle_s', 'margin', 'speed_tolerance', 'timeout_s'):
+            v = params[name]
+            if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0.0:
+                raise ProfileError(name, f'must be a number >= 0, got {v!r}')
+
+    def _on_set_parameters(self, changes) -> SetParametersResult:
+        params = dict(self.params)
+        params.update({p.name: p.value for p in changes})
+        try:
+            self._validate(params)
+        except ProfileError as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        start = any(p.name == 'start' and p.value is True for p in changes)
+        if start and (self.busy or self.requested):
+            return SetParametersResult(successful=False, reason='a balancing run is in progress')
+        self.params = params
+        if start:
+            self.requested = True
+        return SetParametersResult(successful=True)
+
+    # ------------------------------------------------------------------------------- callbacks
+    def clear_recording(self) -> None:
+        self.rec_disp: dict[int, list] = {}
+        self.rec_curr: dict[int, list] = {}
+        self.rec_angle: dict[int, tuple[float, float]] = {}
+
+    def _recording(self, step: int) -> bool:
+        return self.record_window is not None and self.record_window[0] <= step <= self.record_window[1]
+
+    def _on_displacement(self, msg: Displacement) -> None:
+        self.last_step = max(self.last_step, msg.step)
+        self.last_progress_wall = time.monotonic()
+        if self._recording(msg.step):
+            self.rec_disp[msg.step] = [msg.x_sa_m, msg.x_sb_m, msg.y_sa_m, msg.y_sb_m, msg.z_m]
+        auto = float(self.params['auto_start_s'])
+        if auto >= 0.0 and not self.auto_done and msg.step / self.profile.control_rate_hz >= auto:
+            self.auto_done = True
+            if not self.busy:
+                self.requested = True
+
+    def _on_angle(self, msg: RotorAngle) -> None:
+        self.last_angle_step = max(self.last_angle_step, msg.step)
+        self.speed_hz = float(msg.speed_hz)
+        if self._recording(msg.step):
+            self.rec_angle[msg.step] = (float(msg.angle_rad + 2.0 * math.pi * msg.revolutions), float(msg.speed_hz))
+
+    def _on_currents(self, msg: CoilCurrents) -> None:
+        self.last_current_step = max(self.last_current_step, msg.step)
+        if self._recording(msg.step):
+            self.rec_curr[msg.step] = [getattr(msg, f) for f in CURRENT_FIELDS]
+
+    def _on_event(self, msg: PlantEvent) -> None:
+        if msg.kind == PlantEvent.TOUCHDOWN:
+            self.events.append((int(msg.step), 'touchdown'))
+            self.in_contact = True
+        elif msg.kind == PlantEvent.LIFTOFF:
+            self.events.append((int(msg.step), 'liftoff'))
+            self.in_contact = False
+
+    def touched_between(self, first: int, last: int) -> bool:
+        return any(kind == 'touchdown' and first <= step <= last for step, kind in self.events)
+
+    # ------------------------------------------------------------------------------- plumbing
+    def spin_until(self, condition, what: str, timeout_s: float | None = None) -> None:
+        """Spin until condition(); refuse when the graph (or a service) makes no progress for timeout_s."""
+        timeout = float(self.params['timeout_s'] if timeout_s is None else timeout_s)
+        start_wall = time.monotonic()
+        while not condition():
+            if self.stop:
+                raise bal.BalancingRefused(f'stopped ({self.stop.signal_name}) while waiting for {what}', 'stopped')
+            now = time.monotonic()
+            if now - max(self.last_progress_wall, start_wall) > timeout:
+                raise bal.BalancingRefused(f'timed out after {timeout:.1f} s (wall) waiting for {what}', 'timeout')
+            self.executor_.spin_once(timeout_sec=0.02)
+
+    def _await(self, future, what: str):
+        deadline = time.monotonic() + float(self.params['timeout_s'])
+
+        def done():
+            if time.monotonic() > deadline:
+                raise bal.BalancingRefused(f'no answer from {what} within {self.params["timeout_s"]} s', 'timeout')
+            return future.done()
+        self.spin_until(done, what)
+        return future.result()
+
+    def switch_controller(self, method: str, speed_hz: float) -> None:
+        """Set the controller's suppression.method; only that parameter is touched (see the note below)."""
+        name = str(self.params['controller_node'])
+        if not self.param_client.services_are_ready():
+            self.spin_until(self.param_client.services_are_ready, f'the parameter services of {name}', 5.0)
+        if self.saved_controller is None:
+            names = ['suppression.method', 'suppression.design_speeds_hz']
+            resp = self._await(self.param_client.get_parameters(names), f'{name}/get_parameters')
+            values = [parameter_value_to_python(v) for v in resp.values]
+            self.saved_controller = [Parameter(names[0], value=values[0])]
+            # Note: suppression.design_speeds_hz is NOT set here: controller_node validates it as a Python
+            # list, while a parameter set delivers array('d'), so setting it breaks every later switch.
+            design = [float(v) for v in (values[1] or [])]
+            if design and not any(abs(speed_hz - f) <= 0.02 * f for f in design):
+                self.get_logger().warning(f'{name}: suppression.design_speeds_hz = {design} does not contain the '
+                                          f'running speed {speed_hz:.1f} Hz; the {method} gain was checked there only')
+        self._set_controller([Parameter('suppression.method', value=method)])
+        self.get_logger().info(f'{name}: suppression.method = {method} (zero-current control at {speed_hz:g} Hz)')
+
+    def _set_controller(self, parameters) -> None:
+        name = str(self.params['controller_node'])
+        resp = self._await(self.param_client.set_parameters(parameters), f'{name}/set_parameters')
+        for p, r in zip(parameters, resp.results):
+            if not r.successful:
+                raise bal.BalancingRefused(f'{name} refused {p.name} = {p.value!r}: {r.reason}', 'controller')
+
+    def restore_controller(self) -> None:
+        if self.saved_controller is None:
+            return
+        saved, self.saved_controller = self.saved_controller, None
+        try:
+            self._set_controller(saved)
+            self.get_logger().info(f'controller restored: ' + ', '.join(f'{p.name} = {p.value}' for p in saved))
+        except bal.BalancingRefused as exc:
+            self.get_logger().error(f'could not restore the controller: {exc.reason}')
+
+    def attach_mass(self, plane: str, mass_kg: float, angle_rad: float, radius_m: float) -> dict:
+        if not self.attach_client.service_is_ready():
+            self.spin_until(self.attach_client.service_is_ready, 'the amb/attach_mass service', 5.0)
+        req = AttachMass.Request()
+        req.plane, req.mass_kg, req.angle_rad, req.radius_m = plane, float(mass_kg), float(angle_rad), float(radius_m)
+        resp = self._await(self.attach_client.call_async(req), 'amb/attach_mass')
+        out = {'plane': plane, 'mass_mg': mass_kg * 1e6, 'angle_deg': math.degrees(angle_rad),
+               'success': bool(resp.success), 'message': resp.message}
+        (self.get_logger().info if resp.success else self.get_logger().error)(f'attach_mass: {resp.message}')
+        if not resp.success:
+            raise bal.BalancingRefused(f'the plant refused to attach {plane}: {resp.message}', 'attach')
+        return out
+
+    # ------------------------------------------------------------------------------ procedure
+    def run_once(self, rig=None) -> dict:
+        """One identification (graph or bag); returns the JSON-able summary (ok or refused)."""
+        p = self.profile
+        params = self.params
+        self.saved_controller = None
+        started = self.last_step
+        out: dict = {'ok': False, 'method': params['method'], 'ident': params['ident'],
+                     'source': params['bag'] or 'graph', 'start_step': int(started),
+                     'start_time_s': started / p.control_rate_hz if started >= 0 else None}
+        try:
+            if rig is None:
+                rig = GraphRig(self)
+                if self.last_step < 0:
+                    self.spin_until(lambda: self.last_step >= 0, 'amb/displacement')
+                # a rotor angle for the latest steps (the plant publishes it first)
+                wait_from = self.last_step
+                try:
+                    self.spin_until(lambda: self.last_angle_step >= wait_from or self.last_step > wait_from + 50,
+                                    'amb/rotor_angle')
+                except bal.BalancingRefused:
+                    pass
+                if self.last_angle_step < 0 or self.last_angle_step < self.last_step - 50:
+                    raise bal.BalancingRefused('no rotor angle: amb/rotor_angle is not arriving; synchronous '
+                                               'identification needs the once-per-revolution reference', 'no_angle')
+                if self.in_contact:
+                    raise bal.BalancingRefused('the rotor is on its backup bearings (touchdown after lift-off)',
+                                               'touchdown')
+                speed = float(self.speed_hz)
+            else:
+                speed = rig.speed_hz
+            res = balance_without_trial_weights(rig, p, speed, str(params['method']), compensation='none',
+                                                revolutions=int(params['revolutions']), ident=str(params['ident']),
+                                                holes=int(params['holes']),
+                                                mass_step_kg=float(params['mass_step_kg']),
+                                                margin=float(params['margin']))
+            out.update(self._result(res, rig))
+            self._publish(res)
+            self._log_summary(res)
+            if params['attach'] and isinstance(rig, GraphRig):
+                applied = res.rounded if params['attach_rounded'] else res.correction
+                for plane, m, a in applied.masses:
+                    rig.attach(plane, m, a, applied.radius_m)
+                out['attached'] = rig.attached
+            out['ok'] = True
+        except bal.BalancingRefused as exc:
+            out.update({'refused': True, 'code': exc.code, 'reason': exc.reason})
+            self.get_logger().error(f'balancing refused: {exc.reason}')
+        finally:
+            if isinstance(rig, GraphRig):
+                self.restore_controller()
+                out['captures'] = rig.captures
+            elif rig is not None:
+                out['captures'] = rig.captures
+        out['end_step'] = int(self.last_step)
+        self._write(out)
+        self.runs += 1
+        return out
+
+    def _result(self, res, rig) -> dict:
+        r = res.correction.radius_m
+        return {'speed_hz': res.speed_hz, 'identified': res.identified.as_dict(r),
+                'identified_kgm': [{'re': u.real, 'im': u.imag} for u in res.identified.plane_kgm],
+                'variants': {k: v.as_dict(r) for k, v in res.variants.items()},
+                'correction': res.correction.as_dict(), 'correction_rounded': res.rounded.as_dict(),
+                'capture': res.capture.as_dict(), 'compensation': res.compensation,
+                'touched_down': bool(rig.touched_down)}
+
+    def _publish(self, res) -> None:
+        msg = BalancingResult()
+        step = max(self.last_step, 0)
+        stamp(msg.header, step, self.period_ns, self.profile.control_rate_hz)
+        msg.method = str(self.params['method'])
+        msg.speed_hz = float(res.speed_hz)
+        (ua, ub) = res.identified.plane_kgm
+        msg.unbalance_a_kgm, msg.unbalance_a_angle_rad = abs(ua), math.atan2(ua.imag, ua.real)
+        msg.unbalance_b_kgm, msg.unbalance_b_angle_rad = abs(ub), math.atan2(ub.imag, ub.real)
+        (ma, aa), (mb, ab) = res.correction.per_plane()
+        msg.correction_a_kg, msg.correction_a_angle_rad = ma, aa
+        msg.correction_b_kg, msg.correction_b_angle_rad = mb, ab
+        msg.radius_m = float(res.correction.radius_m)
+        self.pub_result.publish(msg)
+
+    def _log_summary(self, res) -> None:
+        r = res.correction.radius_m
+        lines = [f'balancing ({res.method} zero-current, {res.capture.revolutions} revolutions at '
+                 f'{res.speed_hz:.2f} Hz, runout compensation: {res.compensation}):']
+        for plane, (m, a) in zip(bal.PLANES, res.identified.masses_at(r)):
+            lines.append(f'  unbalance  {plane}: {m * 1e6:8.1f} mg at {math.degrees(a):7.1f} deg (radius {r * 1e3:.1f} mm)')
+        for plane, (m, a) in zip(bal.PLANES, res.correction.per_plane()):
+            lines.append(f'  correction {plane}: {m * 1e6:8.1f} mg at {math.degrees(a):7.1f} deg')
+        lines.append('  rounded:   ' + ', '.join(f'{pl} {m * 1e6:.0f} mg at {math.degrees(a):.0f} deg'
+                                                 for pl, m, a in res.rounded.masses))
+        i1 = res.capture.harmonic_current_amplitude().get(1, float('nan'))
+        lines.append(f'  residual 1x coil current during the capture: {i1 * 1e3:.3f} mA (zero-current check)')
+        for line in lines:
+            self.get_logger().info(line)
+        print('\n'.join(lines), flush=True)
+
+    def _write(self, out: dict) -> None:
+        path = self.params['result_file']
+        if path:
+            with open(path, 'w', encoding='utf-8') as stream:
+                json.dump(_jsonable(out), stream, indent=1)
+
+    # ------------------------------------------------------------------------------------ main
+    def run(self) -> int:
+        if self.params['bag']:
+            try:
+                rig = BagRig(str(self.params['bag']), str(self.params['bag_window_s']), self.profile, self)
+            except Exception as error:  # noqa: BLE001 - bag_io errors name the problem
+                out = {'ok': False, 'refused': True, 'code': 'bag', 'reason': f'{type(error).__name__}: {error}',
+                       'source': self.params['bag']}
+                self.get_logger().error(f'balancing refused: {out["reason"]}')
+                self._write(out)
+                return 2
+            out = self.run_once(rig)
+            # give a late subscriber of amb/balancing_result (transient local) a moment
+            end = time.monotonic() + 0.2
+            while time.monotonic() < end:
+                self.executor_.spin_once(timeout_sec=0.05)
+            return 0 if out['ok'] else 2
+        self.get_logger().info(f'ready: set start:=true (or auto_start_s) to identify the unbalance with '
+                               f'{self.params["method"]} zero-current control')
+        while not self.stop:
+            if self.requested and not self.busy:
+                self.requested = False
+                self.busy = True
+                try:
+                    self.run_once()
+                finally:
+                    self.busy = False
+                    if self.params.get('start'):
+                        self.set_parameters([Parameter('start', value=False)])
+                if self.params['exit_after_run']:
+                    break
+            self.executor_.spin_once(timeout_sec=0.05)
+        return 0
+
+
+def main(args=None) -> int:
+    stop = init_ros(args)
+    node = BalancingNode(stop)
+    try:
+        code = node.run()
+    finally:
+        node.executor_.shutdown()
+        ros_common.shutdown(node)
+    return code
+
+
+if __name__ == '__main__':
+    raise SystemExit(main())

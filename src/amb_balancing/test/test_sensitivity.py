@@ -1,0 +1,109 @@
+"""Output sensitivity S0 (amb_balancing.sensitivity, amb_controller.excitation): measured vs analytic, zones."""
+import json
+
+import numpy as np
+import pytest
+
+from amb_plant.profiles import load_profile
+from amb_balancing import sensitivity as sens
+from amb_balancing import sensitivity_sweep
+from amb_controller.excitation import EXCITATION_PARAMETER_DEFAULTS, build_excitation
+
+
+@pytest.fixture(scope='module')
+def thesis():
+    return load_profile('thesis_compressor')
+
+
+@pytest.fixture(scope='module')
+def freqs(thesis):
+    return sens.sweep_frequencies(thesis, n_points=14, f_min_hz=10.0)
+
+
+@pytest.mark.parametrize('channel', ['xa', 'xb', 'ya', 'yb'])
+def test_in_process_measurement_matches_analytic(thesis, freqs, channel):
+    sweep = sens.measure_in_process(thesis, channel, freqs)
+    err_db, err_deg = sweep.errors()
+    assert err_db < 0.5 and err_deg < 3.0, (channel, err_db, err_deg)
+    assert not sweep.notes                          # no touchdown, no saturation
+    # the sweep contains the analytic peak frequency, so the measured peak is the analytic one
+    assert abs(sweep.measured_peak_db - sens.analytic_peaks(thesis)[channel]['peak_db']) < 0.2
+
+
+def test_axial_channel_is_measured_and_reported(thesis, freqs):
+    sweep = sens.measure_in_process(thesis, 'z', freqs)
+    err_db, err_deg = sweep.errors()
+    assert err_db < 0.5 and err_deg < 3.0
+    peaks = sens.analytic_peaks(thesis)
+    assert 'z' in peaks and peaks['z']['zone'] in 'ABCD'
+
+
+def test_zone_boundaries():
+    assert sens.zone(-3.0) == 'A'
+    assert sens.zone(9.5) == 'A'
+    assert sens.zone(9.5001) == 'B'
+    assert sens.zone(12.0) == 'B'
+    assert sens.zone(12.01) == 'C'
+    assert sens.zone(14.0) == 'C'
+    assert sens.zone(14.01) == 'D'
+
+
+def test_every_radial_channel_of_the_thesis_compressor_is_in_zone_a(thesis):
+    for speed in (0.0, thesis.rated_speed_hz):
+        peaks = sens.analytic_peaks(thesis, speed)
+        for ch in ('xa', 'xb', 'ya', 'yb'):
+            assert peaks[ch]['zone'] == 'A', (speed, ch, peaks[ch])
+            assert peaks[ch]['peak_db'] <= 9.5
+
+
+def test_sweep_band_and_amplitude_bound(thesis, freqs):
+    assert sens.sweep_limit_hz(thesis) == 2000.0          # 3 x 833 Hz > 2 kHz
+    assert freqs.max() == pytest.approx(2000.0)
+    amp = sens.safe_amplitude(thesis, 'xa', freqs)
+    r = sens.analytic_responses(thesis, freqs)
+    assert amp * r['T_worst'][:, 0].max() <= 0.05 * thesis.backup_clearance_m + 1e-12
+    assert amp * r['KS_worst'][:, 0].max() <= 0.10 * thesis.current_limit_a + 1e-12
+
+
+def test_analytic_radial_s0_is_the_suppression_analysis_one(thesis):
+    from amb_controller import suppression_analysis as sa
+    f = np.array([50.0, 98.0, 400.0, 1500.0])
+    s0 = sa.LoopModel(thesis, 0.0).responses(f)['S0']
+    np.testing.assert_allclose(sens.analytic_s0(thesis, f)[:, :4], np.diagonal(s0, axis1=1, axis2=2))
+
+
+def test_excitation_plugin_parameters(thesis):
+    assert build_excitation(thesis, {}) == ([], [])
+    assert set(EXCITATION_PARAMETER_DEFAULTS) == {'excitation.channel', 'excitation.amplitude_m',
+                                                  'excitation.frequency_hz', 'excitation.start_s'}
+    (plugin,), cmd = build_excitation(thesis, {'excitation.channel': 'yb', 'excitation.amplitude_m': 1e-6,
+                                               'excitation.frequency_hz': 125.0, 'excitation.start_s': 0.001},
+                                      record=True)
+    assert cmd == []
+    outs = [plugin.update(np.full(5, 1e-7), 0.0, 0.0) for _ in range(40)]
+    start = round(0.001 * thesis.control_rate_hz)
+    assert all(np.all(o == 0) for o in outs[:start])
+    for k, o in enumerate(outs):
+        n = k - start
+        expect = 1e-6 * np.sin(2 * np.pi * 125.0 * n / thesis.control_rate_hz) if n >= 0 else 0.0
+        assert o[3] == pytest.approx(expect, abs=1e-15) and np.all(np.delete(o, 3) == 0)
+    v1, v2 = plugin.recorded()
+    np.testing.assert_allclose(v2 - v1, 1e-7)
+    for bad in ({'excitation.channel': 'q'}, {'excitation.channel': 'xa', 'excitation.amplitude_m': -1.0},
+                {'excitation.channel': 'xa', 'excitation.frequency_hz': 7000.0},
+                {'excitation.channel': 'xa', 'excitation.amplitude_m': 1e-4},       # > 0.2 x clearance
+                {'excitation.channel': 'xa', 'excitation.bogus': 1}):
+        with pytest.raises(ValueError, match='excitation'):
+            build_excitation(thesis, bad)
+
+
+def test_sweep_cli_in_process(tmp_path, capsys):
+    out = tmp_path / 's.json'
+    code = sensitivity_sweep.main(['--profile', 'thesis_compressor', '--channels', 'xb,z', '--in-process',
+                                   '--points', '6', '--json', str(out), '--plots', str(tmp_path)])
+    assert code == 0
+    data = json.loads(out.read_text())
+    assert [c['channel'] for c in data['channels']] == ['xb', 'z']
+    assert data['channels'][0]['measured_zone'] == 'A'
+    assert (tmp_path / 'sensitivity_thesis_compressor_xb.png').exists()
+    assert 'zone' in capsys.readouterr().out

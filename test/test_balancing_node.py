@@ -1,0 +1,94 @@
+"""Integration: balancing_node on a running graph (run_scenario) and its bag-mode refusal.
+
+The graph test runs the thesis compressor centred at a constant 250 Hz with the thesis' masses
+(A 596 mg∠−140°, B 559 mg∠−125°) and a small 1× runout; balancing_node starts once at 0.1 s of simulated
+time, switches the controller to ZORC zero-current control, settles 0.15 s, captures 20 revolutions,
+identifies (no runout compensation: the graph cannot do a slow roll; the in-process tests cover it) and
+attaches the correction through amb/attach_mass.
+"""
+from __future__ import annotations
+
+import json
+import re
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+import yaml
+
+pytestmark = pytest.mark.ros
+
+TRUTH = {'A': (596.0, -140.0), 'B': (559.0, -125.0)}   # mg, deg
+
+
+def _scenario(tmp_path: Path, result_file: Path, method: str = 'zorc') -> Path:
+    from amb_plant.profiles import load_profile, profile_to_parameters, resolve_profile_path
+
+    params = profile_to_parameters(load_profile(resolve_profile_path('thesis_compressor')))
+    params.update({'method': method, 'revolutions': 20, 'settle_s': 0.15, 'attach': True,
+                   'auto_start_s': 0.1, 'result_file': str(result_file), 'timeout_s': 60.0})
+    doc = {'scenario': {
+        'name': 'balancing_node_test', 'profile': 'thesis_compressor', 'duration_s': 0.55, 'seed': 0,
+        'initial_state': 'centred',
+        'disturbances': {
+            'masses': [{'plane': p, 'mass_kg': m * 1e-6, 'angle_deg': a} for p, (m, a) in TRUTH.items()],
+            'runout': [{'plane': 'A', 'order': 1, 'amplitude_m': 0.2e-6, 'phase_deg': 30.0},
+                       {'plane': 'B', 'order': 1, 'amplitude_m': 0.2e-6, 'phase_deg': -60.0}],
+            'speed': {'times_s': [0.0], 'speeds_hz': [250.0]}},
+        # lock-step: a loaded machine can pause the graph for seconds; that is not a stale sensor
+        'controller': {'stale_timeout_s': 60.0},
+        'plant': {'command_timeout_s': 60.0},
+        'extra_nodes': [{'package': 'amb_balancing', 'executable': 'balancing_node', 'parameters': params}]}}
+    path = tmp_path / 'scenario.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+def _angle_err_deg(a: float, b: float) -> float:
+    return abs((a - b + 180.0) % 360.0 - 180.0)
+
+
+def test_graph_identifies_and_attaches(ros_env, tmp_path):
+    result_file = tmp_path / 'result.json'
+    run_dir = tmp_path / 'run'
+    scenario = _scenario(tmp_path, result_file)
+    proc = subprocess.run([sys.executable, '-m', 'amb_plant.run_scenario', str(scenario), '--run-dir', str(run_dir),
+                           '--timeout-s', '240'], env=ros_env, capture_output=True, text=True, timeout=300)
+    logs = {p.name: p.read_text(errors='replace') for p in run_dir.glob('*.log')}
+    context = proc.stdout[-2000:] + proc.stderr[-2000:] + ''.join(f'\n--- {k}\n{v[-3000:]}' for k, v in logs.items())
+    assert proc.returncode == 0, context
+    assert result_file.exists(), context
+    res = json.loads(result_file.read_text())
+    assert res['ok'], res.get('reason', '') + context
+    assert abs(res['speed_hz'] - 250.0) < 0.01
+    for plane, (mass_mg, angle_deg) in TRUTH.items():
+        ident = res['identified'][plane]
+        assert abs(ident['mass_mg'] / mass_mg - 1.0) < 0.05, (plane, ident)
+        assert _angle_err_deg(ident['angle_deg'], angle_deg) < 5.0, (plane, ident)
+        corr = res['correction']['resultant'][plane]
+        assert abs(corr['mass_mg'] / mass_mg - 1.0) < 0.05, (plane, corr)
+        assert _angle_err_deg(corr['angle_deg'], angle_deg + 180.0) < 5.0, (plane, corr)
+    # zero-current control really was on during the capture: the residual 1x coil current is small
+    assert max(res['capture']['current_1x_a'].values()) < 0.02, res['capture']
+    attached = res['attached']
+    assert [a['plane'] for a in attached] == ['A', 'B'] and all(a['success'] for a in attached), attached
+    plant_log = logs['plant_node.log']
+    assert plant_log.count('attached ') == 2, plant_log[-3000:]
+    for a in attached:
+        assert f"attached {a['mass_mg']:.1f} mg at {a['angle_deg']:.1f} deg on plane {a['plane']}" in plant_log
+    # the controller went to ZORC and back
+    ctrl_log = logs['controller_node.log']
+    assert 'mode now pid+zorc' in ctrl_log and re.search(r'mode now pid\s*$', ctrl_log, re.M), ctrl_log[-2000:]
+    summary = json.loads((run_dir / 'plant_summary.json').read_text())
+    assert not summary['interrupted'] and summary['steps'] == round(0.55 * 12500)
+
+
+def test_bag_mode_refuses_missing_bag(ros_env, tmp_path, ros_exe):
+    result_file = tmp_path / 'result.json'
+    proc = subprocess.run([ros_exe('amb_balancing', 'balancing_node'), '--ros-args', '-p', 'profile:=thesis_compressor',
+                           '-p', f'bag:={tmp_path / "no_such_bag"}', '-p', f'result_file:={result_file}'],
+                          env=ros_env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    res = json.loads(result_file.read_text())
+    assert not res['ok'] and res['refused'] and 'no_such_bag' in res['reason'], res

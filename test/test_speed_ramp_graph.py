@@ -1,0 +1,92 @@
+"""Sensorless speed ramp (seed 002 §5.2) in the ROS graph: plant_node, controller_node
+(``speed_source: estimator``, ``cross_feedback.enabled: true``) and speed_estimator_node as processes.
+
+A short ramp, since the graph runs only a few hundred lock-step steps per second: the seed's tilt runout
+and sensor noise on molecular_pump, 100 Hz held for 1.3 s, then 1 Hz/s for 0.7 s (2.0 s, 20000 steps).
+The estimator starts at 90 Hz (``speed_estimator.initial_speed_hz``; the seed's ε, θ, k_e and lock
+thresholds otherwise) so that it pulls in and locks (after ``hold_s`` = 0.5 s) during the hold; from 0 Hz
+the pull-in alone takes ≈1.4 s.
+
+The rotor starts centred (levitated) at 100 Hz as in ``speed_ramp --in-process``: there is no lift-off,
+so "no touchdown" is checked on the plant's touchdown events and on the true radial displacement.
+
+Determinism: the estimate sequence of the graph equals, bit for bit, an in-process run of the same
+scenario through ``speed_ramp.SensorlessController`` (the controller uses the estimate of step k−1 at
+step k in both).
+"""
+import os
+
+import numpy as np
+import pytest
+
+pytestmark = pytest.mark.ros
+
+FROM_HZ, TO_HZ, RATE_HZ_S, LEAD_S = 100.0, 100.7, 1.0, 1.3
+ESTIMATOR = {'initial_speed_hz': 90.0}
+RATE = 10000.0
+STEPS = 20000
+
+
+@pytest.fixture(scope='module')
+def graph_ramp(tmp_path_factory, install_dir):
+    from conftest import _acquire_domain
+    from amb_controller.speed_ramp import speed_ramp_graph
+    domain, fd = _acquire_domain('test_speed_ramp_graph')
+    try:
+        with pytest.MonkeyPatch.context() as mp:
+            mp.setenv('ROS_DOMAIN_ID', str(domain))
+            mp.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+            mp.delenv('ROS_STATIC_PEERS', raising=False)
+            mp.setenv('PYTHONUNBUFFERED', '1')
+            result = speed_ramp_graph('molecular_pump', FROM_HZ, TO_HZ, RATE_HZ_S, hold_s=0.0, window_s=1.0,
+                                      speed_source='estimator', cross_feedback=True, seed=0, lead_s=LEAD_S,
+                                      estimator_params=ESTIMATOR, run_dir=tmp_path_factory.mktemp('ramp') / 'run',
+                                      timeout_s=400, log=None)
+    finally:
+        os.close(fd)
+    return result
+
+
+@pytest.fixture(scope='module')
+def reference(graph_ramp):
+    from amb_controller.speed_ramp import in_process_reference
+    return in_process_reference(graph_ramp['_scenario'], ESTIMATOR)
+
+
+def test_graph_runs_the_whole_ramp(graph_ramp):
+    assert graph_ramp['ok'], graph_ramp
+    assert graph_ramp['exit_codes'] == {'plant_node': 0, 'controller_node': 0, 'speed_estimator_node': 0}
+    assert graph_ramp['steps'] == STEPS and graph_ramp['plant_summary']['steps'] == STEPS
+    assert graph_ramp['estimates_missing'] == 0          # one estimate per sample, every step
+    rec = graph_ramp['_record']
+    assert rec['true_hz'][0] == pytest.approx(FROM_HZ) and rec['true_hz'][-1] == pytest.approx(TO_HZ, abs=1e-3)
+
+
+def test_estimate_within_half_a_hertz_once_locked(graph_ramp):
+    rec = graph_ramp['_record']
+    locked = np.flatnonzero(rec['locked'])
+    assert locked.size, 'the estimator never locked'
+    first = locked[0]
+    assert first < LEAD_S * RATE, f'locked only at step {first}, after the ramp began'
+    assert np.all(rec['locked'][first:]), 'lost lock during the ramp'
+    sel = np.zeros(rec['true_hz'].size, dtype=bool)
+    sel[first:] = True
+    sel &= rec['true_hz'] > 50.0
+    err = np.abs(rec['estimate_hz'][sel] - rec['true_hz'][sel])
+    assert np.all(np.isfinite(err))
+    assert np.max(err) <= 0.5, f'max |estimate - true| {np.max(err):.3f} Hz'
+
+
+def test_no_touchdown(graph_ramp):
+    assert graph_ramp['touchdowns'] == []
+    assert graph_ramp['max_true_radial_m'] < 0.2 * graph_ramp['backup_clearance_m']
+
+
+def test_graph_estimates_equal_in_process(graph_ramp, reference):
+    rec = graph_ramp['_record']
+    assert rec['estimate_hz'].shape == reference['estimate_hz'].shape == (STEPS,)
+    assert np.array_equal(rec['locked'], reference['locked'])
+    assert np.array_equal(rec['estimate_hz'], reference['estimate_hz'], equal_nan=True), (
+        'max difference %g Hz' % np.nanmax(np.abs(rec['estimate_hz'] - reference['estimate_hz'])))
+    # and the loop itself: the plant's measured displacement is the in-process one
+    assert np.array_equal(rec['tail_displacement_m'], reference['tail_displacement_m'])
