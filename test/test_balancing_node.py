@@ -9,6 +9,7 @@ attaches the correction through amb/attach_mass.
 from __future__ import annotations
 
 import json
+import math
 import re
 import subprocess
 import sys
@@ -49,12 +50,13 @@ def _angle_err_deg(a: float, b: float) -> float:
     return abs((a - b + 180.0) % 360.0 - 180.0)
 
 
-def test_graph_identifies_and_attaches(ros_env, tmp_path):
+def test_graph_identifies_and_attaches(ros_env, tmp_path, ros_exe):
     result_file = tmp_path / 'result.json'
     run_dir = tmp_path / 'run'
     scenario = _scenario(tmp_path, result_file)
+    bag = tmp_path / 'bag'
     proc = subprocess.run([sys.executable, '-m', 'amb_plant.run_scenario', str(scenario), '--run-dir', str(run_dir),
-                           '--timeout-s', '240'], env=ros_env, capture_output=True, text=True, timeout=300)
+                           '--bag', str(bag), '--no-analysis', '--timeout-s', '240'], env=ros_env, capture_output=True, text=True, timeout=300)
     logs = {p.name: p.read_text(errors='replace') for p in run_dir.glob('*.log')}
     context = proc.stdout[-2000:] + proc.stderr[-2000:] + ''.join(f'\n--- {k}\n{v[-3000:]}' for k, v in logs.items())
     assert proc.returncode == 0, context
@@ -82,6 +84,20 @@ def test_graph_identifies_and_attaches(ros_env, tmp_path):
     assert 'mode now pid+zorc' in ctrl_log and re.search(r'mode now pid\s*$', ctrl_log, re.M), ctrl_log[-2000:]
     summary = json.loads((run_dir / 'plant_summary.json').read_text())
     assert not summary['interrupted'] and summary['steps'] == round(0.55 * 12500)
+
+    # bag mode on the recording of the same run, over the capture window: the same identification
+    t0, t1 = res['captures'][0]['window_s']
+    bag_result = tmp_path / 'bag_result.json'
+    bp = subprocess.run([ros_exe('amb_balancing', 'balancing_node'), '--ros-args', '-p', 'profile:=thesis_compressor',
+                         '-p', f'bag:={bag}', '-p', f'bag_window_s:={t0}:{t1}', '-p', 'method:=zorc',
+                         '-p', f'result_file:={bag_result}'], env=ros_env, capture_output=True, text=True, timeout=120)
+    assert bp.returncode == 0, bp.stdout + bp.stderr
+    from_bag = json.loads(bag_result.read_text())
+    assert from_bag['ok'] and from_bag['captures'][0]['first_step'] == res['captures'][0]['first_step'], from_bag
+    for plane in TRUTH:
+        assert math.isclose(from_bag['identified'][plane]['mass_mg'], res['identified'][plane]['mass_mg'],
+                            rel_tol=1e-6), (from_bag['identified'], res['identified'])
+        assert abs(from_bag['identified'][plane]['angle_deg'] - res['identified'][plane]['angle_deg']) < 1e-4
 
 
 def test_bag_mode_refuses_missing_bag(ros_env, tmp_path, ros_exe):

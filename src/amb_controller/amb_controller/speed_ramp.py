@@ -294,6 +294,52 @@ def graph_record(plant_trace: dict, estimator_trace: dict, period_s: float) -> d
             'true_displacement_m': np.asarray(plant_trace['true_displacement_m'])}
 
 
+ESTIMATOR_READY_LINE = 'speed estimator on profile'
+
+
+def run_graph_gated(scenario, run_dir, timeout_s=None, ready_timeout_s=60.0, settle_s=1.0) -> dict:
+    """``amb_plant.run_scenario.run`` with the scenario's extra nodes started *before* the graph.
+
+    The plant starts stepping as soon as it sees the controller; a speed estimator that subscribes to
+    ``amb/displacement`` later (volatile QoS) misses the first samples, and a sensorless controller then
+    waits forever for the estimate of step 0.  So the extra nodes are started here first, and
+    ``run_scenario.run`` (controller, plant) only once each has logged that it is up (plus ``settle_s`` for
+    discovery); they are stopped (SIGINT) after the plant, their exit codes merged into the result.
+    """
+    import dataclasses
+    from amb_plant.run_scenario import NodeProcess, find_executable, run as run_scenario_graph, write_params
+    env = dict(os.environ)
+    env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+    env.setdefault('PYTHONUNBUFFERED', '1')
+    run_dir.mkdir(parents=True, exist_ok=True)
+    extras = []
+    try:
+        for extra in scenario.extra_nodes:
+            name = extra['executable']
+            params_file = run_dir / f'{name}.params.yaml'
+            write_params(params_file, name, dict(extra.get('parameters', {})))
+            argv = [find_executable(extra['package'], name), '--ros-args', '--params-file', str(params_file)]
+            extras.append(NodeProcess(name, argv, run_dir / f'{name}.log', env))
+        deadline = time.monotonic() + ready_timeout_s
+        for proc in extras:
+            ready = ESTIMATOR_READY_LINE if proc.name == 'speed_estimator_node' else None
+            while ready is not None:
+                if proc.proc.poll() is not None:
+                    raise RuntimeError(f'{proc.name} exited {proc.proc.returncode} at start-up:\n{proc.tail()}')
+                if ready in proc.tail(50):
+                    break
+                if time.monotonic() > deadline:
+                    raise RuntimeError(f'{proc.name} not up after {ready_timeout_s} s:\n{proc.tail()}')
+                time.sleep(0.05)
+        time.sleep(settle_s)
+        result = run_scenario_graph(dataclasses.replace(scenario, extra_nodes=[]), None, run_dir, timeout_s)
+    finally:
+        codes = {proc.name: proc.stop() for proc in extras}
+    result['exit_codes'].update(codes)
+    result['ok'] = bool(result['ok'] and all(code == 0 for code in codes.values()))
+    return result
+
+
 def speed_ramp_graph(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
                      window_s=2.0, speed_source='estimator', cross_feedback=True, seed=0, lead_s=0.0,
                      estimator_params=None, run_dir=None, timeout_s=None, log=print) -> dict:
@@ -306,7 +352,6 @@ def speed_ramp_graph(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, r
     """
     import tempfile
     from pathlib import Path
-    from amb_plant.run_scenario import run as run_graph
     from amb_plant.scenario import scenario_from_mapping
     profile = load_profile(profile_name)
     run_dir = Path(run_dir or tempfile.mkdtemp(prefix='amb-speed-ramp-'))
@@ -319,7 +364,7 @@ def speed_ramp_graph(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, r
     if log:
         log(f'speed_ramp (graph): {n} steps ({scenario.duration_s:.2f} s simulated) in {run_dir}')
     t0 = time.perf_counter()
-    res = run_graph(scenario, None, run_dir, timeout_s)
+    res = run_graph_gated(scenario, run_dir, timeout_s)
     wall = time.perf_counter() - t0
     result = {'mode': 'graph', 'profile': profile.name, 'from_hz': from_hz, 'to_hz': to_hz, 'rate_hz_s': rate_hz_s,
               'lead_s': lead_s, 'hold_s': hold_s, 'speed_source': speed_source, 'cross_feedback': cross_feedback,

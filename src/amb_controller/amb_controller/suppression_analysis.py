@@ -25,7 +25,13 @@ The filters R(z) (``rc_filter``) — one definition shared with the time-domain 
   decaying with time constant 2/(k_f·|S0|).
 * LMS (seed 001 eq 14) the same form with k_f·T → μ and θ_f → the phase correction φ at hΩ.
 
-C = z^m (an m-sample phase lead realised inside the delay line, m = 0: C = 1).
+C = z^m (an m-sample phase lead realised inside the delay line, m = 0: C = 1).  Why not eq 3.25: for
+this MIMO, non-collocated, open-loop unstable rig the diagonal S0_ii has some seven zeros on or outside
+the unit circle, all near z = 1 (``eq_3_25_design``).  They must go into B⁻, and with b = B⁻(−1)² the
+zero-phase gain B⁻B⁻(z⁻¹)/b at the 1st–7th harmonics of 250 Hz is 1e−16…6e−6, so even ε at the
+eq 3.27 bound (≈ 41) would take ~10⁴ (7th) to ~10¹⁵ (1st) revolutions to converge.  C = 1 (lead only lowers the exact bound:
+S0's phase at the odd harmonics is already +19° … −2°) is what works, and its stability is proved by the
+closed-loop eigenvalues instead of the (only sufficient) eq 3.17.
 
 Stability.  The thesis' sufficient condition ‖1 − εQC·S0‖ < 1 (eq 3.17) gives the bound
 ε < min_ω 2·Re(QCS0)/|QCS0|² (eq 3.27 with the compensator folded in; ``sufficient_gain_bound``).  With
@@ -350,6 +356,40 @@ def zorc_q_response(z: np.ndarray, a: float = ZORC_A, b: float = ZORC_B) -> np.n
 def reconstruction_spectrum(s0_diag, q, c, gain) -> np.ndarray:
     """R(z) = εQ·C·S0 − 1 (eq 3.28, compensator included); |R| < 1 everywhere is eq 3.17."""
     return gain * q * c * s0_diag - 1.0
+
+
+def s0_rational(loop: LoopModel, channel: int = 1) -> tuple[np.ndarray, np.ndarray]:
+    """S0_ii(z) = B(z)/A(z) (descending powers of z) of one radial channel, the other channels closed."""
+    import scipy.signal
+
+    acl = loop.closed_loop_matrix(None)
+    ac, bc, _, _ = loop.pid_abcd
+    nc = ac.shape[0]
+    b_in = np.zeros((acl.shape[0], 1))
+    b_in[12 + channel * nc:12 + (channel + 1) * nc, :] = bc        # d adds to e' of this channel
+    c_out = np.zeros((1, acl.shape[0]))
+    c_out[0, :12] = -loop.c_sensor[channel]                         # e' = d − y
+    num, den = scipy.signal.ss2tf(acl, b_in, c_out, np.array([[1.0]]))
+    return num[0], den
+
+
+def eq_3_25_design(loop: LoopModel, channel: int = 1, keep_radius: float = 0.98):
+    """The thesis' phase compensator C = z^(−n_u)·A·B⁻(z⁻¹)/(B⁺·b) (eq 3.23–3.26) for one channel.
+
+    B⁻ collects the zeros of S0 on or outside |z| = keep_radius (not cancellable); b = B⁻(−1)² (the
+    zeros lie in the right half-plane), so C·S0 = B⁻(z)B⁻(z⁻¹)/b, real and ≤ 1.  Returns the B⁻ roots,
+    n_u, b and a function giving that zero-phase loop gain |B⁻(e^{jω})|²/b at frequencies [Hz].
+    """
+    num, _ = s0_rational(loop, channel)
+    roots = np.roots(num)
+    minus = roots[np.abs(roots) >= keep_radius]
+    b = float(np.abs(np.prod(-1.0 - minus)) ** 2)
+
+    def zero_phase_gain(freqs_hz):
+        z = loop.z_of(freqs_hz)
+        return np.abs(np.prod(z[:, None] - minus[None, :], axis=1)) ** 2 / b
+
+    return {'b_minus_roots': minus, 'n_u': int(minus.size), 'b': b, 'zero_phase_gain': zero_phase_gain}
 
 
 def sensitivity_phase_table(profile: RigProfile, speeds_hz, harmonic: int = 1) -> np.ndarray:

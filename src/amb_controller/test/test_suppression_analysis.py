@@ -90,3 +90,18 @@ def test_nyquist_mode_of_odd_half_period_is_cancelled():
     num, den = sa.rc_filter(sa.FilterSpec('zorc', 0.3, 250.0, 12500.0))
     a, _, _ = sa._controllable_canonical(num, den)
     assert a.shape[0] == len(den) - 2
+
+
+def test_eq_3_25_compensator_is_zero_phase_but_useless_here():
+    """Why C = 1: eq 3.25 makes C·S0 real, but B⁻ (zeros near z = 1) leaves no gain at the harmonics."""
+    loop = loop250()
+    design = sa.eq_3_25_design(loop, 1)
+    assert design['n_u'] >= 3 and np.all(np.abs(design['b_minus_roots']) >= 0.98)
+    f = 250.0 * np.array([1, 3, 5, 7])
+    gain = design['zero_phase_gain'](f)
+    f_all = np.linspace(1.0, 6249.0, 2000)
+    bound = 2.0 / np.max(sa.zorc_q_response(loop.z_of(f_all)).real * design['zero_phase_gain'](f_all))  # eq 3.27
+    assert np.all(bound * gain < 1e-3)          # per-half-revolution contraction 1 − ε·gain ≈ 1
+    # with C = 1 the same loop contracts the 1st harmonic by |1 − εQS0| per half revolution
+    s0 = loop.responses([250.0])['S0'][0, 1, 1]
+    assert abs(1 - 0.3 * s0) < 0.7

@@ -102,17 +102,18 @@ def node_parameters(scenario: Scenario, node: str, run_dir: Path, bag: str | Non
     params = profile_to_parameters(load_profile(profile_path))
     if node == 'plant_node':
         params.update(disturbances_to_parameters(scenario.disturbances))
-        params.update({'duration_s': scenario.duration_s, 'seed': scenario.seed,
+        params.update({'duration_s': scenario.duration_s, 'seed': scenario.seed, 'command_timeout_s': 120.0,
                        'initial_state': scenario.initial_state,
                        'summary_file': str(run_dir / 'plant_summary.json')})
         if bag:
             params['recorder_window_steps'] = 2000
         params.update(scenario.plant)
     elif node == 'controller_node':
-        # In lock-step the plant may pause (CPU contention, a slow recorder) without the sensor being
-        # stale in any physical sense; the 0.5 s default suits the real-time mode.
+        # In lock-step the plant may pause (CPU contention on a loaded 2-core machine: 13 s was seen, a
+        # slow recorder) without the sensor being stale in any physical sense; the node's 0.5 s default
+        # suits the real-time mode. A plant that really dies is seen by the runner (its process exits).
         lock_step = not scenario.plant.get('realtime', False)
-        params['stale_timeout_s'] = 5.0 if lock_step else 0.5
+        params['stale_timeout_s'] = 60.0 if lock_step else 0.5
         params.update(scenario.controller)
     elif node == 'recorder_node':
         params = {'output_dir': bag}
