@@ -19,7 +19,7 @@ build:  ## force a colcon build (the venv is refreshed only if requirements.txt 
 	AMB_FORCE_BUILD=1 bash scripts/setup.sh
 
 run: setup  ## run the default scenario and record a bag under runs/
-	mkdir -p runs
+	mkdir -p "$(dir $(BAG))" && rm -rf "$(BAG)"
 	$(ENV) run_scenario $(SCENARIO) --bag $(BAG) $(RUN_ARGS)
 
 test: setup  ## pytest over src/*/test and test/ (see pytest.ini)

@@ -32,8 +32,9 @@ if [ -f "$_amb_venv/bin/activate" ]; then
     done
     _amb_prepend LD_LIBRARY_PATH "$_amb_venv/lib"
     export _ROS_WHEELS_BOOTSTRAP_COMPLETE=1
-    _amb_prepend AMENT_PREFIX_PATH "$_amb_venv"
-    _amb_prepend CMAKE_PREFIX_PATH "$_amb_venv"
+    # keep install/* ahead of .venv when env.sh is sourced again
+    case ":${AMENT_PREFIX_PATH:-}:" in *":$_amb_venv:"*) ;; *) _amb_prepend AMENT_PREFIX_PATH "$_amb_venv" ;; esac
+    case ":${CMAKE_PREFIX_PATH:-}:" in *":$_amb_venv:"*) ;; *) _amb_prepend CMAKE_PREFIX_PATH "$_amb_venv" ;; esac
 else
     echo "env.sh: $_amb_venv is missing; run 'make setup' (scripts/setup.sh) first" >&2
 fi
@@ -54,6 +55,8 @@ fi
 # Loopback-only discovery unless the user chose otherwise; Fast DDS by default.
 export ROS_AUTOMATIC_DISCOVERY_RANGE="${ROS_AUTOMATIC_DISCOVERY_RANGE:-LOCALHOST}"
 export RMW_IMPLEMENTATION="${RMW_IMPLEMENTATION:-rmw_fastrtps_cpp}"
+# Tiny matrices: BLAS threads only contend for the 2 cores (eigenvalue checks ran ~40x slower threaded).
+export OPENBLAS_NUM_THREADS="${OPENBLAS_NUM_THREADS:-1}"
 # Line-buffered logs from nodes started as subprocesses.
 export PYTHONUNBUFFERED="${PYTHONUNBUFFERED:-1}"
 

@@ -90,3 +90,61 @@ def test_graph_estimates_equal_in_process(graph_ramp, reference):
         'max difference %g Hz' % np.nanmax(np.abs(rec['estimate_hz'] - reference['estimate_hz'])))
     # and the loop itself: the plant's measured displacement is the in-process one
     assert np.array_equal(rec['tail_displacement_m'], reference['tail_displacement_m'])
+
+
+# ------------------------------------------------------------------ speed_estimator_node as a node
+def _params_file(path, params):
+    import yaml
+    nested = {}
+    for name, value in params.items():
+        cursor = nested
+        *parents, leaf = name.split('.')
+        for part in parents:
+            cursor = cursor.setdefault(part, {})
+        cursor[leaf] = value
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': nested}}))
+    return path
+
+
+def _profile_params(**changes):
+    from amb_plant.profiles import load_profile, profile_to_parameters
+    params = profile_to_parameters(load_profile('molecular_pump'))
+    for name, value in changes.items():
+        if value is None:
+            params.pop(name)
+        else:
+            params[name] = value
+    return params
+
+
+@pytest.mark.parametrize('params, named', [
+    ({'profile': 'no_such_rig'}, 'profile'),
+    (_profile_params(mass_kg=None), 'mass_kg'),
+    (_profile_params(**{'speed_estimator.k_e': -4.0}), 'speed_estimator.k_e'),
+    ({'speed_estimator.epsilon': float('nan')}, 'speed_estimator.epsilon'),
+    ({'speed_estimator.epsilom': 2.0}, 'speed_estimator.epsilom'),
+    ({'speed_estimator.snr_unlock': 0.5}, 'speed_estimator.snr_unlock'),
+])
+def test_bad_parameter_stops_the_estimator_naming_it(tmp_path, ros_env, ros_exe, params, named):
+    import subprocess
+    path = _params_file(tmp_path / 'p.yaml', params)
+    proc = subprocess.run([ros_exe('amb_controller', 'speed_estimator_node'), '--ros-args', '--params-file',
+                           str(path)], env=ros_env, capture_output=True, text=True, timeout=60)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    assert f"'{named}'" in proc.stderr
+
+
+def test_estimator_takes_the_profile_file_and_exits_cleanly_on_sigint(tmp_path, ros_proc, ros_exe, proc_log):
+    import signal
+    import time
+    trace = tmp_path / 'est.npz'
+    path = _params_file(tmp_path / 'p.yaml', dict(_profile_params(), trace_file=str(trace)))
+    proc = ros_proc([ros_exe('amb_controller', 'speed_estimator_node'), '--ros-args', '--params-file', path])
+    deadline = time.monotonic() + 30
+    while 'speed estimator on profile molecular_pump' not in proc_log(proc):
+        assert proc.poll() is None and time.monotonic() < deadline, proc_log(proc)
+        time.sleep(0.1)
+    proc.send_signal(signal.SIGINT)
+    assert proc.wait(timeout=20) == 0, proc_log(proc)
+    assert 'stopping on SIGINT' in proc_log(proc)
+    assert set(np.load(trace).files) >= {'step', 'speed_hz', 'locked'}

@@ -421,30 +421,36 @@ def _cell(ours: float, thesis: float | None, fmt: str = '{:.1f}') -> str:
 
 def markdown_table(results: dict[str, dict], profile: RigProfile, speed_hz: float) -> str:
     harmonics = next(iter(results.values()))['harmonics']
+    # the thesis' figures belong to its compressor and to the 1st/3rd/5th/7th harmonics (at 250 Hz)
+    thesis = profile.name == 'thesis_compressor' and list(harmonics) == [1, 3, 5, 7]
     head = (['method'] + [f'{h}× [dB]' for h in harmonics] + [f'att {h}× [dB]' for h in harmonics]
             + ['peak AC [A]', 'loss proxy [W]', 'loss cut', 'orbit A [µm]', 'orbit B [µm]', 'converge [s]'])
-    lines = [f'i_xB harmonics, {profile.name} at {speed_hz:g} Hz — ours (thesis Fig 3.10 / Table 3.1 / Fig 3.11)',
-             '', '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
+    title = f'i_xB harmonics, {profile.name} at {speed_hz:g} Hz'
+    if thesis:
+        title += ' — ours (thesis Fig 3.10 / Table 3.1 / Fig 3.11 in brackets, measured at 250 Hz)'
+    lines = [title, '', '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     pid_thesis = THESIS_FIG_3_10['pid']
     for m, r in results.items():
-        th = THESIS_FIG_3_10.get(m)
+        th = THESIS_FIG_3_10.get(m) if thesis else None
         th_att = [a - b for a, b in zip(pid_thesis, th)] if th else None
         cells = [m]
         cells += [_cell(v, th[k] if th and len(th) > k else None) for k, v in enumerate(r['amplitude_db'])]
         cells += [_cell(v, th_att[k] if th_att and len(th_att) > k else None) for k, v in enumerate(r['attenuation_db'])]
-        cells.append(_cell(r['peak_ac_a'], THESIS_PEAK_A.get(m), '{:.3f}'))
+        cells.append(_cell(r['peak_ac_a'], THESIS_PEAK_A.get(m) if thesis else None, '{:.3f}'))
         cells.append(_cell(r['loss_proxy_w'], None, '{:.3g}'))
-        power = THESIS_POWER_W.get(m)
+        power = THESIS_POWER_W.get(m) if thesis else None
         thesis_cut = 1.0 - power / THESIS_POWER_W['pid'] if power else None
         cells.append(_cell(100.0 * r['loss_reduction'], 100.0 * thesis_cut if thesis_cut is not None else None,
                            '{:.0f}%'))
-        orbit = THESIS_ORBIT_UM.get(m, (None, None))
+        orbit = THESIS_ORBIT_UM.get(m, (None, None)) if thesis else (None, None)
         cells.append(_cell(r['orbit_a_m'] * 1e6, orbit[0]))
         cells.append(_cell(r['orbit_b_m'] * 1e6, orbit[1]))
         cells.append('—' if r['convergence_s'] is None else f"{r['convergence_s']:.3f}")
         lines.append('| ' + ' | '.join(cells) + ' |')
-    lines += ['', 'Thesis figures in brackets; its power (Table 3.1) is the whole system\'s, so only the relative '
-              'cut compares with our Σ R·i_ac² proxy.  Thesis ZORC attenuation: 42.8, 44.2, 32.6, 34.1 dB.']
+    if thesis:
+        lines += ['', 'Thesis figures in brackets; its power (Table 3.1) is the whole system\'s, so only the relative '
+                  'cut compares with our Σ R·i_ac² proxy.  Thesis ZORC attenuation: 42.8, 44.2, 32.6, 34.1 dB.  '
+                  'Its 0.7 A peak does not square with its own 2.8 dB (1.38 A) 1st harmonic.']
     return '\n'.join(lines)
 
 

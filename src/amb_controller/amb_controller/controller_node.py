@@ -137,7 +137,7 @@ class ControllerNode(Node):
 
     def _on_set_parameters(self, changes) -> SetParametersResult:
         params = dict(self.params)
-        params.update({p.name: p.value for p in changes})
+        params.update({p.name: ros_common.plain_value(p.value) for p in changes})
         if params.get('reset_fault'):
             self.core.reset()
             self.reported_fault = ''

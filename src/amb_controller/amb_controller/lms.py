@@ -51,6 +51,7 @@ class VariableStepLms:
         self.variant = variant
         self.gamma = float(gamma)
         self.min_speed_hz = float(min_speed_hz)
+        self.max_speed_hz = math.inf
         self.reset()
 
     def reset(self) -> None:
@@ -68,7 +69,7 @@ class VariableStepLms:
 
     def update(self, error_m: np.ndarray, angle_rad: float, speed_hz: float) -> np.ndarray:
         correction = np.zeros(5)
-        if speed_hz < self.min_speed_hz:
+        if not self.min_speed_hz <= speed_hz <= self.max_speed_hz:
             return correction
         r = self.radial
         h_theta = self.harmonic * angle_rad

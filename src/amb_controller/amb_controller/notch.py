@@ -44,9 +44,10 @@ class PhaseSchedule:
                          for c in range(self.phases.shape[1])])
 
 
-def default_speed_grid(profile: RigProfile, min_speed_hz: float, n: int = 48) -> np.ndarray:
-    top = max(profile.rated_speed_hz * 1.1, min_speed_hz * 2.0)
-    return np.linspace(min_speed_hz, top, n)
+def default_speed_grid(profile: RigProfile, min_speed_hz: float, n: int = 48,
+                       max_speed_hz: float | None = None) -> np.ndarray:
+    top = max_speed_hz if max_speed_hz is not None else max(profile.rated_speed_hz * 1.1, min_speed_hz * 2.0)
+    return np.linspace(min_speed_hz, max(top, min_speed_hz * 1.001), n)
 
 
 class GeneralisedNotch:
@@ -64,6 +65,7 @@ class GeneralisedNotch:
             raise ValueError('the notch acts on radial channels only (xa, xb, ya, yb)')
         self.phase = phase
         self.min_speed_hz = float(min_speed_hz)
+        self.max_speed_hz = math.inf
         self.harmonic = int(harmonic)
         self.reset()
 
@@ -73,7 +75,7 @@ class GeneralisedNotch:
 
     def update(self, error_m: np.ndarray, angle_rad: float, speed_hz: float) -> np.ndarray:
         correction = np.zeros(5)
-        if speed_hz < self.min_speed_hz:
+        if not self.min_speed_hz <= speed_hz <= self.max_speed_hz:
             return correction
         h = self.harmonic
         theta_f = self.phase(speed_hz)[self.radial]

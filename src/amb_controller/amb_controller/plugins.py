@@ -9,8 +9,9 @@
 | suppression.method | none | none, crc, zorc, notch, lms |
 | suppression.channels | xa,xb,ya,yb | comma list (or string array) of channels the plug-in acts on |
 | suppression.enable_after_s | 0.0 | plug-in passes nothing for this long (counted in control steps) |
-| suppression.min_speed_hz | 20.0 | below this rotor speed the correction is zero |
 | suppression.design_speeds_hz | [250.0] | speeds at which the gain is checked against the exact bound |
+| suppression.min_speed_hz | 0.0 | plug-in active from this speed; 0 → 0.9 × min(design speeds) |
+| suppression.max_speed_hz | 0.0 | … up to this speed; 0 → 1.1 × max(design speeds) |
 | suppression.check_stability | true | refuse a gain outside the bound (closed-loop eigenvalues) |
 | suppression.crc.gain / cutoff_hz / lead_samples / interp_taps | 0.2 / 2250 / 0 / 6 | ε, Q corner, C = z^m, interpolation |
 | suppression.zorc.gain / q_a / q_b / lead_samples / interp_taps | 0.3 / 0.25 / 0.5 / 0 / 6 | ε, Q = a z + b + a z⁻¹, C = z^m |
@@ -47,7 +48,8 @@ SUPPRESSION_PARAMETER_DEFAULTS: dict[str, Any] = {
     'suppression.method': 'none',
     'suppression.channels': 'xa,xb,ya,yb',
     'suppression.enable_after_s': 0.0,
-    'suppression.min_speed_hz': 20.0,
+    'suppression.min_speed_hz': 0.0,
+    'suppression.max_speed_hz': 0.0,
     'suppression.design_speeds_hz': [250.0],
     'suppression.check_stability': True,
     'suppression.crc.gain': 0.2,
@@ -199,9 +201,17 @@ def build_plugins(profile: RigProfile, params: Mapping[str, Any]):
         return [], []
     mask = channel_mask(_get(params, 'suppression.channels'))
     fs = profile.control_rate_hz
-    min_speed = _number(params, 'suppression.min_speed_hz', minimum=0.0, strict_min=True)
     delay_s = _number(params, 'suppression.enable_after_s', minimum=0.0)
-    speeds = _speeds(params)
+    design = _speeds(params)
+    # the plug-in acts only inside [min, max]; the band's ends are checked with the design speeds
+    min_speed = _number(params, 'suppression.min_speed_hz', minimum=0.0) or 0.9 * min(design)
+    max_speed = _number(params, 'suppression.max_speed_hz', minimum=0.0) or 1.1 * max(design)
+    if max_speed <= min_speed:
+        raise ValueError(f"parameter 'suppression.max_speed_hz': must exceed suppression.min_speed_hz "
+                         f"({min_speed:g} Hz), got {max_speed:g}")
+    if max_speed >= 0.5 * fs:
+        raise ValueError(f"parameter 'suppression.max_speed_hz': must be below Nyquist ({0.5 * fs:g} Hz)")
+    speeds = sorted(set(design) | {min_speed, max_speed})
     check = _bool(params, 'suppression.check_stability')
     if method in ('notch', 'lms') and mask[4]:
         raise ValueError("parameter 'suppression.channels': the notch and LMS act on radial channels only")
@@ -236,7 +246,7 @@ def build_plugins(profile: RigProfile, params: Mapping[str, Any]):
             check_gain(profile, spec, pre + 'gain', speeds, mask)
     elif method == 'notch':
         gain = _number(params, 'suppression.notch.gain', minimum=0.0, strict_min=True)
-        grid = default_speed_grid(profile, min_speed)
+        grid = default_speed_grid(profile, min_speed, max_speed_hz=max_speed)
         if _bool(params, 'suppression.notch.auto_phase'):
             phase = PhaseSchedule.from_profile(profile, grid, 1)
         else:
@@ -251,7 +261,7 @@ def build_plugins(profile: RigProfile, params: Mapping[str, Any]):
         variant = _choice(params, 'suppression.lms.variant', ('eq18', 'eq17', 'fixed'))
         gamma = _number(params, 'suppression.lms.gamma', minimum=0.0)
         e_ref = _number(params, 'suppression.lms.error_ref_m', minimum=0.0) or profile.backup_clearance_m
-        grid = default_speed_grid(profile, min_speed)
+        grid = default_speed_grid(profile, min_speed, max_speed_hz=max_speed)
         for speed in speeds:
             if harmonic * speed >= 0.5 * fs:
                 raise ValueError(f"parameter 'suppression.lms.harmonic': {harmonic} x {speed:g} Hz is above Nyquist")
@@ -262,6 +272,7 @@ def build_plugins(profile: RigProfile, params: Mapping[str, Any]):
             # nominal step (|e| → 0): μ = f_r·μ1' (eq 17/18) or μ1 (fixed); eq 18 may grow it up to 10×
             _check_modulated(profile, 'lms', mu1, harmonic, phase, speeds, mask, 'suppression.lms.mu1',
                              per_speed=(variant != 'fixed'))
+    plugin.max_speed_hz = max_speed
     if delay_s > 0.0:
         plugin = DelayedStart(plugin, int(round(delay_s * fs)))
     return [plugin], []

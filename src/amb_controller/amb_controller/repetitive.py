@@ -17,7 +17,8 @@ plug-in from the wrapped encoder angle), so during a ramp the delay is always ex
 default 6) between the stored samples — never by rounding.  C(z) = z^m (``lead_samples`` m, default 0:
 C = 1, chosen because lead only lowers the exact bound on the thesis compressor, see analysis).
 
-Below ``min_speed_hz`` (or before half a revolution of history exists) the correction is zero.
+Outside [``min_speed_hz``, ``max_speed_hz``] (the band whose stability plugins.build_plugins checked), or
+before a delay's worth of history exists, the correction is zero.
 Channels are selected by a boolean mask over (xa, xb, ya, yb, z).
 """
 from __future__ import annotations
@@ -112,6 +113,7 @@ class _RepetitiveBase:
         if self.mask.shape != (5,):
             raise ValueError('channels mask must have 5 entries (xa, xb, ya, yb, z)')
         self.min_speed_hz = float(min_speed_hz)
+        self.max_speed_hz = math.inf
         self.lead_samples = int(lead_samples)
         self.interp_taps = int(interp_taps)
         capacity = int(math.ceil(revolutions_stored * control_rate_hz / min_speed_hz)) + 4 * interp_taps + 8
@@ -147,7 +149,7 @@ class ZeroPhaseOddRepetitive(_RepetitiveBase):
         x_sel = np.asarray(error_m, dtype=float)[self.mask]
         correction = np.zeros(5)
         past = None
-        if self.enabled and speed_hz >= self.min_speed_hz:
+        if self.enabled and self.min_speed_hz <= speed_hz <= self.max_speed_hz:
             m = self.lead_samples
             past = self.line.read(theta - math.pi, (m + 1, m, m - 1, 0), newest_allowed=k - 1)
         if past is None:
@@ -183,7 +185,7 @@ class ConventionalRepetitive(_RepetitiveBase):
         x_sel = np.asarray(error_m, dtype=float)[self.mask]
         correction = np.zeros(5)
         r = None
-        if self.enabled and speed_hz >= self.min_speed_hz:
+        if self.enabled and self.min_speed_hz <= speed_hz <= self.max_speed_hz:
             m = self.lead_samples
             past = self.line.read(theta - TWO_PI, (m, 0), newest_allowed=k - 1)
             if past is not None:

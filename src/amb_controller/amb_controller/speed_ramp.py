@@ -2,7 +2,7 @@
 
 ``speed_ramp --profile molecular_pump --from-hz 20 --to-hz 350 --rate-hz-s 1 [--in-process] [--json out.json]
 [--plots dir] [--speed-source encoder|estimator] [--no-cross-feedback] [--hold-s 4] [--window-s 2]
-[--lead-s 0] [--run-dir DIR] [--timeout-s S]``
+[--lead-s 0] [--estimator NAME=VALUE ...] [--run-dir DIR] [--timeout-s S]``
 
 Without ``--in-process`` the ramp runs in the ROS graph (:func:`speed_ramp_graph`): plant_node,
 controller_node (``speed_source``, ``cross_feedback.enabled``) and speed_estimator_node as processes,
@@ -462,12 +462,20 @@ def main(argv=None):
     ap.add_argument('--run-dir', help='graph mode: parameter files, logs and traces (default: a temp dir)')
     ap.add_argument('--timeout-s', type=float, default=None, help='graph mode: wall-clock limit')
     ap.add_argument('--seed', type=int, default=0)
+    ap.add_argument('--estimator', action='append', default=[], metavar='NAME=VALUE',
+                    help='speed_estimator.* override, e.g. initial_speed_hz=90 (repeatable)')
     ap.add_argument('--json')
     ap.add_argument('--plots')
     a = ap.parse_args(argv)
+    try:
+        est = {k.strip(): float(v) for k, v in (item.split('=', 1) for item in a.estimator)}
+    except ValueError:
+        ap.error(f'--estimator takes NAME=VALUE with a number, got {a.estimator}')
+    est = est or None
     if a.in_process:
         result = speed_ramp(a.profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.window_s,
-                            a.speed_source or 'encoder', not a.no_cross_feedback, a.seed, lead_s=a.lead_s)
+                            a.speed_source or 'encoder', not a.no_cross_feedback, a.seed, estimator_params=est,
+                            lead_s=a.lead_s)
     else:
         n = ramp_steps(load_profile(a.profile), a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.lead_s)
         if n > 100_000:
@@ -475,7 +483,7 @@ def main(argv=None):
                   f'{n / 500 / 60:.0f} min; --in-process is ~100x faster', file=sys.stderr)
         try:
             result = speed_ramp_graph(a.profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.window_s,
-                                      a.speed_source or 'estimator', not a.no_cross_feedback, a.seed, a.lead_s,
+                                      a.speed_source or 'estimator', not a.no_cross_feedback, a.seed, a.lead_s, est,
                                       run_dir=a.run_dir, timeout_s=a.timeout_s)
         except (ValueError, FileNotFoundError, RuntimeError) as error:
             print(f'speed_ramp: {error}', file=sys.stderr)

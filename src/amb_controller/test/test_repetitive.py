@@ -155,3 +155,17 @@ def test_bad_parameters_name_the_parameter():
                          ({'suppression.method': 'zorc', 'suppression.zorc.gian': 0.3}, 'suppression.zorc.gian')]:
         with pytest.raises(ValueError, match=name.replace('.', r'\.')):
             build_plugins(p, params)
+
+
+def test_speed_band_is_checked_and_enforced():
+    """The plug-in acts only in [min, max] speed and both ends are stability-checked: at 100 Hz ε = 0.3
+    is unstable on this rig (a closed-loop eigenvalue at |z| ≈ 1.002; Re S0 < 0 below ~86 Hz), so a band
+    reaching down to 100 Hz is refused."""
+    with pytest.raises(StabilityBoundError) as info:
+        build_plugins(profile(), {'suppression.method': 'zorc', 'suppression.min_speed_hz': 100.0})
+    assert '100 Hz' in str(info.value) and info.value.bound < 0.3
+    (plugin,), _ = build_plugins(profile(), {'suppression.method': 'zorc'})
+    assert plugin.min_speed_hz == pytest.approx(225.0) and plugin.max_speed_hz == pytest.approx(275.0)
+    for k in range(200):
+        out = plugin.update(np.full(5, 1e-5), (0.1 * k) % (2 * math.pi), 150.0)
+        assert not out.any()

@@ -1,6 +1,5 @@
 """Frequency-domain analysis: S0 from the MIMO loop, L0/L1/L2 (thesis Fig 3.6), bounds (eq 3.17/3.27)."""
 import functools
-import math
 from dataclasses import replace
 
 import numpy as np

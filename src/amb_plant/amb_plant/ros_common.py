@@ -4,6 +4,7 @@ Only the node modules import this (it needs rclpy); the numerical cores never do
 """
 from __future__ import annotations
 
+import array
 import os
 import signal
 import sys
@@ -56,9 +57,14 @@ def init_ros(args=None) -> StopFlag:
     return stop
 
 
+def plain_value(value: Any) -> Any:
+    """A parameter value as plain Python (rclpy hands arrays over as array.array)."""
+    return list(value) if isinstance(value, array.array) else value
+
+
 def all_parameters(node: Node) -> dict[str, Any]:
     """Every parameter the node was given (declared from overrides), flat dotted names -> values."""
-    return {name: param.value for name, param in node.get_parameters_by_prefix('').items()}
+    return {name: plain_value(param.value) for name, param in node.get_parameters_by_prefix('').items()}
 
 
 def declare_defaults(node: Node, defaults: dict[str, Any]) -> None:
@@ -107,4 +113,4 @@ def shutdown(node: Node) -> None:
 
 
 __all__ = ['STEP_QOS', 'EVENT_QOS', 'CHANNELS', 'StopFlag', 'init_ros', 'all_parameters', 'declare_defaults',
-           'profile_from_node', 'stamp', 'exact_period_ns', 'fail', 'shutdown', 'ProfileError']
+           'plain_value', 'profile_from_node', 'stamp', 'exact_period_ns', 'fail', 'shutdown', 'ProfileError']
