@@ -20,6 +20,11 @@ works):
 * ``trace_file``: if set, an .npz of every estimate (step, speed_hz, locked, raw_speed_hz, snr) written
   at exit.
 
+Start-up: amb/displacement is volatile, so the estimator must be matched with the plant's publisher before
+the plant's first step (a sensorless controller waits for the estimate of step 0).  The node logs
+``matched an amb/displacement publisher`` when it is; ``speed_ramp``'s graph mode starts the controller
+only after that line.
+
 A bad or unknown profile or estimator parameter stops the node with a message naming the parameter
 (exit code 2).  SIGINT/SIGTERM stop it cleanly (exit 0) after the samples already received are processed.
 """
@@ -34,12 +39,16 @@ from amb_plant import ros_common
 from amb_plant.profiles import ProfileError, load_profile
 from amb_plant.ros_common import STEP_QOS, fail, init_ros
 
+from rclpy.event_handler import SubscriptionEventCallbacks  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 
 from amb_interfaces.msg import Displacement, SpeedEstimate  # noqa: E402
 
 from amb_controller.speed_estimation import SPEED_ESTIMATOR_PARAMETER_DEFAULTS, SpeedEstimator  # noqa: E402
+
+READY_LINE = 'speed estimator on profile'                # logged once subscribed (see run())
+MATCHED_LINE = 'matched an amb/displacement publisher'  # logged when a plant's publisher is matched
 
 ESTIMATOR_NODE_DEFAULTS = {
     'profile': '',          # profile name or path, used when the parameters are not a profile themselves
@@ -105,14 +114,25 @@ class SpeedEstimatorNode(Node):
         self.trace = {'step': [], 'speed_hz': [], 'locked': [], 'raw_speed_hz': [], 'snr': []} \
             if self.trace_file else None
         self.publisher = self.create_publisher(SpeedEstimate, 'amb/speed_estimate', STEP_QOS)
-        self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS)
+        self.matched = False
+        self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS,
+                                 event_callbacks=SubscriptionEventCallbacks(matched=self._on_matched))
         self.samples = 0
         self.last_step = None
         self._was_locked = False
         self._warned_nonfinite = False
         e = self.estimator
-        self.get_logger().info(f'speed estimator on profile {self.profile.name}: eps={e.epsilon} '
+        self.get_logger().info(f'{READY_LINE} {self.profile.name}: eps={e.epsilon} '
                                f'theta={e.theta} k_e={e.k_e} hold={e.hold_steps} steps')
+
+    def _on_matched(self, status) -> None:
+        # logged for launchers: a plant must not start stepping before the estimator gets its samples
+        if status.current_count > 0 and not self.matched:
+            self.matched = True
+            self.get_logger().info(f'{MATCHED_LINE} ({status.current_count})')
+        elif status.current_count == 0 and self.matched:
+            self.matched = False
+            self.get_logger().info('amb/displacement publisher gone')
 
     def _on_displacement(self, msg: Displacement) -> None:
         if self.last_step is not None and msg.step != self.last_step + 1:

@@ -6,7 +6,8 @@
 
 Without ``--in-process`` the ramp runs in the ROS graph (:func:`speed_ramp_graph`): plant_node,
 controller_node (``speed_source``, ``cross_feedback.enabled``) and speed_estimator_node as processes,
-started by ``amb_plant.run_scenario.run``; the report comes from the plant's trace (true speed,
+started by :func:`run_graph_ordered` (``amb_plant.run_scenario``'s pieces, estimator first, controller
+only once the estimator is matched with the plant's publisher); the report comes from the plant's trace (true speed,
 displacement) and the estimator's (``trace_file``: step, speed_hz, locked).  The graph runs only a few
 hundred lock-step steps per second, so the full seed ramp (3.3 M steps) takes hours there; use a short
 ramp (``--from-hz 100 --to-hz 101 --lead-s 1.5``).  The comparison without cross-feedback is in-process only.
@@ -251,7 +252,10 @@ def graph_scenario(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rat
     estimator.update(_estimator_overrides(estimator_params))
     if estimator_trace:
         estimator['trace_file'] = str(estimator_trace)
-    plant = {'trace_file': str(plant_trace)} if plant_trace else {}
+    # the controller starts only once the estimator is matched with the plant (run_graph_ordered)
+    plant = {'startup_timeout_s': 120.0}
+    if plant_trace:
+        plant['trace_file'] = str(plant_trace)
     return {'scenario': {
         'name': name, 'profile': profile_name, 'duration_s': n * profile.control_period_s, 'seed': int(seed),
         'initial_state': 'centred',
@@ -294,50 +298,88 @@ def graph_record(plant_trace: dict, estimator_trace: dict, period_s: float) -> d
             'true_displacement_m': np.asarray(plant_trace['true_displacement_m'])}
 
 
-ESTIMATOR_READY_LINE = 'speed estimator on profile'
+def run_graph_ordered(scenario, run_dir, timeout_s=None, startup_timeout_s=90.0, settle_s=0.5) -> dict:
+    """Run the scenario's graph like ``amb_plant.run_scenario.run``, started in a safe order.
 
-
-def run_graph_gated(scenario, run_dir, timeout_s=None, ready_timeout_s=60.0, settle_s=1.0) -> dict:
-    """``amb_plant.run_scenario.run`` with the scenario's extra nodes started *before* the graph.
-
-    The plant starts stepping as soon as it sees the controller; a speed estimator that subscribes to
-    ``amb/displacement`` later (volatile QoS) misses the first samples, and a sensorless controller then
-    waits forever for the estimate of step 0.  So the extra nodes are started here first, and
-    ``run_scenario.run`` (controller, plant) only once each has logged that it is up (plus ``settle_s`` for
-    discovery); they are stopped (SIGINT) after the plant, their exit codes merged into the result.
+    amb/displacement is volatile and the plant starts stepping as soon as it sees *a* controller, so a
+    speed estimator matched a little later misses the first samples and a sensorless controller then waits
+    forever for the estimate of step 0 (seen on a loaded machine even with the estimator up 3 s before the
+    plant).  Order here: the extra nodes (estimator) first, until each logged that it is up; the plant;
+    the controller only once the estimator logged that it matched the plant's publisher (+``settle_s``).
+    Returns run()'s dict: ok, exit_codes, summary, run_dir, wall_time_s.
     """
-    import dataclasses
-    from amb_plant.run_scenario import NodeProcess, find_executable, run as run_scenario_graph, write_params
+    from amb_plant.run_scenario import NodeProcess, find_executable, node_parameters, write_params
+    from amb_controller.speed_estimator_node import MATCHED_LINE, READY_LINE
     env = dict(os.environ)
     env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
     env.setdefault('PYTHONUNBUFFERED', '1')
     run_dir.mkdir(parents=True, exist_ok=True)
-    extras = []
+    wall_start = time.monotonic()
+    procs: dict[str, NodeProcess] = {}
+
+    def start(name, package, params):
+        params_file = run_dir / f'{name}.params.yaml'
+        write_params(params_file, name, params)
+        argv = [find_executable(package, name), '--ros-args', '--params-file', str(params_file)]
+        procs[name] = NodeProcess(name, argv, run_dir / f'{name}.log', env)
+
+    def wait_for(proc, line, what):
+        deadline = time.monotonic() + startup_timeout_s
+        while line not in proc.tail(200):
+            if proc.proc.poll() is not None:
+                raise RuntimeError(f'{proc.name} exited {proc.proc.returncode} {what}:\n{proc.tail()}')
+            if time.monotonic() > deadline:
+                raise RuntimeError(f'{proc.name} not {what} after {startup_timeout_s} s:\n{proc.tail()}')
+            time.sleep(0.05)
+
+    exit_codes: dict[str, int] = {}
     try:
+        estimators = []
         for extra in scenario.extra_nodes:
-            name = extra['executable']
-            params_file = run_dir / f'{name}.params.yaml'
-            write_params(params_file, name, dict(extra.get('parameters', {})))
-            argv = [find_executable(extra['package'], name), '--ros-args', '--params-file', str(params_file)]
-            extras.append(NodeProcess(name, argv, run_dir / f'{name}.log', env))
-        deadline = time.monotonic() + ready_timeout_s
-        for proc in extras:
-            ready = ESTIMATOR_READY_LINE if proc.name == 'speed_estimator_node' else None
-            while ready is not None:
-                if proc.proc.poll() is not None:
-                    raise RuntimeError(f'{proc.name} exited {proc.proc.returncode} at start-up:\n{proc.tail()}')
-                if ready in proc.tail(50):
-                    break
-                if time.monotonic() > deadline:
-                    raise RuntimeError(f'{proc.name} not up after {ready_timeout_s} s:\n{proc.tail()}')
-                time.sleep(0.05)
+            start(extra['executable'], extra['package'], dict(extra.get('parameters', {})))
+            if extra['executable'] == 'speed_estimator_node':
+                estimators.append(procs[extra['executable']])
+        for proc in estimators:
+            wait_for(proc, READY_LINE, 'up')
+        start('plant_node', 'amb_plant', node_parameters(scenario, 'plant_node', run_dir, None))
+        for proc in estimators:
+            wait_for(proc, MATCHED_LINE, "matched with the plant's amb/displacement")
         time.sleep(settle_s)
-        result = run_scenario_graph(dataclasses.replace(scenario, extra_nodes=[]), None, run_dir, timeout_s)
+        others = [n for n in scenario.nodes if n != 'plant_node']
+        for node in others:
+            start(node, 'amb_controller' if node == 'controller_node' else 'amb_balancing',
+                  node_parameters(scenario, node, run_dir, None))
+        plant = procs['plant_node']
+        deadline = None if timeout_s is None else time.monotonic() + timeout_s
+        while plant.proc.poll() is None:
+            for name, proc in procs.items():
+                code = proc.proc.poll()
+                if name != 'plant_node' and code is not None and name not in exit_codes:
+                    exit_codes[name] = code
+            if any(code != 0 for code in exit_codes.values()):
+                break
+            if deadline is not None and time.monotonic() > deadline:
+                print(f'speed_ramp: wall-clock timeout of {timeout_s} s reached', file=sys.stderr)
+                break
+            time.sleep(0.05)
     finally:
-        codes = {proc.name: proc.stop() for proc in extras}
-    result['exit_codes'].update(codes)
-    result['ok'] = bool(result['ok'] and all(code == 0 for code in codes.values()))
-    return result
+        # plant first (normally exited already), then the controller, the estimator last
+        order = ['plant_node'] + [n for n in procs if n not in ('plant_node',) and n not in
+                                  [e['executable'] for e in scenario.extra_nodes]] + \
+            [e['executable'] for e in scenario.extra_nodes if e['executable'] in procs]
+        for name in order:
+            if name in procs:
+                code = procs[name].stop()
+                exit_codes.setdefault(name, code)
+    summary_path = run_dir / 'plant_summary.json'
+    summary = json.loads(summary_path.read_text()) if summary_path.exists() else {}
+    ok = bool(all(code == 0 for code in exit_codes.values()) and summary and not summary.get('interrupted'))
+    if not ok:
+        for name, proc in procs.items():
+            print(f'--- {name} exited {exit_codes.get(name)}; last lines of {proc.log_path}:\n{proc.tail()}',
+                  file=sys.stderr)
+    return {'ok': ok, 'exit_codes': exit_codes, 'summary': summary, 'run_dir': str(run_dir), 'bag': None,
+            'wall_time_s': time.monotonic() - wall_start}
 
 
 def speed_ramp_graph(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
@@ -364,7 +406,7 @@ def speed_ramp_graph(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, r
     if log:
         log(f'speed_ramp (graph): {n} steps ({scenario.duration_s:.2f} s simulated) in {run_dir}')
     t0 = time.perf_counter()
-    res = run_graph_gated(scenario, run_dir, timeout_s)
+    res = run_graph_ordered(scenario, run_dir, timeout_s)
     wall = time.perf_counter() - t0
     result = {'mode': 'graph', 'profile': profile.name, 'from_hz': from_hz, 'to_hz': to_hz, 'rate_hz_s': rate_hz_s,
               'lead_s': lead_s, 'hold_s': hold_s, 'speed_source': speed_source, 'cross_feedback': cross_feedback,
@@ -379,6 +421,13 @@ def speed_ramp_graph(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, r
     above = rec['true_hz'] > 50.0
     err = np.abs(rec['estimate_hz'] - rec['true_hz'])[above]
     result['max_error_above_50hz'] = float(np.max(np.where(np.isfinite(err), err, np.inf))) if err.size else math.nan
+    locked_at = np.flatnonzero(rec['locked'])
+    result['first_lock_s'] = float(locked_at[0] * profile.control_period_s) if locked_at.size else None
+    if locked_at.size:
+        after = np.arange(rec['true_hz'].size) >= locked_at[0]
+        e = np.abs(rec['estimate_hz'] - rec['true_hz'])[after & above]
+        result['max_error_once_locked_above_50hz'] = float(np.max(np.where(np.isfinite(e), e, np.inf))) \
+            if e.size else math.nan
     radial = np.max(np.abs(rec['true_displacement_m'][:, :4]), axis=1)
     result['max_true_radial_m'] = float(np.max(radial)) if radial.size else math.nan
     result['backup_clearance_m'] = profile.backup_clearance_m
@@ -410,6 +459,9 @@ def _print(result, out=sys.stdout):
         w(f"    {b['band_hz'][0]:>4}-{b['band_hz'][1]:<4} Hz  max {b['max_hz']:.3f} Hz  rms {b['rms_hz']:.3f} Hz"
           f"  not locked {b['not_locked']}/{b['samples']}\n")
     w(f"  max error above 50 Hz: {result['max_error_above_50hz']:.3f} Hz\n")
+    if result.get('first_lock_s') is not None:
+        w(f"  first lock at {result['first_lock_s']:.4f} s; max error once locked (above 50 Hz) "
+          f"{result.get('max_error_once_locked_above_50hz', math.nan):.3f} Hz\n")
     w(f"  touchdowns: {len(result['touchdowns'])}\n")
     if result.get('peaks_with'):
         for k in ('nutation', 'precession'):

@@ -52,6 +52,7 @@ PLANT_DEFAULTS = {
     'summary_file': '',             # JSON summary written at exit
     'trace_file': '',               # .npz of every published sample and received command
     'settle_tolerance_m': 5.0e-6,
+    'displacement_subscribers': 1,  # start stepping once this many nodes subscribe amb/displacement
 }
 
 RECORDER_READY = 2 ** 64 - 1     # amb_balancing.recorder_node's "subscribed, nothing written yet"
@@ -238,7 +239,8 @@ class PlantNode(Node):
 
     def _wait_for_graph(self) -> bool:
         timeout = float(self.params['startup_timeout_s'])
-        ok = self._spin_until(lambda: self.pub_disp.get_subscription_count() > 0
+        needed = max(1, int(self.params['displacement_subscribers']))
+        ok = self._spin_until(lambda: self.pub_disp.get_subscription_count() >= needed
                               and self.count_publishers('amb/current_command') > 0,
                               timeout, 'a controller (subscriber of amb/displacement, publisher of '
                               'amb/current_command)')

@@ -32,6 +32,10 @@ import yaml
 from amb_plant.profiles import ProfileError, load_profile, profile_to_parameters, resolve_profile_path
 from amb_plant.scenario import Scenario, disturbances_to_parameters, load_scenario
 
+# nodes that subscribe amb/displacement: the plant waits for all of them before step 0 (the topic is
+# volatile, so a late subscriber would miss the first steps and a sensorless graph would hang)
+DISPLACEMENT_SUBSCRIBERS = {'controller_node', 'recorder_node', 'speed_estimator_node', 'balancing_node'}
+
 PACKAGE_OF = {'plant_node': 'amb_plant', 'controller_node': 'amb_controller',
               'speed_estimator_node': 'amb_controller', 'recorder_node': 'amb_balancing',
               'balancing_node': 'amb_balancing'}
@@ -139,6 +143,9 @@ def run(scenario: Scenario, bag: str | None, run_dir: Path, timeout_s: float | N
         starts.append((node, package, node_parameters(scenario, node, run_dir, bag)))
     for extra in scenario.extra_nodes:
         starts.insert(len(starts) - 1, (extra['executable'], extra['package'], dict(extra.get('parameters', {}))))
+    plant_params = starts[-1][2]
+    plant_params.setdefault('displacement_subscribers',
+                            sum(1 for name, _, _ in starts[:-1] if name in DISPLACEMENT_SUBSCRIBERS))
     processes: list[NodeProcess] = []
     exit_codes: dict[str, int] = {}
     wall_start = time.monotonic()
