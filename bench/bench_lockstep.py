@@ -2,8 +2,8 @@
 """Lock-step rates from one run, side by side:
 
 * the graph: plant_node + controller_node (PID) as separate processes (run_scenario, no recorder);
-* the transport's ceiling: a raw rclpy ping-pong with the same messages and QoS (bench_pingpong.py,
-  executor variant, which is how the nodes wait);
+* the transport's ceiling: a raw rclpy ping-pong with the same messages and QoS (bench_pingpong.py),
+  waiting on an rcl wait set as the nodes do (ros_common.LockStepSpinner), and with an executor;
 * the in-process simulation (same core classes, no ROS) — goal ≥ 125,000 steps/s (10 × real time).
 
     python bench/bench_lockstep.py [--graph-steps 6000] [--inprocess-steps 200000]
@@ -60,14 +60,16 @@ def graph_rate(steps: int, env: dict) -> float:
         return json.loads(result.read_text())['summary']['steps_per_s']
 
 
-def pingpong_rate(steps: int, env: dict) -> float | None:
-    proc = subprocess.run([sys.executable, str(ROOT / 'bench/bench_pingpong.py'), '--variants', 'executor',
+def pingpong_rates(steps: int, env: dict) -> dict[str, float]:
+    """steps/s of bench_pingpong's variants that wait the way a node can: executor and wait set."""
+    proc = subprocess.run([sys.executable, str(ROOT / 'bench/bench_pingpong.py'), '--variants', 'waitset,executor',
                            '-n', str(steps)], env=env, capture_output=True, text=True)
-    rates = re.findall(r'([0-9][0-9,.]*)\s*steps/s', proc.stdout)
-    if not rates:
-        numbers = [float(x.replace(',', '')) for x in re.findall(r'\|\s*([0-9][0-9,]*\.?[0-9]*)\s*\|', proc.stdout)]
-        return max(numbers) if numbers else None
-    return float(rates[-1].replace(',', ''))
+    rates = {}
+    for line in proc.stdout.splitlines():
+        fields = line.split()
+        if len(fields) >= 5 and fields[0] in ('waitset', 'executor') and fields[4].isdigit():
+            rates[fields[0]] = float(fields[4])
+    return rates
 
 
 def main() -> int:
@@ -79,13 +81,15 @@ def main() -> int:
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(150, 199)), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
     inproc = in_process_rate(args.inprocess_steps)
     graph = graph_rate(args.graph_steps, env)
-    ceiling = pingpong_rate(args.pingpong_steps, env)
+    rates = pingpong_rates(args.pingpong_steps, env)
+    ceiling = rates.get('waitset', float('nan'))
     print('| measurement (one run) | steps/s | vs baseline |')
     print('| --- | --- | --- |')
-    print(f'| raw rclpy ping-pong, same messages and QoS (ceiling) | {ceiling or float("nan"):,.0f} | 1.00 |')
-    if ceiling:
-        print(f'| lock-step graph, plant_node + controller_node (PID) | {graph:,.0f} | {graph / ceiling:.2f} '
-              f'(goal >= 0.80) |')
+    print(f'| raw rclpy ping-pong, same messages and QoS, rcl wait set (the ceiling) | {ceiling:,.0f} | 1.00 |')
+    print(f'| raw rclpy ping-pong, SingleThreadedExecutor.spin_once | {rates.get("executor", float("nan")):,.0f} | '
+          f'{rates.get("executor", float("nan")) / ceiling:.2f} |')
+    print(f'| lock-step graph, plant_node + controller_node (PID) | {graph:,.0f} | {graph / ceiling:.2f} '
+          f'(goal >= 0.80) |')
     print(f'| in-process closed loop, same core classes | {inproc:,.0f} | {inproc / 12500.0:.1f} x real time '
           f'(goal >= 10 x: 125,000) |')
     return 0

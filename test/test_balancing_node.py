@@ -108,3 +108,90 @@ def test_bag_mode_refuses_missing_bag(ros_env, tmp_path, ros_exe):
     assert proc.returncode == 2, proc.stdout + proc.stderr
     res = json.loads(result_file.read_text())
     assert not res['ok'] and res['refused'] and 'no_such_bag' in res['reason'], res
+
+
+# ------------------------------------------------------------------------------------------ refusals
+def test_check_graph_ready_refusals_with_reasons():
+    """The node's pre-run decision (ROS-free): no angle, touchdown, no speed, both kinds of resonance."""
+    from amb_balancing import balancing as bal
+    from amb_balancing.balancing_node import check_graph_ready
+    from amb_plant.profiles import load_profile
+
+    p = load_profile('thesis_compressor')
+    ok = dict(last_step=1000, last_angle_step=1000, in_contact=False, speed_hz=250.0)
+    assert check_graph_ready(p, **ok) == 250.0
+    cases = [
+        (dict(ok, last_step=-1, last_angle_step=-1, speed_hz=None), 'no_displacement', 'amb/displacement'),
+        (dict(ok, last_angle_step=-1, speed_hz=None), 'no_angle', 'no rotor angle'),
+        (dict(ok, last_angle_step=900), 'no_angle', 'not arriving'),                 # angle stopped 100 steps ago
+        (dict(ok, in_contact=True), 'touchdown', 'backup bearings'),
+        (dict(ok, speed_hz=0.0), 'no_speed', 'must spin'),
+        (dict(ok, speed_hz=bal.rigid_body_modes(p)[0][0]), 'resonance', 'rigid-body resonance'),
+    ]
+    for kwargs, code, words in cases:
+        with pytest.raises(bal.BalancingRefused) as exc:
+            check_graph_ready(p, **kwargs)
+        assert exc.value.code == code and words in exc.value.reason, (kwargs, exc.value.reason)
+    # a disc rotor (I_z > I_r) has a conical resonance of the *zero-current* rotor: refused there
+    disc = p.replace(inertia_polar_kgm2=0.05)
+    g = bal.Geometry.from_profile(disc)
+    f_res = math.sqrt(g.k_x * (g.z_bearing[0] ** 2 + g.z_bearing[1] ** 2)
+                      / (g.inertia_polar_kgm2 - g.inertia_radial_kgm2)) / (2 * math.pi)
+    with pytest.raises(bal.BalancingRefused) as exc:
+        check_graph_ready(disc, **dict(ok, speed_hz=f_res), margin=0.0)
+    assert exc.value.code == 'resonance' and 'zero-current rotor' in exc.value.reason
+
+
+def _refusal_scenario(tmp_path: Path, result_file: Path, *, speed_hz=250.0, masses=(), duration_s=0.12,
+                      node_params=None) -> Path:
+    from amb_plant.profiles import load_profile, profile_to_parameters, resolve_profile_path
+
+    params = profile_to_parameters(load_profile(resolve_profile_path('thesis_compressor')))
+    params.update({'method': 'zorc', 'revolutions': 20, 'settle_s': 0.02, 'auto_start_s': 0.02,
+                   'result_file': str(result_file), 'timeout_s': 60.0})
+    params.update(node_params or {})
+    doc = {'scenario': {
+        'name': 'balancing_refusal_test', 'profile': 'thesis_compressor', 'duration_s': duration_s, 'seed': 0,
+        'initial_state': 'centred',
+        'disturbances': {'masses': [{'plane': p, 'mass_kg': m, 'angle_deg': a} for p, m, a in masses],
+                         'speed': {'times_s': [0.0], 'speeds_hz': [speed_hz]}},
+        'controller': {'stale_timeout_s': 60.0},
+        'plant': {'command_timeout_s': 60.0},
+        'extra_nodes': [{'package': 'amb_balancing', 'executable': 'balancing_node', 'parameters': params}]}}
+    path = tmp_path / 'scenario.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    return path
+
+
+# (id, scenario keywords, expected code, words in the reason). ~1500 lock-step steps each.
+LIVE_REFUSALS = [
+    # the node is told to listen for the angle on a topic nobody publishes (a remap gone wrong)
+    ('no_angle', dict(node_params={'rotor_angle_topic': 'amb/no_such_rotor_angle'}), 'no_angle',
+     'amb/no_such_rotor_angle is not arriving'),
+    # 250 Hz with 40 g on plane A: the rotor rubs from the start
+    ('touchdown', dict(masses=[('A', 40e-3, 0.0)]), 'touchdown', 'backup bearings'),
+    # a steady speed at the first rigid-body mode of the PID-levitated rotor (73.8 Hz)
+    ('resonance', dict(speed_hz=74.0), 'resonance', 'rigid-body resonance'),
+    # the plant stops at 0.12 s, 0.06 s into a 20-revolution (0.08 s) capture
+    ('too_few_revolutions', dict(), 'too_few_revolutions', 'whole revolutions captured, at least 20 needed'),
+]
+
+
+@pytest.mark.parametrize('case', LIVE_REFUSALS, ids=[c[0] for c in LIVE_REFUSALS])
+def test_graph_refusals_with_reasons(ros_env, tmp_path, case):
+    name, kwargs, code, words = case
+    result_file = tmp_path / 'result.json'
+    run_dir = tmp_path / 'run'
+    scenario = _refusal_scenario(tmp_path, result_file, **kwargs)
+    proc = subprocess.run([sys.executable, '-m', 'amb_plant.run_scenario', str(scenario), '--run-dir', str(run_dir),
+                           '--no-analysis', '--timeout-s', '120'], env=ros_env, capture_output=True, text=True,
+                          timeout=180)
+    logs = {p.name: p.read_text(errors='replace') for p in run_dir.glob('*.log')}
+    context = proc.stdout[-2000:] + proc.stderr[-2000:] + ''.join(f'\n--- {k}\n{v[-3000:]}' for k, v in logs.items())
+    assert result_file.exists(), context
+    res = json.loads(result_file.read_text())
+    assert not res['ok'] and res['refused'], res
+    assert res['code'] == code and words in res['reason'], (res, context)
+    node_log = logs['balancing_node.log']
+    assert 'balancing refused: ' in node_log and words in node_log, node_log[-3000:]
+    assert 'suppression.method = ' not in node_log or name == 'too_few_revolutions', node_log[-3000:]

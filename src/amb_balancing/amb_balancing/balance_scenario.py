@@ -172,19 +172,42 @@ class InfluenceResult:
     captures: list
     two_speed: bool
     second_speed_hz: float | None = None
+    controls: dict = field(default_factory=dict)      # speed -> control used for its captures
+    runout_estimate: np.ndarray | None = None         # forward 1× runout [A, B] (two-speed, runout solved)
+    runout_model: str = ''
+
+
+def _runout_map(profile, speed_hz: float, control: str) -> np.ndarray:
+    """2×2 map forward runout R -> measured forward 1×: −I under zero-current control, T − I under PID."""
+    if control in ('notch', 'zorc'):
+        return -np.eye(2, dtype=complex)
+    return bal.pid_loop_response(profile, speed_hz).runout_to_sensor
 
 
 def balance_influence(rig, profile, speed_hz: float, trial_a: bal.TrialMass, trial_b: bal.TrialMass,
                       two_speed: bool = False, second_speed_hz: float = 40.0, revolutions: int = 20,
-                      margin: float = 0.2, control: str = 'pid', second_control: str | None = None) -> InfluenceResult:
+                      margin: float = 0.2, control: str = 'pid', second_control: str | None = None,
+                      runout_model: str = 'loop') -> InfluenceResult:
     """Influence-coefficient method (eq 4.1–4.4) with trial masses, one or two speeds (§4.1.2).
 
     ``control``: 'pid' (the thesis' procedure) or 'zorc'/'notch' (vibration vectors measured under
-    zero-current control).  Under PID the measured 1× runout is (T(Ω) − I)·R — the loop partly follows the
-    runout and T varies strongly with speed — so the §4.1.2 premise 'sensor error is speed independent'
-    does not hold and the two-speed difference does *not* cancel it; under zero-current control the
-    rotor ignores the runout, the measured runout is exactly −R at every speed, and it cancels.
+    zero-current control).  ``second_control`` (two speeds): the control at ``second_speed_hz``; None
+    means the same kind as ``control`` — 'pid' for 'pid', the notch for 'zorc'/'notch' (the ZORC has no
+    stable gain at 40 Hz on the thesis rig; only the 1× matters here).
+
+    Under PID the measured 1× runout is (T(Ω) − I)·R — the loop partly follows the runout and T varies
+    strongly with speed — so the §4.1.2 premise 'sensor error is speed independent' does not hold and the
+    plain two-speed difference does *not* cancel it; under zero-current control the rotor ignores the
+    runout, the measured runout is exactly −R at every speed, and it cancels.  ``runout_model``:
+    'difference' is the thesis' literal difference of the vectors (right only if both speeds run
+    zero-current control); 'loop' (default) solves for R with each capture's runout map
+    (:func:`balancing.influence_with_runout`: −I under zero-current control, the loop model's T − I under
+    PID), which equals the difference method when both maps are −I and also works under PID.
     """
+    if runout_model not in ('loop', 'difference'):
+        raise ValueError(f"runout_model must be 'loop' or 'difference', got {runout_model!r}")
+    if second_control is None:
+        second_control = 'notch' if control in ('zorc', 'notch') else control
     for f in (speed_hz,) + ((second_speed_hz,) if two_speed else ()):
         for fn, _ in bal.rigid_body_modes(profile, f):
             if abs(f - fn) < margin * fn:
@@ -193,21 +216,28 @@ def balance_influence(rig, profile, speed_hz: float, trial_a: bal.TrialMass, tri
     r = profile.correction_radius_m
     speeds = (speed_hz, second_speed_hz) if two_speed else (speed_hz,)
     runs: dict[float, list] = {}
-    ctrl = {speed_hz: control, second_speed_hz: second_control}
+    ctrl = {speed_hz: control, second_speed_hz: second_control} if two_speed else {speed_hz: control}
     for f in speeds:
-        runs[f] = [rig.capture(f, ctrl[f], revolutions, label=f'IC base @ {f:g} Hz')]
+        runs[f] = [rig.capture(f, ctrl[f], revolutions, label=f'IC base @ {f:g} Hz ({ctrl[f]})')]
     for trial in (trial_a, trial_b):
         rig.attach(trial.plane, trial.mass_kg, trial.angle_rad)
         for f in speeds:
-            runs[f].append(rig.capture(f, ctrl[f], revolutions, label=f'IC trial {trial.plane} @ {f:g} Hz'))
+            runs[f].append(rig.capture(f, ctrl[f], revolutions,
+                                       label=f'IC trial {trial.plane} @ {f:g} Hz ({ctrl[f]})'))
         rig.attach(trial.plane, -trial.mass_kg, trial.angle_rad)     # take the trial mass off
-    if two_speed:
+    runout = None
+    if two_speed and runout_model == 'difference':
         corr, k = bal.influence_two_speed(runs[speed_hz], runs[second_speed_hz], trial_a, trial_b, r)
+    elif two_speed:
+        maps = [_runout_map(profile, f, ctrl[f]) for f in speeds]
+        corr, ks, runout = bal.influence_with_runout([runs[f] for f in speeds], maps, trial_a, trial_b, r)
+        k = ks[0]
     else:
         corr, k = bal.influence_coefficients(*(c.displacement_forward for c in runs[speed_hz]),
                                              trial_a, trial_b, r)
     return InfluenceResult(speed_hz, corr, k, [c for v in runs.values() for c in v], two_speed,
-                           second_speed_hz if two_speed else None)
+                           second_speed_hz if two_speed else None, ctrl, runout,
+                           runout_model if two_speed else '')
 
 
 def speed_sweep(rig, speeds_hz=DEFAULT_SWEEP_HZ, revolutions: int = 3, settle_s: float = 0.15) -> list[dict]:

@@ -67,6 +67,11 @@ Trial-weight baselines (§4.1)
 ``influence_coefficients`` (eq 4.1–4.4) with complex vibration vectors A, B = the forward 1× displacement
 phasors at sensor planes A and B, trial masses as complex mass phasors m·e^{jφ} [kg]; ``two_speed=True``
 uses the differences of the vectors at Ω_0 and Ω_1 (§4.1.2), which cancels speed-independent runout.
+The premise holds only when the runout *appears* the same at both speeds: under zero-current control the
+sensor shows −R at every speed, but under PID it shows (T(Ω) − I)·R (≈ 0.77−0.26j at 40 Hz, −1.23−0.44j
+at 250 Hz on the thesis rig), so a difference of a PID capture and a zero-current one (or of two PID
+captures) does not cancel it.  ``influence_with_runout`` solves for R with the runout map of each
+capture (−I or the loop model's T − I) and reduces to the difference method when both maps are −I.
 
 Refusals
 --------
@@ -593,6 +598,37 @@ def influence_two_speed(captures0: Sequence[SyncCapture], captures1: Sequence[Sy
     return corr, k
 
 
+def influence_with_runout(captures_by_speed: Sequence[Sequence[SyncCapture]], runout_maps: Sequence,
+                          mass_a: TrialMass, mass_b: TrialMass,
+                          radius_m: float) -> tuple[Correction, list[np.ndarray], np.ndarray]:
+    """§4.1.2 generalised: influence coefficients at several speeds with the 1× runout solved for.
+
+    ``captures_by_speed[i]`` = (base, trial A, trial B) at speed i; ``runout_maps[i]`` the 2×2 map H_i from
+    the forward runout R to the measured forward 1× at that speed and control: −I under zero-current
+    control (the rotor ignores the runout), :attr:`LoopResponse.runout_to_sensor` = T − I under PID.
+    The trial differences at one speed give K_i model-free (the runout cancels there); the base vectors
+    b_i = K_i·u + H_i·R are then solved in least squares for the unbalance u [kg, mass phasors at the
+    correction radius] and R.  With H_i = −I at two speeds this is exactly :func:`influence_two_speed`
+    ((K_0 − K_1)·u = b_0 − b_1); under PID it is not, because the loop makes the runout's appearance
+    speed dependent.  Returns (correction −u, [K_i], R).
+    """
+    rows, rhs, ks = [], [], []
+    for caps, h in zip(captures_by_speed, runout_maps):
+        base, ta, tb = (c.displacement_forward for c in caps)
+        k = np.column_stack([(ta - base) / mass_a.phasor, (tb - base) / mass_b.phasor])
+        ks.append(k)
+        rows.append(np.hstack([k, np.asarray(h, dtype=complex)]))
+        rhs.append(base)
+    m = np.vstack(rows)
+    scale = np.linalg.norm(m, axis=0)
+    sol, *_ = np.linalg.lstsq(m / scale, np.concatenate(rhs), rcond=None)
+    sol = sol / scale
+    c = -sol[:2]
+    corr = Correction([(p, abs(x), cmath.phase(x)) for p, x in zip(PLANES, c)], radius_m,
+                      f'influence coefficients, {len(ks)} speeds, runout solved with the loop model')
+    return corr, ks, sol[2:]
+
+
 # ------------------------------------------------------------------------------------ speed checks
 def rigid_body_modes(profile, speed_hz: float = 0.0) -> list[tuple[float, float]]:
     """(natural frequency [Hz], damping ratio) of the lightly damped radial modes of the PID-levitated rotor.
@@ -738,5 +774,6 @@ __all__ = ['BalancingRefused', 'Geometry', 'SyncCapture', 'Unbalance', 'Correcti
            'identify_with_runout', 'runout_from_slow_roll', 'pid_loop_response', 'zero_current_matrix',
            'zero_current_response', 'correction_from_unbalance', 'correction_from_static_couple',
            'round_correction', 'residual_unbalance', 'influence_coefficients', 'influence_two_speed',
+           'influence_with_runout',
            'rigid_body_modes', 'check_speed', 'compare', 'forward_phasors', 'backward_phasors',
            'channel_phasors', 'zero_current_plugins', 'IDENT_METHODS']

@@ -17,7 +17,11 @@ On request (parameter set ``start: true``, or once automatically at the simulate
 5. with ``attach: true`` attaches the correction of each plane through ``amb/attach_mass``;
 6. switches the controller back to its previous ``suppression.*`` values.
 
-A refusal is logged with its reason, written to ``result_file`` (``ok: false``) and nothing is published.
+A refusal is logged with its reason, written to ``result_file`` (``ok: false``, ``code``, ``reason``) and
+nothing is published.  The checks before anything is switched are :func:`check_graph_ready` (no rotor
+angle, touchdown, no speed, resonance — ROS-free, unit-tested); during a capture a touchdown, a speed
+change, or a graph that stops before the capture is complete (``too few revolutions``: the revolutions
+actually recorded are fitted and counted) refuse as well.
 std_srvs is not available in this environment, so the trigger is the parameter ``start`` (not a Trigger
 service); the parameter set is rejected with the reason while a run is in progress.
 
@@ -72,6 +76,7 @@ BALANCING_DEFAULTS = {
     'margin': 0.2,                    # resonance margin of balancing.check_speed
     'speed_tolerance': 0.01,          # relative speed change allowed during the capture
     'controller_node': 'controller_node',
+    'rotor_angle_topic': 'amb/rotor_angle',   # where the rotor angle arrives (a remap without --ros-args)
     'timeout_s': 20.0,                # wall time without graph progress (or a service answer) before refusing
     'result_file': '',                # JSON summary of the last run (result or refusal)
     'bag': '',                        # identify from this bag instead of the graph, then exit
@@ -83,6 +88,27 @@ BALANCING_DEFAULTS = {
 
 CURRENT_FIELDS = ('i_xa_a', 'i_xb_a', 'i_ya_a', 'i_yb_a', 'i_z_a')
 DISP_FIELDS = ('x_sa_m', 'x_sb_m', 'y_sa_m', 'y_sb_m', 'z_m')
+
+
+def check_graph_ready(profile, *, last_step: int, last_angle_step: int, in_contact: bool,
+                      speed_hz: float | None, margin: float = 0.2, max_angle_lag_steps: int = 50,
+                      angle_topic: str = 'amb/rotor_angle') -> float:
+    """The node's refusals before a run, without ROS; returns the running speed [Hz].
+
+    Raises :class:`balancing.BalancingRefused` (codes no_displacement, no_angle, touchdown, no_speed,
+    resonance) with the reason.
+    """
+    if last_step < 0:
+        raise bal.BalancingRefused('no amb/displacement has arrived: the graph is not running', 'no_displacement')
+    if last_angle_step < 0 or last_angle_step < last_step - max_angle_lag_steps or speed_hz is None:
+        raise bal.BalancingRefused(f'no rotor angle: {angle_topic} is not arriving (last angle step '
+                                   f'{last_angle_step}, last displacement step {last_step}); synchronous '
+                                   'identification needs the once-per-revolution reference', 'no_angle')
+    if in_contact:
+        raise bal.BalancingRefused('the rotor is on its backup bearings (touchdown after lift-off); a rubbing '
+                                   'rotor does not obey the free-rotor model', 'touchdown')
+    bal.check_speed(profile, float(speed_hz), margin)
+    return float(speed_hz)
 
 
 class GraphRig:
@@ -120,8 +146,14 @@ class GraphRig:
         node.record_window = (first, last)
         # every topic up to `last` (their callbacks may lag each other by hundreds of steps); if one topic
         # never arrives (no rotor angle), stop 500 steps later and let capture_from_arrays refuse
-        node.spin_until(lambda: min(node.last_step, node.last_angle_step, node.last_current_step) >= last
-                        or node.last_step >= last + 500, f'the capture up to step {last}')
+        interrupted = None
+        try:
+            node.spin_until(lambda: min(node.last_step, node.last_angle_step, node.last_current_step) >= last
+                            or node.last_step >= last + 500, f'the capture up to step {last}')
+        except bal.BalancingRefused as exc:
+            if exc.code not in ('timeout', 'stopped'):
+                raise
+            interrupted = exc      # the graph ended or stalled mid-capture: count what was recorded
         node.record_window = None
         steps = np.arange(first, last + 1)
         disp = np.array([node.rec_disp.get(k, [np.nan] * 5) for k in steps])
@@ -140,11 +172,20 @@ class GraphRig:
         if theta is not None and speeds.size and np.ptp(speeds) > tol * max(abs(np.mean(speeds)), 1e-9):
             raise bal.BalancingRefused(f'the speed changed during the capture ({speeds.min():.2f}..{speeds.max():.2f} '
                                        'Hz); the identification needs a steady speed', 'speed_not_steady')
-        cap = bal.capture_from_arrays(disp, curr, theta, control='zero_current' if zero_current else 'pid',
-                                      min_revolutions=revolutions if min_revolutions is None else min_revolutions,
-                                      max_revolutions=revolutions, touched_down=touched,
-                                      speed_hz=float(np.mean(speeds)) if speeds.size else speed_hz,
-                                      label=label or f'{control}@{speed_hz:g}Hz')
+        try:
+            cap = bal.capture_from_arrays(disp, curr, theta, control='zero_current' if zero_current else 'pid',
+                                          min_revolutions=revolutions if min_revolutions is None else min_revolutions,
+                                          max_revolutions=revolutions, touched_down=touched,
+                                          speed_hz=float(np.mean(speeds)) if speeds.size else speed_hz,
+                                          label=label or f'{control}@{speed_hz:g}Hz')
+        except bal.BalancingRefused as exc:
+            if interrupted is not None and exc.code == 'too_few_revolutions':
+                raise bal.BalancingRefused(f'{exc.reason} (the graph stopped at step {node.last_step} before '
+                                           f'the capture window {first}..{last} was complete: '
+                                           f'{interrupted.reason})', exc.code) from exc
+            raise
+        if interrupted is not None:
+            raise interrupted
         self.captures.append({'label': cap.label, 'first_step': int(first), 'last_step': int(last),
                               'window_s': [first / rate, (last + 1) / rate]})
         return cap
@@ -245,7 +286,7 @@ class BalancingNode(Node):
         if params['bag']:
             return
         self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS)
-        self.create_subscription(RotorAngle, 'amb/rotor_angle', self._on_angle, STEP_QOS)
+        self.create_subscription(RotorAngle, str(params['rotor_angle_topic']), self._on_angle, STEP_QOS)
         self.create_subscription(CoilCurrents, 'amb/coil_currents', self._on_currents, STEP_QOS)
         self.create_subscription(PlantEvent, 'amb/plant_events', self._on_event, EVENT_QOS)
         self.attach_client = self.create_client(AttachMass, 'amb/attach_mass')
@@ -418,13 +459,10 @@ class BalancingNode(Node):
                                     'amb/rotor_angle')
                 except bal.BalancingRefused:
                     pass
-                if self.last_angle_step < 0 or self.last_angle_step < self.last_step - 50:
-                    raise bal.BalancingRefused('no rotor angle: amb/rotor_angle is not arriving; synchronous '
-                                               'identification needs the once-per-revolution reference', 'no_angle')
-                if self.in_contact:
-                    raise bal.BalancingRefused('the rotor is on its backup bearings (touchdown after lift-off)',
-                                               'touchdown')
-                speed = float(self.speed_hz)
+                speed = check_graph_ready(p, last_step=self.last_step, last_angle_step=self.last_angle_step,
+                                          in_contact=self.in_contact, speed_hz=self.speed_hz,
+                                          margin=float(params['margin']),
+                                          angle_topic=str(params['rotor_angle_topic']))
             else:
                 speed = rig.speed_hz
             res = balance_without_trial_weights(rig, p, speed, str(params['method']), compensation='none',

@@ -114,21 +114,45 @@ def test_influence_coefficients_match_zero_current_correction(thesis_case):
     assert max(bal.residual_unbalance(truth, ic.correction)['ratio'].values()) <= 0.05
 
 
-@pytest.mark.xfail(reason='measured: with runout phases from rng(7) the two-speed IC residual is 61 %/68 % '
-                          '(with other phases 0.1–0.4 %); not yet understood — see report', strict=False)
-def test_two_speed_influence_removes_a_large_runout():
+def _two_speed_case(seed, control, runout_model='loop'):
     masses = [UnbalanceMass('A', 596e-6, math.radians(-140), R), UnbalanceMass('B', 559e-6, math.radians(-125), R)]
-    runout = _runout(np.random.default_rng(7), 5.0, harmonics_um=0.0)
+    runout = _runout(np.random.default_rng(seed), 5.0, harmonics_um=0.0)
     truth = bal.Unbalance.from_masses(masses)
     ta, tb = bal.TrialMass('A', 500e-6, 0.0), bal.TrialMass('B', 500e-6, math.radians(90))
-    one = bs.balance_influence(bs.InProcessRig(PROFILE, masses, runout), PROFILE, 250.0, ta, tb, control='zorc')
+    one = bs.balance_influence(bs.InProcessRig(PROFILE, masses, runout), PROFILE, 250.0, ta, tb, control=control)
     two = bs.balance_influence(bs.InProcessRig(PROFILE, masses, runout), PROFILE, 250.0, ta, tb, two_speed=True,
-                               second_speed_hz=40.0, control='zorc')
+                               second_speed_hz=40.0, control=control, runout_model=runout_model)
     r1 = bal.residual_unbalance(truth, one.correction)['ratio']
     r2 = bal.residual_unbalance(truth, two.correction)['ratio']
-    print('one-speed residual', r1, 'two-speed residual', r2)
+    fwd = np.array([h.amplitude_m * np.exp(1j * h.phase_rad) for h in runout if h.order == 1])
+    print(seed, control, runout_model, 'one-speed residual', r1, 'two-speed residual', r2, two.controls)
+    return r1, r2, two, fwd
+
+
+@pytest.mark.parametrize('seed', [7, 1, 3])
+def test_two_speed_influence_removes_a_large_runout(seed):
+    """§4.1.2 under zero-current control: 5 µm of 1× runout biases the one-speed result, two speeds remove it.
+
+    (The earlier xfail: the 40 Hz captures ran under PID — ``second_control`` None meant PID — where the
+    sensor shows (T − I)·R, not the −R of the 250 Hz zero-current captures, so the difference kept the
+    runout.  The 40 Hz captures now run under the notch and the runout is solved with each capture's map.)
+    """
+    r1, r2, two, fwd = _two_speed_case(seed, 'zorc')
+    assert two.controls == {250.0: 'zorc', 40.0: 'notch'}
     assert min(r1.values()) > 0.3          # the one-speed correction is badly biased by 5 µm runout
     assert max(r2.values()) <= 0.05
+    assert np.allclose(two.runout_estimate, fwd, atol=0.05 * abs(fwd).max())
+
+
+def test_two_speed_influence_under_pid_needs_the_loop_runout_model():
+    """Under PID the runout's appearance (T(Ω) − I)·R is speed dependent: the thesis' plain difference keeps
+    most of the runout bias; solving for R with the loop model's T − I removes it."""
+    r1, r2_diff, _, _ = _two_speed_case(7, 'pid', 'difference')
+    _, r2, two, fwd = _two_speed_case(7, 'pid', 'loop')
+    assert min(r1.values()) > 0.3
+    assert min(r2_diff.values()) > 0.3
+    assert max(r2.values()) <= 0.05
+    assert np.allclose(two.runout_estimate, fwd, atol=0.05 * abs(fwd).max())
 
 
 @pytest.mark.parametrize('seed', [101, 202])

@@ -152,6 +152,30 @@ def test_influence_coefficients_recover_a_linear_rotor_exactly():
     assert np.allclose(corr2.plane_kgm() / R, -u)
 
 
+def test_influence_with_runout_generalises_the_two_speed_difference():
+    rng = np.random.default_rng(8)
+    u = rng.normal(size=2) + 1j * rng.normal(size=2)              # [kg] mass phasors
+    runout = rng.normal(size=2) + 1j * rng.normal(size=2)
+    ta, tb = bal.TrialMass('A', 0.5e-3, 0.3), bal.TrialMass('B', 0.4e-3, -1.0)
+    ks = [rng.normal(size=(2, 2)) + 1j * rng.normal(size=(2, 2)) for _ in range(2)]
+    trials = (np.zeros(2), np.array([ta.phasor, 0]), np.array([0, tb.phasor]))
+
+    def caps(k, h):
+        return [_synthetic_capture(1.0, k @ (u + e) + h @ runout) for e in trials]
+    # zero-current at both speeds (maps −I): identical to the thesis' difference method
+    minus_i = -np.eye(2)
+    c_diff, _ = bal.influence_two_speed(caps(ks[0], minus_i), caps(ks[1], minus_i), ta, tb, R)
+    c_gen, k_gen, r_est = bal.influence_with_runout([caps(k, minus_i) for k in ks], [minus_i, minus_i], ta, tb, R)
+    assert np.allclose(c_gen.plane_kgm(), c_diff.plane_kgm()) and np.allclose(c_gen.plane_kgm() / R, -u)
+    assert np.allclose(k_gen[0], ks[0]) and np.allclose(r_est, runout)
+    # speed-dependent runout maps (PID: T − I): the difference is biased, the modelled solve is exact
+    hs = [bal.pid_loop_response(PROFILE, f).runout_to_sensor for f in (250.0, 40.0)]
+    c_diff, _ = bal.influence_two_speed(caps(ks[0], hs[0]), caps(ks[1], hs[1]), ta, tb, R)
+    c_gen, _, r_est = bal.influence_with_runout([caps(k, h) for k, h in zip(ks, hs)], hs, ta, tb, R)
+    assert np.allclose(c_gen.plane_kgm() / R, -u) and np.allclose(r_est, runout)
+    assert np.max(np.abs(c_diff.plane_kgm() / R + u)) > 0.1 * np.max(np.abs(u))
+
+
 def test_joint_runout_identification_synthetic():
     truth = _rand_unbalance(np.random.default_rng(5))
     runout = np.array([2e-6 * cmath.exp(0.4j), 3e-6 * cmath.exp(-2.0j)])

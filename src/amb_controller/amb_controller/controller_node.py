@@ -22,9 +22,8 @@ import numpy as np
 
 from amb_plant import ros_common
 from amb_plant.profiles import ProfileError
-from amb_plant.ros_common import EVENT_QOS, STEP_QOS, fail, init_ros, stamp
+from amb_plant.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, init_ros, stamp
 
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 
@@ -93,11 +92,13 @@ class ControllerNode(Node):
         self.period_ns = ros_common.exact_period_ns(self.profile.control_rate_hz)
         self.pub_cmd = self.create_publisher(CurrentCommand, 'amb/current_command', STEP_QOS)
         self.pub_status = self.create_publisher(ControllerStatus, 'amb/controller_status', EVENT_QOS)
-        self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS)
-        self.create_subscription(RotorAngle, 'amb/rotor_angle', self._on_angle, STEP_QOS)
+        self.hot_subscriptions = [
+            self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS),
+            self.create_subscription(RotorAngle, 'amb/rotor_angle', self._on_angle, STEP_QOS)]
         self.sensorless = params['speed_source'] == 'estimator'
         if self.sensorless:
-            self.create_subscription(SpeedEstimate, 'amb/speed_estimate', self._on_estimate, STEP_QOS)
+            self.hot_subscriptions.append(
+                self.create_subscription(SpeedEstimate, 'amb/speed_estimate', self._on_estimate, STEP_QOS))
         self.pending_displacement: dict[int, np.ndarray] = {}
         self.pending_angle: dict[int, tuple[float, float]] = {}
         self.estimates: dict[int, float] = {}
@@ -105,6 +106,7 @@ class ControllerNode(Node):
         self.last_sample_wall = None
         self.pending_plugin_params = None
         self.reported_fault = ''
+        self._command_msg = CurrentCommand()    # refilled every step
         self.add_on_set_parameters_callback(self._on_set_parameters)
         watchdog = max(0.01, float(params['stale_timeout_s']) / 5.0)
         self.create_timer(watchdog, self._watchdog)
@@ -186,7 +188,7 @@ class ControllerNode(Node):
             estimate = self.estimates.pop(k - 1, float('nan'))
             speed = estimate if math.isfinite(estimate) else 0.0
         command = self.core.step(displacement, angle, speed)
-        msg = CurrentCommand()
+        msg = self._command_msg
         stamp(msg.header, k, self.period_ns, self.profile.control_rate_hz)
         msg.step = k
         msg.i_xa_a, msg.i_xb_a, msg.i_ya_a, msg.i_yb_a, msg.i_z_a = command.tolist()
@@ -223,13 +225,12 @@ class ControllerNode(Node):
         self.reported_fault = self.core.fault_reason
 
     def run(self) -> int:
-        executor = SingleThreadedExecutor()
-        executor.add_node(self)
+        spinner = LockStepSpinner(self, self.hot_subscriptions)
         try:
             while not self.stop:
-                executor.spin_once(timeout_sec=0.05)
+                spinner.spin_once(0.05)
         finally:
-            executor.shutdown()
+            spinner.shutdown()
         self.get_logger().info(f'stopping on {self.stop.signal_name} after step {self.last_step}')
         return 0
 

@@ -435,11 +435,43 @@ def build_cross_feedback(profile: RigProfile, params: dict | None = None) -> Fil
 def closed_loop_matrix(profile: RigProfile, speed_hz: float, cross_feedback: bool) -> np.ndarray:
     """State matrix of the linear discrete closed loop: RotorModel ZOH + decentralised PID (pid.py's
     equations, one-sample delay, unsaturated) + (optionally) the cross-feedback at a fixed speed."""
+    return _closed_loop(profile, speed_hz, cross_feedback, False)
+
+
+def closed_loop_output_disturbance(profile: RigProfile, speed_hz: float, cross_feedback: bool):
+    """(A, B, C, D) of the discrete closed loop of :func:`closed_loop_matrix` driven by a disturbance d_k
+    added to the five sensor readings (the seed's "added on the plant output": noise, runout) with the
+    measured tilt α_k = [(y_sA + d_ya) − (y_sB + d_yb)]/(l_sA + l_sB) as output:
+    x_{k+1} = A x_k + B d_k,  α_k = C x_k + D d_k  (B: 5 columns in sensor order, C, D: one row)."""
+    a_aug = _closed_loop(profile, speed_hz, cross_feedback, True)
+    from amb_plant.rotor_model import RotorModel
+    model = RotorModel(profile)
+    n_p = model.discretise(TWO_PI * speed_hz).ad.shape[0]
+    d_idx = np.arange(n_p, n_p + 5)
+    keep = np.setdiff1d(np.arange(a_aug.shape[0]), d_idx)
+    span = profile.sensor_a_m + profile.sensor_b_m
+    c_meas = model.sensor_output
+    C = np.zeros((1, keep.size))
+    C[0, :n_p] = (c_meas[2] - c_meas[3]) / span
+    D = np.zeros((1, 5))
+    D[0, 2], D[0, 3] = 1.0 / span, -1.0 / span
+    return a_aug[np.ix_(keep, keep)], a_aug[np.ix_(keep, d_idx)], C, D
+
+
+def _closed_loop(profile: RigProfile, speed_hz: float, cross_feedback: bool, output_disturbance: bool):
+    """closed_loop_matrix; with ``output_disturbance`` the plant state is augmented by five constant
+    states d (x+ = Ad x, d+ = d) read as y = C x + d, so the d columns give the disturbance input."""
     from amb_plant.rotor_model import RotorModel
 
     model = RotorModel(profile)
     disc = model.discretise(TWO_PI * speed_hz)
-    n_p = disc.ad.shape[0]
+    ad, bd, c = disc.ad, disc.bd, model.sensor_output
+    if output_disturbance:
+        n0 = ad.shape[0]
+        ad = np.block([[ad, np.zeros((n0, 5))], [np.zeros((5, n0)), np.eye(5)]])
+        bd = np.vstack([bd, np.zeros((5, bd.shape[1]))])
+        c = np.hstack([c, np.eye(5)])
+    n_p = ad.shape[0]
     T = profile.control_period_s
     gains = [profile.radial_pid] * 4 + [profile.axial_pid]
     kp = np.array([g.kp for g in gains])
@@ -447,7 +479,7 @@ def closed_loop_matrix(profile: RigProfile, speed_hz: float, cross_feedback: boo
     kd = np.array([g.kd for g in gains])
     a_d = np.exp(-TWO_PI * np.array([g.derivative_filter_hz for g in gains]) * T)
     gd = (1 - a_d) * kd / T
-    c = model.sensor_output                       # y = C x ; e = −y
+    # y = C x ; e = −y
     # PID states per channel: I, d, e_prev, pending  (4×5 = 20)
     n_c = 20
     n_f = 0
@@ -460,10 +492,10 @@ def closed_loop_matrix(profile: RigProfile, speed_hz: float, cross_feedback: boo
         n_f = 8 + 5                                # 4 biquads × 2 states + pending (5)
     n = n_p + n_c + n_f
     A = np.zeros((n, n))
-    Bu = disc.bd[:, :5]
+    Bu = bd[:, :5]
     iI, idd, iep, ipe = (n_p + 5 * j for j in range(4))
     # plant: x+ = Ad x + Bd u, u = pending (+ cf pending)
-    A[:n_p, :n_p] = disc.ad
+    A[:n_p, :n_p] = ad
     A[:n_p, ipe:ipe + 5] = Bu
     # e = −C x
     E = -c
@@ -515,3 +547,60 @@ def discrete_stability(profile: RigProfile, speed_hz: float, cross_feedback: boo
     unstable = sorted({(round(z.imag / TWO_PI, 2), round(z.real, 3)) for z in s if z.real > 0})
     return {'spectral_radius': float(np.max(np.abs(lam))), 'stable': bool(np.max(np.abs(lam)) < 1.0),
             'unstable_modes': unstable}
+
+
+# ------------------------------------------------ nutation / precession peaks of α (window-independent)
+def mode_bands(profile: RigProfile, speed_hz: float) -> dict:
+    """Frequency bands [Hz] searched for the nutation (forward whirl, ≈ J_z/J_r·Ω) and precession
+    (backward whirl, a few Hz) peaks of α; the same bands as ``speed_ramp.alpha_peaks``."""
+    ratio = profile.inertia_polar_kgm2 / profile.inertia_radial_kgm2
+    return {'nutation': (0.5 * ratio * speed_hz, min(0.97 * speed_hz, 1.3 * ratio * speed_hz)),
+            'precession': (0.3, 20.0)}
+
+
+def alpha_noise_gain(profile: RigProfile, speed_hz: float, cross_feedback: bool, f_hz) -> np.ndarray:
+    """|α spectrum| / |ambient-noise spectrum of α| at f_hz for i.i.d. white noise on the four radial
+    sensors (the seed's noise "added on the plant output", the profile's sensor_noise_m):
+
+        G(f)² = Σ_i |H_i(e^{j2πfT})|² σ_s² / σ_α²,   σ_α² = 2 σ_s²/(l_sA + l_sB)²
+
+    with H_i the transfer from sensor i's disturbance to the measured α
+    (:func:`closed_loop_output_disturbance`).  G = 1 (0 dB) is "comparable to ambient noise"; the loop
+    without feedback would give exactly 1.  Evaluated through the eigen-decomposition of A on the unit
+    circle; for an unstable loop this is the two-sided (non-causal) frequency response, whose magnitude
+    near a mode s_m = σ ± jω_m is ≈ |residue|/|σ| on either side of the stability boundary."""
+    A, B, C, D = closed_loop_output_disturbance(profile, speed_hz, cross_feedback)
+    lam, V = np.linalg.eig(A)
+    cv = (C @ V)[0]                          # (n,)
+    vb = np.linalg.solve(V, B[:, :4])        # (n, 4)
+    z = np.exp(2j * math.pi * np.asarray(f_hz, dtype=float) * profile.control_period_s)
+    h = (cv[None, :, None] * vb[None, :, :] / (z[:, None, None] - lam[None, :, None])).sum(axis=1) + D[0, :4]
+    span = profile.sensor_a_m + profile.sensor_b_m
+    return np.sqrt(np.sum(np.abs(h) ** 2, axis=1) * span * span / 2.0)
+
+
+def gyroscopic_peaks(profile: RigProfile, speed_hz: float, df_hz: float = 0.005) -> dict:
+    """Nutation and precession peaks of α's response to the seed's output noise, with and without the
+    cross-feedback, from the discrete closed loop's frequency response (window-independent), plus the
+    growth rates of the loops' unstable modes.  Peaks in dB of the noise-to-α gain (0 dB = ambient)."""
+    out = {'speed_hz': speed_hz, 'bands_hz': mode_bands(profile, speed_hz)}
+    for label, on in (('with', True), ('without', False)):
+        res = {}
+        for mode, (lo, hi) in out['bands_hz'].items():
+            f = np.arange(lo, hi, df_hz)
+            g = alpha_noise_gain(profile, speed_hz, on, f)
+            i = int(np.argmax(g))
+            if 0 < i < f.size - 1:               # refine the peak on a fine local grid
+                f2 = np.linspace(f[i - 1], f[i + 1], 201)
+                g2 = alpha_noise_gain(profile, speed_hz, on, f2)
+                j = int(np.argmax(g2))
+                fi, gi = float(f2[j]), float(g2[j])
+            else:
+                fi, gi = float(f[i]), float(g[i])
+            res[mode] = {'freq_hz': fi, 'gain': gi, 'db': 20.0 * math.log10(gi)}
+        stab = discrete_stability(profile, speed_hz, on)
+        res['stable'] = stab['stable']
+        res['unstable_modes'] = [(float(fm), float(gr)) for fm, gr in stab['unstable_modes'] if fm >= 0.0]
+        out[label] = res
+    out['drop_db'] = {m: out['without'][m]['db'] - out['with'][m]['db'] for m in ('nutation', 'precession')}
+    return out

@@ -25,9 +25,8 @@ import time
 import numpy as np
 
 from amb_plant import ros_common
-from amb_plant.ros_common import EVENT_QOS, STEP_QOS, fail, init_ros, stamp
+from amb_plant.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, init_ros, stamp
 
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import UInt64  # noqa: E402
@@ -143,19 +142,20 @@ class PlantNode(Node):
                          if params['publish_truth'] else None)
         self.pub_events = self.create_publisher(PlantEvent, 'amb/plant_events', EVENT_QOS)
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
-        self.create_subscription(CurrentCommand, 'amb/current_command', self._on_command, STEP_QOS)
+        command_sub = self.create_subscription(CurrentCommand, 'amb/current_command', self._on_command, STEP_QOS)
         self.recorder_window = int(params['recorder_window_steps'])
         self.recorder_progress = -1
         self.recorder_ready = False
-        self.create_subscription(UInt64, 'amb/recorder_progress', self._on_progress, EVENT_QOS)
+        progress_sub = self.create_subscription(UInt64, 'amb/recorder_progress', self._on_progress, EVENT_QOS)
         self.create_service(AttachMass, 'amb/attach_mass', self._on_attach_mass)
         self.command_step = -1
         self.command = np.zeros(5)
         self.stats = RunStatistics(p.control_period_s, float(params['settle_tolerance_m']), p.backup_clearance_m)
         self.trace = {'step': [], 'displacement_m': [], 'true_displacement_m': [], 'currents_a': [],
                       'command_a': [], 'angle_rad': [], 'revolutions': [], 'speed_hz': []} if params['trace_file'] else None
-        self.executor_ = SingleThreadedExecutor()
-        self.executor_.add_node(self)
+        self.spinner = LockStepSpinner(self, [command_sub, progress_sub])
+        self._messages = (RotorAngle(), Displacement(), Displacement(), CoilCurrents())
+        self.clock_decimation = int(params['clock_decimation'])
 
     # ----------------------------------------------------------------------------- callbacks
     def _on_command(self, msg: CurrentCommand) -> None:
@@ -183,29 +183,27 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------------------ publishing
     def _publish(self, meas) -> None:
-        rate = self.profile.control_rate_hz
-        angle = RotorAngle()
-        stamp(angle.header, meas.step, self.period_ns, rate)
+        # one message object per topic, refilled every step: construction costs more than the fields
+        angle, disp, true, curr = self._messages
+        stamp(angle.header, meas.step, self.period_ns, self.profile.control_rate_hz)
         angle.step = meas.step
         angle.angle_rad = meas.angle_rad
         angle.revolutions = meas.revolutions
         angle.speed_hz = meas.speed_hz
         self.pub_angle.publish(angle)
-        for publisher, values in ((self.pub_disp, meas.displacement_m), (self.pub_true, meas.true_displacement_m)):
+        for publisher, msg, values in ((self.pub_disp, disp, meas.displacement_m),
+                                       (self.pub_true, true, meas.true_displacement_m)):
             if publisher is None:
                 continue
-            msg = Displacement()
             msg.header.stamp = angle.header.stamp
             msg.step = meas.step
             msg.x_sa_m, msg.x_sb_m, msg.y_sa_m, msg.y_sb_m, msg.z_m = values.tolist()
             publisher.publish(msg)
-        curr = CoilCurrents()
         curr.header.stamp = angle.header.stamp
         curr.step = meas.step
         curr.i_xa_a, curr.i_xb_a, curr.i_ya_a, curr.i_yb_a, curr.i_z_a = meas.currents_a.tolist()
         self.pub_curr.publish(curr)
-        decimation = int(self.params['clock_decimation'])
-        if decimation > 0 and meas.step % decimation == 0:
+        if self.clock_decimation > 0 and meas.step % self.clock_decimation == 0:
             clock = Clock()
             clock.clock = angle.header.stamp
             self.pub_clock.publish(clock)
@@ -234,7 +232,7 @@ class PlantNode(Node):
                 return False
             if time.monotonic() > deadline:
                 fail(self, f'timed out after {timeout_s:.1f} s waiting for {what}', code=3)
-            self.executor_.spin_once(timeout_sec=0.05)
+            self.spinner.spin_once(0.05)
         return True
 
     def _wait_for_graph(self) -> bool:
@@ -291,7 +289,7 @@ class PlantNode(Node):
             self._publish(meas)
             deadline = start + (k + 1) * period
             while True:
-                self.executor_.spin_once(timeout_sec=max(0.0, deadline - time.monotonic()))
+                self.spinner.spin_once(max(0.0, deadline - time.monotonic()))
                 if time.monotonic() >= deadline:
                     break
             if time.monotonic() > deadline + period:
@@ -339,7 +337,7 @@ def main(args=None) -> int:
     try:
         code = node.run()
     finally:
-        node.executor_.shutdown()
+        node.spinner.shutdown()
         ros_common.shutdown(node)
     return code
 

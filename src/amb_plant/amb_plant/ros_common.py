@@ -9,6 +9,7 @@ import os
 import signal
 import sys
 import threading
+import time
 from typing import Any
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -106,11 +107,70 @@ def fail(node: Node | None, message: str, code: int = 2) -> 'NoReturn':  # noqa:
         sys.exit(code)
 
 
+class LockStepSpinner:
+    """Waits for lock-step traffic faster than an executor can.
+
+    The subscriptions on the lock-step path ("hot") are taken directly through an rcl wait set: in
+    bench/bench_pingpong.py a wait set with take_message runs 2-3x the round trips per second of
+    SingleThreadedExecutor.spin_once, which rebuilds its wait set and task list on every call.
+    Everything else (services, timers, parameter events, other subscriptions) still goes through an
+    executor, at least every ``housekeeping_s``.  Callbacks and their order per subscription are the same
+    either way, so results do not depend on which path took a message.
+
+    The wait set is rclpy's internal binding (pinned rclpy 7.1.6); without it this falls back to the
+    executor alone.
+    """
+
+    def __init__(self, node: Node, hot_subscriptions, housekeeping_s: float = 0.02):
+        from rclpy.executors import SingleThreadedExecutor
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(node)
+        self.hot = list(hot_subscriptions)
+        self.housekeeping_s = housekeeping_s
+        self._next_housekeeping = 0.0
+        try:
+            from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
+            self.wait_set = _rclpy.WaitSet(len(self.hot), 0, 0, 0, 0, 0, node.context.handle)
+            self.by_pointer = {sub.handle.pointer: sub for sub in self.hot}
+        except Exception:  # noqa: BLE001 - binding changed: the executor alone still works
+            self.wait_set = None
+
+    def _take_all(self, sub) -> int:
+        taken = 0
+        while True:
+            got = sub.handle.take_message(sub.msg_type, sub.raw)
+            if got is None:
+                return taken
+            sub.callback(got[0])
+            taken += 1
+
+    def spin_once(self, timeout_s: float) -> None:
+        if self.wait_set is None:
+            self.executor.spin_once(timeout_sec=timeout_s)
+            return
+        now = time.monotonic()
+        if now >= self._next_housekeeping:
+            self._next_housekeeping = now + self.housekeeping_s
+            self.executor.spin_once(timeout_sec=0.0)
+        if sum(self._take_all(sub) for sub in self.hot):
+            return
+        ws = self.wait_set
+        ws.clear_entities()
+        for sub in self.hot:
+            ws.add_subscription(sub.handle)
+        ws.wait(int(min(timeout_s, self.housekeeping_s) * 1e9))
+        for pointer in ws.get_ready_entities('subscription'):
+            self._take_all(self.by_pointer[pointer])
+
+    def shutdown(self) -> None:
+        self.executor.shutdown()
+
+
 def shutdown(node: Node) -> None:
     node.destroy_node()
     if rclpy.ok():
         rclpy.shutdown()
 
 
-__all__ = ['STEP_QOS', 'EVENT_QOS', 'CHANNELS', 'StopFlag', 'init_ros', 'all_parameters', 'declare_defaults',
+__all__ = ['STEP_QOS', 'EVENT_QOS', 'CHANNELS', 'StopFlag', 'LockStepSpinner', 'init_ros', 'all_parameters', 'declare_defaults',
            'plain_value', 'profile_from_node', 'stamp', 'exact_period_ns', 'fail', 'shutdown', 'ProfileError']

@@ -110,7 +110,9 @@ def node_parameters(scenario: Scenario, node: str, run_dir: Path, bag: str | Non
                        'initial_state': scenario.initial_state,
                        'summary_file': str(run_dir / 'plant_summary.json')})
         if bag:
-            params['recorder_window_steps'] = 2000
+            # stay inside the publishers' KEEP_LAST history (ros_common.STEP_QOS depth 1000): a reliable
+            # writer overwrites samples the recorder has not acknowledged once its history is full
+            params['recorder_window_steps'] = 800
         params.update(scenario.plant)
     elif node == 'controller_node':
         # In lock-step the plant may pause (CPU contention on a loaded 2-core machine: 13 s was seen, a
