@@ -191,7 +191,25 @@ def test_graph_refusals_with_reasons(ros_env, tmp_path, case):
     assert result_file.exists(), context
     res = json.loads(result_file.read_text())
     assert not res['ok'] and res['refused'], res
+    print(name, '->', res['code'], ':', res['reason'])
     assert res['code'] == code and words in res['reason'], (res, context)
     node_log = logs['balancing_node.log']
     assert 'balancing refused: ' in node_log and words in node_log, node_log[-3000:]
     assert 'suppression.method = ' not in node_log or name == 'too_few_revolutions', node_log[-3000:]
+
+
+def test_balance_scenario_graph_mode(ros_env, tmp_path):
+    """balance_scenario --graph: the same procedure through run_scenario + balancing_node, the same report."""
+    from amb_balancing import balance_scenario as bs
+
+    out_json = tmp_path / 'out.json'
+    rc = bs.main(['--graph', '--method', 'zorc', '--json', str(out_json), '--run-dir', str(tmp_path / 'g')])
+    assert rc == 0
+    data = json.loads(out_json.read_text())
+    assert data['mode'] == 'graph' and data['graph_result']['ok']
+    for plane, (mass_mg, angle_deg) in TRUTH.items():
+        ident = data['identified'][plane]
+        # no runout compensation on the graph: 0.5 µm of 1× runout biases it by a few per cent
+        assert abs(ident['mass_mg'] / mass_mg - 1.0) < 0.10 and _angle_err_deg(ident['angle_deg'], angle_deg) < 5.0
+    assert max(data['residual_ratio'].values()) < 0.10
+    assert [a['plane'] for a in data['graph_result']['attached']] == ['A', 'B']

@@ -5,7 +5,6 @@ runs twice in the graph and once in-process; the traces must agree to 1e-12 (the
 """
 import json
 import subprocess
-import sys
 from pathlib import Path
 
 import numpy as np

@@ -1,7 +1,7 @@
 """balance_scenario: the whole field-balancing procedure of thesis chapter 4 on the simulated rig.
 
     balance_scenario --profile thesis_compressor --speed-hz 250 --mass-a 596mg@-140 --mass-b 559mg@-125 \
-        --method zorc|notch|influence [--in-process] [--json out.json] [--plots dir] [--seed S]
+        --method zorc|notch|influence [--in-process | --graph] [--json out.json] [--plots dir] [--seed S]
 
 Prints the truth, the identified unbalance (with and without runout compensation), the correction masses
 (exact and rounded to the disc), and the 1× vibration before/after correction over a speed sweep
@@ -19,6 +19,12 @@ is brought to speed from the centred state, zero-current control switched on, a 
 then a whole number of revolutions recorded).  ``balancing_node`` implements the same interface on the
 ROS graph, so :func:`balance_without_trial_weights`, :func:`balance_influence` and :func:`speed_sweep`
 are shared.
+
+``--graph`` runs the zero-current procedure on the ROS graph instead: a scenario (the profile, the masses,
+the runout, a constant speed) is written to a temporary run directory and run with
+``amb_plant.run_scenario`` with ``balancing_node`` as an extra node (auto-started, ``attach`` true); the
+node's result file is read back and the same report printed.  The graph cannot change the plant's speed,
+so only ``--compensation none`` is available there (the report says so) and there is no sweep.
 """
 from __future__ import annotations
 
@@ -309,10 +315,18 @@ def _fmt(u: complex, radius: float) -> str:
 
 def run(args) -> dict:
     from amb_plant.profiles import load_profile
-    from amb_plant.simulator import RunoutHarmonic, UnbalanceMass
 
     profile = load_profile(args.profile)
     r = profile.correction_radius_m
+    masses, runout = _disturbances(args, r)
+    truth = bal.Unbalance.from_masses(masses)
+    rig = InProcessRig(profile, masses, runout, seed=args.seed)
+    return _run_in_process(args, profile, r, masses, runout, truth, rig)
+
+
+def _disturbances(args, r):
+    from amb_plant.simulator import RunoutHarmonic, UnbalanceMass
+
     rng = np.random.default_rng(args.seed)
     masses = []
     for plane, spec in (('A', args.mass_a), ('B', args.mass_b)):
@@ -327,8 +341,10 @@ def run(args) -> dict:
                        (7, 0.3 * args.runout_harmonics_um)):
             if amp > 0:
                 runout.append(RunoutHarmonic(plane, k, amp * 1e-6, float(rng.uniform(-math.pi, math.pi))))
-    truth = bal.Unbalance.from_masses(masses)
-    rig = InProcessRig(profile, masses, runout, seed=args.seed)
+    return masses, runout
+
+
+def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:
     out: dict = {'profile': profile.name, 'speed_hz': args.speed_hz, 'method': args.method,
                  'truth': truth.as_dict(r), 'runout': [vars(h) for h in runout],
                  'rigid_body_modes_hz': [fn for fn, _ in bal.rigid_body_modes(profile, args.speed_hz)]}
@@ -393,6 +409,102 @@ def run(args) -> dict:
     return out
 
 
+def _graph_run(args, profile, masses, runout, truth) -> dict:
+    """--graph: the procedure through run_scenario + balancing_node; the node's result as a dict."""
+    import os
+    import subprocess
+    import tempfile
+
+    import yaml
+
+    from amb_plant.profiles import profile_to_parameters, resolve_profile_path
+
+    if args.method not in ('zorc', 'notch'):
+        raise bal.BalancingRefused('--graph runs the zero-current procedure (balancing_node): --method zorc or '
+                                   'notch', 'graph_method')
+    run_dir = args.run_dir or tempfile.mkdtemp(prefix='balance_scenario_graph_')
+    os.makedirs(run_dir, exist_ok=True)
+    result_file = os.path.join(run_dir, 'balancing_result.json')
+    params = profile_to_parameters(load_profile_for_graph(args.profile))
+    start_s, settle_s = 0.1, 0.15
+    params.update({'method': args.method, 'revolutions': int(args.revolutions), 'settle_s': settle_s,
+                   'attach': True, 'auto_start_s': start_s, 'result_file': result_file, 'timeout_s': 60.0,
+                   'exit_after_run': False})
+    duration = start_s + settle_s + (args.revolutions + 1) / args.speed_hz + 0.1
+    doc = {'scenario': {
+        'name': 'balance_scenario_graph', 'profile': resolve_profile_path(args.profile), 'duration_s': duration,
+        'seed': int(args.seed), 'initial_state': 'centred',
+        'disturbances': {
+            'masses': [{'plane': m.plane, 'mass_kg': m.mass_kg, 'angle_deg': math.degrees(m.angle_rad),
+                        'radius_m': m.radius_m} for m in masses],
+            'runout': [{'plane': h.plane, 'order': h.order, 'amplitude_m': h.amplitude_m,
+                        'phase_deg': math.degrees(h.phase_rad)} for h in runout],
+            'speed': {'times_s': [0.0], 'speeds_hz': [float(args.speed_hz)]}},
+        'controller': {'stale_timeout_s': 60.0},
+        'plant': {'command_timeout_s': 60.0},
+        'extra_nodes': [{'package': 'amb_balancing', 'executable': 'balancing_node', 'parameters': params}]}}
+    path = os.path.join(run_dir, 'scenario.yaml')
+    with open(path, 'w', encoding='utf-8') as fh:
+        yaml.safe_dump(doc, fh)
+    print(f'  graph: run_scenario {path} (run directory {run_dir})')
+    proc = subprocess.run([sys.executable, '-m', 'amb_plant.run_scenario', path, '--run-dir',
+                           os.path.join(run_dir, 'run'), '--no-analysis', '--timeout-s', '600'],
+                          capture_output=True, text=True)
+    if not os.path.exists(result_file):
+        raise RuntimeError(f'the graph run wrote no result (run_scenario exit {proc.returncode}):\n'
+                           + proc.stdout[-2000:] + proc.stderr[-2000:])
+    with open(result_file, encoding='utf-8') as fh:
+        res = json.load(fh)
+    if not res.get('ok'):
+        raise bal.BalancingRefused(res.get('reason', 'the graph run failed'), res.get('code', ''))
+    res['run_scenario_exit'] = proc.returncode
+    return res
+
+
+def load_profile_for_graph(name):
+    from amb_plant.profiles import load_profile, resolve_profile_path
+    return load_profile(resolve_profile_path(name))
+
+
+def run_graph(args) -> dict:
+    """--graph mode of :func:`run` (same truth / identified / correction / residual report)."""
+    from amb_plant.profiles import load_profile
+
+    profile = load_profile(args.profile)
+    r = profile.correction_radius_m
+    masses, runout = _disturbances(args, r)
+    truth = bal.Unbalance.from_masses(masses)
+    print(f'profile {profile.name}; correction radius {r * 1e3:.1f} mm; speed {args.speed_hz:g} Hz; '
+          f'method {args.method}; on the ROS graph (balancing_node, runout compensation: none)')
+    for p, u in zip('AB', truth.plane_kgm):
+        print(f'  truth      {p}: {_fmt(u, r)}')
+    res = _graph_run(args, profile, masses, runout, truth)
+    ident = bal.Unbalance(np.array([complex(d['re'], d['im']) for d in res['identified_kgm']]), 'graph')
+    corr = bal.Correction([(p, v['mass_mg'] * 1e-6, math.radians(v['angle_deg']))
+                           for p, v in res['correction']['resultant'].items()], res['correction']['radius_m'])
+    rounded = bal.Correction([(m['plane'], m['mass_mg'] * 1e-6, math.radians(m['angle_deg']))
+                              for m in res['correction_rounded']['masses']], res['correction_rounded']['radius_m'])
+    out = {'profile': profile.name, 'speed_hz': args.speed_hz, 'method': args.method, 'mode': 'graph',
+           'truth': truth.as_dict(r), 'identified': ident.as_dict(r), 'correction': corr.as_dict(),
+           'correction_rounded': rounded.as_dict(), 'graph_result': res}
+    for p, u in zip('AB', ident.plane_kgm):
+        print(f'  identified {p}: {_fmt(u, r)}   (none compensation, thesis eq 4.38; graph)')
+    for p, (m, a) in zip('AB', corr.per_plane()):
+        print(f'  correction {p}: {m * 1e6:8.1f} mg ∠ {math.degrees(a):7.1f}°')
+    print('  rounded:    ' + ', '.join(f'{p} {m * 1e6:.0f} mg∠{math.degrees(a):.0f}°' for p, m, a in rounded.masses))
+    if masses:
+        out['error'] = bal.compare(ident, truth)
+        res_exact = bal.residual_unbalance(truth, corr)
+        res_round = bal.residual_unbalance(truth, rounded)
+        out['residual_ratio'] = res_exact['ratio']
+        out['residual_ratio_rounded'] = res_round['ratio']
+        print(f"  residual unbalance: exact A {res_exact['ratio']['A']:.2%} B {res_exact['ratio']['B']:.2%}; "
+              f"rounded A {res_round['ratio']['A']:.2%} B {res_round['ratio']['B']:.2%}")
+    print('  attached on the graph: ' + ', '.join(f"{a['plane']} {a['mass_mg']:.1f} mg∠{a['angle_deg']:.1f}°"
+                                                for a in res.get('attached', [])))
+    return out
+
+
 def _jsonable(o):
     if isinstance(o, dict):
         return {str(k): _jsonable(v) for k, v in o.items()}
@@ -428,7 +540,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help="comma-separated sweep speeds [Hz] ('' for none)")
     ap.add_argument('--apply-rounded', action='store_true', help='attach the disc-rounded correction')
     ap.add_argument('--in-process', action='store_true', default=True,
-                    help='run in-process (the only mode so far; the graph version uses balancing_node)')
+                    help='run in-process (the default)')
+    ap.add_argument('--graph', action='store_true',
+                    help='run the zero-current procedure on the ROS graph (run_scenario + balancing_node)')
+    ap.add_argument('--run-dir', default='', help='--graph: run directory (default: a new temporary one)')
     ap.add_argument('--json', default='')
     ap.add_argument('--plots', default='')
     ap.add_argument('--seed', type=int, default=0)
@@ -438,7 +553,7 @@ def build_parser() -> argparse.ArgumentParser:
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
-        out = run(args)
+        out = run_graph(args) if args.graph else run(args)
     except bal.BalancingRefused as exc:
         print(f'balance_scenario: refused: {exc.reason}', file=sys.stderr)
         return 2

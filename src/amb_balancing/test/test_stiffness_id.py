@@ -7,7 +7,6 @@ m g / k_i ≈ 0.16 A and the offset signal k_h·150 µm / k_i ≈ 0.21 A.  7 off
 """
 import math
 
-import numpy as np
 import pytest
 
 from amb_balancing import stiffness_id as sid

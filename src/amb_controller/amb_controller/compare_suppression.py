@@ -119,29 +119,21 @@ class Scenario:
 
 
 def load_scenario(path: str | None = None) -> Scenario:
+    """The compare scenario: amb_plant.scenario's schema and validation, plus ``compare`` and ``thesis``."""
+    from amb_plant import scenario as plant_scenario
     path = path or os.path.join(config_directory(), DEFAULT_SCENARIO)
-    doc = load_yaml(path)
-    if not isinstance(doc, Mapping) or 'scenario' not in doc:
-        raise ValueError(f"scenario file {path}: expected a top-level 'scenario:' mapping")
-    s = doc['scenario']
-    dist = s.get('disturbances', {}) or {}
-    cmp = s.get('compare', {}) or {}
-    for m in dist.get('masses', []) or []:
-        if m.get('plane') not in ('A', 'B'):
-            raise ValueError(f"scenario '{path}': parameter 'disturbances.masses.plane' must be A or B, got {m}")
-    for r in dist.get('runout', []) or []:
-        if r.get('plane') not in ('A', 'B') or int(r.get('order', 0)) < 1:
-            raise ValueError(f"scenario '{path}': parameter 'disturbances.runout' needs plane A|B and order >= 1, got {r}")
+    base = plant_scenario.load_scenario(path, extensions=('compare', 'thesis'))
+    dist = base.disturbances
+    cmp = base.extensions.get('compare', {}) or {}
     return Scenario(
-        name=str(s.get('name', os.path.basename(path))), profile=str(s.get('profile', 'thesis_compressor')),
-        duration_s=float(s.get('duration_s', 1.0)), seed=int(s.get('seed', 0)),
-        initial_state=str(s.get('initial_state', 'centred')),
+        name=base.name, profile=base.profile, duration_s=base.duration_s, seed=base.seed,
+        initial_state=base.initial_state,
         masses=list(dist.get('masses', []) or []), runout=list(dist.get('runout', []) or []),
         speed=dict(dist.get('speed', {'times_s': [0.0], 'speeds_hz': [250.0]})),
         enable_after_s=float(cmp.get('enable_after_s', 0.3)), window_s=float(cmp.get('window_s', 0.2)),
         harmonics=[int(h) for h in cmp.get('harmonics', [1, 3, 5, 7])], channel=str(cmp.get('channel', 'xb')),
         methods=dict(cmp.get('methods', {'pid': {'suppression.method': 'none'}})),
-        thesis=dict(s.get('thesis', {}) or {}))
+        thesis=dict(base.extensions.get('thesis', {}) or {}))
 
 
 # ------------------------------------------------------------------------------------ metrics

@@ -22,7 +22,7 @@ import numpy as np
 
 from amb_plant import ros_common
 from amb_plant.profiles import ProfileError
-from amb_plant.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, init_ros, stamp
+from amb_plant.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp
 
 from rclpy.node import Node  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
@@ -236,12 +236,7 @@ class ControllerNode(Node):
 
 
 def main(args=None) -> int:
-    stop = init_ros(args)
-    node = ControllerNode(stop)
-    try:
-        return node.run()
-    finally:
-        ros_common.shutdown(node)
+    return ros_common.run_node(ControllerNode, args)
 
 
 if __name__ == '__main__':

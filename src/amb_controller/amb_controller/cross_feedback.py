@@ -580,13 +580,24 @@ def alpha_noise_gain(profile: RigProfile, speed_hz: float, cross_feedback: bool,
 
 
 def gyroscopic_peaks(profile: RigProfile, speed_hz: float, df_hz: float = 0.005) -> dict:
-    """Nutation and precession peaks of α's response to the seed's output noise, with and without the
-    cross-feedback, from the discrete closed loop's frequency response (window-independent), plus the
-    growth rates of the loops' unstable modes.  Peaks in dB of the noise-to-α gain (0 dB = ambient)."""
+    """Nutation and precession peaks of α's steady-state response to the seed's output noise, with and
+    without the cross-feedback, from the discrete closed loop's frequency response (window-independent).
+
+    Peaks are of :func:`alpha_noise_gain` in dB (0 dB = ambient noise), searched in :func:`mode_bands`.
+    A loop with a growing mode in a band has no steady state: its peak there is unbounded (``db`` = inf)
+    and the mode's growth rate [1/s] is given instead; ``two_sided_db`` is the formal unit-circle value,
+    kept only to show why it is not used (it rates a mode growing at σ like one decaying at σ)."""
     out = {'speed_hz': speed_hz, 'bands_hz': mode_bands(profile, speed_hz)}
+    T = profile.control_period_s
     for label, on in (('with', True), ('without', False)):
-        res = {}
+        lam = np.linalg.eigvals(closed_loop_matrix(profile, speed_hz, on))
+        lam = lam[np.abs(lam) > 1e-12].astype(complex)
+        s_modes = np.log(lam) / T
+        res = {'stable': bool(np.max(np.abs(lam)) < 1.0)}
         for mode, (lo, hi) in out['bands_hz'].items():
+            f_m = s_modes.imag / TWO_PI
+            in_band = s_modes[(f_m >= lo) & (f_m <= hi)]
+            least = in_band[np.argmax(in_band.real)] if in_band.size else None
             f = np.arange(lo, hi, df_hz)
             g = alpha_noise_gain(profile, speed_hz, on, f)
             i = int(np.argmax(g))
@@ -597,10 +608,11 @@ def gyroscopic_peaks(profile: RigProfile, speed_hz: float, df_hz: float = 0.005)
                 fi, gi = float(f2[j]), float(g2[j])
             else:
                 fi, gi = float(f[i]), float(g[i])
-            res[mode] = {'freq_hz': fi, 'gain': gi, 'db': 20.0 * math.log10(gi)}
-        stab = discrete_stability(profile, speed_hz, on)
-        res['stable'] = stab['stable']
-        res['unstable_modes'] = [(float(fm), float(gr)) for fm, gr in stab['unstable_modes'] if fm >= 0.0]
+            growing = least is not None and least.real > 0.0
+            res[mode] = {'freq_hz': fi, 'db': math.inf if growing else 20.0 * math.log10(gi),
+                         'two_sided_db': 20.0 * math.log10(gi),
+                         'mode_hz': float(least.imag / TWO_PI) if least is not None else math.nan,
+                         'mode_rate_per_s': float(least.real) if least is not None else math.nan}
         out[label] = res
     out['drop_db'] = {m: out['without'][m]['db'] - out['with'][m]['db'] for m in ('nutation', 'precession')}
     return out

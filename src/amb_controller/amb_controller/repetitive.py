@@ -79,7 +79,6 @@ class AngleDelayLine:
 
         ``newest_allowed``: largest absolute index the interpolation may touch (a causality guard).
         """
-        half = self.interp_taps // 2
         oldest = max(0, self.count - self.capacity)
         if self.count < 2 or self.angles[oldest % self.capacity] > target_angle:
             return None

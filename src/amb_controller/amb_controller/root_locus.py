@@ -438,7 +438,7 @@ def report(plant: AxisPlant, overshoot: float, settling_s: float, static_error: 
     dp = d['dominant']
     p1, p2 = plant.open_loop_poles()
     paper = is_paper_case(plant, overshoot, settling_s)
-    L = [f'# Root-locus design (seed 003)', '',
+    L = ['# Root-locus design (seed 003)', '',
          f'Plant: m = {plant.mass_kg:g} kg, k_x = {plant.position_stiffness_n_per_m:g} N/m, '
          f'k_i = {plant.current_stiffness_n_per_a:g} N/A, amplifier '
          f'{"ideal" if plant.amplifier_bandwidth_hz is None else f"{plant.amplifier_bandwidth_hz:g} Hz"}'
@@ -559,7 +559,7 @@ def make_plots(plant: AxisPlant, d: dict, plots_dir: str, control_rate_hz=None, 
             t = closed_loop(plant, comp)
             if np.all(ct.poles(t).real < 0):
                 r = ct.step_response(f * t, tt)
-                ax.plot(r.time * 1e3, r.outputs / r.outputs[-1], label=f'amplifier + pre-filter')
+                ax.plot(r.time * 1e3, r.outputs / r.outputs[-1], label='amplifier + pre-filter')
         if control_rate_hz is not None:
             t = closed_loop(plant, comp, control_rate_hz=control_rate_hz, delay_samples=delay_samples)
             if np.all(np.abs(ct.poles(t)) < 1):

@@ -37,7 +37,7 @@ import numpy as np
 
 from amb_plant import ros_common
 from amb_plant.profiles import ProfileError, load_profile
-from amb_plant.ros_common import STEP_QOS, fail, init_ros
+from amb_plant.ros_common import STEP_QOS, fail
 
 from rclpy.event_handler import SubscriptionEventCallbacks  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
@@ -194,12 +194,7 @@ class SpeedEstimatorNode(Node):
 
 
 def main(args=None) -> int:
-    stop = init_ros(args)
-    node = SpeedEstimatorNode(stop)
-    try:
-        return node.run()
-    finally:
-        ros_common.shutdown(node)
+    return ros_common.run_node(SpeedEstimatorNode, args)
 
 
 if __name__ == '__main__':

@@ -43,15 +43,20 @@ import numpy as np
 from amb_plant.profiles import load_profile
 from amb_plant.simulator import Disturbances, PlantSimulator, SpeedSchedule
 from amb_controller.core import ControllerCore
-from amb_controller.cross_feedback import build_cross_feedback, discrete_stability
+from amb_controller.cross_feedback import build_cross_feedback, discrete_stability, gyroscopic_peaks
 from amb_controller.speed_estimation import SpeedEstimator, tilt_from_displacement, tilt_runout
 
 SEED_TILT_RAD = 2e-5
 SEED_TILT_PHASE_RAD = math.pi / 3
 
 
-def speed_points(from_hz, to_hz, rate_hz_s, hold_s, lead_s=0.0) -> tuple[list, list]:
-    """(times_s, speeds_hz) of the ramp: hold ``from`` for ``lead_s``, ramp at ``rate``, hold ``to``."""
+def speed_points(from_hz, to_hz, rate_hz_s, hold_s, lead_s=0.0, jump=None) -> tuple[list, list]:
+    """(times_s, speeds_hz) of the ramp: hold ``from`` for ``lead_s``, ramp at ``rate``, hold ``to``.
+    With ``jump=(t_s, new_hz)`` instead: ``from`` until t_s, then (within 1 µs) ``new_hz`` for ``hold_s``."""
+    if jump is not None:
+        t_jump, new_hz = float(jump[0]), float(jump[1])
+        return ([0.0, t_jump, t_jump + 1e-6, t_jump + max(hold_s, 1e-3)],
+                [float(from_hz), float(from_hz), new_hz, new_hz])
     ramp_s = abs(to_hz - from_hz) / rate_hz_s
     times, speeds = [0.0], [from_hz]
     if lead_s > 0.0:
@@ -62,14 +67,16 @@ def speed_points(from_hz, to_hz, rate_hz_s, hold_s, lead_s=0.0) -> tuple[list, l
     return [float(t) for t in times], [float(v) for v in speeds]
 
 
-def ramp_steps(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s=0.0) -> int:
+def ramp_steps(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s=0.0, jump=None) -> int:
+    if jump is not None:
+        return int(round((float(jump[0]) + hold_s) / profile.control_period_s))
     return int(round((lead_s + abs(to_hz - from_hz) / rate_hz_s + hold_s) / profile.control_period_s))
 
 
 def scenario_disturbances(profile, from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0, lead_s=0.0,
-                          tilt_rad=SEED_TILT_RAD, tilt_phase_rad=SEED_TILT_PHASE_RAD) -> dict:
+                          tilt_rad=SEED_TILT_RAD, tilt_phase_rad=SEED_TILT_PHASE_RAD, jump=None) -> dict:
     """The scenario-file ``disturbances`` mapping of the ramp (what the graph's plant_node receives)."""
-    times, speeds = speed_points(from_hz, to_hz, rate_hz_s, hold_s, lead_s)
+    times, speeds = speed_points(from_hz, to_hz, rate_hz_s, hold_s, lead_s, jump)
     runout = [{'plane': r.plane, 'order': int(r.order), 'amplitude_m': float(r.amplitude_m),
                'phase_deg': float(math.degrees(r.phase_rad))}
               for r in (tilt_runout(profile, tilt_rad, tilt_phase_rad) if tilt_rad > 0 else [])]
@@ -192,20 +199,49 @@ def alpha_peaks(profile, displacement_m, speed_hz) -> dict:
     return res
 
 
+def reacquisition(rec: dict, t_jump_s: float, tol_hz: float = 0.5) -> dict:
+    """Re-acquisition after a jump of the true speed at ``t_jump_s``: the time from the jump after which
+    every recorded sample is locked and within ``tol_hz`` of the true speed (None if the last sample is
+    not), the time spent locked but off by more than ``tol_hz``, the worst such error, and the record's
+    resolution (the re-acquisition time is exact to one record interval)."""
+    t, true, est = rec['time_s'], rec['true_hz'], rec['estimate_hz']
+    after = t >= t_jump_s
+    good = np.isfinite(est) & (np.abs(est - true) <= tol_hz)
+    bad = np.flatnonzero(after & ~good)
+    dt = float(t[1] - t[0]) if t.size > 1 else math.nan
+    wrong = after & np.isfinite(est) & (np.abs(est - true) > tol_hz)
+    if not bad.size:
+        t_re = 0.0
+    elif bad[-1] == t.size - 1:
+        t_re = None
+    else:
+        t_re = float(t[bad[-1] + 1] - t_jump_s)
+    err = np.abs(est - true)[after & np.isfinite(est)]
+    return {'t_jump_s': float(t_jump_s), 'tolerance_hz': tol_hz, 'reacquisition_s': t_re,
+            'resolution_s': dt, 'locked_but_wrong_s': float(np.sum(wrong) * dt),
+            'not_locked_s': float(np.sum(after & ~np.isfinite(est)) * dt),
+            'worst_locked_error_hz': float(np.max(err)) if err.size else math.nan}
+
+
 def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
                window_s=2.0, speed_source='encoder', cross_feedback=True, seed=0, compare_off=True,
-               estimator_params=None, log=print, lead_s=0.0) -> dict:
+               estimator_params=None, log=print, lead_s=0.0, jump=None, decimate=100) -> dict:
+    """The §5.2 ramp in-process (module docstring).  ``jump=(t_s, new_hz)``: instead of the ramp, the speed
+    holds ``from_hz`` until t_s and then jumps to new_hz for ``hold_s``; the report then has
+    ``reacquisition`` (:func:`reacquisition`, record every ``decimate`` steps)."""
     from amb_plant.scenario import disturbances_from_mapping
     profile = load_profile(profile_name)
+    if jump is not None:
+        to_hz = float(jump[1])
     # through the scenario mapping, exactly as the graph's plant_node gets it (speed_ramp_graph)
-    dist = disturbances_from_mapping(scenario_disturbances(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s),
-                                     profile)
+    dist = disturbances_from_mapping(scenario_disturbances(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s,
+                                                           jump=jump), profile)
     plant = PlantSimulator(profile, dist, seed=seed, initial_state='centred')
     ctrl = build(profile, cross_feedback, speed_source, estimator_params)
-    n_ramp = ramp_steps(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s)
+    n_ramp = ramp_steps(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s, jump)
     n_tail = int(round(window_s / profile.control_period_s))
     t0 = time.perf_counter()
-    rec = run(plant, ctrl, n_ramp, full_rate_tail=n_tail)
+    rec = run(plant, ctrl, n_ramp, decimate=decimate, full_rate_tail=n_tail)
     wall = time.perf_counter() - t0
     result = {'profile': profile.name, 'from_hz': from_hz, 'to_hz': to_hz, 'rate_hz_s': rate_hz_s,
               'speed_source': speed_source, 'cross_feedback': cross_feedback, 'steps': n_ramp,
@@ -214,18 +250,27 @@ def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz
     above = rec['true_hz'] > 50.0
     err = np.abs(rec['estimate_hz'] - rec['true_hz'])[above]
     result['max_error_above_50hz'] = float(np.max(np.where(np.isfinite(err), err, np.inf))) if err.size else math.nan
+    if jump is not None:
+        result['jump'] = {'t_s': float(jump[0]), 'from_hz': float(from_hz), 'to_hz': float(jump[1])}
+        result['reacquisition'] = reacquisition(rec, float(jump[0]))
     result['peaks_with'] = alpha_peaks(profile, rec['tail_displacement_m'], to_hz) if cross_feedback else None
     if compare_off and cross_feedback:
+        # Switch-off experiment (window-DEPENDENT, for information): from the end state, cross-feedback off
+        # for window_s; the loop is unstable without it, so these peaks grow with window_s.
         plant_off = copy.deepcopy(plant)
         ctrl_off = copy.deepcopy(ctrl)
         ctrl_off.core.command_plugins = [p for p in ctrl_off.core.command_plugins if p.name != 'cross_feedback']
         rec_off = run(plant_off, ctrl_off, n_tail, full_rate_tail=n_tail)
         result['peaks_without'] = alpha_peaks(profile, rec_off['tail_displacement_m'], to_hz)
         result['touchdowns_without'] = rec_off['touchdowns']
+        result['first_touchdown_after_switch_off_s'] = (
+            (rec_off['touchdowns'][0][0] - n_ramp) * profile.control_period_s if rec_off['touchdowns'] else None)
         result['drop_db'] = {k: result['peaks_without'][k]['db'] - result['peaks_with'][k]['db']
                              for k in ('nutation', 'precession')}
     result['stability_at_end'] = {'without': discrete_stability(profile, to_hz, False),
                                   'with': discrete_stability(profile, to_hz, True)}
+    # window-independent comparison: steady-state α peaks from the closed loop's frequency response
+    result['gyroscopic'] = gyroscopic_peaks(profile, to_hz)
     result['_record'] = rec
     return result
 

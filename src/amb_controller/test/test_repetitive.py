@@ -1,7 +1,6 @@
 """CRC and ZORC (thesis ch. 3): filter identities, the 250 Hz experiment, 200 Hz (fractional N/2), a ramp."""
 import functools
 import math
-from dataclasses import replace
 
 import numpy as np
 import pytest

@@ -25,7 +25,7 @@ import time
 import numpy as np
 
 from amb_plant import ros_common
-from amb_plant.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, init_ros, stamp
+from amb_plant.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp
 
 from rclpy.node import Node  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
@@ -301,6 +301,9 @@ class PlantNode(Node):
         self.overruns = overruns
         return self._finish(interrupted=False)
 
+    def close(self) -> None:
+        self.spinner.shutdown()
+
     def _record(self, meas, command) -> None:
         self.stats.sample(meas.step, meas.displacement_m, meas.true_displacement_m, meas.currents_a, meas.speed_hz)
         if self.trace is not None:
@@ -332,14 +335,7 @@ class PlantNode(Node):
 
 
 def main(args=None) -> int:
-    stop = init_ros(args)
-    node = PlantNode(stop)
-    try:
-        code = node.run()
-    finally:
-        node.spinner.shutdown()
-        ros_common.shutdown(node)
-    return code
+    return ros_common.run_node(PlantNode, args)
 
 
 if __name__ == '__main__':

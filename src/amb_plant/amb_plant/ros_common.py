@@ -10,7 +10,7 @@ import signal
 import sys
 import threading
 import time
-from typing import Any
+from typing import Any, NoReturn
 
 os.environ.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
 
@@ -93,7 +93,7 @@ def exact_period_ns(rate_hz: float) -> int:
     return int(round(period)) if abs(period - round(period)) < 1e-6 else 0
 
 
-def fail(node: Node | None, message: str, code: int = 2) -> 'NoReturn':  # noqa: F821
+def fail(node: Node | None, message: str, code: int = 2) -> NoReturn:
     """Stop the process with a message naming the problem."""
     if node is not None:
         node.get_logger().fatal(message)
@@ -166,6 +166,23 @@ class LockStepSpinner:
         self.executor.shutdown()
 
 
+def run_node(node_class, args=None) -> int:
+    """``main()`` of every node shell: init without rclpy's signal handlers, build, run, close, shut down.
+
+    ``node_class(stop)`` builds the node; its ``run()`` returns the exit code; an optional ``close()``
+    releases what ``run()`` used (spinners, files) before the node is destroyed.
+    """
+    stop = init_ros(args)
+    node = node_class(stop)
+    try:
+        return node.run()
+    finally:
+        close = getattr(node, 'close', None)
+        if close is not None:
+            close()
+        shutdown(node)
+
+
 def shutdown(node: Node) -> None:
     node.destroy_node()
     if rclpy.ok():
@@ -173,4 +190,4 @@ def shutdown(node: Node) -> None:
 
 
 __all__ = ['STEP_QOS', 'EVENT_QOS', 'CHANNELS', 'StopFlag', 'LockStepSpinner', 'init_ros', 'all_parameters', 'declare_defaults',
-           'plain_value', 'profile_from_node', 'stamp', 'exact_period_ns', 'fail', 'shutdown', 'ProfileError']
+           'plain_value', 'profile_from_node', 'run_node', 'stamp', 'exact_period_ns', 'fail', 'shutdown', 'ProfileError']

@@ -54,6 +54,7 @@ class Scenario:
     extra_nodes: list[dict[str, Any]] = field(default_factory=list)
     report: dict[str, Any] = field(default_factory=dict)
     source_path: str = ''
+    extensions: dict[str, Any] = field(default_factory=dict)   # tool-specific sections (see scenario_from_mapping)
 
 
 def _require(mapping: Mapping[str, Any], key: str, where: str, source: str):
@@ -70,15 +71,19 @@ def _float(value: Any, name: str, source: str, minimum: float | None = None) -> 
     return float(value)
 
 
-def scenario_from_mapping(document: Mapping[str, Any], source: str = '') -> Scenario:
-    """Validate a parsed scenario document."""
+def scenario_from_mapping(document: Mapping[str, Any], source: str = '', extensions: tuple[str, ...] = ()) -> Scenario:
+    """Validate a parsed scenario document.
+
+    ``extensions`` names extra top-level sections a tool reads itself (e.g. compare_suppression's
+    ``compare`` and ``thesis``); they are kept, unvalidated, in ``Scenario.extensions``.
+    """
     if not isinstance(document, Mapping) or 'scenario' not in document:
         raise ProfileError('scenario', 'top-level key "scenario" is missing', source)
     sc = document['scenario']
     if not isinstance(sc, Mapping):
         raise ProfileError('scenario', 'must be a mapping', source)
     known = {'name', 'profile', 'duration_s', 'seed', 'initial_state', 'disturbances', 'plant', 'controller',
-             'nodes', 'extra_nodes', 'report'}
+             'nodes', 'extra_nodes', 'report', *extensions}
     unknown = sorted(set(sc) - known)
     if unknown:
         raise ProfileError(f'scenario.{unknown[0]}', f'unknown key (known: {sorted(known)})', source)
@@ -109,20 +114,21 @@ def scenario_from_mapping(document: Mapping[str, Any], source: str = '') -> Scen
                         plant=flatten_parameters(sc.get('plant', {}) or {}),
                         controller=flatten_parameters(sc.get('controller', {}) or {}),
                         nodes=list(nodes), extra_nodes=list(sc.get('extra_nodes', []) or []),
-                        report=dict(sc.get('report', {}) or {}), source_path=source)
+                        report=dict(sc.get('report', {}) or {}), source_path=source,
+                        extensions={key: sc[key] for key in extensions if key in sc})
     # Validate the disturbances now so a bad file fails before any process starts.
     disturbances_from_mapping(disturbances, None, source)
     return scenario
 
 
-def load_scenario(path: str) -> Scenario:
+def load_scenario(path: str, extensions: tuple[str, ...] = ()) -> Scenario:
     try:
         document = load_yaml(path)
     except FileNotFoundError:
         raise ProfileError('scenario', f'no such file: {path}') from None
     except Exception as error:  # noqa: BLE001 - YAML errors of any kind name the file
         raise ProfileError('scenario', f'not valid YAML: {error}', path) from None
-    return scenario_from_mapping(document, source=path)
+    return scenario_from_mapping(document, source=path, extensions=extensions)
 
 
 def disturbances_from_mapping(d: Mapping[str, Any], profile: RigProfile | None, source: str = '') -> Disturbances:

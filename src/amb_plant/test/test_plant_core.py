@@ -71,14 +71,12 @@ def test_free_rotor_spins_about_its_inertia_axis(thesis, static):
     plant.state[0], plant.state[1] = -xi.real, -xi.imag
     plant.state[4], plant.state[5] = (omega * xi * 1j).real * -1, (omega * xi * 1j).imag * -1
     if not static:
-        i_r, i_z = p.inertia_radial_kgm2, p.inertia_polar_kgm2
         # tilt phasor of the inertia axis: β + j(−α) ... x(z) = x + β z, y(z) = y − α z
         # geometric axis tilt b = −σ·e^{jΩt} gives β = Re(b), −α = Im(b)
         b0 = -sigma
         plant.state[3], plant.state[2] = b0.real, -b0.imag
         db = 1j * omega * b0
         plant.state[7], plant.state[6] = db.real, -db.imag
-        del i_r, i_z
     samples = run_open(plant, int(p.control_rate_hz / speed_hz) * 2)
     t = np.array([s.time_s for s in samples])
     y = np.array([s.true_displacement_m for s in samples])
@@ -100,7 +98,6 @@ def test_free_rotor_spins_about_its_inertia_axis(thesis, static):
 
 def _discrete_response(p, plant, omega, pid_tf):
     """Closed-loop steady-state sensor response phasors to the plant's unbalance, by linear algebra."""
-    import control  # noqa: F401  (pid_tf is a python-control TF)
     model = plant.model
     disc = model.discretise(omega)
     T = p.control_period_s
