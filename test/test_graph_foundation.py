@@ -105,3 +105,23 @@ def test_graph_equals_in_process_and_repeats_exactly(graph_runs):
         assert np.max(np.abs(first[key] - reference[key])) <= 1e-12, key
         assert np.array_equal(first[key], second[key]), key
     assert np.array_equal(first['step'], np.arange(7500))
+
+
+def test_realtime_paced_mode_runs_at_wall_clock_pace(tmp_path, ros_env):
+    """Hardware-like mode: steps paced by the wall clock, the latest command held; overruns counted."""
+    scenario = json.loads(json.dumps(SCENARIO))
+    scenario['scenario'].update(duration_s=0.3, initial_state='centred')
+    scenario['scenario']['disturbances']['speed'] = {'times_s': [0.0], 'speeds_hz': [0.0]}
+    slow = {'control_rate_hz': 1000.0, 'rated_speed_hz': 400.0}     # a rate Python can pace
+    scenario['scenario']['plant'] = {'realtime': True, 'gravity_m_s2': 0.0, **slow}
+    scenario['scenario']['controller'] = dict(slow)
+    path = tmp_path / 'rt.yaml'
+    path.write_text(yaml.safe_dump(scenario))
+    result_file = tmp_path / 'rt.json'
+    proc = subprocess.run(['run_scenario', str(path), '--run-dir', str(tmp_path / 'rt'), '--json', str(result_file)],
+                          env=ros_env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    summary = json.loads(result_file.read_text())['summary']
+    assert summary['steps'] == 300
+    assert summary['wall_time_s'] >= 0.3 * 0.98          # paced, not free-running
+    assert summary['realtime_overruns'] is not None and summary['realtime_overruns'] >= 0

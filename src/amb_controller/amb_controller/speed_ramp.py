@@ -2,7 +2,8 @@
 
 ``speed_ramp --profile molecular_pump --from-hz 20 --to-hz 350 --rate-hz-s 1 [--in-process] [--json out.json]
 [--plots dir] [--speed-source encoder|estimator] [--no-cross-feedback] [--hold-s 4] [--window-s 2]
-[--lead-s 0] [--estimator NAME=VALUE ...] [--run-dir DIR] [--timeout-s S]``
+[--lead-s 0] [--estimator NAME=VALUE ...] [--run-dir DIR] [--timeout-s S]
+[--jump-s T --jump-to-hz F] [--decimate N]``
 
 Without ``--in-process`` the ramp runs in the ROS graph (:func:`speed_ramp_graph`): plant_node,
 controller_node (``speed_source``, ``cross_feedback.enabled``) and speed_estimator_node as processes,
@@ -131,8 +132,12 @@ def build(profile, cross_feedback=True, speed_source='encoder', estimator_params
 
 
 def run(plant: PlantSimulator, ctrl: SensorlessController, n_steps: int, decimate: int = 100,
-        full_rate_tail: int = 0) -> dict:
-    """Step the loop; decimated speed/estimate record, full-rate displacement for the last steps."""
+        full_rate_tail: int = 0, check_above_hz: float = 50.0) -> dict:
+    """Step the loop; decimated speed/estimate record, full-rate displacement for the last steps.
+
+    Full-rate check (every sample, not only the decimated record): while the true speed is above
+    ``check_above_hz``, the largest |estimate − true| (``max_error_full_rate_hz``) and the number of
+    samples without a published estimate (``not_locked_full_rate``)."""
     rows = (n_steps + decimate - 1) // decimate
     t = np.zeros(rows)
     true_hz = np.zeros(rows)
@@ -143,9 +148,19 @@ def run(plant: PlantSimulator, ctrl: SensorlessController, n_steps: int, decimat
     touchdowns = []
     est = ctrl.estimator
     tail_start = n_steps - full_rate_tail
+    max_err = 0.0
+    not_locked = 0
+    checked = 0
     for n in range(n_steps):
         meas = plant.measure()
         command = ctrl.step(meas.displacement_m, meas.angle_rad, meas.speed_hz)
+        if meas.speed_hz > check_above_hz:
+            checked += 1
+            e = abs(ctrl.previous_estimate_hz - meas.speed_hz)
+            if e > max_err:
+                max_err = e
+            elif e != e:
+                not_locked += 1
         if n % decimate == 0:
             r = n // decimate
             t[r] = meas.time_s
@@ -161,7 +176,8 @@ def run(plant: PlantSimulator, ctrl: SensorlessController, n_steps: int, decimat
                 if ev.kind == 'touchdown':
                     touchdowns.append((ev.step, ev.channel))
     return {'time_s': t, 'true_hz': true_hz, 'estimate_hz': est_hz, 'raw_hz': raw_hz, 'locked': locked,
-            'tail_displacement_m': tail, 'touchdowns': touchdowns}
+            'tail_displacement_m': tail, 'touchdowns': touchdowns, 'max_error_full_rate_hz': max_err,
+            'not_locked_full_rate': not_locked, 'checked_full_rate': checked, 'check_above_hz': check_above_hz}
 
 
 def error_bands(rec: dict, edges=(20, 50, 100, 150, 200, 250, 300, 350.001)) -> list[dict]:
@@ -250,6 +266,10 @@ def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz
     above = rec['true_hz'] > 50.0
     err = np.abs(rec['estimate_hz'] - rec['true_hz'])[above]
     result['max_error_above_50hz'] = float(np.max(np.where(np.isfinite(err), err, np.inf))) if err.size else math.nan
+    result['full_rate_above_50hz'] = {'samples': rec['checked_full_rate'],
+                                      'not_locked': rec['not_locked_full_rate'],
+                                      'max_error_hz': rec['max_error_full_rate_hz']}
+    result['estimator'] = {k.split('.', 1)[1]: v for k, v in ctrl.estimator.params.items()}
     if jump is not None:
         result['jump'] = {'t_s': float(jump[0]), 'from_hz': float(from_hz), 'to_hz': float(jump[1])}
         result['reacquisition'] = reacquisition(rec, float(jump[0]))
@@ -504,6 +524,17 @@ def _print(result, out=sys.stdout):
         w(f"    {b['band_hz'][0]:>4}-{b['band_hz'][1]:<4} Hz  max {b['max_hz']:.3f} Hz  rms {b['rms_hz']:.3f} Hz"
           f"  not locked {b['not_locked']}/{b['samples']}\n")
     w(f"  max error above 50 Hz: {result['max_error_above_50hz']:.3f} Hz\n")
+    fr = result.get('full_rate_above_50hz')
+    if fr:
+        w(f"  every sample above 50 Hz: max error {fr['max_error_hz']:.3f} Hz, not locked {fr['not_locked']}"
+          f"/{fr['samples']}\n")
+    if result.get('reacquisition'):
+        ra, j = result['reacquisition'], result['jump']
+        t_re = 'NOT re-acquired' if ra['reacquisition_s'] is None else f"re-acquired in {ra['reacquisition_s']:.3f} s"
+        w(f"  speed jump {j['from_hz']} -> {j['to_hz']} Hz at {j['t_s']} s: {t_re} (within "
+          f"{ra['tolerance_hz']} Hz, record every {ra['resolution_s'] * 1e3:.0f} ms); locked but wrong "
+          f"{ra['locked_but_wrong_s']:.3f} s, not locked {ra['not_locked_s']:.3f} s, worst locked error "
+          f"{ra['worst_locked_error_hz']:.2f} Hz\n")
     if result.get('first_lock_s') is not None:
         w(f"  first lock at {result['first_lock_s']:.4f} s; max error once locked (above 50 Hz) "
           f"{result.get('max_error_once_locked_above_50hz', math.nan):.3f} Hz\n")
@@ -518,7 +549,20 @@ def _print(result, out=sys.stdout):
                          f"drop {result['drop_db'][k]:.1f} dB")
             w(line + '\n')
         if 'touchdowns_without' in result:
-            w(f"  touchdowns in the window without CF: {len(result['touchdowns_without'])}\n")
+            w(f"  (switch-off experiment above: window-dependent, the loop without CF diverges) touchdowns in "
+              f"the window without CF: {len(result['touchdowns_without'])}, first "
+              f"{result['first_touchdown_after_switch_off_s']} s after switch-off\n")
+    gy = result.get('gyroscopic')
+    if gy:
+        w(f"  steady-state alpha peaks at {gy['speed_hz']} Hz over ambient noise (closed-loop frequency response, "
+          f"window-independent; seed sim NF -68.73 -> -84.04 dBV, PF -46.46 -> -87.64 dBV; rig NF -57.24 -> "
+          f"-76.15 (18.9 dB), PF -37.34 -> -60.11 (22.8 dB)):\n")
+        for k in ('nutation', 'precession'):
+            a, b = gy['with'][k], gy['without'][k]
+            w(f"    {k:10s} with CF {a['db']:+.1f} dB at {a['freq_hz']:.2f} Hz (mode {a['mode_hz']:.2f} Hz, "
+              f"{a['mode_rate_per_s']:+.2f} 1/s); without CF {b['db']:+.1f} dB (mode {b['mode_hz']:.2f} Hz, "
+              f"{b['mode_rate_per_s']:+.2f} 1/s{', growing: no steady state' if b['mode_rate_per_s'] > 0 else ''});"
+              f" drop {gy['drop_db'][k]:.1f} dB\n")
     st = result['stability_at_end']
     w(f"  discrete closed loop at {result['to_hz']} Hz: without CF spectral radius "
       f"{st['without']['spectral_radius']:.6f} unstable modes (Hz, 1/s) {st['without']['unstable_modes']}; "
@@ -561,6 +605,12 @@ def main(argv=None):
     ap.add_argument('--seed', type=int, default=0)
     ap.add_argument('--estimator', action='append', default=[], metavar='NAME=VALUE',
                     help='speed_estimator.* override, e.g. initial_speed_hz=90 (repeatable)')
+    ap.add_argument('--jump-s', type=float, default=None,
+                    help='in-process: hold --from-hz until this time, then jump to --jump-to-hz for --hold-s '
+                         '(reports the re-acquisition time)')
+    ap.add_argument('--jump-to-hz', type=float, default=None)
+    ap.add_argument('--decimate', type=int, default=None,
+                    help='in-process record interval in steps (default 100, 10 with a jump)')
     ap.add_argument('--json')
     ap.add_argument('--plots')
     a = ap.parse_args(argv)
@@ -569,10 +619,16 @@ def main(argv=None):
     except ValueError:
         ap.error(f'--estimator takes NAME=VALUE with a number, got {a.estimator}')
     est = est or None
+    if (a.jump_s is None) != (a.jump_to_hz is None):
+        ap.error('--jump-s and --jump-to-hz go together')
+    jump = None if a.jump_s is None else (a.jump_s, a.jump_to_hz)
+    if jump is not None and not a.in_process:
+        ap.error('the speed-jump scenario runs --in-process only')
     if a.in_process:
         result = speed_ramp(a.profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.window_s,
                             a.speed_source or 'encoder', not a.no_cross_feedback, a.seed, estimator_params=est,
-                            lead_s=a.lead_s)
+                            lead_s=a.lead_s, jump=jump,
+                            decimate=a.decimate or (10 if jump is not None else 100))
     else:
         n = ramp_steps(load_profile(a.profile), a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.lead_s)
         if n > 100_000:
