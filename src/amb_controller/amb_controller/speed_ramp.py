@@ -239,6 +239,42 @@ def reacquisition(rec: dict, t_jump_s: float, tol_hz: float = 0.5) -> dict:
             'worst_locked_error_hz': float(np.max(err)) if err.size else math.nan}
 
 
+def alpha_noise_check(profile, displacement_m, gyro: dict, half_band_hz=(3.0, 1.5),
+                      segment_s=(0.5, 1.0)) -> dict:
+    """Time-domain check of the window-independent peaks (``cross_feedback.gyroscopic_peaks``, loop with
+    cross-feedback): Welch PSD of the measured α (Hann, 50 % overlap) averaged over ±half_band around each
+    predicted peak, over the prediction G(f)²·N, N the one-sided PSD of the output noise on α
+    (sensor_noise_m and ADC quantisation q²/12, q = 1/displacement_counts_per_m); also a far band
+    (500–2000 Hz, G ≈ 1) as a check of N itself.  Returns measured/predicted in dB and the segment count."""
+    from amb_controller.cross_feedback import alpha_noise_gain
+    alpha, _ = tilt_from_displacement(profile, displacement_m)
+    alpha = alpha - np.mean(alpha)
+    T = profile.control_period_s
+    span = profile.sensor_a_m + profile.sensor_b_m
+    q = 1.0 / profile.displacement_counts_per_m
+    noise_psd = 2.0 * (profile.sensor_noise_m ** 2 + q * q / 12.0) / span ** 2 * 2.0 * T
+    speed = gyro['speed_hz']
+    out = {}
+    bands = (('nutation', half_band_hz[0], segment_s[0]), ('precession', half_band_hz[1], segment_s[1]),
+             ('far', None, segment_s[0]))
+    for name, half, seg_s in bands:
+        nseg = int(round(seg_s / T))
+        w = np.hanning(nseg)
+        starts = range(0, alpha.size - nseg + 1, nseg // 2)
+        psd = np.mean([np.abs(np.fft.rfft(alpha[i:i + nseg] * w)) ** 2 for i in starts], axis=0) \
+            * 2.0 * T / np.sum(w * w)
+        f = np.fft.rfftfreq(nseg, T)
+        if half is None:
+            sel = (f > 500.0) & (f < 2000.0)
+        else:
+            fc = gyro['with'][name]['freq_hz']
+            sel = (f > fc - half) & (f < fc + half) & (f > 0.2)
+        pred = np.mean(alpha_noise_gain(profile, speed, True, f[sel]) ** 2) * noise_psd
+        out[name] = {'measured_over_predicted_db': float(10.0 * math.log10(np.mean(psd[sel]) / pred)),
+                     'bins': int(sel.sum()), 'segments': len(starts)}
+    return out
+
+
 def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
                window_s=2.0, speed_source='encoder', cross_feedback=True, seed=0, compare_off=True,
                estimator_params=None, log=print, lead_s=0.0, jump=None, decimate=100) -> dict:
@@ -291,6 +327,9 @@ def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz
                                   'with': discrete_stability(profile, to_hz, True)}
     # window-independent comparison: steady-state α peaks from the closed loop's frequency response
     result['gyroscopic'] = gyroscopic_peaks(profile, to_hz)
+    if cross_feedback and n_tail >= int(round(1.0 / profile.control_period_s)):
+        result['gyroscopic_time_domain_check'] = alpha_noise_check(profile, rec['tail_displacement_m'],
+                                                                   result['gyroscopic'])
     result['_record'] = rec
     return result
 
@@ -563,6 +602,10 @@ def _print(result, out=sys.stdout):
               f"{a['mode_rate_per_s']:+.2f} 1/s); without CF {b['db']:+.1f} dB (mode {b['mode_hz']:.2f} Hz, "
               f"{b['mode_rate_per_s']:+.2f} 1/s{', growing: no steady state' if b['mode_rate_per_s'] > 0 else ''});"
               f" drop {gy['drop_db'][k]:.1f} dB\n")
+    if result.get('gyroscopic_time_domain_check'):
+        c = result['gyroscopic_time_domain_check']
+        w('    time-domain check (end window, Welch): measured/predicted ' +
+          ', '.join(f"{k} {v['measured_over_predicted_db']:+.2f} dB" for k, v in c.items()) + '\n')
     st = result['stability_at_end']
     w(f"  discrete closed loop at {result['to_hz']} Hz: without CF spectral radius "
       f"{st['without']['spectral_radius']:.6f} unstable modes (Hz, 1/s) {st['without']['unstable_modes']}; "

@@ -119,3 +119,75 @@ def test_parameters_and_nan_speed(pump):
     d = np.array([1e-6, -1e-6, 2e-6, -2e-6, 0.0])
     for _ in range(5):
         assert np.allclose(plug.update(d, 0.0, math.nan), 0.0)
+
+
+# --------------------------------------- nutation / precession peaks, window-independent (issue 6)
+SEED_RIG_DROP_DB = {'nutation': -57.24 - -76.15, 'precession': -37.34 - -60.11}     # 18.9, 22.8 dB
+
+
+def test_alpha_noise_gain_matches_a_time_domain_run_of_the_linear_loop(pump):
+    """The eigen-decomposition formula against stepping x+ = A x + B d, alpha = C x + D d with a sinusoid
+    on y_sA (loop with cross-feedback at 350 Hz, stable), and G -> 1 far above the loop's bandwidth."""
+    from amb_controller.cross_feedback import alpha_noise_gain, closed_loop_output_disturbance
+    A, B, C, D = closed_loop_output_disturbance(pump, 350.0, True)
+    T = pump.control_period_s
+    f = 250.0
+    n = int(4.0 / T)
+    x = np.zeros(A.shape[0])
+    out = np.empty(n)
+    k = np.arange(n)
+    d = np.cos(2 * np.pi * f * k * T)
+    b = B[:, 2]
+    for i in range(n):
+        out[i] = C[0] @ x + D[0, 2] * d[i]
+        x = A @ x + b * d[i]
+    tail = slice(n // 2, n)
+    measured = 2 * np.mean(out[tail] * np.exp(-2j * np.pi * f * k[tail] * T))
+    lam, V = np.linalg.eig(A)
+    z = np.exp(2j * np.pi * f * T)
+    expected = (C @ V @ np.diag(1 / (z - lam)) @ np.linalg.solve(V, B[:, 2]))[0] + D[0, 2]
+    assert abs(measured - expected) < 1e-3 * abs(expected)
+    # G from the single-input responses, and G ~ 1 far from the loop
+    span = pump.sensor_a_m + pump.sensor_b_m
+    assert alpha_noise_gain(pump, 350.0, True, [4000.0])[0] == pytest.approx(1.0, abs=0.02)
+    assert abs(expected) * span / math.sqrt(2) <= alpha_noise_gain(pump, 350.0, True, [f])[0]
+
+
+def test_window_independent_nutation_precession_comparison_at_350hz(pump, record_property):
+    """Issue 6 req. 2.  Without cross-feedback the pump model (discrete 4-DOF loop) is unstable at 350 Hz:
+    its nutation and precession modes GROW, so there is no steady-state alpha spectrum and its peaks are
+    unbounded; with it the loop is stable and the steady-state peaks (over ambient noise) are finite.  The
+    drop is therefore unbounded: >= 15 dB (nutation) and >= 20 dB (precession) hold (seed rig 18.9 / 22.8)."""
+    from amb_controller.cross_feedback import gyroscopic_peaks
+    gy = gyroscopic_peaks(pump, 350.0)
+    print({k: gy[k] for k in ('with', 'without', 'drop_db')})
+    for mode in ('nutation', 'precession'):
+        w, wo = gy['with'][mode], gy['without'][mode]
+        record_property(f'peaks350.{mode}.with_db', round(w['db'], 2))
+        record_property(f'peaks350.{mode}.without_growth_per_s', round(wo['mode_rate_per_s'], 3))
+        assert wo['mode_rate_per_s'] > 0.0 and wo['db'] == math.inf      # growing: no steady state
+        assert w['mode_rate_per_s'] < 0.0 and math.isfinite(w['db'])
+    assert not gy['without']['stable'] and gy['with']['stable']
+    # the modes are the physical ones: nutation near (J_z/J_r)·Ω, precession a few Hz, backward
+    ratio = pump.inertia_polar_kgm2 / pump.inertia_radial_kgm2
+    assert gy['without']['nutation']['mode_hz'] == pytest.approx(ratio * 350.0, rel=0.02)
+    assert 1.0 < gy['without']['precession']['mode_hz'] < 3.0
+    assert gy['drop_db']['nutation'] >= 15.0 and gy['drop_db']['precession'] >= 20.0
+
+
+def test_comparison_where_the_uncompensated_loop_is_stable(pump, record_property):
+    """A finite comparison with both loops in steady state: at the highest speed (10 Hz grid) where the loop
+    without cross-feedback is still stable the precession peak falls by >= 20 dB; the nutation mode there
+    is well damped with or without cross-feedback (reported, not asserted)."""
+    from amb_controller.cross_feedback import gyroscopic_peaks
+    speeds = [s for s in np.arange(10.0, 351.0, 10.0) if discrete_stability(pump, float(s), False)['stable']]
+    top = float(max(speeds))
+    assert all(s <= top for s in speeds) and top < 350.0
+    gy = gyroscopic_peaks(pump, top)
+    print(f"highest stable speed without CF (10 Hz grid): {top} Hz; drop "
+          f"{ {k: round(v, 1) for k, v in gy['drop_db'].items()} }")
+    record_property('stable_baseline.speed_hz', top)
+    for k, v in gy['drop_db'].items():
+        record_property(f'stable_baseline.{k}_drop_db', round(v, 2))
+    assert gy['with']['stable'] and gy['without']['stable']
+    assert gy['drop_db']['precession'] >= 20.0

@@ -101,7 +101,11 @@ def test_noise_only_never_locks(pump):
 
 
 @pytest.mark.parametrize('jump', [(200.0, 220.0), (300.0, 250.0)])
-def test_speed_jump_is_reacquired(pump, jump):
+def test_speed_jump_is_reacquired(pump, jump, record_property):
+    """A jump of the true speed (seed's tilt and noise, seed's estimator parameters) is re-acquired: from
+    some time on every sample is locked and within 0.5 Hz; that time is measured at full rate with
+    ``speed_ramp.reacquisition`` (the report's code), printed and recorded (junit property)."""
+    from amb_controller.speed_ramp import reacquisition
     f0, f1 = jump
     T = pump.control_period_s
     t_jump = 5.0
@@ -112,15 +116,14 @@ def test_speed_jump_is_reacquired(pump, jump):
     rng = np.random.default_rng(7)
     phi = 2e-5 * np.exp(1j * (angle + math.pi / 3)) + _uniform_noise(rng, n)
     speed, locked = _run(SpeedEstimator(pump), phi)
+    assert np.array_equal(np.isfinite(speed), locked)
     before = (t > t_jump - 0.5) & (t < t_jump)
     assert np.all(locked[before]) and np.max(np.abs(speed[before] - f0)) < 0.05
-    after = t >= t_jump
-    good = locked & (np.abs(speed - f) <= 0.5)
-    # re-acquired: from some time on, locked and within 0.5 Hz at every sample
-    bad_after = np.flatnonzero(after & ~good)
-    assert bad_after.size and bad_after[-1] < n - 1
-    t_reacq = t[bad_after[-1] + 1] - t_jump
-    wrong = after & locked & (np.abs(speed - f) > 0.5)
-    print(f'jump {f0} -> {f1} Hz re-acquired in {t_reacq:.2f} s; locked-but-wrong samples '
-          f'{wrong.sum()} ({wrong.sum() * T * 1e3:.1f} ms), worst {np.nanmax(np.abs(speed - f)[after]):.2f} Hz')
-    assert t_reacq < 5.0
+    ra = reacquisition({'time_s': t, 'true_hz': f, 'estimate_hz': speed}, t_jump)
+    print(f"jump {f0} -> {f1} Hz re-acquired in {ra['reacquisition_s']:.4f} s (full rate); locked but wrong "
+          f"{ra['locked_but_wrong_s'] * 1e3:.1f} ms (worst {ra['worst_locked_error_hz']:.2f} Hz), "
+          f"not locked {ra['not_locked_s']:.3f} s")
+    for k in ('reacquisition_s', 'locked_but_wrong_s', 'not_locked_s', 'worst_locked_error_hz'):
+        record_property(f'jump_{f0:g}_{f1:g}.{k}', ra[k])
+    assert ra['resolution_s'] == pytest.approx(T)
+    assert ra['reacquisition_s'] is not None and 0.0 < ra['reacquisition_s'] < 5.0

@@ -16,7 +16,11 @@
     sensor_b_m: 0.12                      # l_sB
     correction_plane_a_m: 0.14            # l_cA
     correction_plane_b_m: 0.14            # l_cB
-    correction_radius_m: 0.025            # ASSUMED: just outside the 23 mm shaft radius
+    # ASSUMED: just outside the 23 mm shaft radius. The thesis gives no radius (36 holes at 10 deg "near the
+    # rim"). Its Fig 4.10/4.11 levels (1.1 A, 30 um) would need ~100 mm for the current but ~70 mm for the
+    # displacement: no radius fits both (their ratio is radius-independent), so the gap is elsewhere
+    # (PID gain at 250 Hz, amplitude definitions, the rotor's own unbalance ~100 mg per plane).
+    correction_radius_m: 0.025
     position_stiffness_n_per_m: 2.38e5    # |k_s| of Table 2.2 (destabilising; thesis writes -2.38e5 in eq 2.4's form)
     current_stiffness_n_per_a: 67.0       # k_i, Table 2.2
     axial_position_stiffness_n_per_m: 1.5e5   # ASSUMED (no axial data in the thesis)
