@@ -55,6 +55,7 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from amb_plant.profiles import RigProfile
@@ -73,12 +74,20 @@ CROSS_FEEDBACK_PARAMETER_DEFAULTS = {
 
 
 # ----------------------------------------------------------------------------------- gain schedule
-def table1_schedule(speed_hz: float, k_l: float = 0.0075, omega_l_hz: float = 80.0) -> dict:
-    """Seed 002 Table 1 at a speed [Hz]: K_HΩ, ω_h [Hz], ω_l [Hz], K_LΩ (products with Ω̃ in Hz)."""
-    s = max(0.0, float(speed_hz)) if math.isfinite(speed_hz) else 0.0
+@numba.njit(cache=True, nogil=True)
+def _table1(speed_hz, k_l):
+    """(K_HΩ, ω_h [Hz], K_LΩ) of Table 1; a non-finite speed is 0 Hz (the one implementation, used by
+    :func:`table1_schedule` and the time-domain kernel)."""
+    s = speed_hz if math.isfinite(speed_hz) and speed_hz > 0.0 else 0.0
     kh = 0.0408 * s if s <= 212.0 else 0.1988 + 0.0271 * s
     wh = 128.0 if s <= 250.0 else -26.4854 + 0.6164 * s
-    return {'k_h_omega': kh, 'omega_h_hz': wh, 'omega_l_hz': omega_l_hz, 'k_l_omega': k_l * s}
+    return kh, wh, k_l * s
+
+
+def table1_schedule(speed_hz: float, k_l: float = 0.0075, omega_l_hz: float = 80.0) -> dict:
+    """Seed 002 Table 1 at a speed [Hz]: K_HΩ, ω_h [Hz], ω_l [Hz], K_LΩ (products with Ω̃ in Hz)."""
+    kh, wh, kl = _table1(float(speed_hz), float(k_l))
+    return {'k_h_omega': kh, 'omega_h_hz': wh, 'omega_l_hz': omega_l_hz, 'k_l_omega': kl}
 
 
 # --------------------------------------------------------------------------- complex-coefficient model
@@ -343,39 +352,69 @@ def _params(profile: RigProfile, params: dict | None) -> dict:
     return p
 
 
-class _Biquad:
-    """Second-order section, transposed direct form II; coefficients set per step (scheduled)."""
-
-    __slots__ = ('s1', 's2')
-
-    def __init__(self):
-        self.s1 = 0.0
-        self.s2 = 0.0
-
-    def step(self, x, b0, b1, b2, a1, a2):
-        y = b0 * x + self.s1
-        self.s1 = b1 * x - a1 * y + self.s2
-        self.s2 = b2 * x - a2 * y
-        return y
-
-
-def _tustin_second_order(kind: str, w0: float, xi: float, period: float):
-    """Tustin with pre-warping at w0 of s²/(s²+2ξw0 s+w0²) ('hp') or w0²/(…) ('lp')."""
+@numba.njit(cache=True, nogil=True)
+def _tustin_coefficients(high_pass, w0, xi, period, out):
+    """Tustin with pre-warping at w0 of s²/(s²+2ξw0 s+w0²) (high_pass) or w0²/(…): out ← b0 b1 b2 a1 a2."""
     k = w0 / math.tan(0.5 * w0 * period)
     k2 = k * k
     w2 = w0 * w0
     a0 = k2 + 2 * xi * w0 * k + w2
-    a1 = (2 * w2 - 2 * k2) / a0
-    a2 = (k2 - 2 * xi * w0 * k + w2) / a0
-    if kind == 'hp':
-        b = (k2 / a0, -2 * k2 / a0, k2 / a0)
-    else:
-        b = (w2 / a0, 2 * w2 / a0, w2 / a0)
-    return b + (a1, a2)
+    num = k2 if high_pass else w2
+    out[0] = num / a0
+    out[1] = (-2.0 if high_pass else 2.0) * num / a0
+    out[2] = num / a0
+    out[3] = (2 * w2 - 2 * k2) / a0
+    out[4] = (k2 - 2 * xi * w0 * k + w2) / a0
+
+
+def _tustin_second_order(kind: str, w0: float, xi: float, period: float):
+    """(b0, b1, b2, a1, a2) of :func:`_tustin_coefficients`, kind 'hp' or 'lp'."""
+    out = np.empty(5)
+    _tustin_coefficients(kind == 'hp', float(w0), float(xi), float(period), out)
+    return tuple(float(v) for v in out)
+
+
+@numba.njit(cache=True, nogil=True)
+def _biquad(st, i, x, c, j):
+    """Transposed direct form II section with states st[i], st[i+1] and coefficients c[j:j+5]."""
+    y = c[j] * x + st[i]
+    st[i] = c[j + 1] * x - c[j + 3] * y + st[i + 1]
+    st[i + 1] = c[j + 2] * x - c[j + 4] * y
+    return y
+
+
+# parameters of the kernel: k_l, ξ, T, gain scale, l_sA, l_sB, span; coefficients: lp (5), hp (5)
+@numba.njit(cache=True, nogil=True)
+def cross_feedback_kernel(st, p, coef, pending, d, speed_hz):
+    """One sample of :class:`FilteredCrossFeedback`: returns the command computed from the previous sample
+    and stores this sample's in ``pending``.  st: 8 biquad states (HF α, HF β, LF α, LF β) and the ω_h
+    key [Hz, 1e-3 Hz rounding] the high-pass coefficients coef[5:10] were computed for."""
+    out = pending.copy()
+    alpha = (d[2] - d[3]) / p[6]
+    beta = (d[1] - d[0]) / p[6]
+    kh, wh, kl = _table1(speed_hz, p[0])
+    key = round(wh, 3)
+    if key != st[8]:
+        st[8] = key
+        hp = np.empty(5)
+        _tustin_coefficients(True, 2.0 * math.pi * key, p[1], p[2], hp)
+        coef[5:10] = hp
+    cr_a = kh * _biquad(st, 0, alpha, coef, 5) - kl * _biquad(st, 4, alpha, coef, 0)
+    cr_b = kh * _biquad(st, 2, beta, coef, 5) - kl * _biquad(st, 6, beta, coef, 0)
+    k = p[3]
+    pending[0] = p[4] * k * cr_a
+    pending[1] = -p[5] * k * cr_a
+    pending[2] = p[4] * k * cr_b
+    pending[3] = -p[5] * k * cr_b
+    pending[4] = 0.0
+    return out
 
 
 class FilteredCrossFeedback:
-    """Filtered cross-feedback CommandPlugin (eq 16), gains scheduled on the speed it is given."""
+    """Filtered cross-feedback CommandPlugin (eq 16), gains scheduled on the speed it is given.
+
+    The per-sample arithmetic is :func:`cross_feedback_kernel` (numba), the same for the node and the
+    in-process runs."""
 
     name = 'cross_feedback'
 
@@ -390,40 +429,24 @@ class FilteredCrossFeedback:
         self.l_sa, self.l_sb = profile.sensor_a_m, profile.sensor_b_m
         self._span = self.l_sa + self.l_sb
         self._lp = _tustin_second_order('lp', TWO_PI * self.omega_l_hz, self.xi, self.period_s)
-        self._hp_key = None
-        self._hp = None
+        self._p = np.array([self.k_l, self.xi, self.period_s, self.scale, self.l_sa, self.l_sb, self._span])
+        self._coef = np.zeros(10)
+        self._coef[:5] = self._lp
+        self._st = np.zeros(9)
+        self._pending = np.zeros(5)
         self.reset()
 
     def reset(self) -> None:
-        self._filters = [_Biquad() for _ in range(4)]    # HF α, HF β, LF α, LF β
-        self._pending = np.zeros(5)
+        self._st[:8] = 0.0
+        self._st[8] = math.nan          # no high-pass coefficients yet
+        self._pending[:] = 0.0
 
     def gains(self, speed_hz: float) -> dict:
         return table1_schedule(speed_hz, self.k_l, self.omega_l_hz)
 
-    def cross_signals(self, alpha: float, beta: float, speed_hz: float) -> tuple[float, float]:
-        """(g_cr[α], g_cr[β]) for this sample (advances the filters)."""
-        g = self.gains(speed_hz)
-        key = round(g['omega_h_hz'], 3)
-        if key != self._hp_key:
-            self._hp_key = key
-            self._hp = _tustin_second_order('hp', TWO_PI * key, self.xi, self.period_s)
-        hfa, hfb, lfa, lfb = self._filters
-        hp, lp = self._hp, self._lp
-        cr_a = g['k_h_omega'] * hfa.step(alpha, *hp) - g['k_l_omega'] * lfa.step(alpha, *lp)
-        cr_b = g['k_h_omega'] * hfb.step(beta, *hp) - g['k_l_omega'] * lfb.step(beta, *lp)
-        return cr_a, cr_b
-
     def update(self, displacement_m, angle_rad: float, speed_hz: float) -> np.ndarray:
-        d = displacement_m
-        alpha = (d[2] - d[3]) / self._span
-        beta = (d[1] - d[0]) / self._span
-        cr_a, cr_b = self.cross_signals(alpha, beta, speed_hz)
-        out = self._pending
-        k = self.scale
-        self._pending = np.array([self.l_sa * k * cr_a, -self.l_sb * k * cr_a,
-                                  self.l_sa * k * cr_b, -self.l_sb * k * cr_b, 0.0])
-        return out
+        return cross_feedback_kernel(self._st, self._p, self._coef, self._pending,
+                                     np.asarray(displacement_m, dtype=float), float(speed_hz))
 
 
 def build_cross_feedback(profile: RigProfile, params: dict | None = None) -> FilteredCrossFeedback:

@@ -38,6 +38,9 @@ Lock criterion (the estimate is published only while locked, NaN otherwise):
 * frequency settled: the averaged |dΩ̃/dt| below ``max_accel_hz_s`` (a rotor cannot accelerate faster;
   noise drives Ω̃ around by hundreds of Hz/s);
 * both held for ``hold_s`` before declaring lock.
+
+The per-sample arithmetic is one compiled kernel (:func:`estimator_kernel`, numba) used by the node and by
+the in-process runs alike; the class keeps the state in a float array and exposes it as attributes.
 """
 from __future__ import annotations
 
@@ -45,6 +48,7 @@ import cmath
 import math
 from dataclasses import dataclass
 
+import numba
 import numpy as np
 
 from amb_plant.profiles import RigProfile
@@ -72,6 +76,67 @@ def tilt_from_displacement(profile: RigProfile, displacement_m) -> tuple:
     alpha = (d[..., 2] - d[..., 3]) / span
     beta = (d[..., 1] - d[..., 0]) / span
     return alpha, beta
+
+
+# state vector of the kernel
+_Y_RE, _Y_IM, _OMEGA, _OMEGA_HAT, _P_Y, _P_R, _ACCEL, _LOCKED, _GOOD, _STEP = range(10)
+# parameter vector of the kernel
+(_EPS, _ROT_RE, _ROT_IM, _K_E, _T, _MAX_OMEGA, _AVG, _MAX_ACCEL, _SNR_LOCK, _SNR_UNLOCK, _HOLD, _CPL_RE,
+ _CPL_IM) = range(13)
+
+
+@numba.njit(cache=True, nogil=True)
+def estimator_kernel(st, p, alpha, beta):
+    """One sample of the estimator (module docstring) on state ``st`` with parameters ``p``; returns the
+    published speed [Hz] (NaN while not locked)."""
+    st[_STEP] += 1.0
+    phi = complex(alpha, beta)
+    y = complex(st[_Y_RE], st[_Y_IM])
+    omega = st[_OMEGA]
+    residual = phi - y
+    # Ω̂ = Ω̃ + ε Im(e^{jθ}(φ/Y − 1))  (eq 13)
+    if y != 0j:
+        omega_hat = omega + p[_EPS] * (complex(p[_ROT_RE], p[_ROT_IM]) * (phi / y - 1.0)).imag
+        if omega_hat < 0.0:
+            omega_hat = 0.0
+        elif omega_hat > p[_MAX_OMEGA]:
+            omega_hat = p[_MAX_OMEGA]
+    else:
+        omega_hat = omega
+    st[_OMEGA_HAT] = omega_hat
+    d_omega = p[_K_E] * (omega_hat - omega)
+    # lock statistics
+    g = p[_AVG]
+    st[_P_Y] += g * ((y.real * y.real + y.imag * y.imag) - st[_P_Y])
+    st[_P_R] += g * ((residual.real * residual.real + residual.imag * residual.imag) - st[_P_R])
+    st[_ACCEL] += g * (abs(d_omega) - st[_ACCEL])
+    # state update
+    y_new = (math.cos(omega * p[_T]) + 1j * math.sin(omega * p[_T])) * (
+        y + complex(p[_CPL_RE], p[_CPL_IM]) * residual)
+    st[_Y_RE] = y_new.real
+    st[_Y_IM] = y_new.imag
+    st[_OMEGA] = omega + p[_T] * d_omega
+    snr = st[_P_Y] / st[_P_R] if st[_P_R] > 0.0 else 0.0
+    locked = st[_LOCKED] != 0.0
+    threshold = p[_SNR_UNLOCK] if locked else p[_SNR_LOCK]
+    if snr > threshold and st[_ACCEL] < p[_MAX_ACCEL]:
+        st[_GOOD] += 1.0
+    else:
+        st[_GOOD] = 0.0
+        locked = False
+    if not locked and st[_GOOD] >= p[_HOLD]:
+        locked = True
+    st[_LOCKED] = 1.0 if locked else 0.0
+    return st[_OMEGA] / TWO_PI if locked else math.nan
+
+
+def _state_property(index, kind=float):
+    def get(self):
+        return kind(self._st[index])
+
+    def put(self, value):
+        self._st[index] = float(value)
+    return property(get, put)
 
 
 @dataclass
@@ -112,20 +177,31 @@ class SpeedEstimator:
         self.hold_steps = max(1, int(round(float(p['speed_estimator.hold_s']) / self.period_s)))
         self.initial_omega = TWO_PI * float(p['speed_estimator.initial_speed_hz'])
         self._span = profile.sensor_a_m + profile.sensor_b_m
-        self._coupling = self.period_s * self.epsilon * cmath.exp(1j * self.theta)
-        self._rot = cmath.exp(1j * self.theta)
+        coupling = self.period_s * self.epsilon * cmath.exp(1j * self.theta)
+        rot = cmath.exp(1j * self.theta)
+        self._p = np.array([self.epsilon, rot.real, rot.imag, self.k_e, self.period_s, self.max_omega,
+                            self.avg_gain, self.max_accel, self.snr_lock, self.snr_unlock, float(self.hold_steps),
+                            coupling.real, coupling.imag])
+        self._st = np.zeros(10)
         self.reset()
 
+    omega = _state_property(_OMEGA)            # Ω̃ [rad/s]
+    omega_hat = _state_property(_OMEGA_HAT)    # Ω̂ [rad/s]
+    p_y = _state_property(_P_Y)
+    p_r = _state_property(_P_R)
+    accel = _state_property(_ACCEL)
+    locked = _state_property(_LOCKED, bool)
+    step = _state_property(_STEP, int)
+
+    @property
+    def y(self) -> complex:
+        return complex(self._st[_Y_RE], self._st[_Y_IM])
+
     def reset(self) -> None:
-        self.y = 0j
-        self.omega = self.initial_omega        # Ω̃
-        self.omega_hat = self.initial_omega    # Ω̂
-        self.p_y = 0.0
-        self.p_r = 0.0
-        self.accel = 0.0
-        self.locked = False
-        self._good = 0
-        self.step = -1
+        self._st[:] = 0.0
+        self._st[_OMEGA] = self.initial_omega
+        self._st[_OMEGA_HAT] = self.initial_omega
+        self._st[_STEP] = -1.0
 
     @property
     def snr(self) -> float:
@@ -138,46 +214,12 @@ class SpeedEstimator:
 
     def update_tilt(self, alpha: float, beta: float) -> float:
         """Advance one sample with the tilt angles; returns the published speed (NaN while not locked)."""
-        self.step += 1
-        phi = complex(alpha, beta)
-        y = self.y
-        omega = self.omega
-        residual = phi - y
-        # Ω̂ = Ω̃ + ε Im(e^{jθ}(φ/Y − 1))  (eq 13)
-        if y != 0j:
-            omega_hat = omega + self.epsilon * ((self._rot * (phi / y - 1.0)).imag)
-            if omega_hat < 0.0:
-                omega_hat = 0.0
-            elif omega_hat > self.max_omega:
-                omega_hat = self.max_omega
-        else:
-            omega_hat = omega
-        self.omega_hat = omega_hat
-        d_omega = self.k_e * (omega_hat - omega)
-        # lock statistics
-        g = self.avg_gain
-        self.p_y += g * ((y.real * y.real + y.imag * y.imag) - self.p_y)
-        self.p_r += g * ((residual.real * residual.real + residual.imag * residual.imag) - self.p_r)
-        self.accel += g * (abs(d_omega) - self.accel)
-        # state update
-        self.y = cmath.exp(1j * omega * self.period_s) * (y + self._coupling * residual)
-        self.omega = omega + self.period_s * d_omega
-        snr = self.snr
-        threshold = self.snr_unlock if self.locked else self.snr_lock
-        good = snr > threshold and self.accel < self.max_accel
-        if good:
-            self._good += 1
-        else:
-            self._good = 0
-            self.locked = False
-        if not self.locked and self._good >= self.hold_steps:
-            self.locked = True
-        return self.speed_hz
+        return estimator_kernel(self._st, self._p, alpha, beta)
 
     def update(self, displacement_m) -> float:
         """Advance one sample from the displacement [x_sA, x_sB, y_sA, y_sB, z]; returns the published speed."""
         d = displacement_m
-        return self.update_tilt((d[2] - d[3]) / self._span, (d[1] - d[0]) / self._span)
+        return estimator_kernel(self._st, self._p, (d[2] - d[3]) / self._span, (d[1] - d[0]) / self._span)
 
     def estimate(self) -> SpeedEstimate:
         return SpeedEstimate(step=self.step, speed_hz=self.speed_hz, locked=self.locked,
