@@ -48,7 +48,19 @@ controller units → A/m, the factor relating the profile's PID to the paper's) 
 On the profile's symmetric equivalent this is exactly K_c j g_cr of eq 19.  The filters are Tustin with
 pre-warping at their corners; like the PID the output is delayed one sample (computed from sample k−1).
 Gains are scheduled on the speed passed to ``update`` (encoder or estimator); NaN (estimator not locked)
-is treated as 0 Hz, where K_HΩ = K_LΩ = 0 (no cross-feedback).
+is treated as 0 Hz, where K_HΩ = K_LΩ = 0 (no cross-feedback).  The per-sample code is the compiled
+:func:`cross_feedback_kernel` (numba), shared by the node and the in-process runs.
+
+Nutation / precession peaks of α (seed §5.2–5.3 Fig 14/16), window-independent (:func:`gyroscopic_peaks`):
+the seed injects noise on the plant output, so the α spectrum is the output-noise spectrum shaped by the
+closed loop.  :func:`closed_loop_output_disturbance` gives the discrete 4-DOF loop (the simulator's: ZOH
+plant, one-sample-delay PID, Tustin cross-feedback) driven by a disturbance on the sensor readings;
+:func:`alpha_noise_gain` the ratio G(f) of α's spectrum to the ambient noise's (0 dB = ambient).  The
+peaks of G in the nutation and precession bands are steady-state quantities, independent of any window.
+A loop whose mode in a band grows (no steady state) gets an unbounded peak there (inf dB) and the growth
+rate; the formal unit-circle value of an unstable loop is NOT used, since |G| near a mode σ ± jω_m is
+≈ |residue|/|σ| whichever the sign of σ (at 350 Hz it would rate the 8.5 1/s growing nutation mode of the
+loop without cross-feedback 4.5 dB *below* the 5.3 1/s decaying one of the loop with it).
 """
 from __future__ import annotations
 
@@ -434,6 +446,8 @@ class FilteredCrossFeedback:
         self._coef[:5] = self._lp
         self._st = np.zeros(9)
         self._pending = np.zeros(5)
+        # compile / load from numba's cache now, not at the first control step
+        cross_feedback_kernel(np.zeros(9), self._p, self._coef.copy(), np.zeros(5), np.zeros(5), 0.0)
         self.reset()
 
     def reset(self) -> None:
@@ -506,7 +520,6 @@ def _closed_loop(profile: RigProfile, speed_hz: float, cross_feedback: bool, out
     # PID states per channel: I, d, e_prev, pending  (4×5 = 20)
     n_c = 20
     n_f = 0
-    cf_rows = None
     if cross_feedback:
         plug = FilteredCrossFeedback(profile)
         g = plug.gains(speed_hz)

@@ -183,6 +183,7 @@ class SpeedEstimator:
                             self.avg_gain, self.max_accel, self.snr_lock, self.snr_unlock, float(self.hold_steps),
                             coupling.real, coupling.imag])
         self._st = np.zeros(10)
+        estimator_kernel(np.zeros(10), self._p, 0.0, 0.0)     # compile / load from cache now, not at step 0
         self.reset()
 
     omega = _state_property(_OMEGA)            # Ω̃ [rad/s]

@@ -18,10 +18,26 @@ The scenario of §5.2: speed ramps at ``rate`` from ``from`` to ``to`` and holds
 runout on both planes, :func:`amb_controller.speed_estimation.tilt_runout`) and the profile's sensor
 noise (3e-12 rad² on the tilt).  The rotor starts levitated (centred) at the start speed.
 
-Printed: max and RMS |estimate − true| by speed band (estimate NaN counts as not locked), touchdowns, and
-α's nutation (NF) and precession (PF) peak amplitudes at the end speed with cross-feedback and, from the
-same state, after switching it off (without cross-feedback the model is unstable at 350 Hz, so that
-amplitude grows with the window; the growth rates come from ``cross_feedback.discrete_stability``).
+Printed (and in ``--json``): max and RMS |estimate − true| by speed band (decimated record; estimate NaN
+counts as not locked), the same check at EVERY sample above 50 Hz (``full_rate_above_50hz``), touchdowns,
+and the nutation (NF) / precession (PF) comparison at the end speed:
+
+* ``gyroscopic`` (window-independent, the figure to quote): steady-state peaks of α over ambient noise from
+  the linear discrete closed loop's frequency response, disturbance = the seed's noise added on the plant
+  output (``cross_feedback.gyroscopic_peaks``).  Without cross-feedback the pump model is unstable at
+  350 Hz (nutation and precession modes grow), so its steady-state peaks are unbounded (inf) and the
+  modes' growth rates are reported; ``gyroscopic_time_domain_check`` compares the end window's Welch
+  spectrum of α (loop with cross-feedback) with that prediction.
+* ``peaks_with`` / ``peaks_without`` / ``drop_db`` (window-DEPENDENT, information only): single-window
+  spectra at the end and, from the same state, after switching the cross-feedback off for ``window_s``;
+  the loop then diverges (and touches down), so these grow with the window.
+
+Speed jump (``--jump-s T --jump-to-hz F``, in-process): ``from`` until T, then F for ``hold_s``; the report
+adds ``reacquisition`` (:func:`reacquisition`: time after the jump from which every recorded sample is
+locked and within 0.5 Hz; record every ``--decimate`` steps, default 10 = 1 ms at 10 kHz).  For a
+sensorless run start the estimator locked (``--estimator initial_speed_hz=F0``) and keep the jump below
+the speed where the loop without cross-feedback turns unstable (≈88 Hz on molecular_pump): while the
+estimate is unpublished the cross-feedback gets 0 Hz, i.e. is off.
 
 Lock-step determinism in sensorless mode: the controller's plug-ins at step k get the estimate published
 from the sample of step k−1 (:class:`SensorlessController`); the graph version publishes the estimate with

@@ -153,7 +153,7 @@ def test_alpha_noise_gain_matches_a_time_domain_run_of_the_linear_loop(pump):
     assert abs(expected) * span / math.sqrt(2) <= alpha_noise_gain(pump, 350.0, True, [f])[0]
 
 
-def test_window_independent_nutation_precession_comparison_at_350hz(pump, record_property):
+def test_window_independent_nutation_precession_comparison_at_350hz(pump, record_testsuite_property):
     """Issue 6 req. 2.  Without cross-feedback the pump model (discrete 4-DOF loop) is unstable at 350 Hz:
     its nutation and precession modes GROW, so there is no steady-state alpha spectrum and its peaks are
     unbounded; with it the loop is stable and the steady-state peaks (over ambient noise) are finite.  The
@@ -163,8 +163,8 @@ def test_window_independent_nutation_precession_comparison_at_350hz(pump, record
     print({k: gy[k] for k in ('with', 'without', 'drop_db')})
     for mode in ('nutation', 'precession'):
         w, wo = gy['with'][mode], gy['without'][mode]
-        record_property(f'peaks350.{mode}.with_db', round(w['db'], 2))
-        record_property(f'peaks350.{mode}.without_growth_per_s', round(wo['mode_rate_per_s'], 3))
+        record_testsuite_property(f'peaks350.{mode}.with_db', round(w['db'], 2))
+        record_testsuite_property(f'peaks350.{mode}.without_growth_per_s', round(wo['mode_rate_per_s'], 3))
         assert wo['mode_rate_per_s'] > 0.0 and wo['db'] == math.inf      # growing: no steady state
         assert w['mode_rate_per_s'] < 0.0 and math.isfinite(w['db'])
     assert not gy['without']['stable'] and gy['with']['stable']
@@ -175,7 +175,7 @@ def test_window_independent_nutation_precession_comparison_at_350hz(pump, record
     assert gy['drop_db']['nutation'] >= 15.0 and gy['drop_db']['precession'] >= 20.0
 
 
-def test_comparison_where_the_uncompensated_loop_is_stable(pump, record_property):
+def test_comparison_where_the_uncompensated_loop_is_stable(pump, record_testsuite_property):
     """A finite comparison with both loops in steady state: at the highest speed (10 Hz grid) where the loop
     without cross-feedback is still stable the precession peak falls by >= 20 dB; the nutation mode there
     is well damped with or without cross-feedback (reported, not asserted)."""
@@ -186,8 +186,8 @@ def test_comparison_where_the_uncompensated_loop_is_stable(pump, record_property
     gy = gyroscopic_peaks(pump, top)
     print(f"highest stable speed without CF (10 Hz grid): {top} Hz; drop "
           f"{ {k: round(v, 1) for k, v in gy['drop_db'].items()} }")
-    record_property('stable_baseline.speed_hz', top)
+    record_testsuite_property('stable_baseline.speed_hz', top)
     for k, v in gy['drop_db'].items():
-        record_property(f'stable_baseline.{k}_drop_db', round(v, 2))
+        record_testsuite_property(f'stable_baseline.{k}_drop_db', round(v, 2))
     assert gy['with']['stable'] and gy['without']['stable']
     assert gy['drop_db']['precession'] >= 20.0

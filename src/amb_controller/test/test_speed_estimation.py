@@ -101,10 +101,10 @@ def test_noise_only_never_locks(pump):
 
 
 @pytest.mark.parametrize('jump', [(200.0, 220.0), (300.0, 250.0)])
-def test_speed_jump_is_reacquired(pump, jump, record_property):
+def test_speed_jump_is_reacquired(pump, jump, record_testsuite_property):
     """A jump of the true speed (seed's tilt and noise, seed's estimator parameters) is re-acquired: from
     some time on every sample is locked and within 0.5 Hz; that time is measured at full rate with
-    ``speed_ramp.reacquisition`` (the report's code), printed and recorded (junit property)."""
+    ``speed_ramp.reacquisition`` (the report's code), printed and recorded (junit testsuite property)."""
     from amb_controller.speed_ramp import reacquisition
     f0, f1 = jump
     T = pump.control_period_s
@@ -124,6 +124,6 @@ def test_speed_jump_is_reacquired(pump, jump, record_property):
           f"{ra['locked_but_wrong_s'] * 1e3:.1f} ms (worst {ra['worst_locked_error_hz']:.2f} Hz), "
           f"not locked {ra['not_locked_s']:.3f} s")
     for k in ('reacquisition_s', 'locked_but_wrong_s', 'not_locked_s', 'worst_locked_error_hz'):
-        record_property(f'jump_{f0:g}_{f1:g}.{k}', ra[k])
+        record_testsuite_property(f'jump_{f0:g}_{f1:g}.{k}', ra[k])
     assert ra['resolution_s'] == pytest.approx(T)
     assert ra['reacquisition_s'] is not None and 0.0 < ra['reacquisition_s'] < 5.0

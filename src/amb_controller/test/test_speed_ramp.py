@@ -28,9 +28,9 @@ RATE = 5.0
 K_E = 8.0
 
 
-def _report(record_property, prefix, result, keys):
+def _report(record_testsuite_property, prefix, result, keys):
     for k in keys:
-        record_property(f'{prefix}.{k}', result[k] if not isinstance(result[k], float) else round(result[k], 4))
+        record_testsuite_property(f'{prefix}.{k}', result[k] if not isinstance(result[k], float) else round(result[k], 4))
 
 
 # --------------------------------------------------------------------------- the seed's ramp (slow)
@@ -48,14 +48,14 @@ def test_seed_ramp_uses_the_seed_estimator(seed_ramp):
 
 
 @pytest.mark.slow
-def test_seed_ramp_estimate_within_half_hz_at_every_sample_above_50hz(seed_ramp, record_property):
+def test_seed_ramp_estimate_within_half_hz_at_every_sample_above_50hz(seed_ramp, record_testsuite_property):
     fr = seed_ramp['full_rate_above_50hz']
     print(f"seed ramp: {seed_ramp['steps']} steps in {seed_ramp['wall_s']:.1f} s "
           f"({seed_ramp['steps_per_s']:.0f} steps/s); every sample above 50 Hz ({fr['samples']}): "
           f"max |estimate - true| {fr['max_error_hz']:.3f} Hz, not locked {fr['not_locked']} "
           f"(seed: 1.48 Hz sim, 2.04 Hz rig)")
-    record_property('seed_ramp.max_error_above_50hz_hz', fr['max_error_hz'])
-    record_property('seed_ramp.steps_per_s', seed_ramp['steps_per_s'])
+    record_testsuite_property('seed_ramp.max_error_above_50hz_hz', fr['max_error_hz'])
+    record_testsuite_property('seed_ramp.steps_per_s', seed_ramp['steps_per_s'])
     assert abs(fr['samples'] - (300 * 10_000 + 40_000)) <= 2     # true speed in (50, 350] Hz: ramp + hold
     assert fr['not_locked'] == 0
     assert fr['max_error_hz'] <= 0.5
@@ -67,14 +67,14 @@ def test_seed_ramp_sensorless_with_cross_feedback_stays_levitated(seed_ramp):
 
 
 @pytest.mark.slow
-def test_seed_ramp_end_spectrum_matches_the_window_independent_peaks(seed_ramp, record_property):
+def test_seed_ramp_end_spectrum_matches_the_window_independent_peaks(seed_ramp, record_testsuite_property):
     """The alpha spectra of the last 2 s (350 Hz, cross-feedback on, estimate-fed) agree with the closed
     loop's frequency response, so the gyroscopic_peaks figures describe the simulated pump.  Tolerances are
     the Welch estimates' statistical spread (about 3 sigma for the bins x segments averaged)."""
     check = seed_ramp['gyroscopic_time_domain_check']
     print(check)
     for k, v in check.items():
-        record_property(f'seed_ramp.{k}_measured_over_predicted_db', v['measured_over_predicted_db'])
+        record_testsuite_property(f'seed_ramp.{k}_measured_over_predicted_db', v['measured_over_predicted_db'])
     assert abs(check['far']['measured_over_predicted_db']) < 0.5
     assert abs(check['nutation']['measured_over_predicted_db']) < 3.5
     assert abs(check['precession']['measured_over_predicted_db']) < 5.0
@@ -111,7 +111,7 @@ def test_fast_ramp_cross_feedback_stable_at_350hz(fast_ramp):
 
 
 # ---------------------------------------------------------------------- speed jump, closed loop
-def test_closed_loop_speed_jump_is_reacquired_and_reported(record_property):
+def test_closed_loop_speed_jump_is_reacquired_and_reported(record_testsuite_property):
     res = speed_ramp('molecular_pump', 60.0, 80.0, 1.0, hold_s=8.0, window_s=1.0, speed_source='estimator',
                      cross_feedback=True, jump=(4.0, 80.0), decimate=10, compare_off=False, log=None,
                      estimator_params={'initial_speed_hz': 60.0})
@@ -119,7 +119,7 @@ def test_closed_loop_speed_jump_is_reacquired_and_reported(record_property):
     print(f"closed loop, sensorless: jump 60 -> 80 Hz re-acquired in {ra['reacquisition_s']} s "
           f"(record every {ra['resolution_s'] * 1e3:.0f} ms); locked but wrong {ra['locked_but_wrong_s']:.3f} s "
           f"(worst {ra['worst_locked_error_hz']:.2f} Hz), not locked {ra['not_locked_s']:.3f} s")
-    _report(record_property, 'jump_60_80', ra, ('reacquisition_s', 'locked_but_wrong_s', 'not_locked_s'))
+    _report(record_testsuite_property, 'jump_60_80', ra, ('reacquisition_s', 'locked_but_wrong_s', 'not_locked_s'))
     assert res['touchdowns'] == []
     assert ra['reacquisition_s'] is not None and 0.0 < ra['reacquisition_s'] < 5.0
     # before the jump: locked and within 0.5 Hz for the last second
