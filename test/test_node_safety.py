@@ -37,9 +37,13 @@ def write_params(path, params):
     ('plant_node', 'amb_plant', {'mass_kg': None}, 'mass_kg'),
     ('plant_node', 'amb_plant', {'backup_clearance_m': -1e-4}, 'backup_clearance_m'),
     ('plant_node', 'amb_plant', {'duration_s': 0.0}, 'duration_s'),
+    ('plant_node', 'amb_plant', {'seed': 'abc'}, 'seed'),
+    ('plant_node', 'amb_plant', {'initial_state': 'floating'}, 'initial_state'),
     ('controller_node', 'amb_controller', {'current_stiffness_n_per_a': float('nan')}, 'current_stiffness_n_per_a'),
     ('controller_node', 'amb_controller', {'pid.kp': None}, 'pid.kp'),
     ('controller_node', 'amb_controller', {'stale_timeout_s': -1.0}, 'stale_timeout_s'),
+    ('controller_node', 'amb_controller', {'speed_source': 'tachometer'}, 'speed_source'),
+    ('controller_node', 'amb_controller', {'suppression.method': 'magic'}, 'suppression.method'),
 ])
 def test_bad_parameter_stops_the_node_naming_it(tmp_path, ros_env, ros_exe, executable, package, changes, named):
     params = write_params(tmp_path / 'p.yaml', profile_params(**changes))

@@ -82,6 +82,7 @@ class ControllerNode(Node):
         try:
             self.profile = ros_common.profile_from_node(self)
             params = ros_common.all_parameters(self)
+            ros_common.check_parameter_types(params, CONTROLLER_DEFAULTS)
             self._validate(params)
             self.core = ControllerCore(self.profile, setpoint_m=params['setpoint_m'])
             self._install_plugins(params)

@@ -122,6 +122,7 @@ class PlantNode(Node):
         try:
             self.profile = ros_common.profile_from_node(self)
             params = ros_common.all_parameters(self)
+            ros_common.check_parameter_types(params, PLANT_DEFAULTS)
             disturbances = disturbances_from_parameters(params, self.profile)
             self.duration_s = float(params['duration_s'])
             if not math.isfinite(self.duration_s) or self.duration_s <= 0.0:

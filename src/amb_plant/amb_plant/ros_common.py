@@ -5,6 +5,7 @@ Only the node modules import this (it needs rclpy); the numerical cores never do
 from __future__ import annotations
 
 import array
+import math
 import os
 import signal
 import sys
@@ -73,6 +74,29 @@ def declare_defaults(node: Node, defaults: dict[str, Any]) -> None:
     for name, value in defaults.items():
         if not node.has_parameter(name):
             node.declare_parameter(name, value)
+
+
+def check_parameter_types(params: dict[str, Any], defaults: dict[str, Any]) -> None:
+    """Each parameter must have its default's type (an int is fine for a float); ProfileError names it.
+
+    ``automatically_declare_parameters_from_overrides`` declares a parameter with whatever type the file
+    gives, so ROS itself cannot catch ``seed: abc``.
+    """
+    for name, default in defaults.items():
+        value = params.get(name, default)
+        if isinstance(default, bool):
+            ok = isinstance(value, bool)
+        elif isinstance(default, float):
+            ok = isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+        elif isinstance(default, int):
+            ok = isinstance(value, int) and not isinstance(value, bool)
+        elif isinstance(default, list):
+            ok = isinstance(value, list)
+        else:
+            ok = isinstance(value, type(default))
+        if not ok:
+            raise ProfileError(name, f'must be of type {type(default).__name__} like its default {default!r}, '
+                                     f'got {value!r}')
 
 
 def profile_from_node(node: Node) -> RigProfile:
@@ -189,5 +213,5 @@ def shutdown(node: Node) -> None:
         rclpy.shutdown()
 
 
-__all__ = ['STEP_QOS', 'EVENT_QOS', 'CHANNELS', 'StopFlag', 'LockStepSpinner', 'init_ros', 'all_parameters', 'declare_defaults',
+__all__ = ['STEP_QOS', 'EVENT_QOS', 'CHANNELS', 'StopFlag', 'LockStepSpinner', 'init_ros', 'all_parameters', 'check_parameter_types', 'declare_defaults',
            'plain_value', 'profile_from_node', 'run_node', 'stamp', 'exact_period_ns', 'fail', 'shutdown', 'ProfileError']
