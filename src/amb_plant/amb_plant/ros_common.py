@@ -159,14 +159,12 @@ class LockStepSpinner:
         except Exception:  # noqa: BLE001 - binding changed: the executor alone still works
             self.wait_set = None
 
-    def _take_all(self, sub) -> int:
-        taken = 0
-        while True:
-            got = sub.handle.take_message(sub.msg_type, sub.raw)
-            if got is None:
-                return taken
-            sub.callback(got[0])
-            taken += 1
+    def _take_one(self, sub) -> bool:
+        got = sub.handle.take_message(sub.msg_type, sub.raw)
+        if got is None:
+            return False
+        sub.callback(got[0])
+        return True
 
     def spin_once(self, timeout_s: float) -> None:
         if self.wait_set is None:
@@ -176,15 +174,15 @@ class LockStepSpinner:
         if now >= self._next_housekeeping:
             self._next_housekeeping = now + self.housekeeping_s
             self.executor.spin_once(timeout_sec=0.0)
-        if sum(self._take_all(sub) for sub in self.hot):
-            return
+        # wait first and take one message per ready subscription: a take on an empty subscription costs
+        # as much as a take that returns a message, and the wait returns at once while data is queued
         ws = self.wait_set
         ws.clear_entities()
         for sub in self.hot:
             ws.add_subscription(sub.handle)
         ws.wait(int(min(timeout_s, self.housekeeping_s) * 1e9))
         for pointer in ws.get_ready_entities('subscription'):
-            self._take_all(self.by_pointer[pointer])
+            self._take_one(self.by_pointer[pointer])
 
     def shutdown(self) -> None:
         self.executor.shutdown()
