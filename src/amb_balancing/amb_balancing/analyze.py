@@ -35,6 +35,8 @@ from typing import Any, Sequence
 
 import numpy as np
 
+from amb_plant.reporting import jsonable
+
 from amb_balancing import bag_io
 from amb_balancing import harmonics as hm
 
@@ -363,7 +365,7 @@ def plots(results: Sequence[dict[str, Any]], labels: Sequence[str], outdir: str 
     return files
 
 
-def _jsonable(res: dict[str, Any]) -> dict[str, Any]:
+def _public_fields(res: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in res.items() if not k.startswith('_')}
 
 
@@ -403,18 +405,18 @@ def main(argv: Sequence[str] | None = None) -> int:
         print(f'analyze: error: {exc}', file=sys.stderr)
         return 2
     print(markdown(before))
-    out: dict[str, Any] = {'result': _jsonable(before)}
+    out: dict[str, Any] = {'result': _public_fields(before)}
     if after is not None:
         print(markdown(after))
         cmp = compare(before, after)
         print(markdown_compare(cmp, orders))
-        out['after'] = _jsonable(after)
+        out['after'] = _public_fields(after)
         out['compare'] = cmp
     n_msgs = sum(len(v) for v in data.values())
     out['analysis_s'] = time.monotonic() - t_start
     print(f'analysed {n_msgs} messages in {out["analysis_s"]:.2f} s', file=sys.stderr)
     if a.json:
-        Path(a.json).write_text(json.dumps(out, indent=1))
+        Path(a.json).write_text(json.dumps(jsonable(out), indent=1, allow_nan=False))
     if a.plots:
         res = [before] + ([after] if after is not None else [])
         labels = ['before', 'after'] if after is not None else ['']

@@ -37,6 +37,8 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
+from amb_plant.reporting import jsonable
+
 from amb_balancing import balancing as bal
 
 MASS_RE = re.compile(r'^\s*([0-9.eE+-]+)\s*(mg|g|kg)?\s*@\s*([0-9.eE+-]+)\s*(deg|rad)?\s*$')
@@ -60,8 +62,6 @@ class InProcessRig:
 
     def __init__(self, profile, masses=(), runout=(), seed: int = 0, settle_s: float = 0.3,
                  canceller_time_constant_s: float = 0.02, plugin_source: str = 'auto'):
-        from amb_plant.simulator import RunoutHarmonic, UnbalanceMass  # noqa: F401 (types)
-
         self.profile = profile
         self.masses = list(masses)
         self.runout = list(runout)
@@ -505,20 +505,6 @@ def run_graph(args) -> dict:
     return out
 
 
-def _jsonable(o):
-    if isinstance(o, dict):
-        return {str(k): _jsonable(v) for k, v in o.items()}
-    if isinstance(o, (list, tuple)):
-        return [_jsonable(v) for v in o]
-    if isinstance(o, complex):
-        return {'re': o.real, 'im': o.imag}
-    if isinstance(o, np.generic):
-        return o.item()
-    if isinstance(o, np.ndarray):
-        return _jsonable(o.tolist())
-    return o
-
-
 def build_parser() -> argparse.ArgumentParser:
     ap = argparse.ArgumentParser(prog='balance_scenario', description=__doc__.split('\n')[0])
     ap.add_argument('--profile', default='thesis_compressor')
@@ -559,7 +545,7 @@ def main(argv=None) -> int:
         return 2
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as fh:
-            json.dump(_jsonable(out), fh, indent=1)
+            json.dump(jsonable(out), fh, indent=1, allow_nan=False)
     return 0
 
 

@@ -60,7 +60,8 @@ from amb_interfaces.srv import AttachMass  # noqa: E402
 from amb_plant.profiles import ProfileError, load_profile  # noqa: E402
 
 from amb_balancing import balancing as bal  # noqa: E402
-from amb_balancing.balance_scenario import _jsonable, balance_without_trial_weights  # noqa: E402
+from amb_balancing.balance_scenario import balance_without_trial_weights  # noqa: E402
+from amb_plant.reporting import jsonable  # noqa: E402
 from amb_balancing.harmonics import unwrapped_angle  # noqa: E402
 
 BALANCING_DEFAULTS = {
@@ -420,7 +421,7 @@ class BalancingNode(Node):
         saved, self.saved_controller = self.saved_controller, None
         try:
             self._set_controller(saved)
-            self.get_logger().info(f'controller restored: ' + ', '.join(f'{p.name} = {p.value}' for p in saved))
+            self.get_logger().info('controller restored: ' + ', '.join(f'{p.name} = {p.value}' for p in saved))
         except bal.BalancingRefused as exc:
             self.get_logger().error(f'could not restore the controller: {exc.reason}')
 
@@ -537,7 +538,7 @@ class BalancingNode(Node):
         path = self.params['result_file']
         if path:
             with open(path, 'w', encoding='utf-8') as stream:
-                json.dump(_jsonable(out), stream, indent=1)
+                json.dump(jsonable(out), stream, indent=1, allow_nan=False)
 
     # ------------------------------------------------------------------------------------ main
     def run(self) -> int:

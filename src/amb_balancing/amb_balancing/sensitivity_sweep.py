@@ -34,6 +34,8 @@ from pathlib import Path
 
 import numpy as np
 
+from amb_plant.reporting import jsonable
+
 from amb_plant.profiles import ProfileError, load_profile, profile_to_parameters
 from amb_balancing import sensitivity as sens
 
@@ -250,8 +252,9 @@ def main(argv=None) -> int:
             print(f'plot: {path}')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump({'profile': profile.name, 'speed_hz': args.speed_hz, 'f_max_hz': f_max,
-                       'analytic': analytic, 'channels': [s.as_dict() for s in sweeps]}, stream, indent=2)
+            json.dump(jsonable({'profile': profile.name, 'speed_hz': args.speed_hz, 'f_max_hz': f_max,
+                                'analytic': analytic, 'channels': [s.as_dict() for s in sweeps]}),
+                      stream, indent=2, allow_nan=False)
     return 0
 
 

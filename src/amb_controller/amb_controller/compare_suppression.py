@@ -57,6 +57,7 @@ from typing import Any, Mapping
 import numpy as np
 
 from amb_plant.profiles import RigProfile, load_profile, load_yaml
+from amb_plant.reporting import jsonable
 from amb_plant.simulator import Disturbances, PlantSimulator
 from amb_controller.closed_loop import run_closed_loop
 from amb_controller.core import ControllerCore
@@ -521,7 +522,8 @@ def main(argv=None) -> int:
     print(markdown_table(results, profile, speed))
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump({'profile': profile.name, 'speed_hz': speed, 'results': results}, stream, indent=2)
+            json.dump(jsonable({'profile': profile.name, 'speed_hz': speed, 'results': results}), stream, indent=2,
+                      allow_nan=False)
     if args.plots:
         _plots(results, scenario, profile, args.plots)
     return 0

@@ -46,6 +46,8 @@ import sys
 from dataclasses import dataclass, field, asdict
 
 import numpy as np
+
+from amb_plant.reporting import jsonable
 import control as ct
 
 SETTLING_BAND = 0.05  # seed 003 eq 4: t_s = 3/(ζ ω_n) ↔ 5 % envelope
@@ -491,7 +493,7 @@ def report(plant: AxisPlant, overshoot: float, settling_s: float, static_error: 
         out['compensators'][title] = {'gain_a_per_m': comp.gain_a_per_m, 'zero_rad_s': comp.zero_rad_s,
                                       'pole_rad_s': comp.pole_rad_s, 'method': comp.method,
                                       'lag_time_constant_s': comp.lag_time_constant_s, 'lag_alpha': comp.lag_alpha,
-                                      'info': comp.info, 'closed_loop': _jsonable(res)}
+                                      'info': comp.info, 'closed_loop': jsonable(res)}
     if control_rate_hz is not None:
         cd = discrete_controller(d['lead'], control_rate_hz, prewarp_rad_s=abs(dp['p_a']))
         co = discrete_coefficients(cd)
@@ -503,18 +505,6 @@ def report(plant: AxisPlant, overshoot: float, settling_s: float, static_error: 
           'σp used to place P_A; the pre-filter F(s) (see `prefilter`) cancels that zero and the real '
           'closed-loop pole. Disturbance (force) rejection is set by the loop itself and is unaffected.', '']
     return '\n'.join(L), out, d
-
-
-def _jsonable(obj):
-    if isinstance(obj, dict):
-        return {k: _jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple, np.ndarray)):
-        return [_jsonable(v) for v in obj]
-    if isinstance(obj, complex) or isinstance(obj, np.complexfloating):
-        return [float(obj.real), float(obj.imag)]
-    if isinstance(obj, (np.floating, np.integer, np.bool_)):
-        return obj.item()
-    return obj
 
 
 def make_plots(plant: AxisPlant, d: dict, plots_dir: str, control_rate_hz=None, delay_samples=1) -> list[str]:
@@ -620,7 +610,7 @@ def main(argv=None) -> int:
             print(f'wrote {fn}')
     if a.json:
         with open(a.json, 'w') as fh:
-            json.dump(_jsonable(out), fh, indent=2)
+            json.dump(jsonable(out), fh, indent=2, allow_nan=False)
         print(f'wrote {a.json}')
     return 0
 

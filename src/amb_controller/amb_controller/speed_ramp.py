@@ -57,6 +57,8 @@ import time
 
 import numpy as np
 
+from amb_plant.reporting import jsonable
+
 from amb_plant.profiles import load_profile
 from amb_plant.simulator import Disturbances, PlantSimulator, SpeedSchedule
 from amb_controller.core import ControllerCore
@@ -705,7 +707,7 @@ def main(argv=None):
         _plots(result, a.plots)
     if a.json:
         with open(a.json, 'w', encoding='utf-8') as fh:
-            json.dump({k: v for k, v in result.items() if not k.startswith('_')}, fh, indent=2, default=float)
+            json.dump(jsonable({k: v for k, v in result.items() if not k.startswith('_')}), fh, indent=2, allow_nan=False)
     return 0 if result.get('ok', True) else 1
 
 
