@@ -30,7 +30,7 @@ def _scenario(tmp_path: Path, result_file: Path, method: str = 'zorc') -> Path:
     params.update({'method': method, 'revolutions': 20, 'settle_s': 0.15, 'attach': True,
                    'auto_start_s': 0.1, 'result_file': str(result_file), 'timeout_s': 60.0})
     doc = {'scenario': {
-        'name': 'balancing_node_test', 'profile': 'thesis_compressor', 'duration_s': 0.55, 'seed': 0,
+        'name': 'balancing_node_test', 'profile': 'thesis_compressor', 'duration_s': 0.9, 'seed': 0,
         'initial_state': 'centred',
         'disturbances': {
             'masses': [{'plane': p, 'mass_kg': m * 1e-6, 'angle_deg': a} for p, (m, a) in TRUTH.items()],
@@ -83,7 +83,7 @@ def test_graph_identifies_and_attaches(ros_env, tmp_path, ros_exe):
     ctrl_log = logs['controller_node.log']
     assert 'mode now pid+zorc' in ctrl_log and re.search(r'mode now pid\s*$', ctrl_log, re.M), ctrl_log[-2000:]
     summary = json.loads((run_dir / 'plant_summary.json').read_text())
-    assert not summary['interrupted'] and summary['steps'] == round(0.55 * 12500)
+    assert not summary['interrupted'] and summary['steps'] == round(0.9 * 12500)
 
     # bag mode on the recording of the same run, over the capture window: the same identification
     t0, t1 = res['captures'][0]['window_s']

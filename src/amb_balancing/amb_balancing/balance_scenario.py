@@ -430,7 +430,10 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     params.update({'method': args.method, 'revolutions': int(args.revolutions), 'settle_s': settle_s,
                    'attach': True, 'auto_start_s': start_s, 'result_file': result_file, 'timeout_s': 60.0,
                    'exit_after_run': False})
-    duration = start_s + settle_s + (args.revolutions + 1) / args.speed_hz + 0.1
+    # the switch to zero-current control goes through the controller's parameter service while the plant
+    # keeps stepping, so it lands some wall-clock-dependent number of steps late (~700 seen, more on a
+    # loaded machine): leave half a second of simulated time for it
+    duration = start_s + settle_s + (args.revolutions + 1) / args.speed_hz + 0.6
     doc = {'scenario': {
         'name': 'balance_scenario_graph', 'profile': resolve_profile_path(args.profile), 'duration_s': duration,
         'seed': int(args.seed), 'initial_state': 'centred',
