@@ -85,7 +85,8 @@ class RunStatistics:
         # settling is judged at standstill, before unbalance and runout set the rotor orbiting
         if self.spin_start_step is None and np.max(np.abs(measured[:4])) > self.tolerance_m:
             self.last_outside_step = step
-        if self.liftoff_step is not None:
+        if self.spin_start_step is not None:
+            # the at-speed behaviour (lift-off itself starts at the backup clearance by definition)
             self.max_true_radial_m = max(self.max_true_radial_m, float(np.max(np.abs(true[:4]))))
             self.max_abs_current_a = max(self.max_abs_current_a, float(np.max(np.abs(currents))))
 
@@ -108,9 +109,10 @@ class RunStatistics:
             'spin_start_s': None if self.spin_start_step is None else self.spin_start_step * self.period_s,
             'settle_tolerance_m': self.tolerance_m,
             'touchdowns_after_liftoff': self.touchdowns_after_liftoff,
-            'max_true_radial_after_liftoff_m': self.max_true_radial_m,
-            'max_abs_current_after_liftoff_a': self.max_abs_current_a,
+            'max_true_radial_while_spinning_m': self.max_true_radial_m if self.spin_start_step is not None else None,
+            'max_abs_current_while_spinning_a': self.max_abs_current_a if self.spin_start_step is not None else None,
             'saturation_events': self.saturations,
+            'backup_clearance_m': self.clearance_m,
         }
 
 

@@ -207,9 +207,10 @@ def format_report(scenario: Scenario, result: dict) -> str:
               f'(at standstill) from | {fmt(s.get("settle_time_s"), 1e3, " ms", 1)} (limit {settle_limit * 1e3:.0f} ms) |',
               f'| spin-up starts | {fmt(s.get("spin_start_s"), 1e3, " ms", 1)} |',
               f'| touchdowns after lift-off | {s.get("touchdowns_after_liftoff")} |',
-              f'| max true radial displacement after lift-off | '
-              f'{fmt(s.get("max_true_radial_after_liftoff_m"), 1e6, " um", 1)} |',
-              f'| max coil current after lift-off | {fmt(s.get("max_abs_current_after_liftoff_a"), unit=" A")} |',
+              f'| max true radial displacement (any axis) while spinning | '
+              f'{fmt(s.get("max_true_radial_while_spinning_m"), 1e6, " um", 1)} '
+              f'(backup clearance {fmt(s.get("backup_clearance_m"), 1e6, " um", 0)}) |',
+              f'| max coil current while spinning | {fmt(s.get("max_abs_current_while_spinning_a"), unit=" A")} |',
               f'| saturation events | {s.get("saturation_events")} |',
               f'| lock-step rate | {fmt(s.get("steps_per_s"), digits=0)} steps/s '
               f'(wall {fmt(result.get("wall_time_s"), unit=" s", digits=1)}) |',
