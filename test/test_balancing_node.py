@@ -123,7 +123,7 @@ def test_check_graph_ready_refusals_with_reasons():
     cases = [
         (dict(ok, last_step=-1, last_angle_step=-1, speed_hz=None), 'no_displacement', 'amb/displacement'),
         (dict(ok, last_angle_step=-1, speed_hz=None), 'no_angle', 'no rotor angle'),
-        (dict(ok, last_angle_step=900), 'no_angle', 'not arriving'),                 # angle stopped 100 steps ago
+        (dict(ok, last_step=5000, last_angle_step=2000), 'no_angle', 'not arriving'),   # stopped 3000 steps ago
         (dict(ok, in_contact=True), 'touchdown', 'backup bearings'),
         (dict(ok, speed_hz=0.0), 'no_speed', 'must spin'),
         (dict(ok, speed_hz=bal.rigid_body_modes(p)[0][0]), 'resonance', 'rigid-body resonance'),
@@ -209,7 +209,8 @@ def test_balance_scenario_graph_mode(ros_env, tmp_path):
     assert data['mode'] == 'graph' and data['graph_result']['ok']
     for plane, (mass_mg, angle_deg) in TRUTH.items():
         ident = data['identified'][plane]
-        # no runout compensation on the graph: 0.5 µm of 1× runout biases it by a few per cent
-        assert abs(ident['mass_mg'] / mass_mg - 1.0) < 0.10 and _angle_err_deg(ident['angle_deg'], angle_deg) < 5.0
-    assert max(data['residual_ratio'].values()) < 0.10
+        # slow-roll runout compensation on the graph: balancing_node takes the rotor down to 30 Hz and back
+        assert abs(ident['mass_mg'] / mass_mg - 1.0) < 0.02 and _angle_err_deg(ident['angle_deg'], angle_deg) < 2.0
+    assert data['graph_result']['compensation'] == 'slow_roll'
+    assert max(data['residual_ratio'].values()) < 0.05
     assert [a['plane'] for a in data['graph_result']['attached']] == ['A', 'B']

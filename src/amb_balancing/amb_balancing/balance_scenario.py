@@ -23,8 +23,8 @@ are shared.
 ``--graph`` runs the zero-current procedure on the ROS graph instead: a scenario (the profile, the masses,
 the runout, a constant speed) is written to a temporary run directory and run with
 ``amb_plant.run_scenario`` with ``balancing_node`` as an extra node (auto-started, ``attach`` true); the
-node's result file is read back and the same report printed.  The graph cannot change the plant's speed,
-so only ``--compensation none`` is available there (the report says so) and there is no sweep.
+node's result file is read back and the same report printed.  ``--compensation slow_roll`` works there too
+(balancing_node commands the plant's motor down to the slow-roll speed and back); no sweep in the graph.
 """
 from __future__ import annotations
 
@@ -427,13 +427,19 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     result_file = os.path.join(run_dir, 'balancing_result.json')
     params = profile_to_parameters(load_profile_for_graph(args.profile))
     start_s, settle_s = 0.1, 0.15
+    compensation = graph_compensation(args)
+    rate_hz_s = 500.0
     params.update({'method': args.method, 'revolutions': int(args.revolutions), 'settle_s': settle_s,
                    'attach': True, 'auto_start_s': start_s, 'result_file': result_file, 'timeout_s': 60.0,
-                   'exit_after_run': False})
+                   'exit_after_run': False, 'compensation': compensation, 'slow_roll_hz': float(args.slow_roll_hz),
+                   'speed_rate_hz_s': rate_hz_s})
     # the switch to zero-current control goes through the controller's parameter service while the plant
     # keeps stepping, so it lands some wall-clock-dependent number of steps late (~700 seen, more on a
     # loaded machine): leave half a second of simulated time for it
     duration = start_s + settle_s + (args.revolutions + 1) / args.speed_hz + 0.6
+    if compensation == 'slow_roll':     # down to the slow roll, its PID capture, and back up
+        duration += (2 * abs(args.speed_hz - args.slow_roll_hz) / rate_hz_s + settle_s
+                     + (10 + 1) / args.slow_roll_hz + 0.6)
     doc = {'scenario': {
         'name': 'balance_scenario_graph', 'profile': resolve_profile_path(args.profile), 'duration_s': duration,
         'seed': int(args.seed), 'initial_state': 'centred',
@@ -464,6 +470,13 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     return res
 
 
+def graph_compensation(args) -> str:
+    """The graph's runout compensation: slow roll or none (two-speed needs a second zero-current run)."""
+    if args.compensation == 'two_speed':
+        raise bal.BalancingRefused('--graph supports --compensation slow_roll or none', 'graph_compensation')
+    return args.compensation
+
+
 def load_profile_for_graph(name):
     from amb_plant.profiles import load_profile, resolve_profile_path
     return load_profile(resolve_profile_path(name))
@@ -477,8 +490,9 @@ def run_graph(args) -> dict:
     r = profile.correction_radius_m
     masses, runout = _disturbances(args, r)
     truth = bal.Unbalance.from_masses(masses)
+    compensation = graph_compensation(args)
     print(f'profile {profile.name}; correction radius {r * 1e3:.1f} mm; speed {args.speed_hz:g} Hz; '
-          f'method {args.method}; on the ROS graph (balancing_node, runout compensation: none)')
+          f'method {args.method}; on the ROS graph (balancing_node, runout compensation: {compensation})')
     for p, u in zip('AB', truth.plane_kgm):
         print(f'  truth      {p}: {_fmt(u, r)}')
     res = _graph_run(args, profile, masses, runout, truth)
@@ -491,7 +505,7 @@ def run_graph(args) -> dict:
            'truth': truth.as_dict(r), 'identified': ident.as_dict(r), 'correction': corr.as_dict(),
            'correction_rounded': rounded.as_dict(), 'graph_result': res}
     for p, u in zip('AB', ident.plane_kgm):
-        print(f'  identified {p}: {_fmt(u, r)}   (none compensation, thesis eq 4.38; graph)')
+        print(f'  identified {p}: {_fmt(u, r)}   ({compensation} compensation; graph)')
     for p, (m, a) in zip('AB', corr.per_plane()):
         print(f'  correction {p}: {m * 1e6:8.1f} mg ∠ {math.degrees(a):7.1f}°')
     print('  rounded:    ' + ', '.join(f'{p} {m * 1e6:.0f} mg∠{math.degrees(a):.0f}°' for p, m, a in rounded.masses))

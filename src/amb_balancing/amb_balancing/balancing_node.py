@@ -25,9 +25,9 @@ actually recorded are fitted and counted) refuse as well.
 std_srvs is not available in this environment, so the trigger is the parameter ``start`` (not a Trigger
 service); the parameter set is rejected with the reason while a run is in progress.
 
-Runout compensation: the graph cannot change the plant's speed schedule, so only ``compensation: none``
-(thesis eq 4.38, runout neglected) is available on the graph; slow-roll / two-speed compensation is in the
-in-process ``balance_scenario``.
+Runout compensation (``compensation``): ``none`` (thesis eq 4.38, runout neglected) or ``slow_roll``: the
+node commands the plant's motor (its ``speed.command_hz`` parameter) down to ``slow_roll_hz`` for a PID
+capture, then back (the same procedure as in-process ``balance_scenario``).
 
 Bag mode: ``-p bag:=<dir>`` reads a recording (amb_balancing.bag_io) made under zero-current control,
 takes the last ``revolutions`` whole revolutions of ``bag_window_s`` ('t0:t1', default the whole bag),
@@ -77,6 +77,10 @@ BALANCING_DEFAULTS = {
     'margin': 0.2,                    # resonance margin of balancing.check_speed
     'speed_tolerance': 0.01,          # relative speed change allowed during the capture
     'controller_node': 'controller_node',
+    'plant_node': 'plant_node',       # whose speed.command_hz brings the rig to a capture's speed
+    'speed_rate_hz_s': 500.0,         # ramp rate of those speed commands [Hz/s]
+    'compensation': 'none',           # runout compensation: none | slow_roll (a PID capture at slow_roll_hz)
+    'slow_roll_hz': 30.0,
     'rotor_angle_topic': 'amb/rotor_angle',   # where the rotor angle arrives (a remap without --ros-args)
     'timeout_s': 20.0,                # wall time without graph progress (or a service answer) before refusing
     'result_file': '',                # JSON summary of the last run (result or refusal)
@@ -92,12 +96,14 @@ DISP_FIELDS = ('x_sa_m', 'x_sb_m', 'y_sa_m', 'y_sb_m', 'z_m')
 
 
 def check_graph_ready(profile, *, last_step: int, last_angle_step: int, in_contact: bool,
-                      speed_hz: float | None, margin: float = 0.2, max_angle_lag_steps: int = 50,
+                      speed_hz: float | None, margin: float = 0.2, max_angle_lag_steps: int = 2500,
                       angle_topic: str = 'amb/rotor_angle') -> float:
     """The node's refusals before a run, without ROS; returns the running speed [Hz].
 
     Raises :class:`balancing.BalancingRefused` (codes no_displacement, no_angle, touchdown, no_speed,
-    resonance) with the reason.
+    resonance) with the reason.  The angle counts as arriving while it lags the displacement by at most
+    ``max_angle_lag_steps``: on a loaded machine the executor serves one topic's callbacks behind another's
+    (~100 steps seen), so only a much longer silence means the encoder has stopped.
     """
     if last_step < 0:
         raise bal.BalancingRefused('no amb/displacement has arrived: the graph is not running', 'no_displacement')
@@ -130,12 +136,15 @@ class GraphRig:
         rate = node.profile.control_rate_hz
         current = node.speed_hz
         tol = node.params['speed_tolerance']
-        if current is None or abs(current - speed_hz) > tol * max(speed_hz, 1e-9):
-            raise bal.BalancingRefused(f'the graph runs at {current} Hz, not the requested {speed_hz:g} Hz '
-                                       '(balancing_node cannot change the plant speed)', 'speed_mismatch')
+        if current is None:
+            raise bal.BalancingRefused('no rotor speed known yet (no rotor angle)', 'no_angle')
+        if abs(current - speed_hz) > tol * max(speed_hz, 1e-9):
+            node.bring_to_speed(speed_hz)
         zero_current = control in ('notch', 'zorc')
         if zero_current:
             node.switch_controller(control, speed_hz)
+        else:
+            node.restore_controller()      # a PID capture (slow roll) after a zero-current one
         settle = float(node.params['settle_s'] if settle_s is None else settle_s)
         switch_step = node.last_step
         n_settle = int(round(settle * rate))
@@ -149,8 +158,12 @@ class GraphRig:
         # never arrives (no rotor angle), stop 500 steps later and let capture_from_arrays refuse
         interrupted = None
         try:
+            # give up early only when a topic has not delivered anything of the window (no rotor angle):
+            # a topic that merely lags (the executor serves one callback at a time) is waited for
             node.spin_until(lambda: min(node.last_step, node.last_angle_step, node.last_current_step) >= last
-                            or node.last_step >= last + 500, f'the capture up to step {last}')
+                            or (node.last_step >= last + 500
+                                and min(node.last_angle_step, node.last_current_step) < first),
+                            f'the capture up to step {last}')
         except bal.BalancingRefused as exc:
             if exc.code not in ('timeout', 'stopped'):
                 raise
@@ -292,6 +305,7 @@ class BalancingNode(Node):
         self.create_subscription(PlantEvent, 'amb/plant_events', self._on_event, EVENT_QOS)
         self.attach_client = self.create_client(AttachMass, 'amb/attach_mass')
         self.param_client = AsyncParameterClient(self, str(params['controller_node']))
+        self.plant_client = AsyncParameterClient(self, str(params['plant_node']))
         self.add_on_set_parameters_callback(self._on_set_parameters)
 
     # --------------------------------------------------------------------------- configuration
@@ -304,7 +318,9 @@ class BalancingNode(Node):
         revs = params['revolutions']
         if isinstance(revs, bool) or not isinstance(revs, int) or revs < 1:
             raise ProfileError('revolutions', f'must be a whole number >= 1, got {revs!r}')
-        for name in ('settle_s', 'margin', 'speed_tolerance', 'timeout_s'):
+        if params['compensation'] not in ('none', 'slow_roll', 'two_speed'):
+            raise ProfileError('compensation', f"must be 'none', 'slow_roll' or 'two_speed', got {params['compensation']!r}")
+        for name in ('settle_s', 'margin', 'speed_tolerance', 'timeout_s', 'slow_roll_hz', 'speed_rate_hz_s'):
             v = params[name]
             if isinstance(v, bool) or not isinstance(v, (int, float)) or not math.isfinite(v) or v < 0.0:
                 raise ProfileError(name, f'must be a number >= 0, got {v!r}')
@@ -408,6 +424,21 @@ class BalancingNode(Node):
         self._set_controller([Parameter('suppression.method', value=method)])
         self.get_logger().info(f'{name}: suppression.method = {method} (zero-current control at {speed_hz:g} Hz)')
 
+    def bring_to_speed(self, speed_hz: float) -> None:
+        """Command the plant's motor to ``speed_hz`` (its ``speed.command_hz``) and wait until it runs there."""
+        name = str(self.params['plant_node'])
+        if not self.plant_client.services_are_ready():
+            self.spin_until(self.plant_client.services_are_ready, f'the parameter services of {name}', 5.0)
+        rate = float(self.params['speed_rate_hz_s'])
+        parameters = [Parameter('speed.command_rate_hz_s', value=rate), Parameter('speed.command_hz', value=float(speed_hz))]
+        resp = self._await(self.plant_client.set_parameters(parameters), f'{name}/set_parameters')
+        for p, r in zip(parameters, resp.results):
+            if not r.successful:
+                raise bal.BalancingRefused(f'{name} refused {p.name} = {p.value!r}: {r.reason}', 'speed_command')
+        self.get_logger().info(f'{name}: speed command {speed_hz:g} Hz at {rate:g} Hz/s')
+        self.spin_until(lambda: self.speed_hz is not None and abs(self.speed_hz - speed_hz) <= 1e-6 * max(speed_hz, 1.0),
+                        f'the rotor to reach {speed_hz:g} Hz')
+
     def _set_controller(self, parameters) -> None:
         name = str(self.params['controller_node'])
         resp = self._await(self.param_client.set_parameters(parameters), f'{name}/set_parameters')
@@ -456,7 +487,7 @@ class BalancingNode(Node):
                 # a rotor angle for the latest steps (the plant publishes it first)
                 wait_from = self.last_step
                 try:
-                    self.spin_until(lambda: self.last_angle_step >= wait_from or self.last_step > wait_from + 50,
+                    self.spin_until(lambda: self.last_angle_step >= wait_from or self.last_step > wait_from + 2500,
                                     'amb/rotor_angle')
                 except bal.BalancingRefused:
                     pass
@@ -466,11 +497,15 @@ class BalancingNode(Node):
                                           angle_topic=str(params['rotor_angle_topic']))
             else:
                 speed = rig.speed_hz
-            res = balance_without_trial_weights(rig, p, speed, str(params['method']), compensation='none',
+            res = balance_without_trial_weights(rig, p, speed, str(params['method']),
+                                                compensation=str(params['compensation']),
+                                                slow_roll_hz=float(params['slow_roll_hz']),
                                                 revolutions=int(params['revolutions']), ident=str(params['ident']),
                                                 holes=int(params['holes']),
                                                 mass_step_kg=float(params['mass_step_kg']),
                                                 margin=float(params['margin']))
+            if isinstance(rig, GraphRig) and self.speed_hz is not None and abs(self.speed_hz - speed) > 1e-6 * speed:
+                self.bring_to_speed(speed)       # back from the slow roll
             out.update(self._result(res, rig))
             self._publish(res)
             self._log_summary(res)

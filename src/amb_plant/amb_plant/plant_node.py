@@ -28,6 +28,7 @@ from amb_plant import ros_common
 from amb_plant.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp
 
 from rclpy.node import Node  # noqa: E402
+from rcl_interfaces.msg import SetParametersResult  # noqa: E402
 from rosgraph_msgs.msg import Clock  # noqa: E402
 from std_msgs.msg import UInt64  # noqa: E402
 
@@ -52,6 +53,8 @@ PLANT_DEFAULTS = {
     'trace_file': '',               # .npz of every published sample and received command
     'settle_tolerance_m': 5.0e-6,
     'displacement_subscribers': 1,  # start stepping once this many nodes subscribe amb/displacement
+    'speed.command_hz': -1.0,       # set while running: ramp to this speed (motor command); < 0: schedule only
+    'speed.command_rate_hz_s': 100.0,   # the ramp rate of a speed command [Hz/s]
 }
 
 RECORDER_READY = 2 ** 64 - 1     # amb_balancing.recorder_node's "subscribed, nothing written yet"
@@ -156,6 +159,8 @@ class PlantNode(Node):
         self.stats = RunStatistics(p.control_period_s, float(params['settle_tolerance_m']), p.backup_clearance_m)
         self.trace = {'step': [], 'displacement_m': [], 'true_displacement_m': [], 'currents_a': [],
                       'command_a': [], 'angle_rad': [], 'revolutions': [], 'speed_hz': []} if params['trace_file'] else None
+        self.pending_speed_command = None
+        self.add_on_set_parameters_callback(self._on_set_parameters)
         self.spinner = LockStepSpinner(self, [command_sub, progress_sub])
         self._messages = (RotorAngle(), Displacement(), Displacement(), CoilCurrents())
         self.clock_decimation = int(params['clock_decimation'])
@@ -169,6 +174,25 @@ class PlantNode(Node):
         self.recorder_ready = True
         if msg.data != RECORDER_READY:
             self.recorder_progress = max(self.recorder_progress, msg.data)
+
+    def _on_set_parameters(self, changes) -> SetParametersResult:
+        """A speed command (``speed.command_hz``) while running takes effect at the next step boundary."""
+        values = {p.name: p.value for p in changes}
+        if 'speed.command_hz' not in values and 'speed.command_rate_hz_s' not in values:
+            return SetParametersResult(successful=True)
+        target = values.get('speed.command_hz', self.params['speed.command_hz'])
+        rate = values.get('speed.command_rate_hz_s', self.params['speed.command_rate_hz_s'])
+        try:
+            if target >= 0.0:
+                self.plant.disturbances.speed.ramp_from(self.plant.time_s, float(target), float(rate))  # validate
+                if target >= 0.5 * self.profile.control_rate_hz:
+                    raise ProfileError('speed.command_hz', f'{target} Hz is above the Nyquist rate')
+        except (ProfileError, TypeError) as error:
+            return SetParametersResult(successful=False, reason=str(error))
+        self.params.update({'speed.command_hz': target, 'speed.command_rate_hz_s': rate})
+        if target >= 0.0:
+            self.pending_speed_command = (float(target), float(rate))
+        return SetParametersResult(successful=True)
 
     def _on_attach_mass(self, request, response):
         radius = request.radius_m if request.radius_m > 0.0 else self.profile.correction_radius_m
@@ -276,6 +300,11 @@ class PlantNode(Node):
             self._record(meas, self.command)
             self.plant.advance(self.command)
             self._publish_events()
+            if self.pending_speed_command is not None:
+                target, rate = self.pending_speed_command
+                self.pending_speed_command = None
+                self.plant.command_speed(target, rate)
+                self.get_logger().info(f'step {self.plant.step_index}: speed command {target:g} Hz at {rate:g} Hz/s')
         self.wall_time_s = time.monotonic() - start
         if self.recorder_window > 0:
             self._spin_until(lambda: self.recorder_progress >= self.n_steps - 1, timeout, 'the recorder to finish')

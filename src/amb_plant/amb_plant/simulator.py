@@ -96,6 +96,24 @@ class SpeedSchedule:
     def constant(cls, speed_hz: float) -> 'SpeedSchedule':
         return cls([0.0], [speed_hz])
 
+    def ramp_from(self, t_now: float, target_hz: float, rate_hz_s: float) -> 'SpeedSchedule':
+        """A schedule equal to this one up to ``t_now``, then ramping at ``rate_hz_s`` to ``target_hz``.
+
+        The angle stays continuous: the new schedule's angle at ``t_now`` is this one's.
+        """
+        if not (math.isfinite(target_hz) and target_hz >= 0.0):
+            raise ProfileError('speed.command_hz', f'must be a finite speed >= 0, got {target_hz!r}')
+        if not (math.isfinite(rate_hz_s) and rate_hz_s > 0.0):
+            raise ProfileError('speed.command_rate_hz_s', f'must be > 0, got {rate_hz_s!r}')
+        angle, omega, _ = self.evaluate(t_now)
+        now_hz = omega / TWO_PI
+        ramp_s = abs(target_hz - now_hz) / rate_hz_s
+        if t_now <= 0.0:
+            times, speeds = [0.0, max(ramp_s, 1e-9)], [now_hz, target_hz]
+        else:
+            times, speeds = [0.0, t_now, t_now + max(ramp_s, 1e-9)], [now_hz, now_hz, target_hz]
+        return SpeedSchedule(times, speeds, initial_angle_rad=angle - omega * t_now)
+
     def evaluate(self, t: float) -> tuple[float, float, float]:
         """(angle [rad, unwrapped], speed [rad/s], acceleration [rad/s²]) at time t."""
         j = self._last_segment
@@ -364,6 +382,14 @@ class PlantSimulator:
     @property
     def in_contact(self) -> bool:
         return any(self._contact.values())
+
+    def command_speed(self, target_hz: float, rate_hz_s: float) -> None:
+        """From the current step on, ramp the rotor speed to ``target_hz`` at ``rate_hz_s`` (motor command)."""
+        if target_hz >= 0.5 * self.profile.control_rate_hz:
+            raise ProfileError('speed.command_hz', f'{target_hz} Hz is above the Nyquist rate of the control loop')
+        self.disturbances.speed = self.disturbances.speed.ramp_from(self.time_s, target_hz, rate_hz_s)
+        self._constant_omega = None
+        self._ramp_low = None
 
     @staticmethod
     def warm_up(profile: RigProfile) -> None:

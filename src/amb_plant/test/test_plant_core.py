@@ -231,3 +231,30 @@ def test_attached_mass_adds_its_unbalance_force(thesis):
     assert complex(*u) == pytest.approx(1e-3 * 0.025 * complex(math.cos(0.3), math.sin(0.3)))
     plant.attach_mass(UnbalanceMass('B', -1e-3, 0.3, 0.025))
     assert np.allclose(plant._unbalance_force, 0.0, atol=1e-18)
+
+
+def test_speed_command_ramps_from_the_current_state_with_a_continuous_angle():
+    schedule = SpeedSchedule([0.0, 1.0], [0.0, 100.0])
+    angle_before, omega_before, _ = schedule.evaluate(2.0)
+    new = schedule.ramp_from(2.0, 30.0, 35.0)          # 100 -> 30 Hz in 2 s
+    angle_after, omega_after, alpha = new.evaluate(2.0)
+    assert angle_after == pytest.approx(angle_before, rel=1e-12)
+    assert omega_after == pytest.approx(omega_before)
+    angle, omega, alpha = new.evaluate(3.0)
+    assert omega == pytest.approx(TWO_PI * 65.0) and alpha == pytest.approx(-TWO_PI * 35.0)
+    assert angle == pytest.approx(angle_before + TWO_PI * (100.0 + 65.0) / 2.0)
+    assert new.evaluate(10.0)[1] == pytest.approx(TWO_PI * 30.0)
+    with pytest.raises(Exception, match='speed.command_rate_hz_s'):
+        schedule.ramp_from(2.0, 30.0, 0.0)
+
+
+def test_plant_speed_command_applies_at_the_current_step(thesis):
+    plant = PlantSimulator(ideal_sensors(thesis), Disturbances(speed=SpeedSchedule.constant(250.0)),
+                           initial_state='centred')
+    for _ in range(100):
+        plant.advance(np.zeros(5))
+    plant.command_speed(30.0, 1000.0)
+    assert plant.measure().speed_hz == pytest.approx(250.0)
+    for _ in range(int(0.25 * thesis.control_rate_hz)):
+        plant.advance(np.zeros(5))
+    assert plant.measure().speed_hz == pytest.approx(30.0)
