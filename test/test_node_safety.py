@@ -129,3 +129,18 @@ def test_stale_displacement_gives_zero_current_and_a_reason(controller):
     assert stale.fault and (stale.i_xa_a, stale.i_ya_a) == (0.0, 0.0)
     assert plant.spin_until(lambda: any(s.fault and 'stale' in s.reason for s in plant.statuses))
     assert proc.poll() is None     # it keeps running, safe, and says why
+
+
+def test_reset_fault_parameter_clears_the_latch(controller):
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    plant, _ = controller
+    plant.send(0, 1e-5)
+    assert plant.send(1, math.nan).fault
+    assert plant.send(2, 1e-5).fault                 # latched
+    client = AsyncParameterClient(plant.node, 'controller_node')
+    assert plant.spin_until(client.services_are_ready)
+    future = client.set_parameters([Parameter('reset_fault', value=True)])
+    assert plant.spin_until(future.done) and future.result().results[0].successful
+    healthy = plant.send(3, 1e-5)
+    assert not healthy.fault
