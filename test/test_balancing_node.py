@@ -148,7 +148,7 @@ def _refusal_scenario(tmp_path: Path, result_file: Path, *, speed_hz=250.0, mass
 
     params = profile_to_parameters(load_profile(resolve_profile_path('thesis_compressor')))
     params.update({'method': 'zorc', 'revolutions': 20, 'settle_s': 0.02, 'auto_start_s': 0.02,
-                   'result_file': str(result_file), 'timeout_s': 60.0})
+                   'switch_lead_steps': 100, 'result_file': str(result_file), 'timeout_s': 60.0})
     params.update(node_params or {})
     doc = {'scenario': {
         'name': 'balancing_refusal_test', 'profile': 'thesis_compressor', 'duration_s': duration_s, 'seed': 0,
@@ -214,3 +214,10 @@ def test_balance_scenario_graph_mode(ros_env, tmp_path):
     assert data['graph_result']['compensation'] == 'slow_roll'
     assert max(data['residual_ratio'].values()) < 0.05
     assert [a['plane'] for a in data['graph_result']['attached']] == ['A', 'B']
+    # every change the node makes (controller switches, speed commands) is scheduled on a simulated-time
+    # step, so the lock-step graph repeats exactly however long the service calls take
+    again = tmp_path / 'again.json'
+    assert bs.main(['--graph', '--method', 'zorc', '--json', str(again), '--run-dir', str(tmp_path / 'g2')]) == 0
+    repeat = json.loads(again.read_text())
+    assert repeat['graph_result']['identified_kgm'] == data['graph_result']['identified_kgm']
+    assert repeat['graph_result']['capture'] == data['graph_result']['capture']

@@ -79,6 +79,9 @@ BALANCING_DEFAULTS = {
     'controller_node': 'controller_node',
     'plant_node': 'plant_node',       # whose speed.command_hz brings the rig to a capture's speed
     'speed_rate_hz_s': 500.0,         # ramp rate of those speed commands [Hz/s]
+    'switch_lead_steps': 2500,        # controller switches and speed commands are scheduled this many steps
+                                      # ahead (switch_at_step / speed.command_at_step), so they land on a
+                                      # known step whatever the service latency: the run is deterministic
     'compensation': 'none',           # runout compensation: none | slow_roll (a PID capture at slow_roll_hz)
     'slow_roll_hz': 30.0,
     'rotor_angle_topic': 'amb/rotor_angle',   # where the rotor angle arrives (a remap without --ros-args)
@@ -142,11 +145,12 @@ class GraphRig:
             node.bring_to_speed(speed_hz)
         zero_current = control in ('notch', 'zorc')
         if zero_current:
-            node.switch_controller(control, speed_hz)
+            switch_step = node.switch_controller(control, speed_hz)
         else:
-            node.restore_controller()      # a PID capture (slow roll) after a zero-current one
+            switch_step = node.restore_controller()      # a PID capture (slow roll) after a zero-current one
+        if switch_step is None:                            # nothing to switch: settle from a scheduled step
+            switch_step = node._effective_step(node._scheduled_step())
         settle = float(node.params['settle_s'] if settle_s is None else settle_s)
-        switch_step = node.last_step
         n_settle = int(round(settle * rate))
         n_capture = int(math.ceil((revolutions + 0.02) / speed_hz * rate)) + 2
         first = switch_step + n_settle + 1
@@ -169,6 +173,7 @@ class GraphRig:
                 raise
             interrupted = exc      # the graph ended or stalled mid-capture: count what was recorded
         node.record_window = None
+        node.schedule_base = max(node.schedule_base, last)
         steps = np.arange(first, last + 1)
         disp = np.array([node.rec_disp.get(k, [np.nan] * 5) for k in steps])
         curr = np.array([node.rec_curr.get(k, [np.nan] * 5) for k in steps])
@@ -295,6 +300,8 @@ class BalancingNode(Node):
         self.in_contact = False
         self.busy = False
         self.requested = False
+        self.auto_trigger_step = None
+        self.schedule_base = 0
         self.auto_done = False
         self.runs = 0
         if params['bag']:
@@ -359,6 +366,7 @@ class BalancingNode(Node):
             self.auto_done = True
             if not self.busy:
                 self.requested = True
+                self.auto_trigger_step = msg.step   # a simulated-time origin for the run's schedule
 
     def _on_angle(self, msg: RotorAngle) -> None:
         self.last_angle_step = max(self.last_angle_step, msg.step)
@@ -405,7 +413,7 @@ class BalancingNode(Node):
         self.spin_until(done, what)
         return future.result()
 
-    def switch_controller(self, method: str, speed_hz: float) -> None:
+    def switch_controller(self, method: str, speed_hz: float) -> int:
         """Set the controller's suppression.method; only that parameter is touched (see the note below)."""
         name = str(self.params['controller_node'])
         if not self.param_client.services_are_ready():
@@ -421,8 +429,10 @@ class BalancingNode(Node):
             if design and not any(abs(speed_hz - f) <= 0.02 * f for f in design):
                 self.get_logger().warning(f'{name}: suppression.design_speeds_hz = {design} does not contain the '
                                           f'running speed {speed_hz:.1f} Hz; the {method} gain was checked there only')
-        self._set_controller([Parameter('suppression.method', value=method)])
-        self.get_logger().info(f'{name}: suppression.method = {method} (zero-current control at {speed_hz:g} Hz)')
+        at = self._set_controller([Parameter('suppression.method', value=method)])
+        self.get_logger().info(f'{name}: suppression.method = {method} from step {at} '
+                               f'(zero-current control at {speed_hz:g} Hz)')
+        return at
 
     def bring_to_speed(self, speed_hz: float) -> None:
         """Command the plant's motor to ``speed_hz`` (its ``speed.command_hz``) and wait until it runs there."""
@@ -430,31 +440,59 @@ class BalancingNode(Node):
         if not self.plant_client.services_are_ready():
             self.spin_until(self.plant_client.services_are_ready, f'the parameter services of {name}', 5.0)
         rate = float(self.params['speed_rate_hz_s'])
-        parameters = [Parameter('speed.command_rate_hz_s', value=rate), Parameter('speed.command_hz', value=float(speed_hz))]
+        at = self._scheduled_step()
+        parameters = [Parameter('speed.command_at_step', value=at), Parameter('speed.command_rate_hz_s', value=rate),
+                      Parameter('speed.command_hz', value=float(speed_hz))]
         resp = self._await(self.plant_client.set_parameters(parameters), f'{name}/set_parameters')
         for p, r in zip(parameters, resp.results):
             if not r.successful:
                 raise bal.BalancingRefused(f'{name} refused {p.name} = {p.value!r}: {r.reason}', 'speed_command')
-        self.get_logger().info(f'{name}: speed command {speed_hz:g} Hz at {rate:g} Hz/s')
+        effective = self._effective_step(at)
+        self.get_logger().info(f'{name}: speed command {speed_hz:g} Hz at {rate:g} Hz/s from step {effective}')
+        start_hz = self.speed_hz
         self.spin_until(lambda: self.speed_hz is not None and abs(self.speed_hz - speed_hz) <= 1e-6 * max(speed_hz, 1.0),
                         f'the rotor to reach {speed_hz:g} Hz')
+        ramp_steps = int(math.ceil(abs(speed_hz - start_hz) / rate * self.profile.control_rate_hz))
+        self.schedule_base = effective + ramp_steps + 1
 
-    def _set_controller(self, parameters) -> None:
+    def _scheduled_step(self) -> int:
+        """The step of the next scheduled change: ``switch_lead_steps`` after the previous milestone.
+
+        Milestones are simulated-time facts (the auto-start step, a capture's last step, the step a speed
+        ramp ends), never the step the node happens to have seen, so a lock-step run repeats exactly.
+        """
+        at = self.schedule_base + int(self.params['switch_lead_steps'])
+        self.schedule_base = at
+        return at
+
+    def _effective_step(self, at: int) -> int:
+        """The step a scheduled change took effect at: ``at`` if the reply came in time, else (late) now."""
+        return at if self.last_step < at else self.last_step
+
+    def _set_controller(self, parameters) -> int:
+        """Set controller parameters, scheduled ``switch_lead_steps`` ahead; returns the step they apply at."""
         name = str(self.params['controller_node'])
+        at = self._scheduled_step()
+        parameters = [Parameter('switch_at_step', value=at)] + list(parameters)
         resp = self._await(self.param_client.set_parameters(parameters), f'{name}/set_parameters')
         for p, r in zip(parameters, resp.results):
             if not r.successful:
                 raise bal.BalancingRefused(f'{name} refused {p.name} = {p.value!r}: {r.reason}', 'controller')
+        return self._effective_step(at)
 
-    def restore_controller(self) -> None:
+    def restore_controller(self) -> int | None:
+        """Put the controller's saved parameters back; returns the step that takes effect at (None: nothing to do)."""
         if self.saved_controller is None:
-            return
+            return None
         saved, self.saved_controller = self.saved_controller, None
         try:
-            self._set_controller(saved)
-            self.get_logger().info('controller restored: ' + ', '.join(f'{p.name} = {p.value}' for p in saved))
+            at = self._set_controller(saved)
+            self.get_logger().info('controller restored: ' + ', '.join(f'{p.name} = {p.value}' for p in saved)
+                                   + f' from step {at}')
+            return at
         except bal.BalancingRefused as exc:
             self.get_logger().error(f'could not restore the controller: {exc.reason}')
+            return None
 
     def attach_mass(self, plane: str, mass_kg: float, angle_rad: float, radius_m: float) -> dict:
         if not self.attach_client.service_is_ready():
@@ -476,6 +514,9 @@ class BalancingNode(Node):
         params = self.params
         self.saved_controller = None
         started = self.last_step
+        # every scheduled change of the run is counted from here (see _scheduled_step)
+        self.schedule_base = self.auto_trigger_step if self.auto_trigger_step is not None else max(started, 0)
+        self.auto_trigger_step = None
         out: dict = {'ok': False, 'method': params['method'], 'ident': params['ident'],
                      'source': params['bag'] or 'graph', 'start_step': int(started),
                      'start_time_s': started / p.control_rate_hz if started >= 0 else None}

@@ -11,7 +11,9 @@ samples have been flowing, makes the controller command zero current, latch the 
 publish it on ``amb/controller_status``.  ``reset_fault: true`` (a parameter set) clears the latch.
 
 Plug-ins are chosen by parameters (``suppression.method``, ``cross_feedback.enabled``) and may be switched
-while running; the change takes effect at the next step boundary.
+while running; the change takes effect at the next step boundary, or — set ``switch_at_step`` in the same
+request — exactly at that step, so a lock-step run stays deterministic whenever the request arrives early
+enough (a late one is applied at once and logged).
 """
 from __future__ import annotations
 
@@ -37,6 +39,7 @@ CONTROLLER_DEFAULTS = {
     'speed_source': 'encoder',       # encoder | estimator
     'setpoint_m': [0.0, 0.0, 0.0, 0.0, 0.0],
     'reset_fault': False,
+    'switch_at_step': -1,            # >= 0: a plug-in change set while running takes effect at this step
 }
 
 
@@ -180,9 +183,12 @@ class ControllerNode(Node):
 
     def _step(self, k: int) -> None:
         if self.pending_plugin_params is not None:
-            self._install_plugins(self.pending_plugin_params)
-            self.pending_plugin_params = None
-            self.get_logger().info(f'step {k}: mode now {self.core.mode}')
+            at = int(self.pending_plugin_params.get('switch_at_step', -1))
+            if k >= at:
+                self._install_plugins(self.pending_plugin_params)
+                self.pending_plugin_params = None
+                late = f' ({k - at} steps after the requested step {at})' if 0 <= at < k else ''
+                self.get_logger().info(f'step {k}: mode now {self.core.mode}{late}')
         displacement = self.pending_displacement.pop(k)
         angle, speed = self.pending_angle.pop(k)
         if self.sensorless:

@@ -55,6 +55,7 @@ PLANT_DEFAULTS = {
     'displacement_subscribers': 1,  # start stepping once this many nodes subscribe amb/displacement
     'speed.command_hz': -1.0,       # set while running: ramp to this speed (motor command); < 0: schedule only
     'speed.command_rate_hz_s': 100.0,   # the ramp rate of a speed command [Hz/s]
+    'speed.command_at_step': -1,    # >= 0: the speed command starts exactly at this step (deterministic)
 }
 
 RECORDER_READY = 2 ** 64 - 1     # amb_balancing.recorder_node's "subscribed, nothing written yet"
@@ -178,6 +179,8 @@ class PlantNode(Node):
     def _on_set_parameters(self, changes) -> SetParametersResult:
         """A speed command (``speed.command_hz``) while running takes effect at the next step boundary."""
         values = {p.name: p.value for p in changes}
+        if 'speed.command_at_step' in values:
+            self.params['speed.command_at_step'] = values['speed.command_at_step']
         if 'speed.command_hz' not in values and 'speed.command_rate_hz_s' not in values:
             return SetParametersResult(successful=True)
         target = values.get('speed.command_hz', self.params['speed.command_hz'])
@@ -191,7 +194,7 @@ class PlantNode(Node):
             return SetParametersResult(successful=False, reason=str(error))
         self.params.update({'speed.command_hz': target, 'speed.command_rate_hz_s': rate})
         if target >= 0.0:
-            self.pending_speed_command = (float(target), float(rate))
+            self.pending_speed_command = (float(target), float(rate), int(self.params['speed.command_at_step']))
         return SetParametersResult(successful=True)
 
     def _on_attach_mass(self, request, response):
@@ -300,11 +303,12 @@ class PlantNode(Node):
             self._record(meas, self.command)
             self.plant.advance(self.command)
             self._publish_events()
-            if self.pending_speed_command is not None:
-                target, rate = self.pending_speed_command
+            if self.pending_speed_command is not None and self.plant.step_index >= self.pending_speed_command[2]:
+                target, rate, at = self.pending_speed_command
                 self.pending_speed_command = None
                 self.plant.command_speed(target, rate)
-                self.get_logger().info(f'step {self.plant.step_index}: speed command {target:g} Hz at {rate:g} Hz/s')
+                late = f' ({self.plant.step_index - at} steps late)' if 0 <= at < self.plant.step_index else ''
+                self.get_logger().info(f'step {self.plant.step_index}: speed command {target:g} Hz at {rate:g} Hz/s{late}')
         self.wall_time_s = time.monotonic() - start
         if self.recorder_window > 0:
             self._spin_until(lambda: self.recorder_progress >= self.n_steps - 1, timeout, 'the recorder to finish')
