@@ -5,7 +5,8 @@ import subprocess
 import time
 
 import pytest
-import yaml
+
+from amb_plant.run_scenario import write_params
 
 pytestmark = pytest.mark.ros
 
@@ -19,18 +20,6 @@ def profile_params(**changes):
         else:
             params[name] = value
     return params
-
-
-def write_params(path, params):
-    nested = {}
-    for name, value in params.items():
-        cursor = nested
-        *parents, leaf = name.split('.')
-        for part in parents:
-            cursor = cursor.setdefault(part, {})
-        cursor[leaf] = value
-    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': nested}}))
-    return path
 
 
 @pytest.mark.parametrize('executable, package, changes, named', [

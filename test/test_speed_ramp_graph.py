@@ -94,16 +94,8 @@ def test_graph_estimates_equal_in_process(graph_ramp, reference):
 
 # ------------------------------------------------------------------ speed_estimator_node as a node
 def _params_file(path, params):
-    import yaml
-    nested = {}
-    for name, value in params.items():
-        cursor = nested
-        *parents, leaf = name.split('.')
-        for part in parents:
-            cursor = cursor.setdefault(part, {})
-        cursor[leaf] = value
-    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': nested}}))
-    return path
+    from amb_plant.run_scenario import write_params
+    return write_params(path, params)
 
 
 def _profile_params(**changes):

@@ -24,7 +24,7 @@ import numpy as np
 
 from amb_plant import ros_common
 from amb_plant.profiles import ProfileError
-from amb_plant.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp
+from amb_plant.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, MatchedPublisher, fail, stamp
 
 from rclpy.node import Node  # noqa: E402
 from rcl_interfaces.msg import SetParametersResult  # noqa: E402
@@ -94,7 +94,7 @@ class ControllerNode(Node):
             fail(self, str(error))
         self.params = params
         self.period_ns = ros_common.exact_period_ns(self.profile.control_rate_hz)
-        self.pub_cmd = self.create_publisher(CurrentCommand, 'amb/current_command', STEP_QOS)
+        self.pub_cmd = MatchedPublisher(self.create_publisher(CurrentCommand, 'amb/current_command', STEP_QOS))
         self.pub_status = self.create_publisher(ControllerStatus, 'amb/controller_status', EVENT_QOS)
         self.hot_subscriptions = [
             self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS),

@@ -113,7 +113,8 @@ class SpeedEstimatorNode(Node):
         self.trace_file = str(params['trace_file'] or '')
         self.trace = {'step': [], 'speed_hz': [], 'locked': [], 'raw_speed_hz': [], 'snr': []} \
             if self.trace_file else None
-        self.publisher = self.create_publisher(SpeedEstimate, 'amb/speed_estimate', STEP_QOS)
+        self.publisher = ros_common.MatchedPublisher(
+            self.create_publisher(SpeedEstimate, 'amb/speed_estimate', STEP_QOS))
         self.matched = False
         self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS,
                                  event_callbacks=SubscriptionEventCallbacks(matched=self._on_matched))

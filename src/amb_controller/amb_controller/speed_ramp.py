@@ -441,7 +441,7 @@ def run_graph_ordered(scenario, run_dir, timeout_s=None, startup_timeout_s=90.0,
 
     def start(name, package, params):
         params_file = run_dir / f'{name}.params.yaml'
-        write_params(params_file, name, params)
+        write_params(params_file, params)
         argv = [find_executable(package, name), '--ros-args', '--params-file', str(params_file)]
         procs[name] = NodeProcess(name, argv, run_dir / f'{name}.log', env)
 

@@ -188,6 +188,30 @@ class LockStepSpinner:
         self.executor.shutdown()
 
 
+class MatchedPublisher:
+    """A publisher whose first message waits until a subscription has matched it.
+
+    Lock-step topics are volatile: a message published before the writer has matched the reader is
+    simply not delivered, and the graph then waits forever for it.  The plant already waits for its
+    subscribers before step 0; this covers the answers (the controller's first command, the estimator's
+    first estimate), whose readers the answering node cannot know in advance.  Matching happens in the
+    DDS threads, so a short sleep loop is enough; after the first match nothing is checked any more.
+    """
+
+    def __init__(self, publisher, timeout_s: float = 60.0):
+        self.publisher = publisher
+        self.timeout_s = timeout_s
+        self.matched = False
+
+    def publish(self, msg) -> None:
+        if not self.matched:
+            deadline = time.monotonic() + self.timeout_s
+            while self.publisher.get_subscription_count() == 0 and time.monotonic() < deadline:
+                time.sleep(0.001)
+            self.matched = True
+        self.publisher.publish(msg)
+
+
 def run_node(node_class, args=None) -> int:
     """``main()`` of every node shell: init without rclpy's signal handlers, build, run, close, shut down.
 
@@ -211,5 +235,5 @@ def shutdown(node: Node) -> None:
         rclpy.shutdown()
 
 
-__all__ = ['STEP_QOS', 'EVENT_QOS', 'CHANNELS', 'StopFlag', 'LockStepSpinner', 'init_ros', 'all_parameters', 'check_parameter_types', 'declare_defaults',
+__all__ = ['STEP_QOS', 'EVENT_QOS', 'CHANNELS', 'StopFlag', 'LockStepSpinner', 'MatchedPublisher', 'init_ros', 'all_parameters', 'check_parameter_types', 'declare_defaults',
            'plain_value', 'profile_from_node', 'run_node', 'stamp', 'exact_period_ns', 'fail', 'shutdown', 'ProfileError']

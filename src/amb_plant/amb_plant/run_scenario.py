@@ -57,7 +57,8 @@ def find_executable(package: str, executable: str) -> str:
                             '(source env.sh, or build the workspace with colcon)')
 
 
-def write_params(path: Path, node_name: str, params: dict) -> None:
+def write_params(path, params: dict):
+    """A ROS parameter file for ``params`` (flat dotted names), under '/**'; returns the path."""
     clean = {k: v for k, v in params.items() if not (isinstance(v, list) and not v)}
     nested: dict = {}
     for name, value in clean.items():
@@ -69,6 +70,7 @@ def write_params(path: Path, node_name: str, params: dict) -> None:
     with open(path, 'w', encoding='utf-8') as stream:
         # '/**' so the file applies whatever name the node gives itself
         yaml.safe_dump({'/**': {'ros__parameters': nested}}, stream, sort_keys=True)
+    return path
 
 
 class NodeProcess:
@@ -154,7 +156,7 @@ def run(scenario: Scenario, bag: str | None, run_dir: Path, timeout_s: float | N
     try:
         for node, package, params in starts:
             params_file = run_dir / f'{node}.params.yaml'
-            write_params(params_file, node, params)
+            write_params(params_file, params)
             argv = [find_executable(package, node), '--ros-args', '--params-file', str(params_file)]
             processes.append(NodeProcess(node, argv, run_dir / f'{node}.log', env))
         plant = processes[-1]
