@@ -72,6 +72,18 @@ if not getattr(sys, '_amb_conftest_hooks', False):
             _need_install()
 
 
+def profile_params(profile: str = 'thesis_compressor', **changes) -> dict:
+    """A shipped profile as flat ROS parameters with some changed (a value of None removes the name)."""
+    from amb_plant.profiles import load_profile, profile_to_parameters
+    params = profile_to_parameters(load_profile(profile))
+    for name, value in changes.items():
+        if value is None:
+            params.pop(name)
+        else:
+            params[name] = value
+    return params
+
+
 @pytest.fixture(scope='session')
 def repo_root() -> Path:
     return REPO_ROOT

@@ -7,19 +7,9 @@ import time
 import pytest
 
 from amb_plant.run_scenario import write_params
+from conftest import profile_params
 
 pytestmark = pytest.mark.ros
-
-
-def profile_params(**changes):
-    from amb_plant.profiles import load_profile, profile_to_parameters
-    params = profile_to_parameters(load_profile('thesis_compressor'))
-    for name, value in changes.items():
-        if value is None:
-            params.pop(name)
-        else:
-            params[name] = value
-    return params
 
 
 @pytest.mark.parametrize('executable, package, changes, named', [

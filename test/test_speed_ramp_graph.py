@@ -99,14 +99,8 @@ def _params_file(path, params):
 
 
 def _profile_params(**changes):
-    from amb_plant.profiles import load_profile, profile_to_parameters
-    params = profile_to_parameters(load_profile('molecular_pump'))
-    for name, value in changes.items():
-        if value is None:
-            params.pop(name)
-        else:
-            params[name] = value
-    return params
+    from conftest import profile_params
+    return profile_params('molecular_pump', **changes)
 
 
 @pytest.mark.parametrize('params, named', [

@@ -379,16 +379,7 @@ def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:
         rounded = bal.round_correction(corr, 36, 10e-6, 'split')
     out['correction'] = corr.as_dict()
     out['correction_rounded'] = rounded.as_dict()
-    for p, (m, a) in zip('AB', corr.per_plane()):
-        print(f'  correction {p}: {m * 1e6:8.1f} mg ∠ {math.degrees(a):7.1f}°')
-    print('  rounded:    ' + ', '.join(f'{p} {m * 1e6:.0f} mg∠{math.degrees(a):.0f}°' for p, m, a in rounded.masses))
-    if masses:
-        res_exact = bal.residual_unbalance(truth, corr)
-        res_round = bal.residual_unbalance(truth, rounded)
-        out['residual_ratio'] = res_exact['ratio']
-        out['residual_ratio_rounded'] = res_round['ratio']
-        print(f"  residual unbalance: exact A {res_exact['ratio']['A']:.2%} B {res_exact['ratio']['B']:.2%}; "
-              f"rounded A {res_round['ratio']['A']:.2%} B {res_round['ratio']['B']:.2%}")
+    report_correction(out, truth if masses else None, corr, rounded)
     if args.sweep:
         speeds = [float(s) for s in args.sweep.split(',')]
         before = speed_sweep(rig, speeds)
@@ -470,6 +461,21 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     return res
 
 
+def report_correction(out: dict, truth, corr, rounded) -> None:
+    """Print the correction (exact and disc-rounded) and, when the truth is known, the residual unbalance."""
+    for p, (m, a) in zip('AB', corr.per_plane()):
+        print(f'  correction {p}: {m * 1e6:8.1f} mg ∠ {math.degrees(a):7.1f}°')
+    print('  rounded:    ' + ', '.join(f'{p} {m * 1e6:.0f} mg∠{math.degrees(a):.0f}°' for p, m, a in rounded.masses))
+    if truth is None:
+        return
+    res_exact = bal.residual_unbalance(truth, corr)
+    res_round = bal.residual_unbalance(truth, rounded)
+    out['residual_ratio'] = res_exact['ratio']
+    out['residual_ratio_rounded'] = res_round['ratio']
+    print(f"  residual unbalance: exact A {res_exact['ratio']['A']:.2%} B {res_exact['ratio']['B']:.2%}; "
+          f"rounded A {res_round['ratio']['A']:.2%} B {res_round['ratio']['B']:.2%}")
+
+
 def graph_compensation(args) -> str:
     """The graph's runout compensation: slow roll or none (two-speed needs a second zero-current run)."""
     if args.compensation == 'two_speed':
@@ -506,17 +512,9 @@ def run_graph(args) -> dict:
            'correction_rounded': rounded.as_dict(), 'graph_result': res}
     for p, u in zip('AB', ident.plane_kgm):
         print(f'  identified {p}: {_fmt(u, r)}   ({compensation} compensation; graph)')
-    for p, (m, a) in zip('AB', corr.per_plane()):
-        print(f'  correction {p}: {m * 1e6:8.1f} mg ∠ {math.degrees(a):7.1f}°')
-    print('  rounded:    ' + ', '.join(f'{p} {m * 1e6:.0f} mg∠{math.degrees(a):.0f}°' for p, m, a in rounded.masses))
     if masses:
         out['error'] = bal.compare(ident, truth)
-        res_exact = bal.residual_unbalance(truth, corr)
-        res_round = bal.residual_unbalance(truth, rounded)
-        out['residual_ratio'] = res_exact['ratio']
-        out['residual_ratio_rounded'] = res_round['ratio']
-        print(f"  residual unbalance: exact A {res_exact['ratio']['A']:.2%} B {res_exact['ratio']['B']:.2%}; "
-              f"rounded A {res_round['ratio']['A']:.2%} B {res_round['ratio']['B']:.2%}")
+    report_correction(out, truth if masses else None, corr, rounded)
     print('  attached on the graph: ' + ', '.join(f"{a['plane']} {a['mass_mg']:.1f} mg∠{a['angle_deg']:.1f}°"
                                                 for a in res.get('attached', [])))
     return out

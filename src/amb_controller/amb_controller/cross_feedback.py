@@ -70,7 +70,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from amb_plant.profiles import RigProfile
+from amb_plant.profiles import RigProfile, family_parameters
 
 TWO_PI = 2.0 * math.pi
 
@@ -347,15 +347,7 @@ def analyse_speed(profile: RigProfile, speed_hz: float, params: dict | None = No
 
 # ------------------------------------------------------------------------------------ time domain
 def _params(profile: RigProfile, params: dict | None) -> dict:
-    p = dict(CROSS_FEEDBACK_PARAMETER_DEFAULTS)
-    for key, value in profile.extra.items():
-        if key in p:
-            p[key] = value
-    for key, value in (params or {}).items():
-        full = key if key.startswith('cross_feedback.') else f'cross_feedback.{key}'
-        if full not in p:
-            raise ValueError(f'unknown cross-feedback parameter {key!r}')
-        p[full] = value
+    p = family_parameters(CROSS_FEEDBACK_PARAMETER_DEFAULTS, profile, params, 'cross_feedback', 'cross-feedback')
     if p['cross_feedback.speed_source'] not in ('encoder', 'estimator'):
         raise ValueError("cross_feedback.speed_source must be 'encoder' or 'estimator'")
     if not p['cross_feedback.gain_scale_a_per_m']:

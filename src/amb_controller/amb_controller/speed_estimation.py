@@ -51,7 +51,7 @@ from dataclasses import dataclass
 import numba
 import numpy as np
 
-from amb_plant.profiles import RigProfile
+from amb_plant.profiles import RigProfile, family_parameters
 
 TWO_PI = 2.0 * math.pi
 
@@ -152,15 +152,8 @@ class SpeedEstimator:
     """Dual-input adaptive-notch speed estimator (module docstring); one :meth:`update` per sample."""
 
     def __init__(self, profile: RigProfile, params: dict | None = None):
-        p = dict(SPEED_ESTIMATOR_PARAMETER_DEFAULTS)
-        for key, value in profile.extra.items():
-            if key in p:
-                p[key] = value
-        for key, value in (params or {}).items():
-            full = key if key.startswith('speed_estimator.') else f'speed_estimator.{key}'
-            if full not in p:
-                raise ValueError(f'unknown speed-estimator parameter {key!r}')
-            p[full] = value
+        p = family_parameters(SPEED_ESTIMATOR_PARAMETER_DEFAULTS, profile, params, 'speed_estimator',
+                              'speed-estimator')
         self.params = p
         self.epsilon = float(p['speed_estimator.epsilon'])
         self.theta = float(p['speed_estimator.theta_rad'])

@@ -271,6 +271,25 @@ def profile_from_parameters(params: Mapping[str, Any], source: str = '') -> RigP
         radial_pid=radial_pid, axial_pid=axial_pid, source_path=source, extra=extra, **values)
 
 
+def family_parameters(defaults: Mapping[str, Any], profile: RigProfile, overrides: Mapping[str, Any] | None,
+                      family: str, what: str) -> dict[str, Any]:
+    """One plug-in family's parameters: its defaults, then the profile's values, then ``overrides``.
+
+    Names are ``<family>.<name>``; an override may leave the prefix out.  An unknown name raises
+    ValueError naming it (``what`` says whose parameter it is).
+    """
+    merged = dict(defaults)
+    for key, value in profile.extra.items():
+        if key in merged:
+            merged[key] = value
+    for key, value in (overrides or {}).items():
+        full = key if key.startswith(family + '.') else f'{family}.{key}'
+        if full not in merged:
+            raise ValueError(f'unknown {what} parameter {key!r}')
+        merged[full] = value
+    return merged
+
+
 def profile_to_parameters(profile: RigProfile) -> dict[str, Any]:
     """Inverse of :func:`profile_from_parameters` (flat dotted dict)."""
     flat: dict[str, Any] = {'profile_name': profile.name, 'description': profile.description,
