@@ -13,8 +13,8 @@ import pytest
 
 CLIS = {
     'run_scenario': 'amb_plant.run_scenario:main',
-    'speed_ramp': 'amb_balancing.speed_ramp:main',
-    'compare_suppression': 'amb_balancing.compare_suppression:main',
+    'speed_ramp': 'amb_balancing.speed_ramp_cli:main',
+    'compare_suppression': 'amb_balancing.compare_suppression_cli:main',
     'balance_scenario': 'amb_balancing.balance_scenario:main',
     'sensitivity_sweep': 'amb_balancing.sensitivity_sweep:main',
     'analyze': 'amb_balancing.analyze:main',

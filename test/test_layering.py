@@ -29,7 +29,7 @@ ROSDEP_KEY = {
     'ament_index_python': 'ament_index_python',
 }
 # import names that pip provides (no rosdep key): package.xml must name them in a comment
-PIP_ONLY = {'rosbags', 'mcap', 'mcap_ros2', 'numba', 'control', 'dask', 'distributed', 'ross'}
+PIP_ONLY = {'rosbags', 'mcap', 'mcap_ros2', 'numba', 'control', 'dask', 'distributed', 'ross', 'tqdm'}
 
 
 def _imports(path: Path) -> list[tuple[int, str]]:

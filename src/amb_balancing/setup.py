@@ -29,9 +29,10 @@ setup(
             'balance_scenario = amb_balancing.balance_scenario:main',
             'sensitivity_sweep = amb_balancing.sensitivity_sweep:main',
             'stiffness_identification = amb_balancing.stiffness_identification:main',
-            'compare_suppression = amb_balancing.compare_suppression:main',
-            'speed_ramp = amb_balancing.speed_ramp:main',
+            'compare_suppression = amb_balancing.compare_suppression_cli:main',
+            'speed_ramp = amb_balancing.speed_ramp_cli:main',
             'calibrate_rig = amb_balancing.calibrate_rig:main',
+            'campaign = amb_balancing.campaign_cli:main',
         ],
     },
 )

@@ -23,8 +23,8 @@ setup(
         'console_scripts': [
             'controller_node = amb_controller.controller_node:main',
             'speed_estimator_node = amb_controller.speed_estimator_node:main',
-            'compare_suppression = amb_balancing.compare_suppression:main',
-            'speed_ramp = amb_balancing.speed_ramp:main',
+            'compare_suppression = amb_balancing.compare_suppression_cli:main',
+            'speed_ramp = amb_balancing.speed_ramp_cli:main',
             'root_locus_design = amb_controller.root_locus:main',
         ],
     },

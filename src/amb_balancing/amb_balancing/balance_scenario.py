@@ -23,7 +23,6 @@ from __future__ import annotations
 import argparse
 import json
 import math
-import re
 import sys
 
 import numpy as np
@@ -34,25 +33,17 @@ from amb_common.reporting import jsonable
 from amb_plant.truth import add_truth_arguments
 
 from amb_balancing import balancing as bal
+from amb_balancing.procedure import parse_mass as procedure_parse_mass
 from amb_balancing.procedure import (DEFAULT_SWEEP_HZ, balance_influence, balance_without_trial_weights,
-                                     speed_sweep, sweep_reduction)
+                                     procedure_disturbances, speed_sweep, sweep_reduction)
 from amb_balancing.rigs import InProcessRig
 
-MASS_RE = re.compile(r'^\s*([0-9.eE+-]+)\s*(mg|g|kg)?\s*@\s*([0-9.eE+-]+)\s*(deg|rad)?\s*$')
-
-
 def parse_mass(text: str) -> tuple[float, float]:
-    """'596mg@-140' -> (5.96e-4 kg, −140° in rad).  Units mg (default), g, kg; deg (default) or rad."""
-    m = MASS_RE.match(text)
+    """:func:`procedure.parse_mass` for argparse (its message on a bad mass)."""
     try:
-        value, unit, angle, aunit = m.groups()
-        mass, ang = float(value), float(angle)
-    except (AttributeError, ValueError):
-        raise argparse.ArgumentTypeError(f"mass must look like '596mg@-140', got {text!r}") from None
-    if not (math.isfinite(mass) and mass >= 0.0 and math.isfinite(ang)):
-        raise argparse.ArgumentTypeError(f'mass must be >= 0 at a finite angle, got {text!r}')
-    scale = {'mg': 1e-6, 'g': 1e-3, 'kg': 1.0, None: 1e-6}[unit]
-    return mass * scale, (ang if aunit == 'rad' else math.radians(ang))
+        return procedure_parse_mass(text)
+    except ValueError as error:
+        raise argparse.ArgumentTypeError(str(error)) from None
 
 
 def mass_argument(text: str) -> str:
@@ -120,23 +111,7 @@ def run(args) -> dict:
 
 
 def _disturbances(args, r):
-    from amb_common.disturbances import RunoutHarmonic, UnbalanceMass
-
-    rng = np.random.default_rng(args.seed)
-    masses = []
-    for plane, spec in (('A', args.mass_a), ('B', args.mass_b)):
-        if spec:
-            m, a = parse_mass(spec)
-            masses.append(UnbalanceMass(plane, m, a, r))
-    runout = []
-    for plane in ('A', 'B'):
-        if args.runout_1x_um > 0:
-            runout.append(RunoutHarmonic(plane, 1, args.runout_1x_um * 1e-6, float(rng.uniform(-math.pi, math.pi))))
-        for k, amp in ((3, args.runout_harmonics_um), (5, 0.6 * args.runout_harmonics_um),
-                       (7, 0.3 * args.runout_harmonics_um)):
-            if amp > 0:
-                runout.append(RunoutHarmonic(plane, k, amp * 1e-6, float(rng.uniform(-math.pi, math.pi))))
-    return masses, runout
+    return procedure_disturbances(args.mass_a, args.mass_b, args.runout_1x_um, args.runout_harmonics_um, r, args.seed)
 
 
 def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:

@@ -8,6 +8,8 @@ identification from the same samples.
 """
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -16,6 +18,44 @@ import numpy as np
 from amb_balancing import balancing as bal
 
 DEFAULT_SWEEP_HZ = (10.0, 20.0, 40.0, 60.0, 120.0, 150.0, 200.0, 250.0, 300.0)
+MASS_RE = re.compile(r'^\s*([0-9.eE+-]+)\s*(mg|g|kg)?\s*@\s*([0-9.eE+-]+)\s*(deg|rad)?\s*$')
+
+
+def parse_mass(text: str) -> tuple[float, float]:
+    """'596mg@-140' -> (5.96e-4 kg, −140° in rad).  Units mg (default), g, kg; deg (default) or rad."""
+    m = MASS_RE.match(text)
+    try:
+        value, unit, angle, aunit = m.groups()
+        mass, ang = float(value), float(angle)
+    except (AttributeError, ValueError):
+        raise ValueError(f"mass must look like '596mg@-140', got {text!r}") from None
+    if not (math.isfinite(mass) and mass >= 0.0 and math.isfinite(ang)):
+        raise ValueError(f'mass must be >= 0 at a finite angle, got {text!r}')
+    scale = {'mg': 1e-6, 'g': 1e-3, 'kg': 1.0, None: 1e-6}[unit]
+    return mass * scale, (ang if aunit == 'rad' else math.radians(ang))
+
+
+def procedure_disturbances(mass_a: str, mass_b: str, runout_1x_um: float, runout_harmonics_um: float,
+                           radius_m: float, seed: int) -> tuple[list, list]:
+    """The balancing experiment's masses ('596mg@-140' per plane, '' for none) and sensor runout: 1× of
+    ``runout_1x_um`` and 3×, 5×, 7× of 1, 0.6, 0.3 × ``runout_harmonics_um`` per plane, phases drawn
+    uniformly from ``default_rng(seed)``."""
+    from amb_common.disturbances import RunoutHarmonic, UnbalanceMass
+
+    rng = np.random.default_rng(seed)
+    masses = []
+    for plane, spec in (('A', mass_a), ('B', mass_b)):
+        if spec:
+            m, a = parse_mass(spec)
+            masses.append(UnbalanceMass(plane, m, a, radius_m))
+    runout = []
+    for plane in ('A', 'B'):
+        if runout_1x_um > 0:
+            runout.append(RunoutHarmonic(plane, 1, runout_1x_um * 1e-6, float(rng.uniform(-math.pi, math.pi))))
+        for k, amp in ((3, runout_harmonics_um), (5, 0.6 * runout_harmonics_um), (7, 0.3 * runout_harmonics_um)):
+            if amp > 0:
+                runout.append(RunoutHarmonic(plane, k, amp * 1e-6, float(rng.uniform(-math.pi, math.pi))))
+    return masses, runout
 
 
 @runtime_checkable

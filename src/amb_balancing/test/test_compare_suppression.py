@@ -7,6 +7,7 @@ import pytest
 
 from amb_common.profiles import load_profile
 from amb_balancing import compare_suppression as cs
+from amb_balancing import compare_suppression_cli as cs_cli
 
 
 def _synthetic(n=12500, fs=12500.0, speed=250.0):
@@ -38,7 +39,7 @@ def test_metrics_from_arrays_closed_form():
 def test_main_prints_the_table_with_the_thesis_figures(tmp_path, capsys):
     out = tmp_path / 'out.json'
     plots = tmp_path / 'plots'
-    assert cs.main(['--in-process', '--methods', 'pid,zorc', '--json', str(out), '--plots', str(plots)]) == 0
+    assert cs_cli.main(['--in-process', '--methods', 'pid,zorc', '--json', str(out), '--plots', str(plots)]) == 0
     text = capsys.readouterr().out
     assert '| zorc |' in text and '| pid |' in text
     assert '(2.8)' in text and '(-40.0)' in text and '(142' not in text    # thesis figures beside ours
@@ -50,7 +51,7 @@ def test_main_prints_the_table_with_the_thesis_figures(tmp_path, capsys):
 def test_main_rejects_an_unknown_method(capsys):
     # a bad argument stops the tool with one line naming it and exit code 2 (amb_common.cli)
     with pytest.raises(SystemExit) as stop:
-        cs.main(['--methods', 'pid,foo'])
+        cs_cli.main(['--methods', 'pid,foo'])
     assert stop.value.code == 2
     err = capsys.readouterr().err
     assert 'foo' in err and len(err.strip().splitlines()) == 1
@@ -102,6 +103,6 @@ def test_a_bad_compare_key_stops_the_tool_with_one_line(tmp_path, capsys, sectio
     doc['scenario']['compare'] = section
     path = tmp_path / 'bad.yaml'
     path.write_text(yaml.safe_dump(doc), encoding='utf-8')
-    assert cs.main(['--scenario', str(path)]) == 2
+    assert cs_cli.main(['--scenario', str(path)]) == 2
     err = capsys.readouterr().err
     assert key in err and len(err.strip().splitlines()) == 1

@@ -132,7 +132,7 @@ def test_a_zero_channel_prints_no_signal_and_the_report_links_its_plots(tmp_path
 
 
 def test_unstable_modes_print_as_plain_numbers():
-    from amb_balancing.speed_ramp import _modes_text
+    from amb_balancing.speed_ramp_cli import _modes_text
     from amb_controller.cross_feedback import discrete_stability
 
     pump = load_profile('molecular_pump')
