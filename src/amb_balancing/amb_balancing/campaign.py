@@ -16,9 +16,10 @@ in-process loop speeds every campaign up:
   method's plug-in (:func:`rig_calibration.stability_bounds`, the rig's exact loop).  A method whose loop
   has spectral radius ≥ 1, or whose run is not finite, makes the case *unstable* (failed, the reason
   names the methods); the summary counts them in ``unstable``.
-* ``speed``: speed_ramp's in-process ramp from ``from_hz`` to ``speed_hz`` with the sensorless estimator.
-  Figures: ``max_error_hz`` (max |estimate − true| above 50 Hz, recorded samples), ``max_error_full_rate_hz``
-  (every sample of the end window).  Touchdowns fail the case.
+* ``speed``: speed_ramp's in-process ramp with the sensorless estimator: ``from_hz`` held for ``lead_s``,
+  then the ramp to ``speed_hz`` and a hold.  Figures: ``max_error_hz`` (max |estimate − true| above 50 Hz
+  from the first lock on, recorded samples), ``max_error_full_rate_hz`` (every sample of the end window),
+  ``first_lock_s``.  A touchdown or an estimator that never locks fails the case.
 * ``sensitivity``: the in-process stepped-sine S0 of each channel (:func:`sensitivity.measure_in_process`).
   Figures: ``s0_peak_db_<ch>`` and ``zone_<ch>`` (ISO 14839-3).
 
@@ -32,7 +33,7 @@ Determinism: case i draws from ``numpy.random.SeedSequence(seed).spawn(N)[i]`` (
 32-bit simulation seed for the plant's noise and the runout phases), all in the client; a worker only runs
 the case.  So the results are identical whatever the number of workers or the cluster.
 
-Summary: per numeric figure ``{n, p50, p95, max}`` over the cases that ran (``attenuation_*`` also
+Summary: per numeric figure ``{n, p50, p95, max}`` over the cases that ran ok (``attenuation_*`` also
 ``p5``: the attenuation 95 % of the rigs reach); per text figure the count of each value; ``failed``
 counts the cases that failed, each with its ``reason`` (a refused identification, a touchdown, an unstable
 loop, an exception in the case, a lost worker).
@@ -121,8 +122,9 @@ class CampaignSpec:
     methods: tuple[str, ...] = ()       # suppression: methods (default: the scenario's)
     duration_s: float | None = None     # suppression: simulated time per method (default: the scenario's)
     from_hz: float | None = None        # speed: ramp start (default 0.8 × speed_hz)
-    rate_hz_s: float = 50.0             # speed: ramp rate
+    rate_hz_s: float = 20.0             # speed: ramp rate
     hold_s: float = 0.2                 # speed: hold at speed_hz (also the end window)
+    lead_s: float = 1.5                 # speed: hold from_hz this long first (the estimator locks)
     points: int = 12                    # sensitivity: frequencies per channel
     channels: tuple[str, ...] = CHANNELS
 
@@ -263,6 +265,7 @@ def _balancing(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
 
 
 def _suppression(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
+    from amb_common.node_parameters import SUPPRESSION_PARAMETER_DEFAULTS
     from amb_balancing import compare_suppression as cs
     from amb_balancing.rig_calibration import stability_bounds
 
@@ -284,7 +287,7 @@ def _suppression(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
             for h, att in zip(result['harmonics'], result['attenuation_db']):
                 figures[f'attenuation_{method}_{h}x_db'] = att
         if kind in ('crc', 'zorc'):
-            gain = params.get(f'suppression.{kind}.gain')
+            gain = params.get(f'suppression.{kind}.gain', SUPPRESSION_PARAMETER_DEFAULTS[f'suppression.{kind}.gain'])
             bound = stability_bounds(profile, scenario.base.plant, speed, {kind: gain})[kind]
             figures[f'spectral_radius_{method}'] = bound['rig_spectral_radius']
             if not bound['rig_spectral_radius'] < 1.0:
@@ -305,12 +308,16 @@ def _speed(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
     from_hz = spec.from_hz if spec.from_hz is not None else 0.8 * to_hz
     result = speed_ramp(spec.profile, from_hz, to_hz, spec.rate_hz_s, spec.hold_s, window_s=spec.hold_s,
                         speed_source='estimator', seed=case.seed, compare_off=False, log=lambda *a, **k: None,
-                        plant_parameters=case.plant_parameters)
-    figures['max_error_hz'] = result['max_error_above_50hz']
-    figures['max_error_full_rate_hz'] = result['full_rate_above_50hz']['max_error_hz']
+                        lead_s=spec.lead_s, plant_parameters=case.plant_parameters)
     figures['touchdowns'] = len(result['touchdowns'])
     if result['touchdowns']:
         raise CaseFailed(f"{len(result['touchdowns'])} touchdowns during the ramp")
+    if result.get('first_lock_s') is None:
+        raise CaseFailed('the speed estimator never locked')
+    figures['first_lock_s'] = result['first_lock_s']
+    figures['max_error_hz'] = result['max_error_once_locked_above_50hz']
+    figures['max_error_full_rate_hz'] = result['full_rate_above_50hz']['max_error_hz']
+    figures['not_locked_full_rate'] = result['full_rate_above_50hz']['not_locked']
 
 
 def _sensitivity(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
@@ -336,7 +343,7 @@ CASE_RUNNERS: dict[str, Callable[[CampaignSpec, CaseInput, dict], None]] = {
 
 # --------------------------------------------------------------------------------------- the summary
 def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
-    """Per figure over the cases that ran (module docstring, Summary)."""
+    """Per figure over ``records`` (module docstring, Summary)."""
     values: dict[str, list] = {}
     for rec in records:
         for name, value in rec.get('figures', {}).items():
@@ -380,8 +387,9 @@ class CampaignResult:
                'calibration': spec.calibration, 'noise_m': spec.noise_m,
                'tolerances': [{'name': t.name, 'key': t.key, 'spread': t.spread, 'draws': t.draws}
                               for t in spec.tolerances],
+               'complete': len(records) == spec.cases and not self.interrupted,
                'interrupted': self.interrupted, 'workers': self.workers, 'wall_s': self.wall_s,
-               'cases': records, 'summary': summarise([r for r in records if r['figures']]),
+               'cases': records, 'summary': summarise([r for r in records if r['status'] == 'ok']),
                'failed': sum(1 for r in records if r['status'] != 'ok')}
         if spec.kind == 'suppression':
             doc['unstable'] = unstable_count(records)
@@ -395,7 +403,29 @@ def worker_environment() -> dict[str, str]:
     return {name: '1' for name in THREAD_VARIABLES}
 
 
-def connect(scheduler: str | None, workers: int | None, timeout_s: float = 8.0):
+def check_reachable(scheduler: str, timeout_s: float = 5.0) -> None:
+    """A tcp:// scheduler must accept a connection (refused or silent: CampaignError at once, before a Client
+    exists that would complain again when it is collected)."""
+    import socket
+    from urllib.parse import urlsplit
+
+    if not scheduler.startswith('tcp://'):
+        return
+    try:
+        parts = urlsplit(scheduler)
+        host, port = parts.hostname, parts.port
+    except ValueError as error:
+        raise CampaignError(f'--scheduler: not an address like tcp://HOST:PORT: {scheduler!r} ({error})') from None
+    if not host or port is None:
+        raise CampaignError(f'--scheduler: not an address like tcp://HOST:PORT: {scheduler!r}')
+    try:
+        socket.create_connection((host, port), timeout=timeout_s).close()
+    except OSError as error:
+        raise CampaignError(f'--scheduler: cannot reach {scheduler} within {timeout_s:g} s '
+                            f'({error.strerror or error})') from None
+
+
+def connect(scheduler: str | None, workers: int | None = None, timeout_s: float = 5.0):
     """(client, cluster or None): a LocalCluster of ``workers`` processes (default one per core, one thread
     each), or a client of the running scheduler at ``scheduler`` (an unreachable one raises CampaignError
     within ``timeout_s``)."""
@@ -405,10 +435,12 @@ def connect(scheduler: str | None, workers: int | None, timeout_s: float = 8.0):
     from distributed import Client, LocalCluster
 
     if scheduler:
+        check_reachable(scheduler, timeout_s)
         try:
             return Client(scheduler, timeout=f'{timeout_s}s', set_as_default=False), None
-        except (OSError, TimeoutError, ValueError) as error:
-            raise CampaignError(f'--scheduler: cannot reach {scheduler} within {timeout_s:g} s ({error})') from None
+        except Exception as error:      # refused, timed out, a bad address, not a Dask scheduler at all
+            text = str(error).splitlines()[0] if str(error) else type(error).__name__
+            raise CampaignError(f'--scheduler: cannot reach {scheduler} within {timeout_s:g} s ({text})') from None
     n = workers or os.cpu_count() or 1
     env = worker_environment()
     os.environ.update(env)      # a spawned worker process inherits them before it imports numba or BLAS
@@ -532,5 +564,5 @@ def summary_lines(doc: Mapping[str, Any]) -> list[str]:
 
 
 __all__ = ['KINDS', 'CALIBRATIONS', 'CampaignError', 'CampaignResult', 'CampaignSpec', 'CaseInput', 'Tolerance',
-           'ProfileError', 'check_spec', 'connect', 'draw_cases', 'parse_tolerance', 'plot_histograms',
-           'run_campaign', 'run_case', 'summarise', 'summary_lines']
+           'ProfileError', 'check_reachable', 'check_spec', 'connect', 'draw_cases', 'parse_tolerance',
+           'plot_histograms', 'run_campaign', 'run_case', 'summarise', 'summary_lines']

@@ -14,6 +14,7 @@ are written).  What the cases run, the figures and the JSON: :mod:`amb_balancing
 from __future__ import annotations
 
 import json
+import os
 import signal
 import sys
 
@@ -53,8 +54,10 @@ def build_parser() -> cli.ArgumentParser:
                     help="suppression: simulated time per method (default: the scenario's)")
     ap.add_argument('--from-hz', type=cli.non_negative_float, default=None,
                     help='speed: ramp start (default 0.8 × the end speed)')
-    ap.add_argument('--rate-hz-s', type=cli.positive_float, default=50.0, help='speed: ramp rate')
+    ap.add_argument('--rate-hz-s', type=cli.positive_float, default=20.0, help='speed: ramp rate')
     ap.add_argument('--hold-s', type=cli.positive_float, default=0.2, help='speed: hold at the end speed')
+    ap.add_argument('--lead-s', type=cli.non_negative_float, default=1.5,
+                    help='speed: hold the start speed this long first (the estimator locks)')
     ap.add_argument('--points', type=cli.positive_int, default=12, help='sensitivity: frequencies per channel')
     ap.add_argument('--channels', default=','.join(cp.CHANNELS), help='sensitivity: comma list of channels')
     return ap
@@ -71,25 +74,43 @@ def spec_from_args(args) -> cp.CampaignSpec:
                            noise_m=args.noise_m, speed_hz=args.speed_hz, calibration=args.calibration,
                            seed=args.seed, revolutions=args.revolutions, methods=methods,
                            duration_s=args.duration_s, from_hz=args.from_hz, rate_hz_s=args.rate_hz_s,
-                           hold_s=args.hold_s, points=args.points, channels=channels)
+                           hold_s=args.hold_s, lead_s=args.lead_s, points=args.points, channels=channels)
     cp.check_spec(spec)
     return spec
+
+
+def write_json(path: str, doc: dict) -> None:
+    """Replace ``path`` atomically (a reader never sees half a file)."""
+    tmp = f'{path}.part'
+    with open(tmp, 'w', encoding='utf-8') as stream:
+        json.dump(jsonable(doc), stream, indent=1, allow_nan=False)
+    os.replace(tmp, path)
 
 
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
     try:
+        if args.scheduler:      # before anything slow: an unreachable scheduler is known at once
+            cp.check_reachable(args.scheduler)
         spec = spec_from_args(args)
     except (cp.CampaignError, ProfileError) as error:
         return cli.fail_usage('campaign', str(error))
+    finished: list[dict] = []
+
+    def keep(record: dict) -> None:
+        """Each finished case goes into the JSON at once: a campaign stopped any way keeps what it ran."""
+        finished.append(record)
+        if args.json:
+            write_json(args.json, cp.CampaignResult(spec, finished).as_dict())
+
     try:
-        result = cp.run_campaign(spec, scheduler=args.scheduler, workers=args.workers, progress=sys.stdout.isatty())
+        result = cp.run_campaign(spec, scheduler=args.scheduler, workers=args.workers, progress=sys.stdout.isatty(),
+                                 on_record=keep)
     except cp.CampaignError as error:
         return cli.fail_usage('campaign', str(error))
     doc = result.as_dict()
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(jsonable(doc), stream, indent=1, allow_nan=False)
+        write_json(args.json, doc)
     if args.plots and doc['cases']:
         cp.plot_histograms(doc, args.plots)
     print('\n'.join(cp.summary_lines(doc)))
