@@ -451,11 +451,13 @@ def connect(scheduler: str | None, workers: int | None = None, timeout_s: float 
 
 
 def run_campaign(spec: CampaignSpec, scheduler: str | None = None, workers: int | None = None,
-                 progress: bool = False, on_record: Callable[[dict], None] | None = None) -> CampaignResult:
+                 progress: bool = False, on_record: Callable[[dict], None] | None = None,
+                 client=None) -> CampaignResult:
     """Draw the cases, run them on the cluster, collect every record (failed ones included).
 
-    KeyboardInterrupt (SIGINT) cancels the outstanding cases, closes the cluster and returns the finished
-    ones with ``interrupted`` set.
+    ``client``: a connected ``distributed.Client`` to use (left open); otherwise :func:`connect` makes one
+    (and its LocalCluster) and closes both at the end.  KeyboardInterrupt (SIGINT) cancels the outstanding
+    cases, closes the cluster and returns the finished ones with ``interrupted`` set.
     """
     import time
 
@@ -463,7 +465,8 @@ def run_campaign(spec: CampaignSpec, scheduler: str | None = None, workers: int 
 
     cases = draw_cases(spec)
     start = time.perf_counter()
-    client, cluster = connect(scheduler, workers)
+    own = client is None
+    client, cluster = connect(scheduler, workers) if own else (client, None)
     records: list[dict] = []
     interrupted = False
     bar = None
@@ -501,11 +504,12 @@ def run_campaign(spec: CampaignSpec, scheduler: str | None = None, workers: int 
     finally:
         if bar is not None:
             bar.close()
-        try:
-            client.close(timeout=5)
-        finally:
-            if cluster is not None:
-                cluster.close(timeout=5)
+        if own:
+            try:
+                client.close(timeout=5)
+            finally:
+                if cluster is not None:
+                    cluster.close(timeout=5)
     return CampaignResult(spec, records, interrupted, n_workers, time.perf_counter() - start, scheduler or 'local')
 
 

@@ -180,16 +180,16 @@ def test_a_separate_scheduler_and_worker_give_the_local_clusters_cases(one_worke
 
 
 def test_failing_cases_are_counted_with_their_reason_never_dropped(tmp_path):
-    """k_i −60 % .. +60 %: the CRC's nominal gain exceeds the bound of the weaker plants (spectral radius ≥ 1)."""
+    """k_i ±60 %: the CRC's nominal gain exceeds the bound of a weak plant (spectral radius ≥ 1); seed 10 draws
+    one such plant (k_i −57 % on bearing A) and one that is not."""
     out = tmp_path / 'fail.json'
-    code = campaign_cli.main(['suppression', '--profile', 'thesis_compressor', '--cases', '4', '--tolerance',
-                              'k_i=60%', '--methods', 'crc', '--duration-s', '0.6', '--seed', '3', '--workers', '2',
+    code = campaign_cli.main(['suppression', '--profile', 'thesis_compressor', '--cases', '2', '--tolerance',
+                              'k_i=60%', '--methods', 'crc', '--duration-s', '0.5', '--seed', '10', '--workers', '2',
                               '--json', str(out)])
     doc = json.loads(out.read_text())
-    assert doc['cases_finished'] == 4 and len(doc['cases']) == 4
+    assert doc['cases_finished'] == 2 and len(doc['cases']) == 2
     failed = [r for r in doc['cases'] if r['status'] == 'failed']
-    assert code == 1 and doc['failed'] == len(failed) == doc['unstable']
-    assert 0 < len(failed) < 4, [r['drawn'] for r in doc['cases']]
+    assert code == 1 and doc['failed'] == len(failed) == doc['unstable'] == 1, [r['drawn'] for r in doc['cases']]
     for r in failed:
         assert r['reason'].startswith('unstable: crc (spectral radius')
         assert r['figures']['spectral_radius_crc'] >= 1.0
@@ -198,7 +198,7 @@ def test_failing_cases_are_counted_with_their_reason_never_dropped(tmp_path):
         if r['status'] == 'ok':
             assert r['figures']['spectral_radius_crc'] < 1.0
     # the summary is over the cases that ran ok; a failed case keeps its figures in its own record
-    assert doc['summary']['attenuation_crc_1x_db']['n'] == 4 - len(failed)
+    assert doc['summary']['attenuation_crc_1x_db']['n'] == 1
 
 
 # ---------------------------------------------------------------------------------- the command line
