@@ -34,8 +34,8 @@ from amb_common.reporting import jsonable
 from amb_plant.truth import add_truth_arguments
 
 from amb_balancing import balancing as bal
-from amb_balancing.procedure import (DEFAULT_SWEEP_HZ, balance_influence, balance_without_trial_weights,
-                                     speed_sweep, sweep_reduction)
+from amb_balancing.procedure import (CALIBRATIONS, DEFAULT_SWEEP_HZ, balance_influence,
+                                     balance_without_trial_weights, speed_sweep, sweep_reduction)
 from amb_balancing.rigs import InProcessRig
 
 MASS_RE = re.compile(r'^\s*([0-9.eE+-]+)\s*(mg|g|kg)?\s*@\s*([0-9.eE+-]+)\s*(deg|rad)?\s*$')
@@ -108,8 +108,17 @@ def _fmt(u: complex, radius: float) -> str:
     return f'{abs(u) / radius * 1e6:8.1f} mg ∠ {math.degrees(np.angle(u)):7.1f}°'
 
 
+def check_calibration_argument(args) -> None:
+    """--calibration other than nominal: only for the zero-current methods (influence needs no loop model)."""
+    if args.calibration != 'nominal' and args.method == 'influence':
+        raise bal.BalancingRefused(f'--calibration {args.calibration} applies to --method zorc or notch '
+                                   '(the influence method measures its coefficients)', 'calibration')
+
+
 def run(args) -> dict:
     from amb_common.profiles import load_profile
+
+    check_calibration_argument(args)
 
     profile = load_profile(args.profile)
     r = profile.correction_radius_m
@@ -141,7 +150,7 @@ def _disturbances(args, r):
 
 def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:
     out: dict = {'profile': profile.name, 'speed_hz': args.speed_hz, 'method': args.method,
-                 'truth': truth.as_dict(r), 'runout': [vars(h) for h in runout],
+                 'calibration': args.calibration, 'truth': truth.as_dict(r), 'runout': [vars(h) for h in runout],
                  'rigid_body_modes_hz': [fn for fn, _ in bal.rigid_body_modes(profile, args.speed_hz)]}
     print(f'profile {profile.name}; correction radius {r * 1e3:.1f} mm; speed {args.speed_hz:g} Hz; '
           f'method {args.method}')
@@ -149,8 +158,11 @@ def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:
         print(f'  truth      {p}: {_fmt(u, r)}')
     if args.method in ('zorc', 'notch'):
         res = balance_without_trial_weights(rig, profile, args.speed_hz, args.method, args.compensation,
-                                            args.slow_roll_hz, args.second_speed_hz, revolutions=args.revolutions)
+                                            args.slow_roll_hz, args.second_speed_hz, revolutions=args.revolutions,
+                                            calibration=args.calibration)
         corr = res.correction
+        out['calibration'] = res.calibration
+        out['calibration_report'] = res.calibration_report
         out['zero_current_harmonics_a'] = res.capture.harmonic_current_amplitude()
         out['identified_raw'] = res.identified_raw.as_dict(r)
         out['identified'] = res.identified.as_dict(r)
@@ -288,6 +300,9 @@ def run_graph(args) -> dict:
     """--graph mode of :func:`run` (same truth / identified / correction / residual report)."""
     from amb_common.profiles import load_profile
 
+    check_calibration_argument(args)
+    if args.calibration != 'nominal':
+        raise bal.BalancingRefused(f'--calibration {args.calibration} on --graph is not available yet', 'calibration')
     profile = load_profile(args.profile)
     r = profile.correction_radius_m
     masses, runout = _disturbances(args, r)
@@ -325,6 +340,9 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--mass-b', type=mass_argument, default='559mg@-125')
     ap.add_argument('--method', choices=('zorc', 'notch', 'influence'), default='zorc')
     ap.add_argument('--compensation', choices=('slow_roll', 'two_speed', 'none'), default='slow_roll')
+    ap.add_argument('--calibration', choices=CALIBRATIONS, default='nominal',
+                    help='zero-current methods: identify with the nominal loop model, with k_i/k_x identified on '
+                         'the rig first (stiffness), or with the loop response measured by injection (response)')
     ap.add_argument('--two-speed', action='store_true', help='influence method: use two speeds (§4.1.2)')
     ap.add_argument('--slow-roll-hz', type=cli.positive_float, default=30.0, help='slow roll / second IC speed [Hz]')
     ap.add_argument('--second-speed-hz', type=cli.positive_float, default=40.0,

@@ -16,6 +16,18 @@ import numpy as np
 from amb_balancing import balancing as bal
 
 DEFAULT_SWEEP_HZ = (10.0, 20.0, 40.0, 60.0, 120.0, 150.0, 200.0, 250.0, 300.0)
+CALIBRATIONS = ('nominal', 'stiffness', 'response')
+
+
+class CalibrationUnavailable(bal.BalancingRefused):
+    """A calibration that this rig or this build cannot run (refused before any capture)."""
+
+
+def check_calibration(calibration: str) -> str:
+    """``calibration`` if it names one of :data:`CALIBRATIONS`, else ValueError naming it."""
+    if calibration not in CALIBRATIONS:
+        raise ValueError(f'calibration must be one of {", ".join(CALIBRATIONS)}, got {calibration!r}')
+    return calibration
 
 
 @runtime_checkable
@@ -53,6 +65,8 @@ class ZeroCurrentResult:
     compensation: str
     slow_roll: bal.SyncCapture | None = None
     variants: dict = field(default_factory=dict)  # other identification formulas on the same capture
+    calibration: str = 'nominal'                  # what the identification's loop response came from
+    calibration_report: dict = field(default_factory=dict)   # the calibration's fit: parameters, residual
 
 
 def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = 'zorc',
@@ -60,7 +74,8 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
                                   second_speed_hz: float = 40.0, revolutions: int = 20,
                                   slow_roll_revolutions: int = 10, ident: str = 'zero_current',
                                   holes: int = 36, mass_step_kg: float = 10e-6, round_mode: str = 'split',
-                                  margin: float = 0.2, second_control: str = 'notch') -> ZeroCurrentResult:
+                                  margin: float = 0.2, second_control: str = 'notch',
+                                  calibration: str = 'nominal') -> ZeroCurrentResult:
     """Zero-current identification (thesis §4.3, Fig 4.12) and the correction masses.
 
     compensation 'slow_roll' adds a PID capture at ``slow_roll_hz``; 'two_speed' a zero-current capture at
@@ -68,7 +83,10 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     speed on the thesis rig, and only the 1× matters for the runout); both solved jointly
     (:func:`balancing.identify_with_runout`).
     """
+    check_calibration(calibration)
     bal.check_speed(profile, speed_hz, margin)
+    if calibration != 'nominal':
+        raise CalibrationUnavailable(f'calibration {calibration!r} is not available yet', 'calibration')
     cap = rig.capture(speed_hz, method, revolutions, label=f'{method} zero-current @ {speed_hz:g} Hz')
     raw = bal.identify(cap, profile, ident)
     variants = {m: bal.identify(cap, profile, m) for m in ('zero_current', 'zero_current_thesis', 'general')}
@@ -90,7 +108,7 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     corr = bal.correction_from_unbalance(ident_u, profile)
     rounded = bal.round_correction(corr, holes, mass_step_kg, round_mode)
     return ZeroCurrentResult(method, speed_hz, cap, raw, ident_u, runout, corr, rounded, compensation, slow,
-                             variants)
+                             variants, calibration)
 
 
 @dataclass
@@ -203,6 +221,7 @@ def zero_current_summary(res: ZeroCurrentResult, rig: BalancingRig) -> dict:
             'variants': {k: v.as_dict(r) for k, v in res.variants.items()},
             'correction': res.correction.as_dict(), 'correction_rounded': res.rounded.as_dict(),
             'capture': res.capture.as_dict(), 'compensation': res.compensation,
+            'calibration': res.calibration, 'calibration_report': res.calibration_report,
             'touched_down': bool(rig.touched_down)}
 
 

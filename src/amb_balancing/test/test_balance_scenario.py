@@ -204,3 +204,16 @@ def test_cli_json(tmp_path):
     data = json.loads(out.read_text())
     assert set(data['identified']) == {'A', 'B'} and 'sweep' in data
     assert bs.main(['--method', 'zorc', '--speed-hz', str(MODES_HZ[0]), '--sweep', '']) == 2
+
+
+def test_calibration_option_is_checked_and_reported(tmp_path, capsys):
+    rig = rigs.InProcessRig(PROFILE, [UnbalanceMass('A', 596e-6, 0.0, R)], [])
+    with pytest.raises(ValueError, match="'bogus'"):
+        procedure.balance_without_trial_weights(rig, PROFILE, 250.0, 'zorc', calibration='bogus')
+    assert rig.captures == []          # refused before any capture
+    assert bs.main(['--method', 'influence', '--calibration', 'response', '--sweep', '']) == 2
+    assert 'applies to --method zorc or notch' in capsys.readouterr().err
+    out = tmp_path / 'nominal.json'
+    assert bs.main(['--method', 'zorc', '--compensation', 'none', '--sweep', '', '--revolutions', '10',
+                    '--json', str(out)]) == 0
+    assert json.loads(out.read_text())['calibration'] == 'nominal'
