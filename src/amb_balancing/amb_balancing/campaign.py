@@ -51,11 +51,11 @@ import numpy as np
 
 from amb_common.channels import CHANNELS
 from amb_common.profiles import ProfileError, load_profile
+from amb_balancing.procedure import CALIBRATIONS
 from amb_plant.truth import (PER_BEARING_KEYS, PER_CHANNEL_KEYS, PREFIX, SCALAR_KEYS, SHORT_NAMES,
                              checked_plant_parameters, plant_parameters_of, plant_truth)
 
 KINDS = ('balancing', 'suppression', 'speed', 'sensitivity')
-CALIBRATIONS = ('nominal', 'stiffness', 'response')
 # thread pools of numerical libraries inside a worker process: one worker per core, one thread each
 THREAD_VARIABLES = ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS', 'NUMBA_NUM_THREADS')
 _TOLERANCE = re.compile(r'^\s*([A-Za-z_]+)\s*=\s*([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?|[-+]?\.\d+)\s*%\s*$')
@@ -252,9 +252,8 @@ def _balancing(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
     masses, runout = procedure_disturbances('596mg@-140', '559mg@-125', 0.5, 3.0, r, case.seed)
     truth = bal.Unbalance.from_masses(masses)
     rig = InProcessRig(profile, masses, runout, seed=case.seed, plant_parameters=case.plant_parameters)
-    options = {} if spec.calibration == 'nominal' else {'calibration': spec.calibration}
     res = balance_without_trial_weights(rig, profile, speed, 'zorc', 'slow_roll', revolutions=spec.revolutions,
-                                        **options)
+                                        calibration=spec.calibration)
     errors = bal.compare(res.identified, truth)
     figures['error_pct'] = 100.0 * max(e['vec_err'] for e in errors.values())
     figures['error_deg'] = max(abs(e['deg_err']) for e in errors.values())
