@@ -19,7 +19,7 @@ import time
 
 
 def measure(workers: int, cases: int, revolutions: int) -> dict:
-    from distributed import Client, LocalCluster, wait
+    from distributed import Client, LocalCluster
 
     from amb_balancing import campaign as cp
 
@@ -38,8 +38,9 @@ def measure(workers: int, cases: int, revolutions: int) -> dict:
         warm = cp.draw_cases(cp.CampaignSpec('balancing', 'thesis_compressor', workers, spec.tolerances,
                                              noise_m=1e-6, seed=99, revolutions=revolutions))
         names = list(client.scheduler_info()['workers'])
-        wait([client.submit(cp.run_case, spec, case, workers=[name], pure=False)
-              for case, name in zip(warm, names)])
+        for future in [client.submit(cp.run_case, spec, case, workers=[name], pure=False)
+                       for case, name in zip(warm, names)]:
+            future.result()
         ready_s = time.perf_counter() - start
         result = cp.run_campaign(spec, client=client)
     finally:
