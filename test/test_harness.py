@@ -6,6 +6,7 @@ import json
 import os
 import signal
 import subprocess
+import tempfile
 import time
 import uuid
 from pathlib import Path
@@ -287,30 +288,36 @@ def test_a_second_run_with_the_same_run_id_refuses_naming_the_clash(tmp_path, ro
 
 
 @pytest.mark.ros
-@pytest.mark.xfail(reason='open defect: passes alone (4 s) but in the full suite the second plant does not see '
-                          'the first one and times out (seen twice); see the closing note of #11', strict=False)
-def test_a_second_plant_in_a_namespace_is_refused_as_a_clash(tmp_path, ros_proc, ros_exe, proc_log):
+def test_a_second_plant_in_a_namespace_is_refused_as_a_clash(tmp_path, ros_env, ros_proc, ros_exe, proc_log):
+    """The second plant is refused at once by the namespace's claim, not by what discovery has shown it so
+    far (in the loaded full suite it once did not see the first within its 60 s start-up), and the first
+    run goes on unharmed: with a controller it levitates its 0.1 s and exits 0."""
     from conftest import profile_params
-    # the first plant must outlive the second one's start-up (on a loaded machine the watcher alone may
-    # take tens of seconds to see it): it waits 150 s for a controller, the second one 60 s
-    def argv(name, startup_timeout_s):
-        params = harness.write_params(tmp_path / f'{name}.yaml',
-                                      profile_params(duration_s=0.1, startup_timeout_s=startup_timeout_s))
-        return [ros_exe('amb_plant', 'plant_node'), '--ros-args', '-r', '__ns:=/clash_test', '--params-file', params]
-    first = ros_proc(argv('first', 150.0))
-    watcher = harness.GraphWatcher()
-    try:
-        assert watcher.wait_for(['plant_node'], '/clash_test', publishers={'/clash_test/amb/displacement': 1},
-                                timeout_s=90) == []
-    finally:
-        watcher.close()
-    second = ros_proc(argv('second', 60.0))
-    assert second.wait(timeout=90) == 4, proc_log(second)
-    assert 'run clash: 2 publishers of /clash_test/amb/displacement' in proc_log(second)
-    # the first saw the clash too (4), or the second had left before it looked: then it gives up waiting for
-    # a controller after its startup_timeout_s (3); it never steps
-    assert first.wait(timeout=240) in (3, 4), proc_log(first)
-    assert 'steps of' not in proc_log(first)
+
+    def argv(executable, name, **params):
+        package = 'amb_plant' if executable == 'plant_node' else 'amb_controller'
+        path = harness.write_params(tmp_path / f'{name}.yaml', profile_params(**params))
+        return [ros_exe(package, executable), '--ros-args', '-r', '__ns:=/clash_test', '--params-file', path]
+    first = ros_proc(argv('plant_node', 'first', duration_s=0.1, startup_timeout_s=120.0,
+                          initial_state='centred'))
+    claim = Path(tempfile.gettempdir()) / 'amb-runs' / f"domain{ros_env['ROS_DOMAIN_ID']}_plant_clash_test.lock"
+    deadline = time.monotonic() + 60.0
+    while f'pid {first.pid},' not in (claim.read_text() if claim.exists() else '') and first.poll() is None:
+        assert time.monotonic() < deadline, proc_log(first)
+        time.sleep(0.05)
+    started = time.monotonic()
+    second = ros_proc(argv('plant_node', 'second', duration_s=0.1, startup_timeout_s=120.0))
+    assert second.wait(timeout=60) == 4, proc_log(second)
+    assert time.monotonic() - started < 30.0        # refused at start-up, not after a start-up timeout
+    log = proc_log(second)
+    assert (f"run clash: namespace /clash_test on ROS_DOMAIN_ID {ros_env['ROS_DOMAIN_ID']} already has a time "
+            f"master (pid {first.pid}, plant_node started by hand); another run uses it" in log), log
+    assert 'steps of' not in log and 'Traceback' not in log
+    assert first.poll() is None, proc_log(first)
+    ros_proc(argv('controller_node', 'controller', master_timeout_s=5.0))
+    assert first.wait(timeout=120) == 0, proc_log(first)
+    assert 'steps of' in proc_log(first)
+    assert not claim.exists()           # released at the end of the run, so the namespace is free again
 
 
 @pytest.mark.ros

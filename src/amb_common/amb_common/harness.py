@@ -484,33 +484,60 @@ def _fq(namespace: str, topic: str) -> str:
     return topic
 
 
-class _RunLock:
-    """The run id's claim on this ROS domain (a lock file held for the run's life, released if we die)."""
+class DomainClaim:
+    """An exclusive claim on ``key`` on this host's ROS domain: a lock file held for the claimant's life.
 
-    def __init__(self, run_id: str):
-        domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
+    Two claimants on one host cannot both hold it, whatever the DDS discovery has seen so far (under load a
+    participant may take tens of seconds to see another); the kernel releases an flock when its process dies,
+    so a killed claimant leaves nothing stale.  With ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (the default,
+    env.sh) every participant of the domain is on this host, so the claim is complete; across hosts the
+    graph checks remain.  ``holder`` is written into the file for the refusal of a later claimant.
+    Raises :class:`ClaimTaken` (with the holder's text) if another process holds it.
+    """
+
+    def __init__(self, key: str, holder: str = ''):
+        self.domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
         directory = Path(tempfile.gettempdir()) / 'amb-runs'
         directory.mkdir(parents=True, exist_ok=True)
-        self.path = directory / f'domain{domain}_{run_id}.lock'
+        self.path = directory / f'domain{self.domain}_{re.sub(r"[^A-Za-z0-9_]", "_", key)}.lock'
         self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
         try:
             fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
         except OSError:
-            holder = os.read(self.fd, 200).decode(errors='replace').strip() or 'another process'
+            held_by = os.read(self.fd, 200).decode(errors='replace').strip() or 'another process'
             os.close(self.fd)
-            raise RunClash('run_id', f'run id {run_id!r} is in use on ROS_DOMAIN_ID {domain} by {holder} '
-                                     f'(lock {self.path}); choose another run id') from None
+            self.fd = None
+            raise ClaimTaken(held_by, self.path, self.domain) from None
         os.ftruncate(self.fd, 0)
-        os.write(self.fd, f'pid {os.getpid()}'.encode())
+        os.write(self.fd, (f'pid {os.getpid()}' + (f', {holder}' if holder else '')).encode())
 
     def release(self) -> None:
         if self.fd is not None:
             try:
-                self.path.unlink()      # while still locked: a later run with this id makes a fresh file
+                self.path.unlink()      # while still locked: a later claimant makes a fresh file
             except OSError:
                 pass
             os.close(self.fd)
             self.fd = None
+
+
+class ClaimTaken(Exception):
+    """Another process holds a :class:`DomainClaim`: ``holder`` is its text (``pid N, ...``)."""
+
+    def __init__(self, holder: str, path: Path, domain: str):
+        super().__init__(holder)
+        self.holder = holder
+        self.path = path
+        self.domain = domain
+
+
+def _claim_run_id(run_id: str) -> DomainClaim:
+    """The run id's claim on this ROS domain, or :class:`RunClash` naming the holder."""
+    try:
+        return DomainClaim(f'run_{run_id}')
+    except ClaimTaken as taken:
+        raise RunClash('run_id', f'run id {run_id!r} is in use on ROS_DOMAIN_ID {taken.domain} by {taken.holder} '
+                                 f'(lock {taken.path}); choose another run id') from None
 
 
 class GraphHarness:
@@ -535,7 +562,7 @@ class GraphHarness:
         self._plan = self._plan_nodes()
         self._trap = _SignalTrap()
         self._watcher: GraphWatcher | None = None
-        self._lock: _RunLock | None = None
+        self._lock: DomainClaim | None = None
         self._t0: float | None = None
         self._stopped = False
         self._wall_time_s = 0.0
@@ -617,7 +644,7 @@ class GraphHarness:
     def start(self) -> None:
         """Claim the run id, write the parameter files, start every node (own process group each)."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self._lock = _RunLock(self.run_id)
+        self._lock = _claim_run_id(self.run_id)
         self._trap.install()
         env = dict(os.environ)
         env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -841,7 +868,7 @@ def processes_of_run(run_id: str) -> list[int]:
     return found
 
 
-__all__ = ['GraphHarness', 'GraphWatcher', 'RunResult', 'RunClash', 'GraphRunError', 'GraphInterrupted',
-           'NodeSpec', 'KNOWN_NODES', 'OUTCOMES', 'EXIT_OK', 'EXIT_OUTCOME', 'EXIT_USAGE',
+__all__ = ['GraphHarness', 'GraphWatcher', 'RunResult', 'RunClash', 'DomainClaim', 'ClaimTaken', 'GraphRunError',
+           'GraphInterrupted',           'NodeSpec', 'KNOWN_NODES', 'OUTCOMES', 'EXIT_OK', 'EXIT_OUTCOME', 'EXIT_USAGE',
            'EXIT_NODE_FAILED', 'classify', 'expectations', 'find_executable', 'write_params', 'run',
            'scenario_parameters', 'interrupted_exit_code', 'processes_of_run', 'new_run_id', 'check_run_id']

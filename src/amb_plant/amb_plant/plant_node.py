@@ -28,6 +28,7 @@ import time
 import numpy as np
 
 from amb_common import ros_common
+from amb_common.harness import ClaimTaken, DomainClaim
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS, message_values, set_message_values
 from amb_common.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp
 
@@ -65,6 +66,7 @@ class PlantNode(Node):
         self.stop = stop
         try:
             ros_common.declare_parameters(self, PLANT_PARAMETERS)
+            self.claim = self._claim_namespace(str(self.get_parameter('run_id').value))
             self.profile = ros_common.profile_from_node(self)
             params = ros_common.all_parameters(self)
             disturbances = disturbances_from_parameters(params, self.profile)
@@ -257,6 +259,19 @@ class PlantNode(Node):
             self.spinner.spin_once(0.05)
         return True
 
+    def _claim_namespace(self, run_id: str) -> DomainClaim:
+        """One time master per namespace and ROS domain: the claim is taken before any endpoint exists, so
+        a second plant is refused at once, whether or not discovery has shown it the first (under load that
+        can take longer than any start-up timeout).  A plant on another host is caught by the graph check
+        (:meth:`_check_clash`)."""
+        namespace = self.get_namespace()
+        holder = f'plant_node of run {run_id}' if run_id else 'plant_node started by hand'
+        try:
+            return DomainClaim(f'plant{namespace}', holder)
+        except ClaimTaken as taken:
+            fail(self, f'run clash: namespace {namespace} on ROS_DOMAIN_ID {taken.domain} already has a time master '
+                       f'({taken.holder}); another run uses it, this plant does not start', code=4)
+
     def _check_clash(self) -> None:
         """One time master, one controller, one recorder per run: more publishers are another run's."""
         for topic in ('amb/displacement', 'amb/current_command', *self.acks):
@@ -378,6 +393,7 @@ class PlantNode(Node):
 
     def close(self) -> None:
         self.spinner.shutdown()
+        self.claim.release()
 
     def _advance(self, command) -> bool:
         """Step the plant and publish its events; False when the divergence guard ended the run."""
