@@ -21,6 +21,7 @@ CLIS = {
     'stiffness_identification': 'amb_balancing.stiffness_identification:main',
     'root_locus_design': 'amb_controller.root_locus:main',
     'bag_io': 'amb_common.bag_io:_main',
+    'calibrate_rig': 'amb_balancing.calibrate_rig:main',
 }
 DEFAULT = os.path.join(os.path.dirname(__file__), os.pardir, 'src', 'amb_plant', 'scenarios', 'default.yaml')
 
@@ -60,6 +61,17 @@ CASES = [
     ('stiffness_identification', ['--csv', 'no_such.csv'], 'No such file'),
     ('root_locus_design', ['--overshoot', '2'], '--overshoot: must be a number between 0 and 1'),
     ('root_locus_design', ['--delay-samples', '-1'], '--delay-samples'),
+    # misspelt plant overrides are refused up front by every tool that takes them, with the nearest valid key
+    ('speed_ramp', ['--in-process', '--mismatch', 'mas=+5%'], "unknown key 'mas'; did you mean 'mass'?"),
+    ('compare_suppression', ['--mismatch', 'k_xa=2.5e5'], "unknown key 'k_xa'; did you mean 'k_x'?"),
+    ('balance_scenario', ['--mismatch', 'k_ii=-10%'], "unknown key 'k_ii'; did you mean 'k_i'?"),
+    ('sensitivity_sweep', ['--profile', 'thesis_compressor', '--in-process', '--mismatch', 'mass_kgg=1%'],
+     "did you mean 'mass_kg'?"),
+    # calibrate_rig printed argparse's usage, took a margin <= 0, and read --scenario only after its S0 fit
+    ('calibrate_rig', ['--gain-margin', 'abc'], '--gain-margin: must be a finite number > 0'),
+    ('calibrate_rig', ['--gain-margin', '0'], '--gain-margin: must be a finite number > 0'),
+    ('calibrate_rig', ['--scenario', 'no_such.yaml'], 'no such file: no_such.yaml'),
+    ('calibrate_rig', ['--profile', 'nosuch'], "unknown profile 'nosuch'"),
     ('bag_io', [], 'the following arguments are required: cmd'),
     ('bag_io', ['info', 'no_such_bag'], 'no such bag'),
 ]
@@ -98,3 +110,44 @@ def test_recover_refuses_what_is_not_mcap(tmp_path, capsys):
     assert call('bag_io', ['recover', str(bag)]) == 2
     assert 'no complete message' in capsys.readouterr().err
     assert not (tmp_path / 'killed_recovered').exists()
+
+
+TRUTH_CASES = [
+    # (tool, argv with {scenario} / {truth}, the file's content, what the line says)
+    ('run_scenario', ['{scenario}', '--run-dir', '{run}'], {'truth': {'masss_kg': 4.0}},
+     "'scenario.plant.truth.masss_kg'", "did you mean 'truth.mass_kg'?"),
+    ('run_scenario', ['{scenario}', '--run-dir', '{run}'], {'imperfections': {'sensor': {'lowpass_ordr': 2}}},
+     "'scenario.plant.imperfections.sensor.lowpass_ordr'", "did you mean 'imperfections.sensor.lowpass_order'?"),
+    # a value needs the profile: refused by run_scenario before any node starts (the plant refused it later)
+    ('run_scenario', ['{scenario}', '--run-dir', '{run}'], {'truth': {'mass_kg': -4.0}},
+     "'scenario.plant.truth.mass_kg'", '> 0'),
+    ('run_scenario', ['{scenario}', '--run-dir', '{run}'], {'imperfections': {'amplifier': {'inductance_h': 0.01}}},
+     "'scenario.plant.imperfections.amplifier.supply_voltage_v'", 'must be a finite number'),
+    ('speed_ramp', ['--in-process', '--truth', '{truth}'], {'plant_truth': {'inertia_radial_kgm': 1.0}},
+     "'truth.inertia_radial_kgm'", "did you mean 'truth.inertia_radial_kgm2'?"),
+    ('compare_suppression', ['--truth', '{truth}'], {'imperfections': {'speed': {'ripple_fractin': 0.01}}},
+     "'imperfections.speed.ripple_fractin'", "did you mean 'imperfections.speed.ripple_fraction'?"),
+    ('balance_scenario', ['--truth', '{truth}'], {'plant_truth': {'sensor_gains': [1.0] * 5}},
+     "'truth.sensor_gains'", "did you mean 'truth.sensor_gain'?"),
+]
+
+
+@pytest.mark.parametrize('cli, argv, content, name, message', TRUTH_CASES,
+                         ids=[f'{c} {m}' for c, _, _, _, m in TRUTH_CASES])
+def test_a_bad_plant_override_is_refused_up_front(cli, argv, content, name, message, capsys, tmp_path,
+                                                  monkeypatch):
+    """``truth.*``, ``imperfections.*`` and ``modes.*`` were checked only when the plant started: a misspelt
+    one in a scenario reached the graph, and a bad value failed a node, not the tool, with exit 3."""
+    import yaml
+    monkeypatch.chdir(tmp_path)
+    scenario = tmp_path / 'scenario.yaml'
+    scenario.write_text(yaml.safe_dump({'scenario': {'name': 'bad_plant', 'profile': 'thesis_compressor',
+                                                     'duration_s': 0.1, 'plant': content}}))
+    truth = tmp_path / 'truth.yaml'
+    truth.write_text(yaml.safe_dump(content))
+    code = call(cli, [a.format(scenario=scenario, truth=truth, run=tmp_path / 'run') for a in argv])
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.count('\n') == 1 and err.endswith('\n'), err
+    assert name in err and message in err, err
+    assert not (tmp_path / 'run').exists()          # nothing started

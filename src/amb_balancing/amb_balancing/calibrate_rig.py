@@ -18,7 +18,6 @@ line naming it.  Without ``--write`` nothing is written (a dry run that prints t
 """
 from __future__ import annotations
 
-import argparse
 import json
 import math
 import os
@@ -26,6 +25,7 @@ import sys
 
 import yaml
 
+from amb_common import cli
 from amb_common.profiles import ProfileError, load_profile, load_yaml, profile_directory
 from amb_common.reporting import jsonable
 from amb_balancing import rig_calibration as rc
@@ -84,6 +84,8 @@ def calibrate(args) -> dict:
     if unknown:
         raise ProfileError('--free', f'unknown free parameter {unknown[0]!r} (declared: {FREE})')
     out: dict = {'profile': profile.name, 'free': free, 'measurements': {}}
+    if 'disturbance' in free:       # checked before the S0 fit, not minutes later
+        rc.load_compare_document(args.scenario)
     plant = rc.plant_parameters_of(profile)
     scaled = [f for f in free if f in rc.SCALED]
     if len(scaled) > 1:
@@ -171,14 +173,14 @@ def _gains_with_margin(profile, document, plant, margin: float) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog='calibrate_rig', description=__doc__.split('\n')[0])
+    parser = cli.ArgumentParser(prog='calibrate_rig', description=__doc__.split('\n')[0])
     parser.add_argument('--profile', default='thesis_rig')
     parser.add_argument('--free', default=DEFAULT_FREE, help=f'declared free parameters, from {FREE}')
     parser.add_argument('--s0-json', default=None, help='measured S0: a sensitivity_sweep --json result')
     parser.add_argument('--s0-target', action='append', default=[], metavar='CH=DB',
                         help='one S0 peak target (overrides the thesis or --s0-json value)')
     parser.add_argument('--scenario', default=None, help='the 250 Hz compare scenario to fit the disturbances of')
-    parser.add_argument('--gain-margin', type=float, default=0.5,
+    parser.add_argument('--gain-margin', type=cli.positive_float, default=0.5,
                         help='CRC/ZORC gains at most this fraction of the nominal exact bound (default 0.5)')
     parser.add_argument('--write', action='store_true', help='write the fit (truth file, compare scenario)')
     parser.add_argument('--json', default=None)

@@ -204,9 +204,30 @@ DISTURBANCE_PARAMETER_DEFAULTS: dict[str, Any] = {
 CONTROLLER_PLUGIN_FAMILIES = (SUPPRESSION_PARAMETER_DEFAULTS, CROSS_FEEDBACK_PARAMETER_DEFAULTS,
                               EXCITATION_PARAMETER_DEFAULTS)
 
-# plant_node's families whose names and values amb_plant validates when it builds the plant (truth, imperfections,
-# modal: amb_plant.truth, .imperfections, .modal); a scenario's names under them are checked there
-PLANT_FAMILY_PREFIXES = ('truth.', 'imperfections.', 'modes.')
+# plant_node's families (amb_plant.truth, .imperfections, .modal): their key tables live here, so that every
+# tool and the scenario schema refuse a misspelt name up front; their values need the profile and are
+# checked by amb_plant (truth.checked_plant_parameters), which reads these same tables
+TRUTH_SCALAR_KEYS = ('mass_kg', 'inertia_radial_kgm2', 'inertia_polar_kgm2', 'amplifier_bandwidth_hz',
+                     'axial_position_stiffness_n_per_m', 'axial_current_stiffness_n_per_a')
+TRUTH_PER_BEARING_KEYS = ('position_stiffness_n_per_m', 'current_stiffness_n_per_a')
+TRUTH_PER_CHANNEL_KEYS = ('sensor_gain', 'sensor_offset_m')
+IMPERFECTION_KEYS = (
+    'sensor.noise_rms_m', 'sensor.pink_noise_rms_m', 'sensor.pink_band_hz', 'sensor.lowpass_order',
+    'sensor.lowpass_corner_hz', 'amplifier.inductance_h', 'amplifier.supply_voltage_v',
+    'amplifier.eddy_time_constant_s', 'bearing_force.nonlinear', 'bearing_force.axial_nonlinear',
+    'speed.ripple_fraction', 'speed.ripple_hz', 'speed.ripple_phase_deg', 'speed.jitter_fraction_rms',
+    'speed.jitter_correlation_s', 'forces.frequencies_hz', 'forces.amplitudes_n', 'forces.phases_deg',
+    'forces.channels', 'forces.broadband_rms_n',
+)
+MODAL_PLANES = ('bearing_a', 'bearing_b', 'sensor_a', 'sensor_b', 'correction_a', 'correction_b')
+MODAL_KEYS = ('frequencies_hz', 'damping_ratios', *MODAL_PLANES)
+PLANT_FAMILY_KEYS: dict[str, tuple[str, ...]] = {
+    'truth.': TRUTH_SCALAR_KEYS + TRUTH_PER_BEARING_KEYS + TRUTH_PER_CHANNEL_KEYS,
+    'imperfections.': IMPERFECTION_KEYS,
+    'modes.': MODAL_KEYS,
+}
+PLANT_FAMILY_WHAT = {'truth.': 'plant-truth key', 'imperfections.': 'imperfection', 'modes.': 'modal parameter'}
+PLANT_FAMILY_PREFIXES = tuple(PLANT_FAMILY_KEYS)
 NODE_FAMILY_PREFIXES: dict[str, tuple[str, ...]] = {'plant_node': PLANT_FAMILY_PREFIXES}
 
 # the parameters each node declares with a descriptor (the others of NODE_TABLES are plug-in families)
@@ -230,15 +251,30 @@ def node_defaults(node: str) -> dict[str, Any]:
     return merged
 
 
-def unknown_name(name: str, known: Iterable[str], where: str, what: str, source: str = '') -> ProfileError:
-    """The refusal of an unknown key: names it, suggests the nearest known one."""
+def nearest_hint(name: str, known: Iterable[str]) -> str:
+    """``"; did you mean 'x'?"`` with the known name nearest to ``name`` (or its last dotted part), or ''."""
     known = sorted(set(known))
     leaf = name.rsplit('.', 1)[-1]
     close = difflib.get_close_matches(name, known, n=1, cutoff=0.6) or difflib.get_close_matches(
         leaf, known, n=1, cutoff=0.6)
-    hint = f"; did you mean '{close[0]}'?" if close else ''
+    return f"; did you mean '{close[0]}'?" if close else ''
+
+
+def unknown_name(name: str, known: Iterable[str], where: str, what: str, source: str = '') -> ProfileError:
+    """The refusal of an unknown key: names it, suggests the nearest known one."""
+    known = sorted(set(known))
+    hint = nearest_hint(name, known)
     listing = f'known: {", ".join(known)}' if len(known) <= 12 else f'{len(known)} declared names'
     return ProfileError(f'{where}{name}', f'unknown {what}{hint} ({listing})', source)
+
+
+def check_family_names(params: Mapping[str, Any], where: str = '', source: str = '') -> None:
+    """Refuse a name under a plant family (``truth.``, ``imperfections.``, ``modes.``) that its table does not
+    hold, naming it and the nearest valid one (with its prefix).  Other names pass."""
+    for name in params:
+        for prefix, keys in PLANT_FAMILY_KEYS.items():
+            if name.startswith(prefix) and name[len(prefix):] not in keys:
+                raise unknown_name(name, [prefix + key for key in keys], where, PLANT_FAMILY_WHAT[prefix], source)
 
 
 def check_type(name: str, value: Any, default: Any, source: str = '') -> None:
@@ -273,7 +309,10 @@ def check_node_parameters(params: Mapping[str, Any], node: str, where: str = '',
     profile_names = profile_parameter_names()
     families = NODE_FAMILY_PREFIXES.get(node, ())
     for name, value in params.items():
-        if name in profile_names or name.startswith(families):
+        if name in profile_names:
+            continue
+        if name.startswith(families):
+            check_family_names({name: value}, where, source)
             continue
         if name not in defaults:
             raise unknown_name(name, set(defaults) | profile_names, where, f'parameter of {node}', source)

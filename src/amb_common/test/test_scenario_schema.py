@@ -50,6 +50,14 @@ def test_the_base_document_loads():
     (lambda s: s.update(expect={'touchdwn': True}), 'scenario.expect.touchdwn', 'touchdown'),
     (lambda s: s.update(extra_nodes=[{'package': 'amb_controller', 'executable': 'speed_estimator_node',
                                       'parameter': {}}]), 'scenario.extra_nodes[0].parameter', 'parameters'),
+    # the plant's prefixed families (truth, imperfections, modes): passed unchecked until the plant started
+    (lambda s: s.update(plant={'truth': {'masss_kg': 1.0}}), 'scenario.plant.truth.masss_kg', 'truth.mass_kg'),
+    (lambda s: s.update(plant={'imperfections': {'sensor': {'noise_rms': 1e-6}}}),
+     'scenario.plant.imperfections.sensor.noise_rms', 'imperfections.sensor.noise_rms_m'),
+    (lambda s: s.update(plant={'imperfections': {'amplifer': {'inductance_h': 1e-3}}}),
+     'scenario.plant.imperfections.amplifer.inductance_h', 'imperfections.amplifier.inductance_h'),
+    (lambda s: s.update(plant={'modes': {'frequncies_hz': [900.0]}}), 'scenario.plant.modes.frequncies_hz',
+     'modes.frequencies_hz'),
 ])
 def test_an_unknown_key_is_refused_with_the_nearest_valid_one(change, name, suggestion):
     with pytest.raises(ProfileError, match=rf"parameter '{re.escape(name)}' in test.yaml: unknown .*did you mean "
@@ -97,3 +105,10 @@ def test_node_tables_cover_what_the_nodes_declare():
                            'gravity_m_s2': 0.0, 'pid.kp': 1e4}, 'plant_node')
     assert {'suppression.zorc.gain', 'cross_feedback.enabled', 'excitation.channel', 'speed_source'} <= set(
         node_defaults('controller_node'))
+
+
+def test_the_plant_families_tables_are_the_plants():
+    """The scenario schema and amb_plant read one key table per family (amb_common.node_parameters)."""
+    from amb_common.node_parameters import PLANT_FAMILY_KEYS, check_node_parameters
+    for prefix, keys in PLANT_FAMILY_KEYS.items():
+        check_node_parameters({prefix + key: 1.0 for key in keys}, 'plant_node')     # names only: all accepted

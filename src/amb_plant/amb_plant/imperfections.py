@@ -64,18 +64,12 @@ import numpy as np
 import scipy.signal
 
 from amb_common.channels import CHANNELS
+from amb_common.node_parameters import IMPERFECTION_KEYS, check_family_names
 from amb_common.profiles import ProfileError, RigProfile
 
 PREFIX = 'imperfections.'
 TWO_PI = 2.0 * math.pi
-KNOWN = {
-    'sensor.noise_rms_m', 'sensor.pink_noise_rms_m', 'sensor.pink_band_hz', 'sensor.lowpass_order',
-    'sensor.lowpass_corner_hz', 'amplifier.inductance_h', 'amplifier.supply_voltage_v',
-    'amplifier.eddy_time_constant_s', 'bearing_force.nonlinear', 'bearing_force.axial_nonlinear',
-    'speed.ripple_fraction', 'speed.ripple_hz', 'speed.ripple_phase_deg', 'speed.jitter_fraction_rms',
-    'speed.jitter_correlation_s', 'forces.frequencies_hz', 'forces.amplitudes_n', 'forces.phases_deg',
-    'forces.channels', 'forces.broadband_rms_n',
-}
+KNOWN = set(IMPERFECTION_KEYS)        # the key table: amb_common.node_parameters
 
 
 # ------------------------------------------------------------------------------ validation helpers
@@ -288,9 +282,7 @@ class Imperfections:
 def imperfection_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
     """The ``imperfections.*`` entries of a flat parameter dict, prefix removed; unknown names refused."""
     found = {k[len(PREFIX):]: v for k, v in params.items() if k.startswith(PREFIX)}
-    unknown = sorted(set(found) - KNOWN)
-    if unknown:
-        raise ProfileError(PREFIX + unknown[0], f'unknown imperfection (known: {sorted(KNOWN)})')
+    check_family_names({PREFIX + key: value for key, value in found.items()})
     return found
 
 

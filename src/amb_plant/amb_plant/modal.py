@@ -41,11 +41,12 @@ from typing import Any, Mapping
 import numpy as np
 import scipy.linalg
 
+from amb_common.node_parameters import MODAL_KEYS, MODAL_PLANES, check_family_names
 from amb_common.profiles import ProfileError, RigProfile, load_profile, load_yaml
 
 PREFIX = 'modes.'
-PLANES = ('bearing_a', 'bearing_b', 'sensor_a', 'sensor_b', 'correction_a', 'correction_b')
-KNOWN = {'frequencies_hz', 'damping_ratios', *PLANES}
+PLANES = MODAL_PLANES              # the key tables: amb_common.node_parameters
+KNOWN = set(MODAL_KEYS)
 
 
 @dataclass(frozen=True)
@@ -74,9 +75,7 @@ def modes_from_parameters(params: Mapping[str, Any], profile: RigProfile | None 
     raw = {k[len(PREFIX):]: v for k, v in params.items() if k.startswith(PREFIX)}
     if not raw:
         return None
-    unknown = sorted(set(raw) - KNOWN)
-    if unknown:
-        raise ProfileError(PREFIX + unknown[0], f'unknown modal parameter (known: {sorted(KNOWN)})', source)
+    check_family_names({PREFIX + key: value for key, value in raw.items()}, source=source)
     missing = sorted(KNOWN - set(raw))
     if missing:
         raise ProfileError(PREFIX + missing[0], 'is missing (a modal extension needs every plane)', source)

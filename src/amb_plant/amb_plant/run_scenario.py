@@ -25,10 +25,11 @@ import tempfile
 from pathlib import Path
 
 from amb_common import cli, harness
-from amb_common.profiles import ProfileError, load_profile
+from amb_common.profiles import ProfileError
 from amb_common.reporting import jsonable
 from amb_common.scenario import Scenario, load_scenario
 from amb_plant.run_summary import summary_rows
+from amb_plant.truth import check_scenario_plant
 
 
 def format_report(scenario: Scenario, result: harness.RunResult) -> str:
@@ -76,7 +77,7 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     try:
         scenario = load_scenario(args.scenario)
-        load_profile(scenario.profile)
+        check_scenario_plant(scenario.profile, scenario.plant, scenario.source_path)
         run_dir = Path(args.run_dir or (args.bag.rstrip('/') + '.run' if args.bag
                                         else tempfile.mkdtemp(prefix=f'amb-{scenario.name}-')))
         graph = harness.GraphHarness(scenario, run_dir, bag=args.bag, run_id=args.run_id)

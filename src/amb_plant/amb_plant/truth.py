@@ -35,13 +35,14 @@ from typing import Any, Mapping
 
 import numpy as np
 
+from amb_common.node_parameters import (TRUTH_PER_BEARING_KEYS, TRUTH_PER_CHANNEL_KEYS, TRUTH_SCALAR_KEYS,
+                                       check_family_names, nearest_hint)
 from amb_common.profiles import ProfileError, RigProfile, flatten_parameters, load_yaml
 
 PREFIX = 'truth.'
-SCALAR_KEYS = ('mass_kg', 'inertia_radial_kgm2', 'inertia_polar_kgm2', 'amplifier_bandwidth_hz',
-               'axial_position_stiffness_n_per_m', 'axial_current_stiffness_n_per_a')
-PER_BEARING_KEYS = ('position_stiffness_n_per_m', 'current_stiffness_n_per_a')
-PER_CHANNEL_KEYS = ('sensor_gain', 'sensor_offset_m')
+SCALAR_KEYS = TRUTH_SCALAR_KEYS           # the key tables: amb_common.node_parameters
+PER_BEARING_KEYS = TRUTH_PER_BEARING_KEYS
+PER_CHANNEL_KEYS = TRUTH_PER_CHANNEL_KEYS
 KNOWN = set(SCALAR_KEYS) | set(PER_BEARING_KEYS) | set(PER_CHANNEL_KEYS)
 SHORT_NAMES = {'k_x': 'position_stiffness_n_per_m', 'k_i': 'current_stiffness_n_per_a',
                'mass': 'mass_kg', 'amp_bw': 'amplifier_bandwidth_hz'}
@@ -92,9 +93,7 @@ def _vector(name: str, raw: Any, nominal: float, size: int, positive: bool) -> l
 def truth_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
     """The ``truth.*`` entries of a flat parameter dict, prefix removed; unknown keys refused by name."""
     found = {k[len(PREFIX):]: v for k, v in params.items() if k.startswith(PREFIX)}
-    unknown = sorted(set(found) - KNOWN)
-    if unknown:
-        raise ProfileError(PREFIX + unknown[0], f'unknown plant-truth key (known: {sorted(KNOWN)})')
+    check_family_names({PREFIX + key: value for key, value in found.items()})
     return found
 
 
@@ -141,7 +140,8 @@ def _mismatch(item: str) -> tuple[str, Any]:
         key, bearing = match.group(1), 'AB'.index(match.group(2).upper())
     key = SHORT_NAMES.get(key, key)
     if key not in KNOWN:
-        raise ProfileError('--mismatch', f'unknown key {key!r} (known: {sorted(KNOWN | set(SHORT_NAMES))})')
+        known = KNOWN | set(SHORT_NAMES)
+        raise ProfileError('--mismatch', f'unknown key {key!r}{nearest_hint(key, known)} (known: {sorted(known)})')
     parsed: Any = value if value.endswith('%') else _number(value)
     return (f'{key}[{bearing}]' if bearing is not None else key), parsed
 
@@ -170,6 +170,7 @@ def plant_overrides(truth_file: str | None = None, mismatches=()) -> dict[str, A
             if not isinstance(body, Mapping):
                 raise ProfileError(section, f'must be a mapping in {truth_file}')
             flat.update({prefix + k: v for k, v in flatten_parameters(body).items()})
+        check_family_names(flat, source=truth_file)
     for item in mismatches:
         key, value = _mismatch(item)
         if key.endswith(']'):
@@ -239,3 +240,19 @@ def checked_plant_parameters(nominal: RigProfile, params: Mapping[str, Any]) -> 
     out = {k: v for k, v in params.items() if not k.startswith(PREFIX)}
     out.update(absolute_parameters(truth))
     return out
+
+
+def check_scenario_plant(profile: str, plant: Mapping[str, Any], source: str = '') -> dict[str, Any]:
+    """A scenario's ``plant:`` section (flat) checked before anything starts: its plant truth, imperfections and
+    modes against the profile with the section's own profile overrides.  Returns the plant_node parameters
+    (:func:`checked_plant_parameters`); a ProfileError names the key as ``scenario.plant.<key>``."""
+    from amb_common.profiles import load_profile, profile_parameter_names
+
+    names = profile_parameter_names()
+    try:
+        nominal = load_profile(profile).replace(**{k: v for k, v in plant.items() if k in names})
+        return {**{k: v for k, v in plant.items() if k in names},
+                **checked_plant_parameters(nominal, {k: v for k, v in plant.items() if k not in names})}
+    except ProfileError as error:
+        problem = str(error).split(': ', 1)[-1]
+        raise ProfileError(f'scenario.plant.{error.parameter}', problem, source) from None
