@@ -320,6 +320,47 @@ def test_a_second_plant_in_a_namespace_is_refused_as_a_clash(tmp_path, ros_env, 
     assert not claim.exists()           # released at the end of the run, so the namespace is free again
 
 
+ENDS_BY_ITSELF = """
+import sys
+from amb_common import ros_common
+from rclpy.node import Node
+from std_msgs.msg import UInt64
+
+class EndsByItself(Node):
+    def __init__(self, stop):
+        super().__init__('ends_by_itself')
+        self.create_publisher(UInt64, 'amb/anything', 10)
+    def run(self):
+        return 0
+    def close(self):
+        print('closing', flush=True)
+
+sys.exit(ros_common.run_node(EndsByItself))
+"""
+
+
+@pytest.mark.ros
+def test_a_stop_signal_while_a_finished_node_exits_does_not_kill_it(ros_env):
+    """The harness stops every node it started, also one that has just ended by itself (the recorder closing
+    its bag once the plant has gone).  A SIGINT in that node's teardown killed it (exit -2) although its bag
+    was complete, and the run was reported "node failed" (2 of 10 concurrent runs on a loaded machine):
+    Python resets its signal handlers at exit, before Fast DDS tears down.  Now every stop signal from the
+    end of the run on is ignored, and the exit code stays the node's own."""
+    import sys
+    for _ in range(3):
+        proc = subprocess.Popen([sys.executable, '-c', ENDS_BY_ITSELF], env=ros_env, stdout=subprocess.PIPE,
+                                text=True)
+        assert proc.stdout.readline().strip() == 'closing'
+        while proc.poll() is None:          # what harness.stop_processes sends, as often as it could arrive
+            try:
+                os.kill(proc.pid, signal.SIGINT)
+            except ProcessLookupError:
+                break
+            time.sleep(0.005)
+        assert proc.wait(timeout=60) == 0
+        proc.stdout.close()
+
+
 @pytest.mark.ros
 def test_nodes_started_by_hand_exit_once_their_plant_has_gone(tmp_path, ros_proc, ros_exe, proc_log):
     from conftest import profile_params

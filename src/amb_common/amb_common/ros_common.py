@@ -58,6 +58,16 @@ class StopFlag:
         self.signal_name = signal.Signals(signum).name
         self.event.set()
 
+    def ignore_from_now(self) -> None:
+        """The run is over: a stop signal from now on (a harness stopping a node that has ended by itself)
+        must neither cut the clean-up short nor turn the exit code into death by signal.  SIG_IGN, not a
+        handler: at exit Python resets its handlers to SIG_DFL before the middleware's own teardown (Fast
+        DDS joins its threads in C++ static destructors), and a SIGINT there killed a recorder that had closed
+        its complete bag (exit -2, "node failed")."""
+        if threading.current_thread() is threading.main_thread():
+            for sig in (signal.SIGINT, signal.SIGTERM):
+                signal.signal(sig, signal.SIG_IGN)
+
     def __bool__(self) -> bool:
         return self.event.is_set()
 
@@ -380,6 +390,7 @@ def run_node(node_class, args=None) -> int:
     except (KeyboardInterrupt, ExternalShutdownException):
         return 0
     finally:
+        stop.ignore_from_now()
         if node is not None:
             close = getattr(node, 'close', None)
             if close is not None:
