@@ -72,6 +72,7 @@ CASES = [
     ('calibrate_rig', ['--gain-margin', '0'], '--gain-margin: must be a finite number > 0'),
     ('calibrate_rig', ['--scenario', 'no_such.yaml'], 'no such file: no_such.yaml'),
     ('calibrate_rig', ['--profile', 'nosuch'], "unknown profile 'nosuch'"),
+    ('calibrate_rig', ['--free', ''], "'--free': declares nothing to fit"),     # was a quiet exit 0
     ('bag_io', [], 'the following arguments are required: cmd'),
     ('bag_io', ['info', 'no_such_bag'], 'no such bag'),
 ]

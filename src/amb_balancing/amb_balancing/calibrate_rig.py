@@ -81,6 +81,8 @@ def calibrate(args) -> dict:
     profile = load_profile(args.profile)
     free = [f.strip() for f in args.free.split(',') if f.strip()]
     unknown = sorted(set(free) - set(FREE))
+    if not free:
+        raise ProfileError('--free', f'declares nothing to fit (declared: {FREE})')
     if unknown:
         raise ProfileError('--free', f'unknown free parameter {unknown[0]!r} (declared: {FREE})')
     out: dict = {'profile': profile.name, 'free': free, 'measurements': {}}
