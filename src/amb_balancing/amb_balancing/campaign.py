@@ -18,8 +18,10 @@ in-process loop speeds every campaign up:
   names the methods); the summary counts them in ``unstable``.
 * ``speed``: speed_ramp's in-process ramp with the sensorless estimator: ``from_hz`` held for ``lead_s``,
   then the ramp to ``speed_hz`` and a hold.  Figures: ``max_error_hz`` (max |estimate − true| above 50 Hz
-  from the first lock on, recorded samples), ``max_error_full_rate_hz`` (every sample of the end window),
-  ``first_lock_s``.  A touchdown or an estimator that never locks fails the case.
+  from the first lock on, recorded samples; inf if the estimate is lost again), ``max_locked_error_hz``
+  (the same over the locked samples) with ``unlocked_after_lock`` (how many were not),
+  ``max_error_full_rate_hz`` (every sample of the end window, locked ones), ``first_lock_s``.  A touchdown or
+  an estimator that never locks fails the case.
 * ``sensitivity``: the in-process stepped-sine S0 of each channel (:func:`sensitivity.measure_in_process`).
   Figures: ``s0_peak_db_<ch>`` and ``zone_<ch>`` (ISO 14839-3).
 
@@ -314,7 +316,13 @@ def _speed(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
     if result.get('first_lock_s') is None:
         raise CaseFailed('the speed estimator never locked')
     figures['first_lock_s'] = result['first_lock_s']
-    figures['max_error_hz'] = result['max_error_once_locked_above_50hz']
+    figures['max_error_hz'] = result['max_error_once_locked_above_50hz']     # inf: it lost lock again
+    rec = result['_record']
+    after = (rec['time_s'] >= result['first_lock_s']) & (rec['true_hz'] > 50.0)
+    error = np.abs(rec['estimate_hz'] - rec['true_hz'])[after]
+    figures['max_locked_error_hz'] = float(np.max(error[np.isfinite(error)])) if np.isfinite(error).any() \
+        else math.inf
+    figures['unlocked_after_lock'] = int(np.sum(~np.isfinite(error)))
     figures['max_error_full_rate_hz'] = result['full_rate_above_50hz']['max_error_hz']
     figures['not_locked_full_rate'] = result['full_rate_above_50hz']['not_locked']
 
@@ -354,7 +362,7 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
             out[name] = {v: vals.count(v) for v in sorted(set(vals))}
             continue
         x = np.array([float(v) for v in vals], dtype=float)
-        x = x[np.isfinite(x)]
+        x = x[~np.isnan(x)]         # an infinite figure (a lost lock, an unbounded peak) stays in: it is a miss
         stats: dict[str, Any] = {'n': int(x.size)}
         if x.size:
             stats.update(p50=float(np.percentile(x, 50)), p95=float(np.percentile(x, 95)), max=float(np.max(x)))

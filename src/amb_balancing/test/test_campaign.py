@@ -278,3 +278,36 @@ def test_sigint_stops_the_workers_and_keeps_the_finished_cases(tmp_path):
                         cp.draw_cases(cp.CampaignSpec('balancing', 'thesis_compressor', 40, (), revolutions=4,
                                                       seed=5))[first['index']])
     assert json.loads(json.dumps(again)) == first
+
+
+# ------------------------------------------------------------------------------ the other kinds, one case
+def test_a_sensitivity_case_measures_the_drawn_plants_peak():
+    """The S0 peak of a drawn plant (k_i −, sensor gain +: a stiffer loop) is the simulated plant's own, not the
+    nominal model's."""
+    from amb_balancing.rig_calibration import true_s0
+    from amb_balancing import sensitivity as sens
+
+    spec = cp.CampaignSpec('sensitivity', 'thesis_compressor', 1, (cp.parse_tolerance('sensor_gain=30%'),),
+                           seed=2, points=3, channels=('xa',))
+    case = cp.draw_cases(spec)[0]
+    rec = cp.run_case(spec, case)
+    assert rec['status'] == 'ok', rec['reason']
+    profile = load_profile('thesis_compressor')
+    freqs = sens.sweep_frequencies(profile, 3, 10.0, 0.0)
+    want = float(np.max(20 * np.log10(np.abs(true_s0(profile, case.plant_parameters, freqs)[:, 0]))))
+    nominal = float(np.max(sens.db(sens.analytic_s0(profile, freqs)[:, 0])))
+    assert abs(case.drawn['sensor_gain'][0]) > 0.1          # a plant that differs
+    assert rec['figures']['s0_peak_db_xa'] == pytest.approx(want, abs=0.1)
+    assert abs(rec['figures']['s0_peak_db_xa'] - nominal) > 0.3
+    assert rec['figures']['zone_xa'] == sens.zone(rec['figures']['s0_peak_db_xa'])
+
+
+def test_a_speed_case_reports_the_estimators_error():
+    spec = cp.CampaignSpec('speed', 'molecular_pump', 1, (cp.parse_tolerance('k_i=10%'),), seed=1, speed_hz=105.0,
+                           from_hz=100.0, rate_hz_s=20.0, hold_s=0.1, lead_s=1.0)
+    rec = cp.run_case(spec, cp.draw_cases(spec)[0])
+    assert rec['status'] == 'ok', rec['reason']
+    f = rec['figures']
+    assert 0.0 < f['first_lock_s'] < 1.0 and f['touchdowns'] == 0
+    assert 0.0 < f['max_locked_error_hz'] < 2.0
+    assert f['max_error_hz'] >= f['max_locked_error_hz']
