@@ -336,10 +336,13 @@ def compare(identified: Unbalance, truth: Unbalance) -> dict:
 IDENT_METHODS = ('zero_current', 'zero_current_thesis', 'general', 'zero_displacement', 'zero_force')
 
 
-def identify(capture: SyncCapture, profile, method: str = 'zero_current', runout_forward=None) -> Unbalance:
+def identify(capture: SyncCapture, profile, method: str = 'zero_current', runout_forward=None,
+             measured_rows=None) -> Unbalance:
     """Unbalance on the correction planes from one capture (methods in the module docstring).
 
     ``runout_forward``: estimated 1× sensor runout R [A, B] (forward, m) to add back (true = measured + R).
+    ``measured_rows`` (a, K_i) of :func:`measured_zero_current_rows` ('zero_current' and 'general' only):
+    Ω²·T_c·U = a·s − T_b·K_i·i with the measured a instead of the model's A·T_s⁻¹.
     """
     g = _geometry(profile)
     speed = capture.speed_hz
@@ -349,6 +352,12 @@ def identify(capture: SyncCapture, profile, method: str = 'zero_current', runout
         s = s + np.asarray(runout_forward, dtype=complex)
     i = capture.current_forward
     q = np.linalg.solve(g.t_sensor, s)          # [η, v]
+    if measured_rows is not None:
+        if method not in ('zero_current', 'general'):
+            raise ValueError(f'a measured response applies to zero_current or general, not {method!r}')
+        a, ki = measured_rows
+        usc = (a @ s - (g.t_bearing @ ki @ i if method == 'general' else 0.0)) / w2
+        return Unbalance(np.linalg.solve(g.t_correction, usc), method + '/measured', speed)
     if method == 'zero_current':
         usc = zero_current_matrix(g, speed) @ q / w2
     elif method == 'general':
@@ -381,17 +390,19 @@ class LoopResponse:
     runout_to_current: np.ndarray      # runout R -> coil-current forward phasors: L0 = P_i·G_c·S0
 
 
-def pid_loop_response(profile, frequency_hz: float, speed_hz: float | None = None) -> LoopResponse:
+def pid_loop_response(profile, frequency_hz: float, speed_hz: float | None = None,
+                      loop: LoopModel | None = None) -> LoopResponse:
     """Forward maps of the PID loop at ``frequency_hz`` (rotor at ``speed_hz``, default the same), from
     amb_controller.loop_model (exact ZOH, one-sample delay, unbalance held from the step's midpoint).
 
     Unbalance U_P on correction plane P (axial position z_c) is the rotating force U_P·Ω²·e^{jθ}: channel
     phasors F_x = U·Ω², F_y = −j·U·Ω², i.e. generalised forces [Q_x, Q_y, Q_α, Q_β] = U·Ω²·[1, −j, j·z_c, z_c].
     Runout R (the ADC sees y − R) enters the loop like the signal d of loop_model: measured −S0·R, coil
-    current L0·R.
+    current L0·R.  ``loop``: a LoopModel to use instead of the profile's (e.g. one with a calibrated sensor
+    gain, amb_balancing.self_calibration.loop_model); its sensor output is what the maps then give.
     """
     speed_hz = frequency_hz if speed_hz is None else speed_hz
-    loop = LoopModel(profile, speed_hz)
+    loop = LoopModel(profile, speed_hz) if loop is None else loop
     force = loop.force_responses([frequency_hz])
     base = loop.responses([frequency_hz])
     w2 = (TWO_PI * speed_hz) ** 2
@@ -424,29 +435,45 @@ def runout_from_slow_roll(slow: SyncCapture, profile, refine_with: Unbalance | N
     return np.linalg.solve(lr.runout_to_sensor, s)
 
 
+def measured_zero_current_rows(profile, response: np.ndarray, k_i_per_bearing) -> tuple[np.ndarray, np.ndarray]:
+    """(a, K_i) of the zero-current rows from a *measured* response M (coil-current forward phasors ->
+    measured sensor forward phasors, amb_balancing.self_calibration): 0 = a·ΔS − T_b·K_i·ΔI for every
+    current change ΔI = M⁻¹·ΔS, so a = T_b·K_i·M⁻¹ replaces A(Ω)·T_s⁻¹ (the sensor gain cancels)."""
+    ki = np.diag(np.asarray(k_i_per_bearing, dtype=float))
+    return _geometry(profile).t_bearing @ ki @ np.linalg.inv(response), ki
+
+
 def identify_with_runout(captures: Sequence[SyncCapture], profile,
-                         method: str = 'zero_current') -> tuple[Unbalance, np.ndarray]:
+                         method: str = 'zero_current', measured_rows: dict | None = None,
+                         loop_for=None) -> tuple[Unbalance, np.ndarray]:
     """Joint least squares for the plane unbalance U and the 1× runout R from several captures.
 
     Zero-current captures: true = measured + R with Ω²·U = A·T_s⁻¹·true (− k_i·T_b·i for 'general');
     PID captures (e.g. slow roll): measured = G_pid·U + H_r·R (H_r the loop's runout map).
+    ``measured_rows``: {speed_hz: (a, K_i)} (:func:`measured_zero_current_rows`) — a zero-current capture
+    at that speed uses the measured a = T_b·K_i·M⁻¹ instead of the model's A·T_s⁻¹.  ``loop_for(speed_hz)``:
+    the LoopModel of the PID rows (default: the profile's).
     """
     g = _geometry(profile)
     rows, rhs = [], []
     for c in captures:
         s = c.displacement_forward
         if c.control == 'pid':
-            lr = pid_loop_response(profile, c.speed_hz)
+            lr = pid_loop_response(profile, c.speed_hz, loop=loop_for(c.speed_hz) if loop_for else None)
             rows.append(np.hstack([lr.unbalance_to_sensor, lr.runout_to_sensor]))
             rhs.append(s)
         else:
             w2 = (TWO_PI * c.speed_hz) ** 2
-            a = zero_current_matrix(g, c.speed_hz) @ np.linalg.inv(g.t_sensor)
-            # w2·Tc·U − a·R = a·S − k_i·Tb·i
+            near = [f for f in (measured_rows or {}) if abs(f - c.speed_hz) <= 1e-6 * f]
+            if near:
+                a, ki = measured_rows[near[0]]
+            else:
+                a, ki = zero_current_matrix(g, c.speed_hz) @ np.linalg.inv(g.t_sensor), g.k_i * np.eye(2)
+            # w2·Tc·U − a·R = a·S − Tb·K_i·i
             rows.append(np.hstack([w2 * g.t_correction, -a]))
             b = a @ s
             if method == 'general':
-                b = b - g.k_i * g.t_bearing @ c.current_forward
+                b = b - g.t_bearing @ ki @ c.current_forward
             rhs.append(b)
     m = np.vstack(rows)
     scale = np.linalg.norm(m, axis=0)
@@ -674,19 +701,22 @@ def check_speed(profile, speed_hz: float, margin: float = 0.2) -> None:
 
 
 # -------------------------------------------------------------------- zero-current control plug-in
-def zero_current_plugins(profile, method: str, speed_hz: float = 250.0) -> list:
+def zero_current_plugins(profile, method: str, speed_hz: float = 250.0, zorc_gain: float | None = None) -> list:
     """Zero-current error plug-ins for ``method`` 'notch' (1×, thesis eq 4.23–4.27) or 'zorc' (the odd
     harmonics, §4.3.1): the controller's own plug-ins (amb_controller.plugins.build_plugins), designed and
-    stability-checked at ``speed_hz``."""
+    stability-checked at ``speed_hz``; ``zorc_gain`` None: the default ε."""
     if method not in ('notch', 'zorc'):
         raise ValueError(f"zero-current method must be 'notch' or 'zorc', got {method!r}")
-    errs, _ = build_plugins(profile, {'suppression.method': method, 'suppression.design_speeds_hz': [float(speed_hz)]})
+    params = {'suppression.method': method, 'suppression.design_speeds_hz': [float(speed_hz)]}
+    if zorc_gain is not None and method == 'zorc':
+        params['suppression.zorc.gain'] = float(zorc_gain)
+    errs, _ = build_plugins(profile, params)
     return list(errs)
 
 
 __all__ = ['BalancingRefused', 'Geometry', 'SyncCapture', 'Unbalance', 'Correction', 'TrialMass',
            'LoopResponse', 'capture_from_arrays', 'capture_from_record', 'identify',
-           'identify_with_runout', 'runout_from_slow_roll', 'pid_loop_response', 'zero_current_matrix',
+           'identify_with_runout', 'measured_zero_current_rows', 'runout_from_slow_roll', 'pid_loop_response', 'zero_current_matrix',
            'zero_current_response', 'correction_from_unbalance', 'correction_from_static_couple',
            'round_correction', 'residual_unbalance', 'influence_coefficients', 'influence_two_speed',
            'influence_with_runout',

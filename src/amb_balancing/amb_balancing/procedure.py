@@ -85,30 +85,98 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     """
     check_calibration(calibration)
     bal.check_speed(profile, speed_hz, margin)
+    report: dict = {}
+    ident_profile, measured, loop_for = profile, {}, None
     if calibration != 'nominal':
-        raise CalibrationUnavailable(f'calibration {calibration!r} is not available yet', 'calibration')
+        ident_profile, zorc_rule = _calibrate_before(rig, profile, speed_hz, method, report)
     cap = rig.capture(speed_hz, method, revolutions, label=f'{method} zero-current @ {speed_hz:g} Hz')
-    raw = bal.identify(cap, profile, ident)
+    if calibration == 'response':
+        measured[speed_hz], loop_for = _measure_response(rig, profile, speed_hz, method, cap, revolutions, report,
+                                                         zorc_rule)
+        if report['zorc'].get('recaptured'):
+            cap = rig.capture(speed_hz, method, revolutions, label=f'{method} zero-current @ {speed_hz:g} Hz '
+                              '(calibrated gain)')
+    raw = bal.identify(cap, ident_profile, ident, measured_rows=measured.get(speed_hz))
     variants = {m: bal.identify(cap, profile, m) for m in ('zero_current', 'zero_current_thesis', 'general')}
     slow = None
     runout = None
+    captures = [cap]
     if compensation == 'slow_roll':
         slow = rig.capture(slow_roll_hz, 'pid', slow_roll_revolutions, label=f'slow roll @ {slow_roll_hz:g} Hz')
-        ident_u, runout = bal.identify_with_runout([slow, cap], profile, ident)
+        captures = [slow, cap]
     elif compensation == 'two_speed':
         bal.check_speed(profile, second_speed_hz, margin)
         cap2 = rig.capture(second_speed_hz, second_control, revolutions,
                            label=f'{second_control} @ {second_speed_hz:g} Hz')
-        ident_u, runout = bal.identify_with_runout([cap2, cap], profile, ident)
-    elif compensation == 'none':
+        if calibration == 'response':
+            measured[second_speed_hz], _ = _measure_response(rig, profile, second_speed_hz, second_control, cap2,
+                                                             revolutions, report, None, key='response_second')
+        captures = [cap2, cap]
+    elif compensation != 'none':
+        raise ValueError(f"compensation must be 'slow_roll', 'two_speed' or 'none', got {compensation!r}")
+    if compensation == 'none':
         ident_u = raw
     else:
-        raise ValueError(f"compensation must be 'slow_roll', 'two_speed' or 'none', got {compensation!r}")
-    ident_u.method = f'{method}/{ident}/{compensation}'
+        ident_u, runout = bal.identify_with_runout(captures, ident_profile, ident, measured, loop_for)
+    if calibration != 'nominal':
+        nominal_u = bal.identify_with_runout(captures, profile, ident)[0] if compensation != 'none' else \
+            bal.identify(cap, profile, ident)
+        nominal_u.method = f'{method}/{ident}/{compensation}/nominal'
+        variants['nominal'] = nominal_u
+    ident_u.method = f'{method}/{ident}/{compensation}' + ('' if calibration == 'nominal' else f'/{calibration}')
     corr = bal.correction_from_unbalance(ident_u, profile)
     rounded = bal.round_correction(corr, holes, mass_step_kg, round_mode)
+    report.pop('stiffness_object', None)
     return ZeroCurrentResult(method, speed_hz, cap, raw, ident_u, runout, corr, rounded, compensation, slow,
-                             variants, calibration)
+                             variants, calibration, report)
+
+
+def _calibrate_before(rig, profile, speed_hz, method, report):
+    """Stiffness calibration on the rig and the ZORC gain of the calibrated loop (self_calibration)."""
+    from amb_balancing import self_calibration as sc
+
+    if not hasattr(rig, 'static_means'):
+        raise CalibrationUnavailable(f'{type(rig).__name__} cannot hold static offsets: no self-calibration on it',
+                                     'calibration')
+    try:
+        stiffness = sc.calibrate_stiffness(rig, profile)
+    except ValueError as exc:
+        raise bal.BalancingRefused(f'stiffness calibration: {exc}', 'calibration') from exc
+    ident_profile = sc.stiffness_profile(profile, stiffness)
+    report['stiffness'] = stiffness.as_dict()
+    report['stiffness_object'] = stiffness
+    zorc_rule = None
+    if method == 'zorc':
+        zorc_rule = sc.zorc_gain(ident_profile, speed_hz)
+        rig.zero_current_gain = zorc_rule['gain']
+        report['zorc'] = dict(zorc_rule, loop='stiffness-calibrated')
+    else:
+        report['zorc'] = {'note': f'{method}: its nominal gain (the ZORC rule applies to zorc only)'}
+    return ident_profile, zorc_rule
+
+
+def _measure_response(rig, profile, speed_hz, method, base, revolutions, report, zorc_rule, key='response'):
+    """Injection captures at ``speed_hz`` -> (measured rows, loop_for); re-checks the ZORC gain with ĝ."""
+    from amb_balancing import self_calibration as sc
+
+    import inspect
+
+    if 'injection' not in inspect.signature(rig.capture).parameters:
+        raise CalibrationUnavailable(f'{type(rig).__name__} cannot inject: no response calibration on it',
+                                     'calibration')
+    stiffness = report['stiffness_object']
+    resp = sc.calibrate_response(rig, profile, speed_hz, method, stiffness, base, revolutions)
+    report[key] = resp.as_dict()
+    ident_profile = sc.stiffness_profile(profile, stiffness)
+    rows = bal.measured_zero_current_rows(ident_profile, resp.measured, resp.current_stiffness_per_bearing)
+    if zorc_rule is not None:
+        final = sc.zorc_gain(ident_profile, speed_hz, resp.sensor_gain)
+        recapture = final['gain'] < zorc_rule['gain'] * (1.0 - 1e-6)
+        report['zorc'] = dict(final, loop='stiffness- and response-calibrated (sensor gain ĝ)', recaptured=recapture)
+        if recapture:
+            rig.zero_current_gain = final['gain']
+    gain = resp.sensor_gain
+    return rows, (lambda f: sc.loop_model(ident_profile, f, gain))
 
 
 @dataclass

@@ -33,6 +33,36 @@ class InProcessRig:
         self.captures: list[dict] = []
         self.n_captures = 0
         self.events: list = []
+        self.zero_current_gain: float | None = None     # ZORC gain (None: the profile's default)
+
+    def static_means(self, setpoints_m, settle_s: float = 0.15, average_s: float = 0.05) -> list:
+        """Rotor levitated at rest under PID; per setpoint (5 channels [m], applied in turn) the mean
+        measured displacement and coil current over ``average_s`` after ``settle_s`` (self_calibration)."""
+        from amb_balancing.closed_loop import run_closed_loop
+        from amb_controller.core import ControllerCore
+        from amb_common.disturbances import Disturbances, SpeedSchedule
+        from amb_plant.simulator import PlantSimulator
+
+        p = self.profile
+        plant = PlantSimulator(p, Disturbances(speed=SpeedSchedule.constant(0.0)), seed=self.seed + self.n_captures,
+                               initial_state='centred', plant_parameters=self.plant_parameters)
+        self.n_captures += 1
+        core = ControllerCore(p)
+        n_settle, n_avg = int(round(settle_s * p.control_rate_hz)), max(1, int(round(average_s * p.control_rate_hz)))
+        out = []
+        for point in setpoints_m:
+            core.setpoint_m = np.asarray(point, dtype=float)
+            run_closed_loop(plant, core, n_settle, record=False)
+            rec = run_closed_loop(plant, core, n_avg)
+            out.append((rec.displacement_m.mean(axis=0), rec.currents_a.mean(axis=0)))
+        events = plant.take_events()
+        if any(e.kind == 'touchdown' for e in events) or plant.in_contact or core.faulted:
+            self.touched_down = True
+            raise bal.BalancingRefused('the rotor touched down during the static offsets', 'touchdown')
+        self.captures.append({'label': 'static offsets (stiffness calibration)', 'first_step': 0,
+                              'last_step': len(setpoints_m) * (n_settle + n_avg) - 1,
+                              'window_s': [0.0, len(setpoints_m) * (n_settle + n_avg) / p.control_rate_hz]})
+        return out
 
     def attach(self, plane: str, mass_kg: float, angle_rad: float, radius_m: float = 0.0) -> None:
         from amb_common.disturbances import UnbalanceMass
@@ -43,7 +73,11 @@ class InProcessRig:
         self.masses.pop()
 
     def capture(self, speed_hz: float, control: str = 'pid', revolutions: int = 20, label: str = '',
-                min_revolutions: int | None = None, settle_s: float | None = None) -> bal.SyncCapture:
+                min_revolutions: int | None = None, settle_s: float | None = None,
+                injection: dict | None = None) -> bal.SyncCapture:
+        """(BalancingRig.capture.)  ``injection`` {'plane': 0|1, 'amplitude_m': d}: a forward circular
+        synchronous signal of peak d injected at the sensor summing point of that plane's x and y
+        channels, behind the zero-current plug-in (amb_controller.excitation; self_calibration)."""
         from amb_balancing.closed_loop import run_closed_loop
         from amb_controller.core import ControllerCore
         from amb_common.disturbances import Disturbances, SpeedSchedule
@@ -59,10 +93,12 @@ class InProcessRig:
         zero_current = control in ('notch', 'zorc')
         if zero_current:
             try:
-                core.error_plugins.extend(bal.zero_current_plugins(p, control, speed_hz))
+                core.error_plugins.extend(bal.zero_current_plugins(p, control, speed_hz, self.zero_current_gain))
             except ValueError as exc:   # e.g. the ZORC gain has no stable value at this speed
                 raise bal.BalancingRefused(f'{control} zero-current control refused at {speed_hz:g} Hz: {exc}',
                                            'unstable_control') from exc
+        if injection is not None:
+            core.error_plugins.extend(forward_injection(p, speed_hz, injection['plane'], injection['amplitude_m']))
         settle = self.settle_s if settle_s is None else settle_s
         if not zero_current:
             settle = min(settle, 0.2)
@@ -81,6 +117,17 @@ class InProcessRig:
         self.captures.append({'label': cap.label, 'first_step': first, 'last_step': last,
                               'window_s': [first / p.control_rate_hz, (last + 1) / p.control_rate_hz]})
         return cap
+
+
+def forward_injection(profile, speed_hz: float, plane: int, amplitude_m: float) -> list:
+    """S0 excitation plug-ins (amb_controller.excitation) on plane ``plane``'s x and y channels at
+    ``speed_hz`` with y lagging x by 90°: the y phasor is −j times the x phasor, a forward circle."""
+    from amb_controller.excitation import SineExcitation
+
+    x = SineExcitation(profile.control_rate_hz, plane, amplitude_m, [speed_hz])
+    y = SineExcitation(profile.control_rate_hz, plane + 2, amplitude_m, [speed_hz])
+    y.phases_rad = np.array([-0.5 * math.pi])
+    return [x, y]
 
 
 class BagRig:

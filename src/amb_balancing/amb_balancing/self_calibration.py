@@ -1,0 +1,256 @@
+"""Self-calibration of the trial-weight-free identification on the rig itself (issue #13 item 1). ROS-free.
+
+The zero-current identification (:mod:`amb_balancing.balancing`) turns the measured synchronous sensor
+phasors into unbalance through a model: Ω²·T_c·U = A(Ω)·T_s⁻¹·s − k_i·T_b·i.  Whatever that model gets
+wrong goes straight into Û.  Two calibrations measure what it depends on before identifying.
+
+What can be identified at all (forward phasors, per bearing plane; g the sensor gain, measured = g·true)
+-----------------------------------------------------------------------------------------------------
+* Dynamic data (a current and the displacement it causes) only ever gives the products g·k_i and the
+  ratios k_x/k_i: force is known only through k_i, displacement only through g.
+* The one absolutely known force on the rig is the rotor's weight.  Seed 001's mean-current method
+  (:mod:`amb_balancing.stiffness_id`) uses it: at a static offset x_j (a controller setpoint) a loaded
+  channel obeys 0 = (k_x/g)·x_j + k_i·i_j + W_b·cos θ (W_b the weight the bearing carries, eq 6/10, f_0 = 0
+  declared), which gives k_i and the *sensor-referred* k_x/g; an unloaded channel gives the ratio
+  (k_x/g)/k_i (eq 7) and with the loaded channel's k_x/g its k_i.  g itself stays invisible: a static test
+  measures positions only through the sensor.
+* ``stiffness`` calibration: the identification with a profile carrying these k_i and k_x/g.  The
+  zero-current formula then reads U ∝ (m·Ω²·g + 2·k_x)·q: a sensor-gain error g − 1 passes almost fully
+  (m·Ω²/(m·Ω² + 2k_x) ≈ 0.95 of it at 250 Hz on the thesis compressor) into Û.
+* ``response`` calibration: in addition, the zero-current response itself is measured at the balancing
+  speed.  Under zero-current control a synchronous signal d is injected at the sensor summing point
+  *behind* the zero-current plug-in (the S0 excitation, :class:`amb_controller.excitation.SineExcitation`;
+  the plug-in keeps the rotor's own 1× out of the PID, so the PID turns d into a 1× coil current and the
+  loop stays open at 1×).  A forward circular d at plane A, then at plane B, gives the measured 2×2 map
+  M = ΔS·ΔI⁻¹ from coil-current forward phasors to sensor forward phasors (differences against the
+  capture without injection: the unbalance cancels).  It includes the sensor gain, k_x and the geometry.
+  The identification (module docstring of balancing: 0 = A·T_s⁻¹·g⁻¹·ΔS − k_i·T_b·ΔI) then uses
+      Ω²·T_c·U = T_b·K_i·(M⁻¹·s − i),      K_i = diag(k_iA, k_iB) from the stiffness calibration,
+  in which g cancels.  The sensor gain per plane is reported as the least-squares ĝ of
+  M ≈ diag(ĝ)·M_model(k_i, k_x/g) and used where a parametric loop model is still needed (the PID
+  slow-roll rows of the runout compensation and the ZORC gain).
+
+ZORC gain rule (both calibrations)
+----------------------------------
+The exact repetitive-control bound ε_max (every closed-loop eigenvalue inside the unit circle,
+:func:`amb_controller.suppression_analysis.exact_gain_bound` on :class:`amb_controller.loop_model.LoopModel`)
+is evaluated on the calibrated loop (identified k_i, k_x, and for ``response`` the sensor gain ĝ), and
+    ε = min(ε_nominal, ε_max / GAIN_MARGIN),        GAIN_MARGIN = 2 (6 dB gain margin),
+ε_nominal the profile's ``suppression.zorc.gain`` default.  With ε_max ≤ 0 (no stable gain) the run is
+refused.
+
+Residuals: each fit reports its own — the rms of the mean-current equations per channel [N] (stiffness),
+the relative misfit ‖M − diag(ĝ)·M_model‖/‖M‖ (response; the non-parametric M itself has none: two
+injections, four complex unknowns).
+SI units throughout; channels xa, xb, ya, yb; planes/bearings A, B.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from amb_balancing import balancing as bal
+from amb_balancing import stiffness_id as sid
+
+GAIN_MARGIN = 2.0
+OFFSET_FRACTION = 0.2            # static offsets: ± this fraction of the backup clearance
+INJECTION_CURRENT_FRACTION = 0.1     # injected 1× current: this fraction of the current limit (sensitivity's rule)
+INJECTION_CLEARANCE_FRACTION = 0.05  # and a 1× displacement ≤ this fraction of the clearance (nominal model)
+CHANNEL_AXIS = (0, 0, 1, 1)      # xa, xb, ya, yb -> gravity_direction component x / y
+CHANNEL_BEARING = (0, 1, 0, 1)
+
+
+# ----------------------------------------------------------------------------------------- stiffness
+@dataclass
+class StiffnessCalibration:
+    """k_i per channel and sensor-referred k_x per bearing from mean currents at static offsets (seed 001)."""
+
+    current_stiffness_n_per_a: np.ndarray        # xa, xb, ya, yb [N/A]
+    position_stiffness_n_per_m: np.ndarray       # bearing A, B: k_x / sensor gain [N/m]
+    residual_rms_n: np.ndarray                   # per loaded channel: rms of the fitted force balance [N]
+    residual_rms_a: np.ndarray                   # per unloaded channel: rms of the eq 7 line fit [A]
+    offsets_m: list
+    mean_displacement_m: np.ndarray              # points × 4
+    mean_current_a: np.ndarray                   # points × 4
+
+    @property
+    def current_stiffness_per_bearing(self) -> np.ndarray:
+        """k_i of each bearing for the forward (x + jy) formulation: the mean of its x and y channels."""
+        k = self.current_stiffness_n_per_a
+        return np.array([0.5 * (k[0] + k[2]), 0.5 * (k[1] + k[3])])
+
+    def as_dict(self) -> dict:
+        return {'current_stiffness_n_per_a': dict(zip(('xa', 'xb', 'ya', 'yb'), self.current_stiffness_n_per_a)),
+                'position_stiffness_n_per_m': dict(zip('AB', self.position_stiffness_n_per_m)),
+                'residual_rms_n': dict(zip(('xa', 'xb', 'ya', 'yb'), self.residual_rms_n)),
+                'residual_rms_a': dict(zip(('xa', 'xb', 'ya', 'yb'), self.residual_rms_a)),
+                'offsets_um': [o * 1e6 for o in self.offsets_m], 'points': len(self.offsets_m)}
+
+
+def static_offsets(profile, fraction: float = OFFSET_FRACTION) -> list[float]:
+    """The commanded offsets (all four radial channels together) [m]: −, 0, + ``fraction`` of the clearance."""
+    a = fraction * profile.backup_clearance_m
+    return [-a, 0.0, a]
+
+
+def bearing_weights_n(profile) -> np.ndarray:
+    """The weight each radial bearing carries [N] (statics of the two supports about the mass centre)."""
+    la, lb = profile.bearing_a_m, profile.bearing_b_m
+    w = profile.mass_kg * profile.gravity_m_s2
+    return np.array([w * lb / (la + lb), w * la / (la + lb)])
+
+
+def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a) -> StiffnessCalibration:
+    """Seed 001 eq 6/7/10 per channel on the static means (rows = offset points, columns xa, xb, ya, yb).
+
+    Free parameters: per loaded channel k_i and k_x/g (f_0 = 0 declared: the sensor has no zero offset
+    and the bias currents are symmetric); per unloaded channel k_i (its k_x/g is its bearing's).
+    Raises ValueError (naming the reason) when no channel of a bearing carries weight.
+    """
+    x = np.asarray(mean_displacement_m, dtype=float)
+    i = np.asarray(mean_current_a, dtype=float)
+    gdir = np.asarray(profile.gravity_direction, dtype=float)
+    gnorm = float(np.linalg.norm(gdir)) or 1.0
+    weights = bearing_weights_n(profile) if profile.gravity_m_s2 > 0 else np.zeros(2)
+    k_i = np.full(4, np.nan)
+    k_h = [[], []]
+    res_n = np.full(4, np.nan)
+    res_a = np.full(4, np.nan)
+    cos_t = np.array([gdir[CHANNEL_AXIS[c]] / gnorm for c in range(4)])
+    for c in range(4):
+        b = CHANNEL_BEARING[c]
+        if abs(cos_t[c]) * weights[b] > 1e-3 * max(weights[b], 1e-12):
+            meas = sid.Measurements(x[:, c], i[:, c], np.full(len(x), math.acos(cos_t[c])),
+                                    weights[b] / sid.G_M_S2)
+            est = sid.identify(meas, estimate_offset_force=False)
+            k_i[c] = est.current_stiffness_n_per_a
+            k_h[b].append(est.displacement_stiffness_n_per_m)
+            res_n[c] = est.residual_rms_n
+    k_x = np.array([np.mean(k) if k else np.nan for k in k_h])
+    if not np.all(np.isfinite(k_x)):
+        bad = 'AB'[int(np.flatnonzero(~np.isfinite(k_x))[0])]
+        raise ValueError(f'bearing {bad}: no channel carries the rotor weight, so k_i is not identifiable from '
+                         'mean currents (seed 001 eq 7 gives only k_x/k_i)')
+    for c in range(4):
+        if np.isnan(k_i[c]):
+            ratio = sid.ratio_from_horizontal(x[:, c], i[:, c])        # (k_x/g)/k_i, eq 7
+            k_i[c] = k_x[CHANNEL_BEARING[c]] / ratio
+            slope, icpt = np.polyfit(x[:, c], i[:, c], 1)
+            res_a[c] = float(np.sqrt(np.mean((i[:, c] - (slope * x[:, c] + icpt)) ** 2)))
+    if np.any(k_i <= 0):
+        raise ValueError(f'identified k_i {k_i} not positive: check the current and gravity signs')
+    return StiffnessCalibration(k_i, k_x, res_n, res_a, list(offsets_m), x, i)
+
+
+def calibrate_stiffness(rig, profile, settle_s: float = 0.15, average_s: float = 0.05) -> StiffnessCalibration:
+    """Mean currents at the static offsets on the rig (rotor levitated at rest), then :func:`fit_stiffness`."""
+    offsets = static_offsets(profile)
+    means = rig.static_means([np.array([o, o, o, o, 0.0]) for o in offsets], settle_s, average_s)
+    x = np.array([d[:4] for d, _ in means])
+    i = np.array([c[:4] for _, c in means])
+    return fit_stiffness(profile, offsets, x, i)
+
+
+def stiffness_profile(profile, cal: StiffnessCalibration):
+    """The nominal profile carrying the identified k_i, k_x (the mean over channels / bearings: the
+    profile and the loop model hold one value each; per-bearing values stay in the calibration)."""
+    return profile.replace(current_stiffness_n_per_a=float(np.mean(cal.current_stiffness_n_per_a)),
+                           position_stiffness_n_per_m=float(np.mean(cal.position_stiffness_n_per_m)))
+
+
+# ------------------------------------------------------------------------------------------ response
+@dataclass
+class ResponseCalibration:
+    """The measured zero-current response at the balancing speed (module docstring)."""
+
+    speed_hz: float
+    measured: np.ndarray             # M: 2×2 coil-current forward phasors -> sensor forward phasors [m/A]
+    model: np.ndarray                # M_model of the stiffness-calibrated profile (sensor gain 1)
+    sensor_gain: np.ndarray          # ĝ per plane A, B (least squares, real)
+    residual: float                  # ‖M − diag(ĝ)·M_model‖ / ‖M‖
+    current_stiffness_per_bearing: np.ndarray
+    injected_current_a: float
+    captures: list = field(default_factory=list)
+
+    def as_dict(self) -> dict:
+        return {'speed_hz': self.speed_hz, 'sensor_gain': dict(zip('AB', self.sensor_gain)),
+                'residual': self.residual, 'injected_current_a': self.injected_current_a,
+                'measured_um_per_a': [[bal._polar(v * 1e6) for v in row] for row in self.measured],
+                'model_um_per_a': [[bal._polar(v * 1e6) for v in row] for row in self.model]}
+
+
+def zero_current_current_response(profile, speed_hz: float, k_i_per_bearing=None) -> np.ndarray:
+    """Model 2×2 map coil-current forward phasors [i_A, i_B] -> sensor forward phasors (sensor gain 1):
+    0 = A·T_s⁻¹·s − T_b·K_i·i (balancing module docstring with U = 0)."""
+    g = bal.Geometry.from_profile(profile)
+    k = np.full(2, g.k_i) if k_i_per_bearing is None else np.asarray(k_i_per_bearing, dtype=float)
+    return g.t_sensor @ np.linalg.solve(bal.zero_current_matrix(g, speed_hz), g.t_bearing @ np.diag(k))
+
+
+def injection_amplitude_m(profile, speed_hz: float) -> float:
+    """Peak d [m] of the injection: the 1× current |G_c|·d ≤ 10 % of the current limit and the rotor's
+    1× displacement it causes ≤ 5 % of the clearance (nominal model), as sensitivity.safe_amplitude."""
+    from amb_controller.loop_model import LoopModel, filter_response
+    loop = LoopModel(profile, speed_hz)
+    gc = abs(filter_response(*loop.pid, loop.z_of([speed_hz]))[0])
+    current = INJECTION_CURRENT_FRACTION * profile.current_limit_a
+    disp_per_a = float(np.max(np.abs(zero_current_current_response(profile, speed_hz))))
+    current = min(current, INJECTION_CLEARANCE_FRACTION * profile.backup_clearance_m / disp_per_a)
+    return current / gc
+
+
+def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: StiffnessCalibration,
+                       base: bal.SyncCapture, revolutions: int = 20) -> ResponseCalibration:
+    """Two injection captures (forward circular d at plane A, then B) against ``base`` -> M, ĝ."""
+    amp = injection_amplitude_m(profile, speed_hz)
+    ds, di, caps = [], [], []
+    for plane in (0, 1):
+        cap = rig.capture(speed_hz, method, revolutions, label=f'{method} injection {"AB"[plane]} @ {speed_hz:g} Hz',
+                          injection={'plane': plane, 'amplitude_m': amp})
+        caps.append(cap)
+        ds.append(cap.displacement_forward - base.displacement_forward)
+        di.append(cap.current_forward - base.current_forward)
+    ds, di = np.column_stack(ds), np.column_stack(di)
+    if np.linalg.cond(di) > 1e3:
+        raise bal.BalancingRefused(f'the injections at {speed_hz:g} Hz did not move the coil currents '
+                                   f'independently (condition {np.linalg.cond(di):.3g})', 'calibration')
+    measured = ds @ np.linalg.inv(di)
+    k_b = stiffness.current_stiffness_per_bearing
+    model = zero_current_current_response(stiffness_profile(profile, stiffness), speed_hz, k_b)
+    gain = np.array([float(np.real(np.vdot(model[p], measured[p])) / np.vdot(model[p], model[p]).real)
+                     for p in range(2)])
+    residual = float(np.linalg.norm(measured - np.diag(gain) @ model) / np.linalg.norm(measured))
+    return ResponseCalibration(speed_hz, measured, model, gain, residual, k_b,
+                               float(np.max(np.abs(di))), caps)
+
+
+# -------------------------------------------------------------------------------------- ZORC gain
+def loop_model(profile, speed_hz: float, sensor_gain=None):
+    """LoopModel with a sensor gain ĝ per plane: ``profile`` carries the sensor-referred k_x/g of the
+    stiffness calibration, so the loop's plant gets k_x = ĝ·(k_x/g) (the mean of the planes) and its
+    measured signal is ĝ times the sensor displacement."""
+    from amb_controller.loop_model import LoopModel
+    if sensor_gain is None:
+        return LoopModel(profile, speed_hz)
+    g = np.asarray(sensor_gain, dtype=float)
+    true_kx = profile.position_stiffness_n_per_m * float(np.mean(g))
+    loop = LoopModel(profile.replace(position_stiffness_n_per_m=true_kx), speed_hz)
+    loop.c_sensor = np.diag([g[0], g[1], g[0], g[1]]) @ loop.c_sensor
+    return loop
+
+
+def zorc_gain(profile, speed_hz: float, sensor_gain=None) -> dict:
+    """The ZORC gain rule of the module docstring on the calibrated loop: {'gain', 'bound', 'margin'}."""
+    from amb_common.node_parameters import SUPPRESSION_PARAMETER_DEFAULTS
+    from amb_controller.loop_model import FilterSpec
+    from amb_controller.suppression_analysis import exact_gain_bound
+
+    nominal = float(SUPPRESSION_PARAMETER_DEFAULTS['suppression.zorc.gain'])
+    spec = FilterSpec('zorc', nominal, speed_hz, profile.control_rate_hz, 0)
+    bound = exact_gain_bound(loop_model(profile, speed_hz, sensor_gain), spec)
+    if bound <= 0.0:
+        raise bal.BalancingRefused(f'no ZORC gain is stable at {speed_hz:g} Hz on the calibrated loop', 'unstable_control')
+    gain = min(nominal, bound / GAIN_MARGIN)
+    return {'gain': gain, 'bound': bound, 'margin': bound / gain, 'nominal_gain': nominal}
