@@ -176,6 +176,7 @@ def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:
             print(f'  identified {p}: {_fmt(u, r)}   ({res.compensation} compensation)')
         if res.runout_estimate is not None:
             out['runout_estimate_um'] = [bal._polar(x * 1e6) for x in res.runout_estimate]
+        report_calibration(res, truth if masses else None, r, out)
         rounded = res.rounded
     else:
         trial = bal.TrialMass('A', args.trial_mg * 1e-6, 0.0), bal.TrialMass('B', args.trial_mg * 1e-6, 0.0)
@@ -267,6 +268,43 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     res['graph_outcome'] = result.outcome
     res['graph_exit_code'] = result.exit_code
     return res
+
+
+def report_calibration(res, truth, radius_m: float, out: dict) -> None:
+    """Print the self-calibration's fits with their residuals, the ZORC gain rule and, beside the calibrated
+    identification, the nominal (and stiffness-only) one from the same captures; errors into ``out``."""
+    rep = res.calibration_report
+    if res.calibration == 'nominal':
+        return
+    st = rep['stiffness']
+    ki, kx = st['current_stiffness_n_per_a'], st['position_stiffness_n_per_m']
+    print(f"  calibration stiffness ({st['points']} static offsets {', '.join(f'{o:g}' for o in st['offsets_um'])} µm):"
+          f" k_i " + ' '.join(f'{c} {v:.2f}' for c, v in ki.items()) + ' N/A; k_x/g '
+          + ' '.join(f'{b} {v:.4g}' for b, v in kx.items()) + ' N/m')
+    print('    residual rms: ' + ', '.join(f'{c} {v:.3g} N' for c, v in st['residual_rms_n'].items() if math.isfinite(v))
+          + '; ' + ', '.join(f'{c} {v * 1e3:.3g} mA' for c, v in st['residual_rms_a'].items() if math.isfinite(v)))
+    for key in ('response', 'response_second'):
+        if key in rep:
+            rs = rep[key]
+            print(f"  calibration response @ {rs['speed_hz']:g} Hz (injected 1× current {rs['injected_current_a']:.3f} A):"
+                  f" sensor gain A {rs['sensor_gain']['A']:.4f} B {rs['sensor_gain']['B']:.4f};"
+                  f" residual of M vs diag(g)·M_model {rs['residual']:.2%}")
+    z = rep.get('zorc', {})
+    if 'gain' in z:
+        print(f"  ZORC gain {z['gain']:.3g} (exact bound {z['bound']:.3g} on the {z['loop']} loop, margin "
+              f"{z['margin']:.2f}×; rule min(nominal {z['nominal_gain']:g}, bound/2))")
+    if truth is None:
+        return
+    out['error_variants'] = {}
+    for name in ('nominal', 'stiffness'):
+        if name in res.variants:
+            err = bal.compare(res.variants[name], truth)
+            out['error_variants'][name] = err
+            print(f'  beside it, {name} on the same captures: ' + ', '.join(
+                f"{p} {e['mag_err']:+.2%} {e['deg_err']:+.2f}°" for p, e in err.items()))
+    err = bal.compare(res.identified, truth)
+    print(f'  {res.calibration}-calibrated: ' + ', '.join(f"{p} {e['mag_err']:+.2%} {e['deg_err']:+.2f}°"
+                                                        for p, e in err.items()))
 
 
 def report_correction(out: dict, truth, corr, rounded) -> None:

@@ -82,6 +82,13 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     ``second_speed_hz`` under ``second_control`` (the notch by default: the ZORC has no stable gain at low
     speed on the thesis rig, and only the 1× matters for the runout); both solved jointly
     (:func:`balancing.identify_with_runout`).
+
+    ``calibration`` (amb_balancing.self_calibration): 'nominal' identifies with the profile's model;
+    'stiffness' first identifies k_i and k_x on the rig (mean currents at static offsets) and uses a profile
+    carrying them; 'response' also measures the zero-current response at each zero-current speed by
+    synchronous injection and identifies with it.  Both choose the ZORC gain on the calibrated loop; the
+    result's ``calibration_report`` holds each fit with its residual, and ``variants`` the nominal (and for
+    'response' the stiffness-only) identification from the same captures.
     """
     check_calibration(calibration)
     bal.check_speed(profile, speed_hz, margin)
@@ -123,6 +130,11 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
             bal.identify(cap, profile, ident)
         nominal_u.method = f'{method}/{ident}/{compensation}/nominal'
         variants['nominal'] = nominal_u
+    if calibration == 'response':     # the stiffness calibration alone, on the same captures
+        stiff_u = bal.identify_with_runout(captures, ident_profile, ident)[0] if compensation != 'none' else \
+            bal.identify(cap, ident_profile, ident)
+        stiff_u.method = f'{method}/{ident}/{compensation}/stiffness'
+        variants['stiffness'] = stiff_u
     ident_u.method = f'{method}/{ident}/{compensation}' + ('' if calibration == 'nominal' else f'/{calibration}')
     corr = bal.correction_from_unbalance(ident_u, profile)
     rounded = bal.round_correction(corr, holes, mass_step_kg, round_mode)
@@ -159,9 +171,7 @@ def _measure_response(rig, profile, speed_hz, method, base, revolutions, report,
     """Injection captures at ``speed_hz`` -> (measured rows, loop_for); re-checks the ZORC gain with ĝ."""
     from amb_balancing import self_calibration as sc
 
-    import inspect
-
-    if 'injection' not in inspect.signature(rig.capture).parameters:
+    if not getattr(rig, 'can_inject', False):
         raise CalibrationUnavailable(f'{type(rig).__name__} cannot inject: no response calibration on it',
                                      'calibration')
     stiffness = report['stiffness_object']

@@ -22,6 +22,8 @@ class InProcessRig:
     time waited, then a whole number of revolutions recorded (``amb_balancing.closed_loop``).
     """
 
+    can_inject = True     # capture(..., injection=...) and static_means: the self-calibrations run on it
+
     def __init__(self, profile, masses=(), runout=(), seed: int = 0, settle_s: float = 0.3, plant_parameters=None):
         self.profile = profile
         self.plant_parameters = dict(plant_parameters or {})     # the plant's truth and imperfections only
