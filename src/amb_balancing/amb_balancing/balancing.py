@@ -439,7 +439,7 @@ def measured_zero_current_rows(profile, response: np.ndarray, k_i_per_bearing) -
     """(a, K_i) of the zero-current rows from a *measured* response M (coil-current forward phasors ->
     measured sensor forward phasors, amb_balancing.self_calibration): 0 = a·ΔS − T_b·K_i·ΔI for every
     current change ΔI = M⁻¹·ΔS, so a = T_b·K_i·M⁻¹ replaces A(Ω)·T_s⁻¹ (the sensor gain cancels)."""
-    ki = np.diag(np.asarray(k_i_per_bearing, dtype=float))
+    ki = np.diag(np.asarray(k_i_per_bearing, dtype=complex))
     return _geometry(profile).t_bearing @ ki @ np.linalg.inv(response), ki
 
 

@@ -15,6 +15,9 @@ from amb_balancing import balancing as bal
 from amb_balancing.bag_data import aligned, parse_window
 
 
+RAMP_S = 0.05      # static_means: the time the setpoint takes from one offset to the next [s]
+
+
 class InProcessRig:
     """The simulated rig run in-process: a fresh steady run per capture.
 
@@ -52,8 +55,13 @@ class InProcessRig:
         core = ControllerCore(p)
         n_settle, n_avg = int(round(settle_s * p.control_rate_hz)), max(1, int(round(average_s * p.control_rate_hz)))
         out = []
+        chunk = 25                    # the setpoint moves in small steps: no derivative kick saturates the coils
         for point in setpoints_m:
-            core.setpoint_m = np.asarray(point, dtype=float)
+            start, point = core.setpoint_m.copy(), np.asarray(point, dtype=float)
+            n_ramp = max(1, int(round(RAMP_S * p.control_rate_hz / chunk)))
+            for k in range(1, n_ramp + 1):
+                core.setpoint_m = start + (point - start) * k / n_ramp
+                run_closed_loop(plant, core, chunk, record=False)
             run_closed_loop(plant, core, n_settle, record=False)
             rec = run_closed_loop(plant, core, n_avg)
             out.append((rec.displacement_m.mean(axis=0), rec.currents_a.mean(axis=0)))
@@ -61,9 +69,9 @@ class InProcessRig:
         if any(e.kind == 'touchdown' for e in events) or plant.in_contact or core.faulted:
             self.touched_down = True
             raise bal.BalancingRefused('the rotor touched down during the static offsets', 'touchdown')
+        steps = plant.step_index
         self.captures.append({'label': 'static offsets (stiffness calibration)', 'first_step': 0,
-                              'last_step': len(setpoints_m) * (n_settle + n_avg) - 1,
-                              'window_s': [0.0, len(setpoints_m) * (n_settle + n_avg) / p.control_rate_hz]})
+                              'last_step': int(steps) - 1, 'window_s': [0.0, int(steps) / p.control_rate_hz]})
         return out
 
     def attach(self, plane: str, mass_kg: float, angle_rad: float, radius_m: float = 0.0) -> None:

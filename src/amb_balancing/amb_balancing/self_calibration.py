@@ -24,9 +24,11 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   loop stays open at 1×).  A forward circular d at plane A, then at plane B, gives the measured 2×2 map
   M = ΔS·ΔI⁻¹ from coil-current forward phasors to sensor forward phasors (differences against the
   capture without injection: the unbalance cancels).  It includes the sensor gain, k_x and the geometry.
-  The identification (module docstring of balancing: 0 = A·T_s⁻¹·g⁻¹·ΔS − k_i·T_b·ΔI) then uses
-      Ω²·T_c·U = T_b·K_i·(M⁻¹·s − i),      K_i = diag(k_iA, k_iB) from the stiffness calibration,
-  in which g cancels.  The sensor gain per plane is reported as the least-squares ĝ of
+  The identification (module docstring of balancing: 0 = A·T_s⁻¹·g⁻¹·ΔS − k_i·E·T_b·ΔI) then uses
+      Ω²·T_c·U = T_b·K_i·E·(M⁻¹·s − i),      K_i = diag(k_iA, k_iB) from the stiffness calibration,
+  in which g cancels.  E(Ω) is the lag of the force behind the coil current (eddy currents): the current is
+  the only handle on the force, so no measurement on the rig separates E from the sensor's own phase; the
+  profile's declared eddy time constant gives it (:func:`force_lag`, E = 1 when none is declared).  The sensor gain per plane is reported as the least-squares ĝ of
   M ≈ diag(ĝ)·M_model(k_i, k_x/g) and used where a parametric loop model is still needed (the PID
   slow-roll rows of the runout compensation and the ZORC gain).
 
@@ -170,7 +172,7 @@ class ResponseCalibration:
     model: np.ndarray                # M_model of the stiffness-calibrated profile (sensor gain 1)
     sensor_gain: np.ndarray          # ĝ per plane A, B (least squares, real)
     residual: float                  # ‖M − diag(ĝ)·M_model‖ / ‖M‖
-    current_stiffness_per_bearing: np.ndarray
+    current_stiffness_per_bearing: np.ndarray   # k_i·E(Ω) per bearing: the force per coil-current phasor
     injected_current_a: float
     captures: list = field(default_factory=list)
 
@@ -187,6 +189,19 @@ def zero_current_current_response(profile, speed_hz: float, k_i_per_bearing=None
     g = bal.Geometry.from_profile(profile)
     k = np.full(2, g.k_i) if k_i_per_bearing is None else np.asarray(k_i_per_bearing, dtype=float)
     return g.t_sensor @ np.linalg.solve(bal.zero_current_matrix(g, speed_hz), g.t_bearing @ np.diag(k))
+
+
+def force_lag(profile, speed_hz: float) -> complex:
+    """E(Ω) = 1/(1 + jΩτ_e): the force behind the coil current, τ_e the eddy-current time constant the
+    profile declares (``imperfections.amplifier.eddy_time_constant_s``, amb_plant.imperfections; 0: E = 1).
+    No measurement on the rig can tell it apart (the current is the only handle on the force), so the
+    declared value is used and said so."""
+    from amb_plant.imperfections import imperfections_from_parameters
+    from amb_plant.truth import plant_parameters_of
+
+    params = {k: v for k, v in plant_parameters_of(profile).items() if k.startswith('imperfections.')}
+    tau = imperfections_from_parameters(params, profile).eddy_time_constant_s if params else 0.0
+    return 1.0 / (1.0 + 1j * 2.0 * math.pi * speed_hz * tau)
 
 
 def injection_amplitude_m(profile, speed_hz: float) -> float:
@@ -218,11 +233,12 @@ def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: St
                                    f'independently (condition {np.linalg.cond(di):.3g})', 'calibration')
     measured = ds @ np.linalg.inv(di)
     k_b = stiffness.current_stiffness_per_bearing
-    model = zero_current_current_response(stiffness_profile(profile, stiffness), speed_hz, k_b)
+    lag = force_lag(profile, speed_hz)
+    model = lag * zero_current_current_response(stiffness_profile(profile, stiffness), speed_hz, k_b)
     gain = np.array([float(np.real(np.vdot(model[p], measured[p])) / np.vdot(model[p], model[p]).real)
                      for p in range(2)])
     residual = float(np.linalg.norm(measured - np.diag(gain) @ model) / np.linalg.norm(measured))
-    return ResponseCalibration(speed_hz, measured, model, gain, residual, k_b,
+    return ResponseCalibration(speed_hz, measured, model, gain, residual, k_b * lag,
                                float(np.max(np.abs(di))), caps)
 
 

@@ -1,0 +1,161 @@
+"""Self-calibrating trial-weight-free identification (issue #13 item 1): the fits against closed forms, then
+the calibrations on simulated rigs whose truth differs from the nominal profile."""
+import math
+import time
+
+import numpy as np
+import pytest
+
+from amb_balancing import balancing as bal
+from amb_balancing import procedure, rigs
+from amb_balancing import self_calibration as sc
+from amb_common.disturbances import RunoutHarmonic, UnbalanceMass
+from amb_common.profiles import load_profile
+from amb_controller.loop_model import FilterSpec, LoopModel
+from amb_controller.suppression_analysis import exact_gain_bound
+
+PROFILE = load_profile('thesis_compressor')
+R = PROFILE.correction_radius_m
+
+
+# ------------------------------------------------------------------------------------- closed forms
+def _static_data(profile, k_i, k_x_over_g, offsets):
+    """Mean currents of seed 001 eq 10 with f_0 = 0: 0 = (k_x/g)·x + k_i·i + W_b·cos θ per channel."""
+    w = sc.bearing_weights_n(profile)
+    cos_t = [profile.gravity_direction[a] / np.linalg.norm(profile.gravity_direction) for a in sc.CHANNEL_AXIS]
+    x = np.array([[o] * 4 for o in offsets])
+    i = np.array([[-(k_x_over_g[sc.CHANNEL_BEARING[c]] * o + w[sc.CHANNEL_BEARING[c]] * cos_t[c]) / k_i[c]
+                   for c in range(4)] for o in offsets])
+    return x, i
+
+
+def test_stiffness_fit_recovers_per_channel_k_i_and_sensor_referred_k_x():
+    k_i = np.array([61.0, 72.0, 58.0, 70.0])       # x and y magnets of a bearing differ (thesis_rig-like)
+    k_xg = np.array([2.6e5, 2.2e5])
+    offsets = sc.static_offsets(PROFILE)
+    x, i = _static_data(PROFILE, k_i, k_xg, offsets)
+    cal = sc.fit_stiffness(PROFILE, offsets, x, i)
+    np.testing.assert_allclose(cal.current_stiffness_n_per_a, k_i, rtol=1e-9)
+    np.testing.assert_allclose(cal.position_stiffness_n_per_m, k_xg, rtol=1e-9)
+    assert np.nanmax(cal.residual_rms_n) < 1e-9 and np.nanmax(cal.residual_rms_a) < 1e-12
+    assert math.isnan(cal.residual_rms_n[0]) and math.isfinite(cal.residual_rms_n[2])   # x unloaded, y loaded
+    np.testing.assert_allclose(sc.bearing_weights_n(PROFILE).sum(), PROFILE.mass_kg * PROFILE.gravity_m_s2)
+
+
+def test_stiffness_fit_refuses_without_a_gravity_load():
+    vertical = PROFILE.replace(gravity_direction=[0.0, 0.0, -1.0])
+    offsets = sc.static_offsets(vertical)
+    x = np.array([[o] * 4 for o in offsets])
+    with pytest.raises(ValueError, match='no channel carries the rotor weight'):
+        sc.fit_stiffness(vertical, offsets, x, -x * 3000.0)
+
+
+def test_measured_rows_equal_the_model_rows_over_the_sensor_gain():
+    """a = T_b·K_i·M⁻¹ with M = g·T_s·A⁻¹·T_b·K_i is A·T_s⁻¹/g: the sensor gain is what M adds."""
+    g = bal.Geometry.from_profile(PROFILE)
+    for speed in (150.0, 250.0):
+        m = 1.04 * sc.zero_current_current_response(PROFILE, speed)
+        a, ki = bal.measured_zero_current_rows(PROFILE, m, [g.k_i, g.k_i])
+        np.testing.assert_allclose(a, bal.zero_current_matrix(g, speed) @ np.linalg.inv(g.t_sensor) / 1.04,
+                                   rtol=1e-9)
+        np.testing.assert_allclose(ki, g.k_i * np.eye(2))
+
+
+def test_zorc_gain_rule_keeps_half_the_exact_bound():
+    spec = FilterSpec('zorc', 0.3, 250.0, PROFILE.control_rate_hz, 0)
+    rule = sc.zorc_gain(PROFILE, 250.0)
+    assert rule['bound'] == pytest.approx(exact_gain_bound(LoopModel(PROFILE, 250.0), spec))
+    assert rule['gain'] == pytest.approx(min(0.3, rule['bound'] / sc.GAIN_MARGIN))
+    assert rule['margin'] >= sc.GAIN_MARGIN
+    hot = sc.zorc_gain(PROFILE, 250.0, sensor_gain=[3.0, 3.0])      # a loop far hotter than the nominal one
+    assert hot['bound'] < rule['bound']
+    if hot['bound'] / sc.GAIN_MARGIN < 0.3:
+        assert hot['margin'] == pytest.approx(sc.GAIN_MARGIN)
+
+
+def test_a_rig_that_cannot_hold_offsets_refuses_the_calibration_before_any_capture():
+    bag = rigs.BagRig([], [], [], np.zeros((0, 5)), np.zeros((0, 5)), [], PROFILE.control_rate_hz)
+    with pytest.raises(procedure.CalibrationUnavailable, match='static offsets'):
+        procedure.balance_without_trial_weights(bag, PROFILE, 250.0, 'zorc', compensation='none',
+                                                calibration='stiffness')
+    assert bag.captures == []
+
+
+# ------------------------------------------------------------------------------- on simulated rigs
+MASSES = (('A', 596e-6, -140.0), ('B', 559e-6, -125.0))
+# the corners of k_i ±10 %, k_x ±10 %, sensor gain ±5 % (thesis_compressor, 250 Hz), two uniform draws,
+# another speed, the issue's case with runout and slow-roll compensation, and thesis_rig's own truth.
+DRAWS = [
+    ('thesis_compressor', 250.0, +0.10, -0.10, +0.05, 'none'),
+    ('thesis_compressor', 250.0, -0.10, +0.10, -0.05, 'none'),
+    ('thesis_compressor', 250.0, -0.10, -0.10, +0.05, 'none'),
+    ('thesis_compressor', 250.0, +0.10, +0.10, -0.05, 'none'),
+    ('thesis_compressor', 250.0, 'uniform', 1, None, 'none'),
+    ('thesis_compressor', 250.0, 'uniform', 2, None, 'none'),
+    ('thesis_compressor', 250.0, -0.10, +0.10, +0.05, 'slow_roll'),
+    ('thesis_compressor', 150.0, +0.10, -0.10, -0.05, 'none'),
+    ('thesis_rig', 250.0, None, +0.10, +0.05, 'none'),
+]
+
+
+def worst(err):
+    """(worst plane's |magnitude error|, worst plane's |angle error| [deg]) of balancing.compare."""
+    return max(abs(v['mag_err']) for v in err.values()), max(abs(v['deg_err']) for v in err.values())
+
+
+def _truth_of(draw):
+    name, speed, d_ki, d_kx, d_g, comp = draw
+    if d_ki == 'uniform':
+        rng = np.random.default_rng(d_kx)
+        d_ki, d_kx, d_g = rng.uniform(-0.10, 0.10), rng.uniform(-0.10, 0.10), rng.uniform(-0.05, 0.05)
+    pp = {'truth.position_stiffness_n_per_m': f'{100 * d_kx:+.4f}%', 'truth.sensor_gain': 1.0 + d_g,
+          'imperfections.sensor.noise_rms_m': 1e-6}
+    if d_ki is not None:                     # thesis_rig keeps its calibrated per-channel k_i (truth file)
+        pp['truth.current_stiffness_n_per_a'] = f'{100 * d_ki:+.4f}%'
+    return pp, d_g
+
+
+@pytest.mark.parametrize('draw', DRAWS, ids=[f'{d[0]}-{d[1]:g}-{d[2]}-{d[3]}-{d[4]}-{d[5]}' for d in DRAWS])
+def test_self_calibrated_identification_within_2_percent_and_2_degrees(draw):
+    """Each self-calibrated ('response') identification within 2 % / 2° of the truth; the nominal one from
+    the same captures misses by several % where the sensor gain is off; the stiffness-only one carries the
+    sensor-gain error it cannot see (module docstring of self_calibration)."""
+    name, speed, *_, comp = draw
+    profile = load_profile(name)
+    r = profile.correction_radius_m
+    masses = [UnbalanceMass(p, m, math.radians(a), r) for p, m, a in MASSES]
+    truth = bal.Unbalance.from_masses(masses)
+    pp, d_g = _truth_of(draw)
+    runout = ([RunoutHarmonic('A', 1, 0.5e-6, 0.7), RunoutHarmonic('B', 1, 0.5e-6, -2.0),
+               RunoutHarmonic('A', 3, 3e-6, 0.3), RunoutHarmonic('B', 3, 3e-6, 1.1)] if comp == 'slow_roll' else [])
+    rig = rigs.InProcessRig(profile, masses, runout, seed=3, settle_s=0.15, plant_parameters=pp)
+    started = time.perf_counter()
+    res = procedure.balance_without_trial_weights(rig, profile, speed, 'zorc', compensation=comp,
+                                                  revolutions=20, calibration='response')
+    wall = time.perf_counter() - started
+    assert res.calibration == 'response'
+    err = bal.compare(res.identified, truth)
+    nominal = bal.compare(res.variants['nominal'], truth)
+    stiff = bal.compare(res.variants['stiffness'], truth)
+    print(f'{draw}: response {worst(err)}, stiffness {worst(stiff)}, nominal {worst(nominal)}, '
+          f'{len(rig.captures)} captures, {wall:.1f} s')
+    assert worst(err)[0] <= 0.02 and worst(err)[1] <= 2.0, err
+    ideal = name == 'thesis_compressor'        # thesis_rig adds eddy lag, sensor filter, nonlinear force, ...
+    if ideal and (abs(d_g) >= 0.04 or comp == 'slow_roll'):
+        assert worst(nominal)[0] >= 0.03, nominal          # several % off without the calibration
+    if ideal and comp == 'none':
+        # the stiffness calibration cannot see the sensor gain: its error is ≈ (g − 1)·mΩ²/(mΩ² + 2k_x)
+        w2 = (2 * math.pi * speed) ** 2
+        kx = profile.position_stiffness_n_per_m * (1 + float(pp['truth.position_stiffness_n_per_m'][:-1]) / 100)
+        expected = d_g * profile.mass_kg * w2 / (profile.mass_kg * w2 + 2 * kx)
+        for v in stiff.values():
+            assert v['mag_err'] == pytest.approx(expected, abs=0.015), (stiff, expected)
+    rep = res.calibration_report
+    truth_ki = profile.current_stiffness_n_per_a * (1 + float(pp.get('truth.current_stiffness_n_per_a', '0%')[:-1])
+                                                    / 100)
+    if 'truth.current_stiffness_n_per_a' in pp:
+        for v in rep['stiffness']['current_stiffness_n_per_a'].values():
+            assert v == pytest.approx(truth_ki, rel=0.01)
+    for plane in 'AB':
+        assert rep['response']['sensor_gain'][plane] == pytest.approx(1.0 + d_g, abs=0.015)
+    assert rep['response']['residual'] < 0.05 and rep['zorc']['margin'] >= sc.GAIN_MARGIN
