@@ -278,15 +278,18 @@ def report_calibration(res, truth, radius_m: float, out: dict) -> None:
         return
     st = rep['stiffness']
     ki, kx = st['current_stiffness_n_per_a'], st['position_stiffness_n_per_m']
-    print(f"  calibration stiffness ({st['points']} static offsets {', '.join(f'{o:g}' for o in st['offsets_um'])} µm):"
+    offsets = ', '.join(f'{o:g}' for o in st['offsets_um'])
+    print(f"  calibration stiffness ({st['points']} static offsets {offsets} µm):"
           f" k_i " + ' '.join(f'{c} {v:.2f}' for c, v in ki.items()) + ' N/A; k_x/g '
           + ' '.join(f'{b} {v:.4g}' for b, v in kx.items()) + ' N/m')
-    print('    residual rms: ' + ', '.join(f'{c} {v:.3g} N' for c, v in st['residual_rms_n'].items() if math.isfinite(v))
-          + '; ' + ', '.join(f'{c} {v * 1e3:.3g} mA' for c, v in st['residual_rms_a'].items() if math.isfinite(v)))
+    loaded = [f'{c} {v:.3g} N' for c, v in st['residual_rms_n'].items() if math.isfinite(v)]
+    unloaded = [f'{c} {v * 1e3:.3g} mA' for c, v in st['residual_rms_a'].items() if math.isfinite(v)]
+    print('    residual rms: ' + ', '.join(loaded) + '; ' + ', '.join(unloaded))
     for key in ('response', 'response_second'):
         if key in rep:
             rs = rep[key]
-            print(f"  calibration response @ {rs['speed_hz']:g} Hz (injected 1× current {rs['injected_current_a']:.3f} A):"
+            print(f"  calibration response @ {rs['speed_hz']:g} Hz "
+                  f"(injected 1× current {rs['injected_current_a']:.3f} A):"
                   f" sensor gain A {rs['sensor_gain']['A']:.4f} B {rs['sensor_gain']['B']:.4f};"
                   f" residual of M vs diag(g)·M_model {rs['residual']:.2%}")
     z = rep.get('zorc', {})

@@ -716,7 +716,8 @@ def zero_current_plugins(profile, method: str, speed_hz: float = 250.0, zorc_gai
 
 __all__ = ['BalancingRefused', 'Geometry', 'SyncCapture', 'Unbalance', 'Correction', 'TrialMass',
            'LoopResponse', 'capture_from_arrays', 'capture_from_record', 'identify',
-           'identify_with_runout', 'measured_zero_current_rows', 'runout_from_slow_roll', 'pid_loop_response', 'zero_current_matrix',
+           'identify_with_runout', 'measured_zero_current_rows',
+           'runout_from_slow_roll', 'pid_loop_response', 'zero_current_matrix',
            'zero_current_response', 'correction_from_unbalance', 'correction_from_static_couple',
            'round_correction', 'residual_unbalance', 'influence_coefficients', 'influence_two_speed',
            'influence_with_runout',

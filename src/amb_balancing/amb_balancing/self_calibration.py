@@ -28,9 +28,10 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
       Ω²·T_c·U = T_b·K_i·E·(M⁻¹·s − i),      K_i = diag(k_iA, k_iB) from the stiffness calibration,
   in which g cancels.  E(Ω) is the lag of the force behind the coil current (eddy currents): the current is
   the only handle on the force, so no measurement on the rig separates E from the sensor's own phase; the
-  profile's declared eddy time constant gives it (:func:`force_lag`, E = 1 when none is declared).  The sensor gain per plane is reported as the least-squares ĝ of
-  M ≈ diag(ĝ)·M_model(k_i, k_x/g) and used where a parametric loop model is still needed (the PID
-  slow-roll rows of the runout compensation and the ZORC gain).
+  profile's declared eddy time constant gives it (:func:`force_lag`, E = 1 when none is declared).
+  The sensor gain per plane is reported as the least-squares ĝ of M ≈ diag(ĝ)·E·M_model(k_i, k_x/g) and
+  used where a parametric loop model is still needed (the PID slow-roll rows of the runout compensation
+  and the ZORC gain).
 
 ZORC gain rule (both calibrations)
 ----------------------------------
@@ -267,6 +268,7 @@ def zorc_gain(profile, speed_hz: float, sensor_gain=None) -> dict:
     spec = FilterSpec('zorc', nominal, speed_hz, profile.control_rate_hz, 0)
     bound = exact_gain_bound(loop_model(profile, speed_hz, sensor_gain), spec)
     if bound <= 0.0:
-        raise bal.BalancingRefused(f'no ZORC gain is stable at {speed_hz:g} Hz on the calibrated loop', 'unstable_control')
+        raise bal.BalancingRefused(f'no ZORC gain is stable at {speed_hz:g} Hz on the calibrated loop',
+                                   'unstable_control')
     gain = min(nominal, bound / GAIN_MARGIN)
     return {'gain': gain, 'bound': bound, 'margin': bound / gain, 'nominal_gain': nominal}
