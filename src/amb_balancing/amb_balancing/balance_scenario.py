@@ -208,6 +208,7 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     params.update({'method': args.method, 'revolutions': int(args.revolutions), 'settle_s': settle_s,
                    'attach': True, 'auto_start_s': start_s, 'result_file': result_file, 'timeout_s': 60.0,
                    'exit_after_run': False, 'compensation': compensation, 'slow_roll_hz': float(args.slow_roll_hz),
+                   'calibration': args.calibration,
                    'speed_rate_hz_s': rate_hz_s})
     # the switch to zero-current control goes through the controller's parameter service while the plant
     # keeps stepping, so it lands some wall-clock-dependent number of steps late (~700 seen, more on a
@@ -318,8 +319,6 @@ def run_graph(args) -> dict:
     from amb_common.profiles import load_profile
 
     check_calibration_argument(args)
-    if args.calibration != 'nominal':
-        raise bal.BalancingRefused(f'--calibration {args.calibration} on --graph is not available yet', 'calibration')
     profile = load_profile(args.profile)
     r = profile.correction_radius_m
     masses, runout = _disturbances(args, r)

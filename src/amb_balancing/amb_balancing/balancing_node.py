@@ -93,6 +93,9 @@ BALANCING_PARAMETERS = {
     'compensation': ParameterSpec('none', f'runout compensation: {" | ".join(COMPENSATIONS)} (slow_roll: a PID '
                                           'capture at slow_roll_hz)'),
     'slow_roll_hz': ParameterSpec(30.0, 'speed of the slow-roll capture [Hz]', (0.0, 1e6)),
+    'calibration': ParameterSpec('nominal', f'identification model: {" | ".join(procedure.CALIBRATIONS)} '
+                                            '(amb_balancing.self_calibration; the graph rig refuses the '
+                                            'self-calibrations so far: it cannot hold offsets or inject)'),
     'rotor_angle_topic': ParameterSpec('amb/rotor_angle', 'where the rotor angle arrives', read_only=True),
     'timeout_s': ParameterSpec(20.0, 'wall time without graph progress (or a service answer) before refusing [s]',
                                (0.0, 1e6)),
@@ -325,6 +328,9 @@ class BalancingNode(Node):
             raise ProfileError('method', f"must be 'zorc' or 'notch', got {params['method']!r}")
         if params['ident'] not in bal.IDENT_METHODS:
             raise ProfileError('ident', f'must be one of {bal.IDENT_METHODS}, got {params["ident"]!r}')
+        if params['calibration'] not in procedure.CALIBRATIONS:
+            raise ProfileError('calibration', f"must be one of {', '.join(procedure.CALIBRATIONS)}, "
+                                              f"got {params['calibration']!r}")
         if params['compensation'] not in COMPENSATIONS:
             raise ProfileError('compensation',
                                f"must be 'none', 'slow_roll' or 'two_speed', got {params['compensation']!r}")
@@ -563,7 +569,7 @@ class BalancingNode(Node):
                 rig, p, speed, method, compensation=str(params['compensation']),
                 slow_roll_hz=float(params['slow_roll_hz']), revolutions=int(params['revolutions']),
                 ident=str(params['ident']), holes=int(params['holes']), mass_step_kg=float(params['mass_step_kg']),
-                margin=float(params['margin']))
+                margin=float(params['margin']), calibration=str(params['calibration']))
             out.update(procedure.zero_current_summary(res, rig))
             self.pub_result.publish(self._result_message(res, method))
             self._log_summary(res)
