@@ -34,7 +34,9 @@ import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 INSTALL_DIR = REPO_ROOT / 'install'
-DOMAIN_MIN, DOMAIN_MAX = 1, 200
+# Fast DDS's ports are 7400 + 250·domain + 2·participant + 10/11: above domain 101 they fall inside Linux's
+# ephemeral range (32768-60999), where any client socket may hold them (the ROS 2 docs' "safe" range is 0-101)
+DOMAIN_MIN, DOMAIN_MAX = 1, 101
 _LOCK_DIR = Path(tempfile.gettempdir()) / 'amb-ros-domain-locks'
 
 
