@@ -869,6 +869,6 @@ def processes_of_run(run_id: str) -> list[int]:
 
 
 __all__ = ['GraphHarness', 'GraphWatcher', 'RunResult', 'RunClash', 'DomainClaim', 'ClaimTaken', 'GraphRunError',
-           'GraphInterrupted',           'NodeSpec', 'KNOWN_NODES', 'OUTCOMES', 'EXIT_OK', 'EXIT_OUTCOME', 'EXIT_USAGE',
+           'GraphInterrupted', 'NodeSpec', 'KNOWN_NODES', 'OUTCOMES', 'EXIT_OK', 'EXIT_OUTCOME', 'EXIT_USAGE',
            'EXIT_NODE_FAILED', 'classify', 'expectations', 'find_executable', 'write_params', 'run',
            'scenario_parameters', 'interrupted_exit_code', 'processes_of_run', 'new_run_id', 'check_run_id']
