@@ -63,8 +63,8 @@ def test_a_pid_with_a_20_step_command_delay_hammers_the_retainers_but_stays_boun
     what the 0.88 restitution allows at 0.7 m/s impacts, 20.7 % of the clearance, far inside the air gap,
     and the guard never trips.  The issue asked 20 %; 25 % is asserted because the honest alternatives do
     not give a margin: a Hertzian retainer (F = K·δ^1.5, K from the profile's own tangent, 3e8 N/m at
-    3 kN) gives 19.6 % here, within the spread of K itself (Stribeck 5 vs the exact 4.37 load share, ±15 %)
-    and of the impact sequence (the #11 note)."""
+    3 kN) gives 19.0-19.6 % here (K over the ±15 % spread of its derivation), a margin no larger than the
+    step-size effect (0.3 points) and the impact sequence's (the #11 note)."""
     plant, xy = run_controlled(thesis, default_disturbances(thesis), 2.0, delay_steps=20)
     radial = np.hypot(xy[..., 0], xy[..., 1])
     c = thesis.backup_clearance_m
