@@ -152,6 +152,7 @@ def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:
             print(f'  identified {p}: {_fmt(u, r)}   ({res.compensation} compensation)')
         if res.runout_estimate is not None:
             out['runout_estimate_um'] = [bal._polar(x * 1e6) for x in res.runout_estimate]
+        report_calibration(res, truth if masses else None, r, out)
         rounded = res.rounded
     else:
         trial = bal.TrialMass('A', args.trial_mg * 1e-6, 0.0), bal.TrialMass('B', args.trial_mg * 1e-6, 0.0)
@@ -207,6 +208,7 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     params.update({'method': args.method, 'revolutions': int(args.revolutions), 'settle_s': settle_s,
                    'attach': True, 'auto_start_s': start_s, 'result_file': result_file, 'timeout_s': 60.0,
                    'exit_after_run': False, 'compensation': compensation, 'slow_roll_hz': float(args.slow_roll_hz),
+                   'calibration': args.calibration,
                    'speed_rate_hz_s': rate_hz_s})
     # the switch to zero-current control goes through the controller's parameter service while the plant
     # keeps stepping, so it lands some wall-clock-dependent number of steps late (~700 seen, more on a
@@ -245,6 +247,46 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     return res
 
 
+def report_calibration(res, truth, radius_m: float, out: dict) -> None:
+    """Print the self-calibration's fits with their residuals, the ZORC gain rule and, beside the calibrated
+    identification, the nominal (and stiffness-only) one from the same captures; errors into ``out``."""
+    rep = res.calibration_report
+    if res.calibration == 'nominal':
+        return
+    st = rep['stiffness']
+    ki, kx = st['current_stiffness_n_per_a'], st['position_stiffness_n_per_m']
+    offsets = ', '.join(f'{o:g}' for o in st['offsets_um'])
+    print(f"  calibration stiffness ({st['points']} static offsets {offsets} µm):"
+          f" k_i " + ' '.join(f'{c} {v:.2f}' for c, v in ki.items()) + ' N/A; k_x/g '
+          + ' '.join(f'{b} {v:.4g}' for b, v in kx.items()) + ' N/m')
+    loaded = [f'{c} {v:.3g} N' for c, v in st['residual_rms_n'].items() if math.isfinite(v)]
+    unloaded = [f'{c} {v * 1e3:.3g} mA' for c, v in st['residual_rms_a'].items() if math.isfinite(v)]
+    print('    residual rms: ' + ', '.join(loaded) + '; ' + ', '.join(unloaded))
+    for key in ('response', 'response_second'):
+        if key in rep:
+            rs = rep[key]
+            print(f"  calibration response @ {rs['speed_hz']:g} Hz "
+                  f"(injected 1× current {rs['injected_current_a']:.3f} A):"
+                  f" sensor gain A {rs['sensor_gain']['A']:.4f} B {rs['sensor_gain']['B']:.4f};"
+                  f" residual of M vs diag(g)·M_model {rs['residual']:.2%}")
+    z = rep.get('zorc', {})
+    if 'gain' in z:
+        print(f"  ZORC gain {z['gain']:.3g} (exact bound {z['bound']:.3g} on the {z['loop']} loop, margin "
+              f"{z['margin']:.2f}×; rule min(nominal {z['nominal_gain']:g}, bound/2))")
+    if truth is None:
+        return
+    out['error_variants'] = {}
+    for name in ('nominal', 'stiffness'):
+        if name in res.variants:
+            err = bal.compare(res.variants[name], truth)
+            out['error_variants'][name] = err
+            print(f'  beside it, {name} on the same captures: ' + ', '.join(
+                f"{p} {e['mag_err']:+.2%} {e['deg_err']:+.2f}°" for p, e in err.items()))
+    err = bal.compare(res.identified, truth)
+    print(f'  {res.calibration}-calibrated: ' + ', '.join(f"{p} {e['mag_err']:+.2%} {e['deg_err']:+.2f}°"
+                                                        for p, e in err.items()))
+
+
 def report_correction(out: dict, truth, corr, rounded) -> None:
     """Print the correction (exact and disc-rounded) and, when the truth is known, the residual unbalance."""
     for p, (m, a) in zip('AB', corr.per_plane()):
@@ -277,8 +319,6 @@ def run_graph(args) -> dict:
     from amb_common.profiles import load_profile
 
     check_calibration_argument(args)
-    if args.calibration != 'nominal':
-        raise bal.BalancingRefused(f'--calibration {args.calibration} on --graph is not available yet', 'calibration')
     profile = load_profile(args.profile)
     r = profile.correction_radius_m
     masses, runout = _disturbances(args, r)
