@@ -9,7 +9,9 @@ in-process loop speeds every campaign up:
   on :class:`rigs.InProcessRig`, the thesis masses and runout of balance_scenario), with ``calibration``.
   Figures: ``error_pct`` = max over planes of |Û − U|/|U|·100, ``error_deg`` = max over planes of
   |arg(Û/U)|, ``residual_pct`` = max over planes of the residual |U + C|/|U|·100 after the exact
-  correction (``residual_rounded_pct`` with the disc-rounded one).
+  correction (``residual_rounded_pct`` with the disc-rounded one).  A self-calibrated run adds the nominal
+  (and for ``response`` the stiffness-only) identification of the same captures (``nominal_error_pct``, ...),
+  the ZORC gain its rule chose with the margin, and each calibration fit's residual.
 * ``suppression``: compare_suppression's in-process runs of the profile's 250 Hz scenario (its masses,
   runout and method gains) at ``speed_hz``.  Figures: ``attenuation_<method>_<h>x_db`` (PID dB − method
   dB of i_xB's harmonic h) and ``spectral_radius_<method>`` of the simulated plant's closed loop with the
@@ -261,6 +263,19 @@ def _balancing(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
     figures['error_deg'] = max(abs(e['deg_err']) for e in errors.values())
     figures['residual_pct'] = 100.0 * max(bal.residual_unbalance(truth, res.correction)['ratio'].values())
     figures['residual_rounded_pct'] = 100.0 * max(bal.residual_unbalance(truth, res.rounded)['ratio'].values())
+    for name in ('nominal', 'stiffness'):       # a calibrated run's other identifications from the same captures
+        if name in res.variants and name != spec.calibration:
+            other = bal.compare(res.variants[name], truth)
+            figures[f'{name}_error_pct'] = 100.0 * max(e['vec_err'] for e in other.values())
+            figures[f'{name}_error_deg'] = max(abs(e['deg_err']) for e in other.values())
+    report = res.calibration_report
+    if 'gain' in report.get('zorc', {}):
+        figures['zorc_gain'] = report['zorc']['gain']
+        figures['zorc_margin'] = report['zorc']['margin']
+    if 'stiffness' in report:
+        figures['stiffness_residual_rms_n'] = max(report['stiffness']['residual_rms_n'].values())
+    if 'response' in report:
+        figures['response_residual'] = report['response']['residual']
     if rig.touched_down:
         raise CaseFailed('touchdown during a capture')
 

@@ -17,6 +17,7 @@ import json
 import os
 import signal
 import sys
+import time
 
 from amb_common import cli
 from amb_common.profiles import ProfileError
@@ -79,6 +80,10 @@ def spec_from_args(args) -> cp.CampaignSpec:
     return spec
 
 
+def _interrupt(signum, frame):
+    raise KeyboardInterrupt(signal.Signals(signum).name)
+
+
 def write_json(path: str, doc: dict) -> None:
     """Replace ``path`` atomically (a reader never sees half a file)."""
     tmp = f'{path}.part'
@@ -96,12 +101,18 @@ def main(argv=None) -> int:
     except (cp.CampaignError, ProfileError) as error:
         return cli.fail_usage('campaign', str(error))
     finished: list[dict] = []
+    start = time.perf_counter()
 
     def keep(record: dict) -> None:
         """Each finished case goes into the JSON at once: a campaign stopped any way keeps what it ran."""
         finished.append(record)
         if args.json:
-            write_json(args.json, cp.CampaignResult(spec, finished).as_dict())
+            write_json(args.json, cp.CampaignResult(spec, finished, wall_s=time.perf_counter() - start).as_dict())
+
+    # Ctrl-C and SIGTERM stop the campaign the same way, even when the shell started it with SIGINT ignored
+    # (a background job): the finished cases are written, the workers closed
+    signal.signal(signal.SIGINT, signal.default_int_handler)
+    signal.signal(signal.SIGTERM, _interrupt)
 
     try:
         result = cp.run_campaign(spec, scheduler=args.scheduler, workers=args.workers, progress=sys.stdout.isatty(),
