@@ -122,6 +122,7 @@ def one_worker():
     return cp.run_campaign(_spec(), workers=1)
 
 
+@pytest.mark.slow
 def test_a_balancing_case_reports_its_figures(one_worker):
     doc = one_worker.as_dict()
     assert doc['failed'] == 0 and doc['complete'] and doc['cases_finished'] == 2
@@ -135,6 +136,7 @@ def test_a_balancing_case_reports_its_figures(one_worker):
         assert set(doc['summary'][name]) == {'n', 'p50', 'p95', 'max'}
 
 
+@pytest.mark.slow
 def test_one_worker_and_two_workers_give_identical_cases(one_worker):
     two = cp.run_campaign(_spec(), workers=2)
     assert two.workers == 2 and one_worker.workers == 1
@@ -147,6 +149,7 @@ def _free_port() -> int:
         return s.getsockname()[1]
 
 
+@pytest.mark.slow
 def test_a_separate_scheduler_and_worker_give_the_local_clusters_cases(one_worker, tmp_path):
     dask = shutil.which('dask') or str(Path(sys.executable).parent / 'dask')
     port = _free_port()
@@ -179,6 +182,7 @@ def test_a_separate_scheduler_and_worker_give_the_local_clusters_cases(one_worke
     assert _comparable(remote) == _comparable(one_worker)
 
 
+@pytest.mark.slow
 def test_failing_cases_are_counted_with_their_reason_never_dropped(tmp_path):
     """k_i ±60 %: the CRC's nominal gain exceeds the bound of a weak plant (spectral radius ≥ 1); seed 10 draws
     one such plant (k_i −57 % on bearing A) and one that is not."""
@@ -243,6 +247,7 @@ def test_an_unreachable_scheduler_is_a_clear_error_within_10_s(capsys):
     assert done.returncode == 2 and 'tcp://HOST:PORT' in done.stderr and done.stderr.count('\n') == 1, done.stderr
 
 
+@pytest.mark.slow
 def test_sigint_stops_the_workers_and_keeps_the_finished_cases(tmp_path):
     out = tmp_path / 'run.json'
     proc = subprocess.Popen([sys.executable, '-m', 'amb_balancing.campaign_cli', 'balancing', '--profile',
@@ -281,6 +286,7 @@ def test_sigint_stops_the_workers_and_keeps_the_finished_cases(tmp_path):
 
 
 # ------------------------------------------------------------------------------ the other kinds, one case
+@pytest.mark.slow
 def test_a_sensitivity_case_measures_the_drawn_plants_peak():
     """The S0 peak of a drawn plant (k_i −, sensor gain +: a stiffer loop) is the simulated plant's own, not the
     nominal model's."""
@@ -302,6 +308,7 @@ def test_a_sensitivity_case_measures_the_drawn_plants_peak():
     assert rec['figures']['zone_xa'] == sens.zone(rec['figures']['s0_peak_db_xa'])
 
 
+@pytest.mark.slow
 def test_a_speed_case_reports_the_estimators_error():
     spec = cp.CampaignSpec('speed', 'molecular_pump', 1, (cp.parse_tolerance('k_i=10%'),), seed=1, speed_hz=105.0,
                            from_hz=100.0, rate_hz_s=20.0, hold_s=0.1, lead_s=1.0)
