@@ -3,6 +3,10 @@
 One step k: the plant measures (step k), the controller computes the command for step k, the plant
 advances with it.  ``plant_node`` + ``controller_node`` perform exactly these calls in this order, so an
 in-process run and a graph run give the same floating-point sequences.
+
+:func:`run_closed_loop` runs the compiled whole loop (amb_balancing.compiled_loop: the same kernels, N steps per
+call, bit-identical) whenever the controller's plug-ins are compiled, else this module's per-step loop
+(:func:`run_per_step`, the reference), saying so once.
 """
 from __future__ import annotations
 
@@ -33,8 +37,23 @@ class ClosedLoopRecord:
 
 
 def run_closed_loop(plant: PlantSimulator, controller: ControllerCore, n_steps: int,
-                    record: bool = True, decimate: int = 1) -> ClosedLoopRecord | None:
-    """Step plant and controller ``n_steps`` times; record every ``decimate``-th step."""
+                    record: bool = True, decimate: int = 1, compiled: bool = True) -> ClosedLoopRecord | None:
+    """Step plant and controller ``n_steps`` times; record every ``decimate``-th step.
+
+    ``compiled`` False: the per-step reference path even when the compiled loop could run."""
+    from amb_balancing import compiled_loop
+
+    if compiled:
+        reason = compiled_loop.unsupported(controller) or ('the plant has failed' if plant.failure else '')
+        if not reason:
+            return compiled_loop.run_compiled(plant, controller, n_steps, record, decimate)
+        compiled_loop.announce_fallback(reason)
+    return run_per_step(plant, controller, n_steps, record, decimate)
+
+
+def run_per_step(plant: PlantSimulator, controller: ControllerCore, n_steps: int,
+                 record: bool = True, decimate: int = 1) -> ClosedLoopRecord | None:
+    """The reference: plant.measure(), controller.step(), plant.advance() from Python, one step at a time."""
     rows = (n_steps + decimate - 1) // decimate if record else 0
     out = {name: np.zeros((rows, 5)) for name in ('displacement_m', 'true_displacement_m', 'currents_a',
                                                    'command_a')}

@@ -71,15 +71,22 @@ class ControllerCore:
         for plugin in self.error_plugins + self.command_plugins:
             plugin.reset()
 
+    @staticmethod
+    def input_fault(displacement_m: np.ndarray, angle_rad: float, speed_hz: float) -> str:
+        """Why these inputs make the controller fault ('' when they are fine)."""
+        if not all_finite(displacement_m):
+            bad = [name for name, v in zip(CHANNELS, displacement_m) if not math.isfinite(v)]
+            return f'non-finite displacement on {", ".join(bad)}'
+        if not (math.isfinite(angle_rad) and math.isfinite(speed_hz)):
+            return 'non-finite rotor angle or speed'
+        return ''
+
     def step(self, displacement_m: np.ndarray, angle_rad: float = 0.0, speed_hz: float = 0.0) -> np.ndarray:
         """Command [A] for this step from the displacement sample [m]; zeros while faulted."""
         if not self.fault_reason:
-            if not all_finite(displacement_m):
-                bad = [name for name, v in zip(CHANNELS, displacement_m)
-                       if not math.isfinite(v)]
-                self.declare_fault(f'non-finite displacement on {", ".join(bad)}')
-            elif not (math.isfinite(angle_rad) and math.isfinite(speed_hz)):
-                self.declare_fault('non-finite rotor angle or speed')
+            reason = self.input_fault(displacement_m, angle_rad, speed_hz)
+            if reason:
+                self.declare_fault(reason)
         if self.fault_reason:
             return np.zeros(5)
         error = self.setpoint_m - displacement_m

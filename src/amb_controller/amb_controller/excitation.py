@@ -43,6 +43,7 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
+import numba
 import numpy as np
 
 from amb_common.channels import CHANNELS
@@ -50,6 +51,26 @@ from amb_common.profiles import RigProfile
 from amb_common.node_parameters import EXCITATION_PARAMETER_DEFAULTS
 
 MAX_FRACTION_OF_CLEARANCE = 0.2
+
+
+@numba.njit(cache=True, nogil=True)
+def excitation_value(n, amplitude, omega_t, phases):
+    """d_n = A·Σ_i sin(ω_i T·n + φ_i) (module docstring) at excitation sample n ≥ 0."""
+    acc = 0.0
+    for i in range(omega_t.shape[0]):
+        acc += math.sin(n * omega_t[i] + phases[i])
+    return amplitude * acc
+
+
+@numba.njit(cache=True, nogil=True)
+def excitation_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
+    """One excitation step; fp = [A, channel], st = [calls so far, start_steps], v1 = ω_i·T, v2 = φ_i.
+    out ← d on the channel (zero elsewhere)."""
+    n = st[0] - st[1]
+    st[0] += 1
+    for ch in range(5):
+        out[ch] = 0.0
+    out[int(fp[1])] = excitation_value(float(n), fp[0], v1, v2) if n >= 0 else 0.0
 
 
 def schroeder_phases(n_tones: int) -> np.ndarray:
@@ -61,6 +82,7 @@ class SineExcitation:
     """ErrorPlugin adding d_n on one channel's error; records V1 = d and V2 = e + d (module docstring)."""
 
     name = 'excitation'
+    kind = 5
 
     def __init__(self, control_rate_hz: float, channel: int, amplitude_m: float, frequencies_hz,
                  start_steps: int = 0, record: bool = False):
@@ -71,26 +93,35 @@ class SineExcitation:
         self.omega_t = 2.0 * math.pi * self.frequencies_hz / float(control_rate_hz)
         self.start_steps = int(start_steps)
         self.record = record
+        self._fp = np.array([self.amplitude_m, float(self.channel)])
+        self._st = np.array([0, self.start_steps], dtype=np.int64)
+        self.phases_rad = np.ascontiguousarray(self.phases_rad, dtype=float)
+        self.omega_t = np.ascontiguousarray(self.omega_t, dtype=float)
         self.reset()
 
     def value(self, n) -> np.ndarray:
         """d at excitation sample(s) n (n < 0 → 0)."""
         n = np.asarray(n, dtype=float)
-        out = self.amplitude_m * np.sin(np.multiply.outer(n, self.omega_t) + self.phases_rad).sum(axis=-1)
-        return np.where(n >= 0, out, 0.0)
+        flat = [excitation_value(float(k), self.amplitude_m, self.omega_t, self.phases_rad) if k >= 0 else 0.0
+                for k in n.ravel()]
+        return np.asarray(flat, dtype=float).reshape(n.shape)
 
     def reset(self) -> None:
-        self._count = 0
+        self._st[0] = 0
         self.v1: list[float] = []
         self.v2: list[float] = []
 
+    def compiled_pack(self):
+        """(kind, fp, ip, st, v1, v2, v3, v4, m1, m2) for :func:`excitation_kernel`."""
+        return (self.kind, self._fp, np.zeros(0, dtype=np.int64), self._st, self.omega_t, self.phases_rad,
+                np.zeros(0), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)))
+
     def update(self, error_m: np.ndarray, angle_rad: float, speed_hz: float) -> np.ndarray:
-        n = self._count - self.start_steps
-        self._count += 1
-        d = float(self.value(n)) if n >= 0 else 0.0
+        kind, *pack = self.compiled_pack()
         out = np.zeros(5)
-        out[self.channel] = d
+        excitation_kernel(*pack, np.asarray(error_m, dtype=float), float(angle_rad), float(speed_hz), out)
         if self.record:
+            d = float(out[self.channel])
             self.v1.append(d)
             self.v2.append(float(error_m[self.channel]) + d)
         return out

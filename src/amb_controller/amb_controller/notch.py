@@ -15,15 +15,58 @@ At constant speed this is R(z) of loop_model.rc_filter('notch').  θ_f = −arg 
 per radial channel (thesis: "θ_f = −arg S0(jΩ)"), from the MIMO loop with the other channels closed,
 tabulated over speed at construction and interpolated, so θ_f follows the rotor speed.  The slow pole
 then sits at radius 1 − ½·k_f·T·|S0|: time constant 2/(k_f·|S0(jΩ)|).  k_f in 1/s.
+
+One step's arithmetic is :func:`notch_kernel` (numba), on the arrays of :meth:`GeneralisedNotch.compiled_pack`;
+amb_balancing's compiled loop calls the same kernel (the pack layout of amb_controller.repetitive).
 """
 from __future__ import annotations
 
 import math
 
+import numba
 import numpy as np
 
 from amb_common.profiles import RigProfile
 from amb_controller.suppression_analysis import sensitivity_phase_table
+
+
+_JIT = numba.njit(cache=True, nogil=True)
+
+
+@_JIT
+def schedule_phase(speeds, phases, channel, speed_hz):
+    """θ of ``channel`` at ``speed_hz``: linear interpolation over the table, clamped at its ends."""
+    n = speeds.shape[0]
+    if n == 1 or speed_hz <= speeds[0]:
+        return phases[0, channel]
+    if speed_hz >= speeds[n - 1]:
+        return phases[n - 1, channel]
+    j = 0
+    while speeds[j + 1] <= speed_hz:
+        j += 1
+    slope = (phases[j + 1, channel] - phases[j, channel]) / (speeds[j + 1] - speeds[j])
+    return slope * (speed_hz - speeds[j]) + phases[j, channel]
+
+
+@_JIT
+def notch_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
+    """One step of the notch (module docstring); fp = [k_f, T, min_speed, max_speed, harmonic], ip = the radial
+    channels, v1/v2 = I_s/I_c (4), v3 = the phase table's speeds, m1 = its phases (n_speeds, 4)."""
+    for ch in range(5):
+        out[ch] = 0.0
+    if not fp[2] <= speed <= fp[3]:
+        return
+    h_angle = fp[4] * angle
+    s_h = math.sin(h_angle)
+    c_h = math.cos(h_angle)
+    for c in range(ip.shape[0]):
+        ch = ip[c]
+        theta_f = schedule_phase(v3, m1, ch, speed)
+        value = math.sin(h_angle + theta_f) * v1[ch] + math.cos(h_angle + theta_f) * v2[ch]
+        out[ch] = -fp[0] * value
+        e_prime = error[ch] + out[ch]
+        v1[ch] += fp[1] * s_h * e_prime
+        v2[ch] += fp[1] * c_h * e_prime
 
 
 class PhaseSchedule:
@@ -40,8 +83,13 @@ class PhaseSchedule:
     def __call__(self, speed_hz: float) -> np.ndarray:
         if self.speeds_hz.size == 1:
             return self.phases[0]
-        return np.array([np.interp(speed_hz, self.speeds_hz, self.phases[:, c])
+        return np.array([schedule_phase(self.speeds_hz, self.phases, c, float(speed_hz))
                          for c in range(self.phases.shape[1])])
+
+    def table(self) -> tuple[np.ndarray, np.ndarray]:
+        """(speeds, phases (n_speeds, 4)) for the kernels, C-contiguous float."""
+        return (np.ascontiguousarray(self.speeds_hz, dtype=float),
+                np.ascontiguousarray(np.atleast_2d(self.phases), dtype=float))
 
 
 def default_speed_grid(profile: RigProfile, min_speed_hz: float, n: int = 48,
@@ -54,6 +102,7 @@ class GeneralisedNotch:
     """Synchronous (1×) generalised notch on the radial channels (see module docstring)."""
 
     name = 'notch'
+    kind = 3
 
     def __init__(self, control_rate_hz: float, gain_per_s: float, channels_mask, phase: PhaseSchedule,
                  min_speed_hz: float = 5.0, harmonic: int = 1):
@@ -65,24 +114,31 @@ class GeneralisedNotch:
             raise ValueError('the notch acts on radial channels only (xa, xb, ya, yb)')
         self.phase = phase
         self.min_speed_hz = float(min_speed_hz)
-        self.max_speed_hz = math.inf
         self.harmonic = int(harmonic)
-        self.reset()
-
-    def reset(self) -> None:
+        self._fp = np.array([self.gain, self.period_s, self.min_speed_hz, math.inf, float(self.harmonic)])
+        self._speeds, self._phases = phase.table()
         self.i_s = np.zeros(4)
         self.i_c = np.zeros(4)
 
+    @property
+    def max_speed_hz(self) -> float:
+        return float(self._fp[3])
+
+    @max_speed_hz.setter
+    def max_speed_hz(self, value: float) -> None:
+        self._fp[3] = value
+
+    def reset(self) -> None:
+        self.i_s[:] = 0.0
+        self.i_c[:] = 0.0
+
+    def compiled_pack(self):
+        """(kind, fp, ip, st, v1, v2, v3, v4, m1, m2) for :func:`notch_kernel`."""
+        return (self.kind, self._fp, self.radial.astype(np.int64), np.zeros(0, dtype=np.int64), self.i_s, self.i_c,
+                self._speeds, np.zeros(0), self._phases, np.zeros((0, 0)))
+
     def update(self, error_m: np.ndarray, angle_rad: float, speed_hz: float) -> np.ndarray:
-        correction = np.zeros(5)
-        if not self.min_speed_hz <= speed_hz <= self.max_speed_hz:
-            return correction
-        h = self.harmonic
-        theta_f = self.phase(speed_hz)[self.radial]
-        c = (np.sin(h * angle_rad + theta_f) * self.i_s[self.radial]
-             + np.cos(h * angle_rad + theta_f) * self.i_c[self.radial])
-        correction[self.radial] = -self.gain * c
-        e_prime = np.asarray(error_m, dtype=float)[self.radial] + correction[self.radial]
-        self.i_s[self.radial] += self.period_s * math.sin(h * angle_rad) * e_prime
-        self.i_c[self.radial] += self.period_s * math.cos(h * angle_rad) * e_prime
-        return correction
+        kind, *pack = self.compiled_pack()
+        out = np.zeros(5)
+        notch_kernel(*pack, np.asarray(error_m, dtype=float), float(angle_rad), float(speed_hz), out)
+        return out

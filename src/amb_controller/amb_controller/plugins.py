@@ -34,14 +34,16 @@ import math
 from dataclasses import replace
 from typing import Any, Mapping
 
+import numba
 import numpy as np
 
 from amb_common.channels import CHANNELS
 from amb_common.profiles import RigProfile
 from amb_common.node_parameters import SUPPRESSION_PARAMETER_DEFAULTS
-from amb_controller.lms import VariableStepLms
-from amb_controller.notch import GeneralisedNotch, PhaseSchedule, default_speed_grid
-from amb_controller.repetitive import ConventionalRepetitive, ZeroPhaseOddRepetitive
+from amb_controller.excitation import SineExcitation, excitation_kernel
+from amb_controller.lms import VariableStepLms, lms_kernel
+from amb_controller.notch import GeneralisedNotch, PhaseSchedule, default_speed_grid, notch_kernel
+from amb_controller.repetitive import ConventionalRepetitive, ZeroPhaseOddRepetitive, crc_kernel, zorc_kernel
 from amb_controller import suppression_analysis as sa
 from amb_controller.loop_model import FilterSpec, LoopModel
 
@@ -63,6 +65,38 @@ class StabilityBoundError(ValueError):
         super().__init__(f"parameter '{parameter}' = {value:g} is outside its stability bound: {text} ({detail})")
 
 
+# ------------------------------------------------------------------------------ the compiled error plug-ins
+# Every error plug-in below keeps its state in the arrays of its ``compiled_pack()`` = (kind, fp, ip, st, v1, v2,
+# v3, v4, m1, m2) (float / int64 / int64 / 4 × float vectors / 2 × float matrices) and steps with one numba
+# kernel of that signature; amb_balancing.compiled_loop calls the same kernels through error_plugin_kernel.
+COMPILED_ERROR_PLUGINS = (ZeroPhaseOddRepetitive, ConventionalRepetitive, GeneralisedNotch, VariableStepLms,
+                          SineExcitation)
+
+
+@numba.njit(cache=True, nogil=True)
+def error_plugin_kernel(kind, fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
+    """One step of the error plug-in of ``kind`` (1 ZORC, 2 CRC, 3 notch, 4 LMS, 5 excitation; 0: none)."""
+    if kind == 1:
+        zorc_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out)
+    elif kind == 2:
+        crc_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out)
+    elif kind == 3:
+        notch_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out)
+    elif kind == 4:
+        lms_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out)
+    elif kind == 5:
+        excitation_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out)
+    else:
+        for ch in range(5):
+            out[ch] = 0.0
+
+
+def empty_pack():
+    """The pack of an empty plug-in slot (kind 0)."""
+    return (0, np.zeros(0), np.zeros(0, dtype=np.int64), np.zeros(0, dtype=np.int64), np.zeros(0), np.zeros(0),
+            np.zeros(0), np.zeros(0), np.zeros((0, 0)), np.zeros((0, 0)))
+
+
 class DelayedStart:
     """Wraps a plug-in: zero correction (and the plug-in is not fed) for the first ``n_steps`` steps."""
 
@@ -70,16 +104,16 @@ class DelayedStart:
         self.plugin = plugin
         self.n_steps = int(n_steps)
         self.name = plugin.name
-        self._count = 0
+        self.counter = np.array([0, self.n_steps], dtype=np.int64)   # [steps passed, n_steps] (compiled loop)
 
     def update(self, error_m, angle_rad, speed_hz):
-        if self._count < self.n_steps:
-            self._count += 1
+        if self.counter[0] < self.n_steps:
+            self.counter[0] += 1
             return np.zeros(5)
         return self.plugin.update(error_m, angle_rad, speed_hz)
 
     def reset(self) -> None:
-        self._count = 0
+        self.counter[0] = 0
         self.plugin.reset()
 
     def __getattr__(self, item):

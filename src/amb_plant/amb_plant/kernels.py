@@ -471,3 +471,61 @@ def imperfection_kernel(state, command, amp, channel, tones, t_mid, broadband, b
             work[modal_input + 2 * mode] = fx
             work[modal_input + 2 * mode + 1] = fy
     return flags
+
+
+# ------------------------------------------------------------------------------ drive speed (one step)
+# ``wander_params`` = [active (0/1), ripple_fraction, ripple_hz, ripple_phase_rad];
+# ``wander_state`` = [Δθ at t_k, ε_j over the current step, Ω_s·ε at t_mid] (simulator._speed).
+WANDER_ANGLE, WANDER_JITTER, WANDER_MID = 0, 1, 2
+
+
+@_JIT
+def drive_motion(times, angles, omegas, slopes, segment, t, into_step, wander_params, wander_state, out):
+    """out ← (θ, Ω, Ω̇) of the drive at t: the piecewise-linear schedule (amb_common.disturbances.SpeedSchedule,
+    angle integrated exactly) plus ripple and jitter (amb_plant.imperfections.SpeedWander).
+
+    ``segment[0]`` caches the schedule segment of the last call.  ``into_step`` > 0 (t = t_mid) also stores
+    Ω_s·ε in ``wander_state[WANDER_MID]`` for :func:`wander_advance`.
+    """
+    j = segment[0]
+    n = times.shape[0]
+    if not (times[j] <= t and (j + 1 >= n or t < times[j + 1])):
+        j = 0
+        while j + 1 < n and times[j + 1] <= t:
+            j += 1
+        segment[0] = j
+    tau = t - times[j]
+    slope = slopes[j]
+    omega = omegas[j]
+    angle = angles[j] + omega * tau + 0.5 * slope * tau * tau
+    omega = omega + slope * tau
+    if wander_params[0] == 0.0:
+        out[0] = angle
+        out[1] = omega
+        out[2] = slope
+        return
+    ripple = 0.0
+    ripple_rate = 0.0
+    if wander_params[1] != 0.0:
+        w = 2.0 * math.pi * wander_params[2]
+        arg = w * t + wander_params[3]
+        ripple = wander_params[1] * math.sin(arg)
+        ripple_rate = wander_params[1] * w * math.cos(arg)
+    eps = ripple + wander_state[WANDER_JITTER]
+    if into_step > 0.0:
+        wander_state[WANDER_MID] = omega * eps
+        angle += wander_state[WANDER_ANGLE] + into_step * omega * eps
+    else:
+        angle += wander_state[WANDER_ANGLE]
+    out[0] = angle
+    out[1] = omega * (1.0 + eps)
+    out[2] = slope * (1.0 + eps) + omega * ripple_rate
+
+
+@_JIT
+def wander_advance(wander_state, period, jitter_decay, jitter_drive, jitter_draw, jittered):
+    """Δθ(t_{k+1}) = Δθ(t_k) + T·Ω_s(t_mid)·ε(t_mid); with ``jittered`` the jitter's next (Ornstein-Uhlenbeck)
+    step from the standard normal ``jitter_draw``."""
+    wander_state[WANDER_ANGLE] += period * wander_state[WANDER_MID]
+    if jittered:
+        wander_state[WANDER_JITTER] = jitter_decay * wander_state[WANDER_JITTER] + jitter_drive * jitter_draw

@@ -74,6 +74,7 @@ TWO_PI = 2.0 * math.pi
 # starts and ends inside a sub-step; at 0.05 (≈ 60 sub-steps per contact) that costs < 2 % of the rebound
 # speed (tests: test_contact restitution against the continuous impact).
 CONTACT_PHASE_PER_SUBSTEP = 0.05
+NO_CELL = -(1 << 62)            # loop_discretisations: no ramp discretisation loaded
 GUARD_REASONS = {kernels.GUARD_NON_FINITE: 'the state is not finite',
                  kernels.GUARD_RADIAL: 'the rotor is beyond the radial air gap at a bearing',
                  kernels.GUARD_AXIAL: 'the rotor is beyond the axial air gap'}
@@ -176,6 +177,9 @@ class PlantSimulator:
         self._rebuild_runout()
         self._constant_omega = None
         self._ramp_low = None
+        self._schedule = None
+        self._drive = np.zeros(3)
+        self._discretised: dict = {}
         self._flags = 0
         self._adc_clipped = 0
         self._work = np.zeros(self.model.n_inputs)
@@ -260,8 +264,13 @@ class PlantSimulator:
         self._force_current = np.asarray(model.force_current, dtype=np.int64)
         self._imperfect_advance = bool(model.extended or amp is not None and amp.voltage_limited)
         self._speed_wander = imp.speed if imp.speed.active else None
-        self._wander_angle = 0.0        # Δθ at t_k from ripple and jitter [rad]
-        self._jitter = 0.0              # ε_j over the current step
+        # [Δθ at t_k from ripple and jitter [rad], ε_j over the current step, Ω_s·ε at t_mid] (kernels.drive_motion)
+        self._wander = np.zeros(3)
+        wander = self._speed_wander
+        self._wander_params = (np.array([1.0, wander.ripple_fraction, wander.ripple_hz, wander.ripple_phase_rad])
+                               if wander is not None else np.zeros(4))
+        self._jittered = bool(wander is not None and wander.jitter_fraction_rms > 0.0)
+        self._jitter_decay = self._jitter_drive = 0.0
         self._jitter_block = np.zeros(0)
         self._jitter_pos = 0
         self._broadband_block = np.zeros((0, 5))
@@ -271,7 +280,7 @@ class PlantSimulator:
             w = self._speed_wander
             self._jitter_decay = math.exp(-self.period_s / w.jitter_correlation_s)
             self._jitter_drive = w.jitter_fraction_rms * math.sqrt(1.0 - self._jitter_decay ** 2)
-            self._jitter = w.jitter_fraction_rms * float(self._jitter_rng.standard_normal())
+            self._wander[kernels.WANDER_JITTER] = w.jitter_fraction_rms * float(self._jitter_rng.standard_normal())
 
     def _rebuild_unbalance(self) -> None:
         z_of = {'A': self.model.z_correction[0], 'B': self.model.z_correction[1]}
@@ -323,12 +332,23 @@ class PlantSimulator:
             return np.zeros(4)
         return (self._runout_coeff @ np.exp(1j * self._runout_orders * angle_rad)).real
 
+    def refill_noise(self) -> None:
+        """The next block of sensor noise rows (when the current one is used up)."""
+        self._noise = self._noise_source.block(self.NOISE_BLOCK)
+        self._noise_pos = 0
+
+    def refill_broadband(self) -> None:
+        """The next block of broadband bearing-plane forces (when the current one is used up)."""
+        self._broadband_block = np.zeros((self.NOISE_BLOCK, 5))
+        self._broadband_block[:, :4] = self.imperfections.forces.broadband_rms_n * self._force_rng.standard_normal(
+            (self.NOISE_BLOCK, 4))
+        self._broadband_pos = 0
+
     def _next_noise(self) -> np.ndarray:
         if not self._noisy:
             return self._zero_noise
         if self._noise_pos >= self._noise.shape[0]:
-            self._noise = self._noise_source.block(self.NOISE_BLOCK)
-            self._noise_pos = 0
+            self.refill_noise()
         row = self._noise[self._noise_pos]
         self._noise_pos += 1
         return row
@@ -367,28 +387,36 @@ class PlantSimulator:
 
         ``into_step_s`` is t − t_k; the wander's angle Δθ is integrated per step by the midpoint rule.
         """
-        angle, omega, alpha = self.disturbances.speed.evaluate(t)
-        wander = self._speed_wander
-        if wander is None:
-            return angle, omega, alpha
-        ripple, ripple_rate = wander.ripple(t)
-        eps = ripple + self._jitter
-        if into_step_s > 0.0:
-            self._wander_mid = omega * eps      # Ω_s·ε at t_mid, for _advance_wander
-            angle += self._wander_angle + into_step_s * omega * eps
-        else:
-            angle += self._wander_angle
-        return angle, omega * (1.0 + eps), alpha * (1.0 + eps) + omega * ripple_rate
+        motion = self._drive
+        kernels.drive_motion(*self.schedule_arrays(), t, into_step_s, self._wander_params, self._wander, motion)
+        return motion[0], motion[1], motion[2]
+
+    def schedule_arrays(self):
+        """(times, angles, Ω, Ω̇, segment cache) of the speed schedule, for kernels.drive_motion."""
+        schedule = self.disturbances.speed
+        if schedule is not self._schedule:
+            self._schedule = schedule
+            self._schedule_arrays = (np.ascontiguousarray(schedule.times_s, dtype=float),
+                                     np.ascontiguousarray(schedule.angles, dtype=float),
+                                     np.ascontiguousarray(schedule.omega, dtype=float),
+                                     np.ascontiguousarray(schedule.slopes, dtype=float), np.zeros(1, dtype=np.int64))
+        return self._schedule_arrays
+
+    def refill_jitter(self) -> None:
+        """The next block of the jitter's standard normal draws (when the current one is used up)."""
+        self._jitter_block = self._jitter_rng.standard_normal(self.NOISE_BLOCK)
+        self._jitter_pos = 0
 
     def _advance_wander(self) -> None:
         """Δθ(t_{k+1}) = Δθ(t_k) + T·Ω_s(t_mid)·ε(t_mid); the jitter's next step (Ornstein-Uhlenbeck)."""
-        self._wander_angle += self.period_s * self._wander_mid
-        if self._speed_wander.jitter_fraction_rms > 0.0:
+        draw = 0.0
+        if self._jittered:
             if self._jitter_pos >= self._jitter_block.size:
-                self._jitter_block = self._jitter_rng.standard_normal(self.NOISE_BLOCK)
-                self._jitter_pos = 0
-            self._jitter = self._jitter_decay * self._jitter + self._jitter_drive * self._jitter_block[self._jitter_pos]
+                self.refill_jitter()
+            draw = self._jitter_block[self._jitter_pos]
             self._jitter_pos += 1
+        kernels.wander_advance(self._wander, self.period_s, self._jitter_decay, self._jitter_drive, draw,
+                               self._jittered)
 
     def _discretisations(self, omega: float, ramping: bool):
         """(Ad0, Bd0, Ad1, Bd1, blend): exact at a constant speed, grid-interpolated during a ramp."""
@@ -402,10 +430,25 @@ class PlantSimulator:
         low = math.floor(grid)
         if low != self._ramp_low:
             self._ramp_low = low
-            d0 = self.model.discretise(low * TWO_PI * self.RAMP_GRID_HZ)
-            d1 = self.model.discretise((low + 1) * TWO_PI * self.RAMP_GRID_HZ)
-            self._ramp_pair = (d0.ad, d0.bd, d1.ad, d1.bd)
+            self._ramp_pair = (self._grid_discretisation(low, False) + self._grid_discretisation(low + 1, False))
         return self._ramp_pair + (grid - low,)
+
+    def _grid_discretisation(self, cell: int, substep: bool) -> tuple[np.ndarray, np.ndarray]:
+        """(Ad, Bd) at grid speed ``cell``·RAMP_GRID_HZ over T (or T/n_sub), kept for the cells last used: a speed
+        that wanders across a grid line (ripple) would otherwise recompute the same two matrices each time."""
+        key = (cell, substep)
+        found = self._discretised.get(key)
+        if found is None:
+            omega = cell * TWO_PI * self.RAMP_GRID_HZ
+            if substep:
+                found = self._substep(omega)
+            else:
+                disc = self.model.discretise(omega)
+                found = (disc.ad, disc.bd)
+            if len(self._discretised) >= 32:
+                self._discretised.pop(next(iter(self._discretised)))
+            self._discretised[key] = found
+        return found
 
     def _substep(self, omega: float) -> tuple[np.ndarray, np.ndarray]:
         """Exact ZOH discretisation over one contact sub-step T/n at one speed."""
@@ -424,8 +467,7 @@ class PlantSimulator:
         low = math.floor(grid)
         if low != self._sub_ramp_low:
             self._sub_ramp_low = low
-            self._sub_ramp_pair = (self._substep(low * TWO_PI * self.RAMP_GRID_HZ)
-                                   + self._substep((low + 1) * TWO_PI * self.RAMP_GRID_HZ))
+            self._sub_ramp_pair = (self._grid_discretisation(low, True) + self._grid_discretisation(low + 1, True))
         return self._sub_ramp_pair + (grid - low,)
 
     def advance(self, command_a) -> None:
@@ -489,9 +531,7 @@ class PlantSimulator:
         if rms == 0.0:
             return self._broadband
         if self._broadband_pos >= self._broadband_block.shape[0]:
-            self._broadband_block = np.zeros((self.NOISE_BLOCK, 5))
-            self._broadband_block[:, :4] = rms * self._force_rng.standard_normal((self.NOISE_BLOCK, 4))
-            self._broadband_pos = 0
+            self.refill_broadband()
         row = self._broadband_block[self._broadband_pos]
         self._broadband_pos += 1
         return row
@@ -543,6 +583,80 @@ class PlantSimulator:
         self.disturbances.speed = self.disturbances.speed.ramp_from(self.time_s, target_hz, rate_hz_s)
         self._constant_omega = None
         self._ramp_low = None
+
+    # ------------------------------------------------------- the compiled whole loop (amb_balancing.compiled_loop)
+    def loop_pack(self):
+        """The arrays and constants of one step, as amb_balancing.compiled_loop's kernel takes them.
+
+        The kernel steps ``measure``/``advance`` with exactly their kernels (measure_kernel, drive_motion,
+        imperfection_kernel, advance_kernel, contact_kernel, guard_kernel, wander_advance) on these arrays, in
+        place; the counters come back through :meth:`loop_commit`.  Returns (measure, drive, advance, blocks).
+        """
+        p = self.profile
+        measure = (self.state, self.model.sensor_output, self._runout_amp, self._runout_phase, self._runout_orders,
+                   float(self._displacement_scale), float(self._current_scale), int(self._adc_min),
+                   int(self._adc_max), self._sensor_shaped, self._sensor, self._filt[0], self._filt[1],
+                   self._filt_state, self._noisy)
+        drive = self.schedule_arrays() + (self._wander_params, self._wander, self._speed_wander is not None,
+                                          self._jittered, float(self._jitter_decay), float(self._jitter_drive))
+        advance = (self._imperfect_advance, self._amp, self._channel, self._tones,
+                   self.imperfections.forces.broadband_rms_n != 0.0, self.model.bearing_output,
+                   self._force_current, self._unbalance_planes, self._correction_shapes, self._motion, self._inputs,
+                   self._command_eff, self._work, float(p.current_limit_a), self._gravity_q, self._unbalance_force,
+                   self._unbalance_moment, self._z_backup, float(p.backup_clearance_m),
+                   float(p.axial_backup_clearance_m), float(self.period_s), self._free, int(self.contact_substeps),
+                   float(p.contact_stiffness_n_per_m), float(p.contact_damping_ns_per_m), float(p.contact_friction),
+                   self._depth, self.max_penetration_m, float(p.air_gap_m), float(p.axial_air_gap_m),
+                   float(TWO_PI * self.RAMP_GRID_HZ))
+        blocks = (self._noise, self._jitter_block, self._broadband_block)
+        counters = np.array([self.step_index, self._noise_pos, self._jitter_pos, self._broadband_pos, self._flags,
+                             self._adc_clipped], dtype=np.int64)
+        return measure, drive, advance, blocks, counters
+
+    def loop_discretisations(self):
+        """The discretisations loaded now, for the kernel: (constant Ω, Ad, Bd, sub-step Ω, Ad, Bd) and
+        (grid cell, Ad0, Bd0, Ad1, Bd1, sub-step cell, Ad0, Bd0, Ad1, Bd1); NaN / NO_CELL when none is loaded."""
+        n, m = self.model.n_states, self.model.n_inputs
+        none = np.zeros((n, n)), np.zeros((n, m))
+        c = np.ascontiguousarray
+        constant = ((float(self._constant_omega),) + tuple(map(c, self._constant[:2]))
+                    if self._constant_omega is not None else (math.nan,) + none)
+        sub = ((float(self._sub_constant_omega),) + tuple(map(c, self._sub_constant[:2]))
+               if self._sub_constant_omega is not None else (math.nan,) + none)
+        ramp = ((int(self._ramp_low),) + tuple(map(c, self._ramp_pair)) if self._ramp_low is not None
+                else (NO_CELL,) + none + none)
+        sub_ramp = ((int(self._sub_ramp_low),) + tuple(map(c, self._sub_ramp_pair)) if self._sub_ramp_low is not None
+                    else (NO_CELL,) + none + none)
+        return constant + sub, ramp + sub_ramp
+
+    def prepare_discretisations(self, omega: float, ramping: bool) -> None:
+        """Load the full- and sub-step discretisations a step at drive speed ``omega`` uses (as advance does)."""
+        self._discretisations(omega, ramping)
+        self._substep_discretisations(omega, ramping)
+
+    def loop_refill(self, which: int) -> None:
+        """Refill the noise (0), jitter (1) or broadband-force (2) block the kernel has used up."""
+        (self.refill_noise, self.refill_jitter, self.refill_broadband)[which]()
+
+    def loop_commit(self, counters) -> None:
+        """Take back the step index and block positions the kernel advanced."""
+        self.step_index = int(counters[0])
+        self._noise_pos = int(counters[1])
+        self._jitter_pos = int(counters[2])
+        self._broadband_pos = int(counters[3])
+
+    def loop_events(self, step: int, flags: int, clipped: int, displacement, currents, command) -> None:
+        """Record the events of kernel step ``step`` (ADC, then contact and saturation transitions)."""
+        self.step_index = step
+        if clipped != self._adc_clipped:
+            self._record_adc_transitions(clipped, displacement, currents)
+        if flags != self._flags:
+            self._record_transitions(flags, command)
+        self.step_index = step + 1
+
+    def loop_diverge(self, guard: int) -> None:
+        """The guard of the kernel's last step tripped: the ``diverged`` event and PlantDiverged."""
+        self._diverge(guard)
 
     @staticmethod
     def warm_up(profile: RigProfile, plant_parameters=None) -> None:

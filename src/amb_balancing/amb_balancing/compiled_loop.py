@@ -1,0 +1,336 @@
+"""The compiled whole loop: plant and controller stepped N steps per call in one numba kernel.
+
+:func:`loop_kernel` is an njit loop over the very kernels the per-step path calls one at a time
+(amb_balancing.closed_loop): the plant's ``measure_kernel``, ``drive_motion``, ``imperfection_kernel``,
+``advance_kernel``, ``contact_kernel``, ``guard_kernel``, ``wander_advance`` (amb_plant.kernels), the PID's
+``pid_kernel`` and the error plug-ins' kernels (``amb_controller.plugins.error_plugin_kernel``: CRC, ZORC, notch,
+LMS, excitation, each optionally behind a DelayedStart), on the plant's and controller's own state arrays, in the
+order ``plant.measure() → controller.step() → plant.advance()``.  There is one implementation of each piece's
+arithmetic, ``fastmath`` is off, so the compiled path is bit-identical to the per-step path (and so to the graph).
+
+Whatever needs Python stops the kernel and is handled by the same Python code the per-step path runs, then the
+kernel continues:
+
+* before a step: a discretisation the step needs is not loaded (a new speed, a ramp's next grid cell), or a
+  random block (sensor noise, jitter, broadband force) is used up;
+* after a step: an ADC, contact or saturation transition (the plant records the events), a controller fault
+  (a non-finite sample: the core latches the reason), the divergence guard (PlantDiverged, as ``advance``).
+
+Not compiled (the run falls back to the per-step path and says so once on stderr): command plug-ins
+(cross-feedback), error plug-ins other than those above, a plant that has already failed.  The speed estimator
+and the sensorless controller of amb_balancing.speed_ramp run per step.
+"""
+from __future__ import annotations
+
+import math
+import sys
+
+import numba
+import numpy as np
+
+from amb_controller.pid import pid_kernel
+from amb_controller.plugins import COMPILED_ERROR_PLUGINS, DelayedStart, empty_pack, error_plugin_kernel
+from amb_plant import kernels as pk
+
+TWO_PI = 2.0 * math.pi
+N_SLOTS = 2                 # error plug-in slots of the kernel (a suppression method and the excitation)
+
+# loop_kernel's status: why it returned (counters tell how far it got)
+DONE, NEED_DISCRETISATION, NEED_NOISE, NEED_JITTER, NEED_BROADBAND, EVENT, GUARD = range(7)
+# fault codes (out_int[FAULT])
+FAULT_NONE, FAULT_DISPLACEMENT, FAULT_MOTION = 0, 1, 2
+# out_int layout
+STATUS, FLAGS, CLIPPED, GUARD_CODE, FAULT, TRACE_COUNT = range(6)
+# counters layout (PlantSimulator.loop_pack)
+C_STEP, C_NOISE, C_JITTER, C_BROADBAND, C_FLAGS, C_CLIPPED = range(6)
+
+_announced: set[str] = set()
+
+
+@numba.njit(cache=True, nogil=True)
+def _slot_step(slot, delay, error, angle, speed, out):
+    if delay[0] < delay[1]:
+        delay[0] += 1
+        for ch in range(5):
+            out[ch] = 0.0
+        return False
+    kind, fp, ip, st, v1, v2, v3, v4, m1, m2 = slot
+    error_plugin_kernel(kind, fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out)
+    return True
+
+
+@numba.njit(cache=True, nogil=True)
+def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, discs, controller, slots, delays,
+                trace, record, decimate, rec_step, rec_disp, rec_true, rec_curr, rec_cmd, rec_angle, rec_revs,
+                rec_speed, buffers, out_int, out_float):
+    """Run up to ``n_steps`` steps (module docstring); returns the number of steps completed.
+
+    ``n_first`` is the index of the first step within the caller's run (for the decimated record);
+    ``buffers`` = (displacement, true displacement, currents, true currents, command) of the last step.
+    """
+    (state, sensor_output, runout_amp, runout_phase, runout_orders, displacement_scale, current_scale, adc_min,
+     adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, noisy) = measure
+    (times, angles, omegas, slopes, segment, wander_params, wander_state, wandering, jittered, jitter_decay,
+     jitter_drive) = drive
+    (imperfect, amp, channel, tones, broadband_on, bearing_output, force_current, unbalance_planes,
+     correction_shapes, motion, inputs, command_eff, work, current_limit, gravity_q, unbalance_force,
+     unbalance_moment, backup_z, clearance, axial_clearance, period, free, n_sub, stiffness, damping, friction,
+     depth, max_penetration, air_gap, axial_air_gap, grid_rad_s) = advance
+    noise, jitter_block, broadband_block = blocks
+    constant, ramp = discs
+    const_omega, cad, cbd, sub_omega, csad, csbd = constant
+    ramp_cell, rad0, rbd0, rad1, rbd1, sub_cell, rsad0, rsbd0, rsad1, rsbd1 = ramp
+    (faulted, setpoint, integral, derivative, previous_error, pending, kp, ki_t, kd_gain, pole, limit,
+     pid_first) = controller
+    displacement, true, currents, true_currents, command = buffers
+    error = np.empty(5)
+    correction = np.empty(5)
+    zero_noise = np.zeros(5)
+    zero_force = np.zeros(5)
+    mid = np.empty(3)
+    now = np.empty(3)
+    out_int[STATUS] = DONE
+    out_int[FAULT] = FAULT_NONE
+    done = 0
+    while done < n_steps:
+        k = counters[C_STEP]
+        # ---- what this step needs from Python, before anything of it is done
+        if noisy and counters[C_NOISE] >= noise.shape[0]:
+            out_int[STATUS] = NEED_NOISE
+            return done
+        if imperfect and broadband_on and counters[C_BROADBAND] >= broadband_block.shape[0]:
+            out_int[STATUS] = NEED_BROADBAND
+            return done
+        if wandering and jittered and counters[C_JITTER] >= jitter_block.shape[0]:
+            out_int[STATUS] = NEED_JITTER
+            return done
+        t_mid = (k + 0.5) * period
+        pk.drive_motion(times, angles, omegas, slopes, segment, t_mid, 0.5 * period, wander_params, wander_state,
+                        mid)
+        angle_mid = mid[0]
+        omega_mid = mid[1]
+        alpha_mid = mid[2]
+        ramping = alpha_mid != 0.0
+        if not ramping:
+            if omega_mid != const_omega or omega_mid != sub_omega:
+                out_int[STATUS] = NEED_DISCRETISATION
+                out_float[0] = omega_mid
+                out_float[1] = 0.0
+                return done
+            ad0, bd0, ad1, bd1, blend = cad, cbd, cad, cbd, 0.0
+            sad0, sbd0, sad1, sbd1 = csad, csbd, csad, csbd
+        else:
+            grid = omega_mid / grid_rad_s
+            low = math.floor(grid)
+            if low != ramp_cell or low != sub_cell:
+                out_int[STATUS] = NEED_DISCRETISATION
+                out_float[0] = omega_mid
+                out_float[1] = 1.0
+                return done
+            ad0, bd0, ad1, bd1, blend = rad0, rbd0, rad1, rbd1, grid - low
+            sad0, sbd0, sad1, sbd1 = rsad0, rsbd0, rsad1, rsbd1
+        # ---- plant.measure()
+        t = k * period
+        pk.drive_motion(times, angles, omegas, slopes, segment, t, 0.0, wander_params, wander_state, now)
+        if noisy:
+            row = noise[counters[C_NOISE]]
+            counters[C_NOISE] += 1
+        else:
+            row = zero_noise
+        clipped = pk.measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_orders, now[0], row,
+                                    displacement_scale, current_scale, adc_min, adc_max, displacement, true,
+                                    currents, true_currents, shaped, sensor, filt_a, filt_bcd, filt_state)
+        revolutions = math.floor(now[0] / TWO_PI)
+        angle = now[0] - revolutions * TWO_PI
+        speed_hz = now[1] / TWO_PI
+        # ---- controller.step()
+        fault = FAULT_NONE
+        if faulted[0] == 0:
+            for ch in range(5):
+                if not math.isfinite(displacement[ch]):
+                    fault = FAULT_DISPLACEMENT
+            if fault == FAULT_NONE and not (math.isfinite(angle) and math.isfinite(speed_hz)):
+                fault = FAULT_MOTION
+            if fault != FAULT_NONE:
+                faulted[0] = 1
+        if faulted[0] != 0:
+            for ch in range(5):
+                command[ch] = 0.0
+        else:
+            for ch in range(5):
+                error[ch] = setpoint[ch] - displacement[ch]
+            for s in range(len(slots)):
+                fed = _slot_step(slots[s], delays[s], error, angle, speed_hz, correction)
+                if fed and slots[s][0] == 5 and trace.shape[0] > 0:
+                    channel_x = int(slots[s][1][1])
+                    row_t = out_int[TRACE_COUNT]
+                    trace[row_t, 0] = correction[channel_x]
+                    trace[row_t, 1] = error[channel_x] + correction[channel_x]
+                    out_int[TRACE_COUNT] = row_t + 1
+                for ch in range(5):
+                    error[ch] = error[ch] + correction[ch]
+            if pid_first[0] != 0:
+                for ch in range(5):
+                    previous_error[ch] = error[ch]
+                pid_first[0] = 0
+            pid_kernel(error, integral, derivative, previous_error, pending, kp, ki_t, kd_gain, pole, limit,
+                       command)
+        n = n_first + done
+        if record and n % decimate == 0:
+            r = n // decimate
+            rec_step[r] = k
+            for ch in range(5):
+                rec_disp[r, ch] = displacement[ch]
+                rec_true[r, ch] = true[ch]
+                rec_curr[r, ch] = currents[ch]
+                rec_cmd[r, ch] = command[ch]
+            rec_angle[r] = angle
+            rec_revs[r] = revolutions
+            rec_speed[r] = speed_hz
+        # ---- plant.advance(command)
+        applied = command
+        command_flags = 0
+        if imperfect:
+            motion[0] = angle_mid
+            motion[1] = omega_mid
+            motion[2] = alpha_mid
+            if broadband_on:
+                force_row = broadband_block[counters[C_BROADBAND]]
+                counters[C_BROADBAND] += 1
+            else:
+                force_row = zero_force
+            command_flags = pk.imperfection_kernel(state, command, amp, channel, tones, t_mid, force_row,
+                                                   bearing_output, force_current, unbalance_planes,
+                                                   correction_shapes, motion, inputs, command_eff, work)
+            applied = command_eff
+        flags = pk.advance_kernel(state, ad0, bd0, ad1, bd1, blend, applied, current_limit, gravity_q,
+                                  unbalance_force, unbalance_moment, angle_mid, omega_mid, alpha_mid, backup_z,
+                                  clearance, axial_clearance, period, work, free)
+        flags |= command_flags
+        if flags & pk.CONTACT_PENDING:
+            flags &= ~pk.CONTACT_PENDING
+            flags |= pk.contact_kernel(state, sad0, sbd0, sad1, sbd1, blend, n_sub, work, backup_z, clearance,
+                                       axial_clearance, stiffness, damping, friction, depth)
+            for i in range(3):      # np.maximum: a NaN depth sticks
+                if depth[i] > max_penetration[i] or depth[i] != depth[i]:
+                    max_penetration[i] = depth[i]
+        guard = pk.guard_kernel(state, backup_z, air_gap, axial_air_gap)
+        if wandering:
+            draw = 0.0
+            if jittered:
+                draw = jitter_block[counters[C_JITTER]]
+                counters[C_JITTER] += 1
+            pk.wander_advance(wander_state, period, jitter_decay, jitter_drive, draw, jittered)
+        counters[C_STEP] = k + 1
+        done += 1
+        if flags != counters[C_FLAGS] or clipped != counters[C_CLIPPED] or fault != FAULT_NONE:
+            out_int[STATUS] = EVENT
+            out_int[FLAGS] = flags
+            out_int[CLIPPED] = clipped
+            out_int[FAULT] = fault
+            out_int[GUARD_CODE] = guard
+            out_float[2] = angle
+            out_float[3] = speed_hz
+            return done
+        if guard != pk.GUARD_OK:
+            out_int[STATUS] = GUARD
+            out_int[GUARD_CODE] = guard
+            return done
+    return done
+
+
+def unsupported(controller) -> str:
+    """Why ``controller`` cannot run in the compiled loop ('' when it can)."""
+    if controller.command_plugins:
+        return 'command plug-ins (' + ', '.join(p.name for p in controller.command_plugins) + ')'
+    if len(controller.error_plugins) > N_SLOTS:
+        return f'more than {N_SLOTS} error plug-ins'
+    for plugin in controller.error_plugins:
+        inner = plugin.plugin if isinstance(plugin, DelayedStart) else plugin
+        if not isinstance(inner, COMPILED_ERROR_PLUGINS):
+            return f'the error plug-in {plugin.name!r}'
+    return ''
+
+
+def announce_fallback(reason: str) -> None:
+    """Say once per process and reason that a run takes the per-step path."""
+    if reason not in _announced:
+        _announced.add(reason)
+        print(f'[closed_loop] not compiled: {reason}; this run steps in Python (the per-step path)',
+              file=sys.stderr)
+
+
+def _slots(controller):
+    slots, delays = [], []
+    for plugin in controller.error_plugins:
+        if isinstance(plugin, DelayedStart):
+            delays.append(plugin.counter)
+            plugin = plugin.plugin
+        else:
+            delays.append(np.zeros(2, dtype=np.int64))
+        slots.append(plugin.compiled_pack())
+    while len(slots) < N_SLOTS:
+        slots.append(empty_pack())
+        delays.append(np.zeros(2, dtype=np.int64))
+    return tuple(slots), tuple(delays)
+
+
+def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate: int = 1):
+    """``closed_loop.run_closed_loop`` through :func:`loop_kernel`: the same record, the same plant and controller
+    state afterwards, bit for bit."""
+    from amb_balancing.closed_loop import ClosedLoopRecord
+
+    rows = (n_steps + decimate - 1) // decimate if record else 0
+    rec = {name: np.zeros((rows, 5)) for name in ('displacement_m', 'true_displacement_m', 'currents_a', 'command_a')}
+    step = np.zeros(rows, dtype=np.int64)
+    angle = np.zeros(rows)
+    revs = np.zeros(rows, dtype=np.int64)
+    speed = np.zeros(rows)
+    pid = controller.pid
+    slots, delays = _slots(controller)
+    tracing = [p for p in controller.error_plugins if getattr(p, 'kind', 0) == 5 and getattr(p, 'record', False)]
+    trace = np.zeros((n_steps if tracing else 0, 2))
+    buffers = tuple(np.zeros(5) for _ in range(5))
+    faulted = np.array([1 if controller.faulted else 0], dtype=np.int64)
+    pid_first = np.array([1 if pid._first else 0], dtype=np.int64)
+    out_int = np.zeros(6, dtype=np.int64)
+    out_float = np.zeros(4)      # [Ω_mid, ramping] of a missing discretisation; [θ, speed] of a fault
+    done = 0
+    try:
+        while done < n_steps:
+            measure, drive, advance, blocks, counters = plant.loop_pack()
+            ctrl = (faulted, controller.setpoint_m, pid.integral, pid.derivative, pid.previous_error,
+                    pid.pending_output, pid.kp, pid._ki_t, pid._kd_gain, pid.derivative_pole, float(pid.limit_a),
+                    pid_first)
+            got = loop_kernel(n_steps - done, done, measure, drive, advance, blocks, counters,
+                              plant.loop_discretisations(), ctrl, slots, delays, trace, record, decimate, step,
+                              rec['displacement_m'], rec['true_displacement_m'], rec['currents_a'], rec['command_a'],
+                              angle, revs, speed, buffers, out_int, out_float)
+            done += got
+            plant.loop_commit(counters)
+            status = int(out_int[STATUS])
+            if status == NEED_DISCRETISATION:
+                plant.prepare_discretisations(float(out_float[0]), bool(out_float[1]))
+            elif status in (NEED_NOISE, NEED_JITTER, NEED_BROADBAND):
+                plant.loop_refill(status - NEED_NOISE)
+            elif status in (EVENT, GUARD):
+                k = int(counters[C_STEP]) - 1
+                disp, _, curr, _, command = buffers
+                if int(out_int[FAULT]) != FAULT_NONE:
+                    controller.declare_fault(controller.input_fault(disp, float(out_float[2]), float(out_float[3])))
+                if status == EVENT:
+                    plant.loop_events(k, int(out_int[FLAGS]), int(out_int[CLIPPED]), disp.copy(), curr.copy(),
+                                      command.copy())
+                guard = int(out_int[GUARD_CODE])
+                if guard != pk.GUARD_OK:
+                    plant.loop_diverge(guard)
+    finally:
+        pid._first = bool(pid_first[0])
+        if tracing:
+            count = int(out_int[TRACE_COUNT])
+            tracing[0].v1.extend(trace[:count, 0].tolist())
+            tracing[0].v2.extend(trace[:count, 1].tolist())
+    if not record:
+        return None
+    return ClosedLoopRecord(step=step, angle_rad=angle, revolutions=revs, speed_hz=speed, **rec)
+
