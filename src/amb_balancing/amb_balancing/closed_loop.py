@@ -36,14 +36,18 @@ class ClosedLoopRecord:
         return self.angle_rad + 2.0 * np.pi * self.revolutions
 
 
+# the path run_closed_loop takes when not told (bench/bench_inprocess.py sets it False for its same-run baseline)
+COMPILED = True
+
+
 def run_closed_loop(plant: PlantSimulator, controller: ControllerCore, n_steps: int,
-                    record: bool = True, decimate: int = 1, compiled: bool = True) -> ClosedLoopRecord | None:
+                    record: bool = True, decimate: int = 1, compiled: bool | None = None) -> ClosedLoopRecord | None:
     """Step plant and controller ``n_steps`` times; record every ``decimate``-th step.
 
-    ``compiled`` False: the per-step reference path even when the compiled loop could run."""
+    ``compiled`` False: the per-step reference path even when the compiled loop could run (None: ``COMPILED``)."""
     from amb_balancing import compiled_loop
 
-    if compiled:
+    if COMPILED if compiled is None else compiled:
         reason = compiled_loop.unsupported(controller) or ('the plant has failed' if plant.failure else '')
         if not reason:
             return compiled_loop.run_compiled(plant, controller, n_steps, record, decimate)

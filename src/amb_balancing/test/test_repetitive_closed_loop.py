@@ -85,10 +85,14 @@ def test_zorc_follows_a_speed_ramp_200_to_300_hz():
 
 
 def test_zorc_takes_every_odd_harmonic_down_to_the_adc_floor():
-    """Measured 109.4 / 97.2 / 84.8 / 90.1 dB: the residual is the 16-bit ADCs' quantisation (no sensor
-    noise), a deterministic floor; each guard is 3 dB below its measured level."""
+    """The residual is the 16-bit ADCs' quantisation (no sensor noise), a deterministic floor -- but which
+    quantisation pattern the loop settles into depends on the last bit of the delay line's interpolation, so the
+    floor moves with the summation order: measured 109.4 / 97.2 / 84.8 / 90.1 dB (numpy/OpenBLAS gemv, whose
+    order depends on the CPU), 108.6 / 93.0 / 80.8 / 82.5 dB (the kernel's j = 0, 1, ... order, now used),
+    112.6 / 90.3 / 79.4 / 80.2 dB (reversed order).  Each guard is 3 dB below the lowest of the three; the
+    algorithm's own floor is the ideal-ADC test below (> 150 dB)."""
     att = results()['zorc']['attenuation_db']
-    for got, guard in zip(att, (106.4, 94.2, 81.8, 87.1)):
+    for got, guard in zip(att, (105.6, 87.3, 76.4, 77.2)):
         assert got >= guard, att
 
 
@@ -124,9 +128,11 @@ def test_zorc_cuts_peak_current_and_coil_loss():
 
 
 def test_zorc_at_200_hz_fractional_half_period():
-    """N/2 = 31.25 samples: the delay is Lagrange-interpolated (6 taps), whose error grows with the order:
-    measured 103.9 / 81.4 / 69.5 / 57.1 dB, guards 3 dB below each."""
+    """N/2 = 31.25 samples: the delay is Lagrange-interpolated (6 taps), whose error grows with the order.  At
+    the ADC floor the level moves with the interpolation's summation order (see the test above): measured
+    103.9 / 81.4 / 69.5 / 57.1 dB (numpy/OpenBLAS), 98.8 / 85.8 / 72.0 / 56.7 dB (the kernel's order, now used),
+    92.4 / 78.4 / 71.7 / 57.0 dB (reversed); guards 3 dB below the lowest of the three."""
     assert (FS / 200.0 / 2) % 1 != 0          # N/2 = 31.25 samples
     att = results(200.0, ('pid', 'zorc'))['zorc']['attenuation_db']
-    for got, guard in zip(att, (100.9, 78.4, 66.5, 54.1)):
+    for got, guard in zip(att, (89.4, 75.4, 66.5, 53.7)):
         assert got >= guard, att

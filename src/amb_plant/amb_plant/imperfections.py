@@ -60,6 +60,7 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
+import numba
 import numpy as np
 import scipy.signal
 
@@ -129,6 +130,27 @@ class SensorNoise:
         return 2.0 / self.sample_rate_hz * np.sum(b ** 2 / np.abs(1.0 - poles * z) ** 2, axis=1)
 
 
+@numba.njit(cache=True, nogil=True)
+def pink_sum(poles, gains, drive, state):
+    """Σ_k of the AR(1) sections y_k[n] = a_k·y_k[n−1] + b_k·drive[k, n] (per channel), from y_k[−1] = state[k];
+    state ← the last y_k.  The roundings of scipy.signal.lfilter([b], [1, −a], zi=a·y[−1]): y = a·y⁻ + b·x."""
+    n_sections, rows, channels = drive.shape
+    out = np.zeros((rows, channels))
+    for k in range(n_sections):
+        a = poles[k]
+        b = gains[k]
+        for c in range(channels):
+            z = a * state[k, c]
+            y = 0.0
+            for n in range(rows):
+                y = z + b * drive[k, n, c]
+                out[n, c] += y
+                z = a * y
+            if rows > 0:
+                state[k, c] = y
+    return out
+
+
 class NoiseGenerator:
     """Blocks of sensor noise (rows = steps, columns = channels); deterministic for one seed.
 
@@ -150,13 +172,8 @@ class NoiseGenerator:
     def block(self, rows: int) -> np.ndarray:
         out = self.rng.standard_normal((rows, 5)) * self.noise.white_rms_m
         if self.noise.has_pink:
-            pink = np.zeros((rows, 5))
             drive = self.pink_rng.standard_normal((self._poles.size, rows, 5))
-            for k, (a, b) in enumerate(zip(self._poles, self._b)):
-                y, zf = scipy.signal.lfilter([b], [1.0, -a], drive[k], axis=0,
-                                             zi=(a * self._pink_state[k])[None, :])
-                self._pink_state[k] = y[-1]
-                pink += y
+            pink = pink_sum(self._poles, self._b, drive, self._pink_state)
             out = out + pink * self.noise.pink_rms_m
         return out
 

@@ -58,6 +58,7 @@ def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order,
     """
     clipped = 0
     n_states = state.shape[0]
+    new = np.empty(filt_a.shape[0])
     for i in range(5):
         acc = 0.0
         for j in range(n_states):
@@ -79,7 +80,6 @@ def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order,
                 out = filt_bcd[2 * order] * signal
                 for r in range(order):
                     out += filt_bcd[order + r] * x[r]
-                new = np.empty(order)
                 for r in range(order):
                     acc_f = filt_bcd[r] * signal
                     for c in range(order):
@@ -113,23 +113,34 @@ def _plane_xy(s, offset, z):
 
 @_JIT
 def _linear_step(state, ad0, bd0, ad1, bd1, blend, work, out):
-    """out = Ad·state + Bd·w, with (Ad, Bd) blended between two discretisations (simulator docstring)."""
+    """out = Ad·state + Bd·w, with (Ad, Bd) blended between two discretisations (simulator docstring).
+
+    Each out[i] sums its terms in the order j = 0, 1, … (state, then input); the loops run j outside and i inside
+    so that the n sums proceed side by side instead of as one chain of dependent additions (the same roundings,
+    several times faster)."""
     n = state.shape[0]
     m = bd0.shape[1]
     keep = 1.0 - blend
     for i in range(n):
-        acc = 0.0
-        if blend == 0.0:
-            for j in range(n):
-                acc += ad0[i, j] * state[j]
-            for j in range(m):
-                acc += bd0[i, j] * work[j]
-        else:
-            for j in range(n):
-                acc += (keep * ad0[i, j] + blend * ad1[i, j]) * state[j]
-            for j in range(m):
-                acc += (keep * bd0[i, j] + blend * bd1[i, j]) * work[j]
-        out[i] = acc
+        out[i] = 0.0
+    if blend == 0.0:
+        for j in range(n):
+            x = state[j]
+            for i in range(n):
+                out[i] += ad0[i, j] * x
+        for j in range(m):
+            x = work[j]
+            for i in range(n):
+                out[i] += bd0[i, j] * x
+    else:
+        for j in range(n):
+            x = state[j]
+            for i in range(n):
+                out[i] += (keep * ad0[i, j] + blend * ad1[i, j]) * x
+        for j in range(m):
+            x = work[j]
+            for i in range(n):
+                out[i] += (keep * bd0[i, j] + blend * bd1[i, j]) * x
 
 
 @_JIT
@@ -245,13 +256,16 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
     for k in range(3):
         out_depth[k] = 0.0
     for _ in range(n_sub):
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += phi[i, j] * state[j]
-            for j in range(m):
-                acc += gam[i, j] * work[j]
-            pred[i] = acc
+        for i in range(n):          # pred = Φ·state + Γ·w, each row summed in order j (as _linear_step)
+            pred[i] = 0.0
+        for j in range(n):
+            x = state[j]
+            for i in range(n):
+                pred[i] += phi[i, j] * x
+        for j in range(m):
+            x = work[j]
+            for i in range(n):
+                pred[i] += gam[i, j] * x
         # ---- the held contact force is the mean of the forces at the sub-step's start and end
         for plane in range(2):
             start, sx, sy = _radial_contact(state, backup_z[plane], clearance, stiffness, damping)

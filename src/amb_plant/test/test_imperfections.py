@@ -164,3 +164,24 @@ def test_supply_too_low_for_the_current_limit_is_refused(thesis):
     with pytest.raises(ProfileError, match='amplifier.supply_voltage_v'):
         imperfections_from_parameters(params(thesis, **{'amplifier.inductance_h': 5e-3,
                                                         'amplifier.supply_voltage_v': 3.0}), thesis)
+
+
+def test_pink_sum_has_the_roundings_of_lfilter_across_blocks():
+    """The compiled 1/f generator (imperfections.pink_sum) gives scipy.signal.lfilter's numbers bit for bit,
+    carrying each section's state from block to block."""
+    import scipy.signal
+    from amb_plant.imperfections import pink_sum
+    rng = np.random.default_rng(1)
+    poles = np.exp(-2 * np.pi * np.geomspace(1.0, 2000.0, 11) / 12500.0)
+    gains = np.sqrt((1.0 - poles ** 2) / 11)
+    state_ref = rng.standard_normal((11, 5))
+    state = state_ref.copy()
+    for _ in range(3):
+        drive = rng.standard_normal((11, 500, 5))
+        expected = np.zeros((500, 5))
+        for k, (a, b) in enumerate(zip(poles, gains)):
+            y, _ = scipy.signal.lfilter([b], [1.0, -a], drive[k], axis=0, zi=(a * state_ref[k])[None, :])
+            state_ref[k] = y[-1]
+            expected += y
+        assert np.array_equal(pink_sum(poles, gains, drive, state), expected)
+        assert np.array_equal(state, state_ref)

@@ -1,0 +1,102 @@
+#!/usr/bin/env python3
+"""In-process closed-loop rates from one run, side by side: the per-step path (plant.measure, controller.step,
+plant.advance from Python) against the compiled whole loop (amb_balancing.compiled_loop, N steps per numba call),
+on thesis_rig with its imperfections on (noise, filter, amplifier, eddy lag, nonlinear force, drive ripple and
+jitter, bending mode, truth), at a constant 250 Hz with unbalance and runout, for PID alone and PID + ZORC.
+Goal: ratio >= 15 and >= 2M steps/s for PID + ZORC.
+
+Campaign throughput: the wall time of one balance_scenario in-process case (ZORC zero-current procedure, no
+sweep) on each path, in the same run.
+
+    python bench/bench_inprocess.py [--per-step-steps 20000] [--compiled-steps 1000000] [--json out.json]
+"""
+from __future__ import annotations
+
+import argparse
+import contextlib
+import io
+import json
+import sys
+import time
+
+CASES = {'pid': {}, 'pid+zorc': {'suppression.method': 'zorc'}}
+
+
+def fresh(profile, params):
+    from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule, UnbalanceMass
+    from amb_controller.core import ControllerCore
+    from amb_controller.plugins import build_plugins
+    from amb_plant.simulator import PlantSimulator
+
+    dist = Disturbances(masses=[UnbalanceMass('A', 3e-4, 0.5, profile.correction_radius_m)],
+                        runout=[RunoutHarmonic('A', 1, 1e-6, 0.3)], speed=SpeedSchedule.constant(250.0))
+    plant = PlantSimulator(profile, dist, seed=1, initial_state='centred')
+    core = ControllerCore(profile)
+    if params:
+        core.error_plugins.extend(build_plugins(profile, params)[0])
+    return plant, core
+
+
+def rate(profile, params, steps: int, compiled: bool) -> float:
+    from amb_balancing.closed_loop import run_closed_loop
+
+    plant, core = fresh(profile, params)
+    run_closed_loop(plant, core, 2000, record=False, compiled=compiled)      # compile / load, and settle
+    start = time.perf_counter()
+    run_closed_loop(plant, core, steps, record=False, compiled=compiled)
+    return steps / (time.perf_counter() - start)
+
+
+def campaign_case_s(compiled: bool) -> float:
+    from amb_balancing import balance_scenario, closed_loop
+
+    closed_loop.COMPILED = compiled
+    try:
+        start = time.perf_counter()
+        with contextlib.redirect_stdout(io.StringIO()):
+            code = balance_scenario.main(['--profile', 'thesis_rig', '--method', 'zorc', '--sweep', '', '--seed', '3'])
+        if code not in (0, None):
+            raise RuntimeError(f'balance_scenario exited {code}')
+        return time.perf_counter() - start
+    finally:
+        closed_loop.COMPILED = True
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--per-step-steps', type=int, default=20000)
+    parser.add_argument('--compiled-steps', type=int, default=1000000)
+    parser.add_argument('--no-campaign', action='store_true', help='skip the balance_scenario case')
+    parser.add_argument('--json', default='')
+    args = parser.parse_args()
+    from amb_common.profiles import load_profile
+
+    profile = load_profile('thesis_rig')
+    out: dict = {'profile': 'thesis_rig', 'speed_hz': 250.0}
+    print(f'{"loop":<10} {"per-step [steps/s]":>20} {"compiled [steps/s]":>20} {"ratio":>8}')
+    for name, params in CASES.items():
+        per_step = rate(profile, params, args.per_step_steps, False)
+        compiled = rate(profile, params, args.compiled_steps, True)
+        out[name] = {'per_step_steps_per_s': per_step, 'compiled_steps_per_s': compiled,
+                     'ratio': compiled / per_step}
+        print(f'{name:<10} {per_step:>20,.0f} {compiled:>20,.0f} {compiled / per_step:>8.1f}')
+    if not args.no_campaign:
+        campaign_case_s(True)            # compile / load everything the case uses once
+        before = campaign_case_s(False)
+        after = campaign_case_s(True)
+        out['campaign_case'] = {'what': 'balance_scenario --profile thesis_rig --method zorc --sweep "" (in-process)',
+                                'per_step_s': before, 'compiled_s': after, 'ratio': before / after}
+        print(f'campaign case (balance_scenario, zorc, thesis_rig): per-step {before:.2f} s, compiled {after:.2f} s '
+              f'({before / after:.1f}x)')
+    zorc = out['pid+zorc']
+    met = zorc['ratio'] >= 15.0 and zorc['compiled_steps_per_s'] >= 2e6 and out['pid']['ratio'] >= 15.0
+    out['goal'] = {'ratio_min': 15.0, 'pid_zorc_min_steps_per_s': 2e6, 'met': met}
+    print(f'goal (ratio >= 15, PID + ZORC >= 2M steps/s): {"met" if met else "NOT met"}')
+    if args.json:
+        with open(args.json, 'w') as stream:
+            json.dump(out, stream, indent=1)
+    return 0
+
+
+if __name__ == '__main__':
+    sys.exit(main())
