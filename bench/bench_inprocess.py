@@ -9,6 +9,9 @@ Campaign throughput: the wall time of one balance_scenario in-process case (ZORC
 sweep) on each path, in the same run.
 
     python bench/bench_inprocess.py [--per-step-steps 20000] [--compiled-steps 1000000] [--json out.json]
+
+Rates are per wall-clock second (the keys the goal reads); per CPU second of the process alongside, which is
+what a loaded shared machine still measures fairly.
 """
 from __future__ import annotations
 
@@ -37,14 +40,15 @@ def fresh(profile, params):
     return plant, core
 
 
-def rate(profile, params, steps: int, compiled: bool) -> float:
+def rate(profile, params, steps: int, compiled: bool) -> tuple[float, float]:
+    """(steps per wall-clock second, steps per CPU second of this process)."""
     from amb_balancing.closed_loop import run_closed_loop
 
     plant, core = fresh(profile, params)
     run_closed_loop(plant, core, 2000, record=False, compiled=compiled)      # compile / load, and settle
-    start = time.perf_counter()
+    start, cpu = time.perf_counter(), time.process_time()
     run_closed_loop(plant, core, steps, record=False, compiled=compiled)
-    return steps / (time.perf_counter() - start)
+    return steps / (time.perf_counter() - start), steps / (time.process_time() - cpu)
 
 
 def campaign_case_s(compiled: bool) -> float:
@@ -75,11 +79,13 @@ def main() -> int:
     out: dict = {'profile': 'thesis_rig', 'speed_hz': 250.0}
     print(f'{"loop":<10} {"per-step [steps/s]":>20} {"compiled [steps/s]":>20} {"ratio":>8}')
     for name, params in CASES.items():
-        per_step = rate(profile, params, args.per_step_steps, False)
-        compiled = rate(profile, params, args.compiled_steps, True)
+        per_step, per_step_cpu = rate(profile, params, args.per_step_steps, False)
+        compiled, compiled_cpu = rate(profile, params, args.compiled_steps, True)
         out[name] = {'per_step_steps_per_s': per_step, 'compiled_steps_per_s': compiled,
-                     'ratio': compiled / per_step}
-        print(f'{name:<10} {per_step:>20,.0f} {compiled:>20,.0f} {compiled / per_step:>8.1f}')
+                     'ratio': compiled / per_step, 'per_step_steps_per_cpu_s': per_step_cpu,
+                     'compiled_steps_per_cpu_s': compiled_cpu}
+        print(f'{name:<10} {per_step:>20,.0f} {compiled:>20,.0f} {compiled / per_step:>8.1f}'
+              f'   (per CPU second: {per_step_cpu:,.0f} / {compiled_cpu:,.0f})')
     if not args.no_campaign:
         campaign_case_s(True)            # compile / load everything the case uses once
         before = campaign_case_s(False)

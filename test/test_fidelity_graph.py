@@ -1,6 +1,7 @@
 """Every imperfection and a plant truth on (src/amb_plant/scenarios/all_imperfections.yaml): the graph run
 (plant_node + controller_node as processes) is bit-identical to the in-process run of the same seed, and
-only the plant's parameter file holds the truth."""
+only the plant's parameter file holds the truth.  The in-process run is checked on both paths: per step and the
+compiled whole loop."""
 import subprocess
 from pathlib import Path
 
@@ -16,7 +17,7 @@ TRACE_FIELDS = ('step', 'displacement_m', 'true_displacement_m', 'currents_a', '
                 'revolutions', 'speed_hz')
 
 
-def run_in_process() -> dict:
+def run_in_process(compiled: bool) -> dict:
     from amb_balancing.closed_loop import run_closed_loop
     from amb_common.profiles import load_profile
     from amb_common.scenario import disturbances_from_mapping, load_scenario
@@ -26,7 +27,8 @@ def run_in_process() -> dict:
     profile = load_profile(sc.profile)
     plant = PlantSimulator(profile, disturbances_from_mapping(sc.disturbances, profile), seed=sc.seed,
                            initial_state=sc.initial_state, plant_parameters=sc.plant)
-    record = run_closed_loop(plant, ControllerCore(profile), int(round(sc.duration_s * profile.control_rate_hz)))
+    record = run_closed_loop(plant, ControllerCore(profile), int(round(sc.duration_s * profile.control_rate_hz)),
+                             compiled=compiled)
     return {key: getattr(record, key) for key in TRACE_FIELDS}
 
 
@@ -41,9 +43,11 @@ def test_graph_equals_in_process_with_every_imperfection_on(tmp_path, ros_env):
                           env=ros_env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
     graph = dict(np.load(trace))
-    reference = run_in_process()
+    # graph == the per-step in-process path == the compiled whole loop (amb_balancing.compiled_loop)
+    per_step, compiled = run_in_process(compiled=False), run_in_process(compiled=True)
     for key in TRACE_FIELDS:
-        assert np.array_equal(graph[key], reference[key]), key
+        assert np.array_equal(graph[key], per_step[key]), key
+        assert np.array_equal(graph[key], compiled[key]), key
     # nothing but the plant is handed the truth, the imperfections or the modes
     files = {p.name: p.read_text() for p in run_dir.glob('*.yaml')}
     plant_files = [n for n in files if 'plant' in n]
@@ -51,3 +55,61 @@ def test_graph_equals_in_process_with_every_imperfection_on(tmp_path, ros_env):
     for name, text in files.items():
         if name not in plant_files:
             assert 'truth' not in text and 'imperfections' not in text and 'modes' not in text, name
+
+
+# the suppression plug-ins and the excitation in the graph, every imperfection on, spun up faster (0.3 s) than the
+# PID case above so that the plug-ins (active from 0.9 x 250 Hz) act for half the run
+PLUGIN_CONTROLLERS = {
+    'zorc+excitation': {'suppression': {'method': 'zorc'},
+                        'excitation': {'channel': 'xb', 'amplitude_m': 1.0e-6, 'frequency_hz': [77.0, 301.0]}},
+    'crc': {'suppression': {'method': 'crc', 'crc': {'gain': 0.1}}},
+    'notch': {'suppression': {'method': 'notch'}},
+    'lms': {'suppression': {'method': 'lms', 'lms': {'variant': 'eq17'}}},
+}
+
+
+def plugin_in_process(path: Path, compiled: bool) -> dict:
+    from amb_balancing.closed_loop import run_closed_loop
+    from amb_common.profiles import load_profile
+    from amb_common.scenario import disturbances_from_mapping, load_scenario
+    from amb_controller.core import ControllerCore
+    from amb_controller.registry import own_parameters, plugin_registry
+    from amb_plant.simulator import PlantSimulator
+    sc = load_scenario(str(path))
+    profile = load_profile(sc.profile)
+    plant_params = {k: v for k, v in sc.plant.items() if k != 'trace_file'}
+    plant = PlantSimulator(profile, disturbances_from_mapping(sc.disturbances, profile), seed=sc.seed,
+                           initial_state=sc.initial_state, plant_parameters=plant_params)
+    core = ControllerCore(profile)
+    for defaults, build, enabled in plugin_registry():      # as controller_node._install_plugins
+        if enabled(sc.controller):
+            errors, commands = build(profile, own_parameters(defaults, sc.controller))
+            core.error_plugins += list(errors)
+            core.command_plugins += list(commands)
+    record = run_closed_loop(plant, core, int(round(sc.duration_s * profile.control_rate_hz)), compiled=compiled)
+    return {key: getattr(record, key) for key in TRACE_FIELDS}
+
+
+@pytest.mark.parametrize('case', list(PLUGIN_CONTROLLERS))
+def test_graph_equals_both_in_process_paths_for_every_plugin(tmp_path, ros_env, case):
+    doc = yaml.safe_load(SCENARIO.read_text())
+    sc = doc['scenario']
+    sc['duration_s'] = 0.3
+    sc['disturbances']['speed'] = {'times_s': [0.0, 0.08, 0.16], 'speeds_hz': [0.0, 0.0, 250.0]}
+    sc['controller'] = PLUGIN_CONTROLLERS[case]
+    trace = tmp_path / 'trace.npz'
+    sc['plant']['trace_file'] = str(trace)
+    path = tmp_path / f'{case}.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    proc = subprocess.run(['run_scenario', str(path), '--run-dir', str(tmp_path / 'run'), '--timeout-s', '240'],
+                          env=ros_env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    graph = dict(np.load(trace))
+    per_step, compiled = plugin_in_process(path, compiled=False), plugin_in_process(path, compiled=True)
+    for key in TRACE_FIELDS:
+        assert np.array_equal(graph[key], per_step[key]), key
+        assert np.array_equal(graph[key], compiled[key]), key
+    sc['controller'] = {}
+    path.write_text(yaml.safe_dump(doc))
+    bare = plugin_in_process(path, compiled=True)
+    assert not np.array_equal(bare['command_a'], compiled['command_a'])     # the plug-in acted

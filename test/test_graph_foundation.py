@@ -52,7 +52,7 @@ def run_graph(tmp_path: Path, name: str, env: dict) -> tuple[dict, dict]:
     return json.loads(result_file.read_text()), dict(np.load(trace))
 
 
-def run_in_process() -> dict:
+def run_in_process(compiled: bool = True) -> dict:
     from amb_balancing.closed_loop import run_closed_loop
     from amb_controller.core import ControllerCore
     from amb_common.profiles import load_profile
@@ -61,7 +61,8 @@ def run_in_process() -> dict:
     sc = SCENARIO['scenario']
     profile = load_profile(sc['profile']).replace(**sc['plant'])
     plant = PlantSimulator(profile, disturbances_from_mapping(sc['disturbances'], profile), seed=sc['seed'])
-    record = run_closed_loop(plant, ControllerCore(profile), int(round(sc['duration_s'] * profile.control_rate_hz)))
+    record = run_closed_loop(plant, ControllerCore(profile), int(round(sc['duration_s'] * profile.control_rate_hz)),
+                             compiled=compiled)
     return {key: getattr(record, key) for key in TRACE_FIELDS}
 
 
@@ -104,11 +105,13 @@ def test_rotor_lifts_off_settles_and_stays_levitated_at_250_hz(graph_runs):
 
 def test_graph_equals_in_process_and_repeats_exactly(graph_runs):
     (_, first), (_, second) = graph_runs
-    reference = run_in_process()
+    reference = run_in_process()                         # the compiled whole loop
+    per_step = run_in_process(compiled=False)
     assert set(first) == set(TRACE_FIELDS)               # a new trace field must be added here
     for key in TRACE_FIELDS:
         assert first[key].shape == reference[key].shape, key
         assert np.array_equal(first[key], reference[key]), key
+        assert np.array_equal(first[key], per_step[key]), key
         assert np.array_equal(first[key], second[key]), key
     assert np.array_equal(first['step'], np.arange(7500))
     assert np.ptp(first['revolutions']) > 0 and np.ptp(first['speed_hz']) > 0    # the rotor did spin up

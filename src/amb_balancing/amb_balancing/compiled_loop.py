@@ -34,6 +34,7 @@ from amb_plant import kernels as pk
 
 TWO_PI = 2.0 * math.pi
 N_SLOTS = 2                 # error plug-in slots of the kernel (a suppression method and the excitation)
+GRID_BELOW, GRID_CELLS = 1, 4   # ramp grid cells loaded at a time: one below the current, two above
 
 # loop_kernel's status: why it returned (counters tell how far it got)
 DONE, NEED_DISCRETISATION, NEED_NOISE, NEED_JITTER, NEED_BROADBAND, EVENT, GUARD = range(7)
@@ -77,9 +78,10 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
      unbalance_moment, backup_z, clearance, axial_clearance, period, free, n_sub, stiffness, damping, friction,
      depth, max_penetration, air_gap, axial_air_gap, grid_rad_s) = advance
     noise, jitter_block, broadband_block = blocks
-    constant, ramp = discs
+    constant, grid = discs
     const_omega, cad, cbd, sub_omega, csad, csbd = constant
-    ramp_cell, rad0, rbd0, rad1, rbd1, sub_cell, rsad0, rsbd0, rsad1, rsbd1 = ramp
+    first_cell, grid_ad, grid_bd, grid_sad, grid_sbd = grid
+    n_cells = grid_ad.shape[0]
     (faulted, setpoint, integral, derivative, previous_error, pending, kp, ki_t, kd_gain, pole, limit,
      pid_first) = controller
     displacement, true, currents, true_currents, command = buffers
@@ -120,15 +122,16 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
             ad0, bd0, ad1, bd1, blend = cad, cbd, cad, cbd, 0.0
             sad0, sbd0, sad1, sbd1 = csad, csbd, csad, csbd
         else:
-            grid = omega_mid / grid_rad_s
-            low = math.floor(grid)
-            if low != ramp_cell or low != sub_cell:
+            cell = omega_mid / grid_rad_s
+            low = math.floor(cell)
+            if not (first_cell <= low and low + 1 < first_cell + n_cells):
                 out_int[STATUS] = NEED_DISCRETISATION
                 out_float[0] = omega_mid
                 out_float[1] = 1.0
                 return done
-            ad0, bd0, ad1, bd1, blend = rad0, rbd0, rad1, rbd1, grid - low
-            sad0, sbd0, sad1, sbd1 = rsad0, rsbd0, rsad1, rsbd1
+            c = low - first_cell
+            ad0, bd0, ad1, bd1, blend = grid_ad[c], grid_bd[c], grid_ad[c + 1], grid_bd[c + 1], cell - low
+            sad0, sbd0, sad1, sbd1 = grid_sad[c], grid_sbd[c], grid_sad[c + 1], grid_sbd[c + 1]
         # ---- plant.measure()
         t = k * period
         pk.drive_motion(times, angles, omegas, slopes, segment, t, 0.0, wander_params, wander_state, now)
@@ -296,6 +299,7 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
     out_int = np.zeros(6, dtype=np.int64)
     out_float = np.zeros(4)      # [Ω_mid, ramping] of a missing discretisation; [θ, speed] of a fault
     done = 0
+    grid = plant.loop_no_grid()
     try:
         while done < n_steps:
             measure, drive, advance, blocks, counters = plant.loop_pack()
@@ -303,14 +307,17 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
                     pid.pending_output, pid.kp, pid._ki_t, pid._kd_gain, pid.derivative_pole, float(pid.limit_a),
                     pid_first)
             got = loop_kernel(n_steps - done, done, measure, drive, advance, blocks, counters,
-                              plant.loop_discretisations(), ctrl, slots, delays, trace, record, decimate, step,
+                              (plant.loop_discretisations(), grid), ctrl, slots, delays, trace, record, decimate, step,
                               rec['displacement_m'], rec['true_displacement_m'], rec['currents_a'], rec['command_a'],
                               angle, revs, speed, buffers, out_int, out_float)
             done += got
             plant.loop_commit(counters)
             status = int(out_int[STATUS])
             if status == NEED_DISCRETISATION:
-                plant.prepare_discretisations(float(out_float[0]), bool(out_float[1]))
+                if out_float[1]:        # a ramp: the grid cells around this one (a ripple crosses back and forth)
+                    grid = plant.loop_grid(plant.grid_cell(float(out_float[0])) - GRID_BELOW, GRID_CELLS)
+                else:
+                    plant.prepare_discretisations(float(out_float[0]), False)
             elif status in (NEED_NOISE, NEED_JITTER, NEED_BROADBAND):
                 plant.loop_refill(status - NEED_NOISE)
             elif status in (EVENT, GUARD):

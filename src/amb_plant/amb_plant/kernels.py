@@ -115,11 +115,12 @@ def _plane_xy(s, offset, z):
 def _linear_step(state, ad0, bd0, ad1, bd1, blend, work, out):
     """out = Ad·state + Bd·w, with (Ad, Bd) blended between two discretisations (simulator docstring).
 
-    Each out[i] sums its terms in the order j = 0, 1, … (state, then input); the loops run j outside and i inside
-    so that the n sums proceed side by side instead of as one chain of dependent additions (the same roundings,
-    several times faster)."""
+    The matrices come TRANSPOSED (``ad0[j, i]`` = Ad0[i, j], C-contiguous; simulator._transposed).  Each out[i]
+    sums its terms in the order j = 0, 1, … (state, then input); the loops run j outside and i inside over
+    contiguous memory so that the n sums proceed side by side (vectorised) instead of as one chain of dependent
+    additions: the same roundings, several times faster."""
     n = state.shape[0]
-    m = bd0.shape[1]
+    m = bd0.shape[0]
     keep = 1.0 - blend
     for i in range(n):
         out[i] = 0.0
@@ -127,20 +128,20 @@ def _linear_step(state, ad0, bd0, ad1, bd1, blend, work, out):
         for j in range(n):
             x = state[j]
             for i in range(n):
-                out[i] += ad0[i, j] * x
+                out[i] += ad0[j, i] * x
         for j in range(m):
             x = work[j]
             for i in range(n):
-                out[i] += bd0[i, j] * x
+                out[i] += bd0[j, i] * x
     else:
         for j in range(n):
             x = state[j]
             for i in range(n):
-                out[i] += (keep * ad0[i, j] + blend * ad1[i, j]) * x
+                out[i] += (keep * ad0[j, i] + blend * ad1[j, i]) * x
         for j in range(m):
             x = work[j]
             for i in range(n):
-                out[i] += (keep * bd0[i, j] + blend * bd1[i, j]) * x
+                out[i] += (keep * bd0[j, i] + blend * bd1[j, i]) * x
 
 
 @_JIT
@@ -219,20 +220,22 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
                    stiffness, damping, friction, out_depth):
     """Integrate one step with backup-bearing contact in ``n_sub`` sub-steps (module docstring).
 
-    (ads, bds) are the discretisations over T/n_sub, blended like the full step's; ``work`` is the held
+    (ads, bds) are the discretisations over T/n_sub, transposed (as _linear_step's), blended like the full step's;
+    ``work`` is the held
     input of :func:`advance_kernel`.  Returns the contact bits (planes touched during the step) and puts
     the largest penetration of each plane (A, B, axial) [m] into ``out_depth``.
     """
     n = state.shape[0]
-    m = bds0.shape[1]
+    m = bds0.shape[0]
     keep = 1.0 - blend
-    phi = np.empty((n, n))
-    gam = np.empty((n, m))
-    for i in range(n):
-        for j in range(n):
-            phi[i, j] = ads0[i, j] if blend == 0.0 else keep * ads0[i, j] + blend * ads1[i, j]
-        for j in range(m):
-            gam[i, j] = bds0[i, j] if blend == 0.0 else keep * bds0[i, j] + blend * bds1[i, j]
+    phi = np.empty((n, n))       # Φᵀ: phi[j, i] = Φ[i, j]
+    gam = np.empty((n, m))       # Γ (not transposed)
+    for j in range(n):
+        for i in range(n):
+            phi[j, i] = ads0[j, i] if blend == 0.0 else keep * ads0[j, i] + blend * ads1[j, i]
+    for j in range(m):
+        for i in range(n):
+            gam[i, j] = bds0[j, i] if blend == 0.0 else keep * bds0[j, i] + blend * bds1[j, i]
     # state response to a unit force along x or y at each backup plane (Q = [F_x, F_y, −z·F_y, z·F_x])
     ex = np.empty((2, n))
     ey = np.empty((2, n))
@@ -261,7 +264,7 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
         for j in range(n):
             x = state[j]
             for i in range(n):
-                pred[i] += phi[i, j] * x
+                pred[i] += phi[j, i] * x
         for j in range(m):
             x = work[j]
             for i in range(n):

@@ -74,10 +74,15 @@ TWO_PI = 2.0 * math.pi
 # starts and ends inside a sub-step; at 0.05 (≈ 60 sub-steps per contact) that costs < 2 % of the rebound
 # speed (tests: test_contact restitution against the continuous impact).
 CONTACT_PHASE_PER_SUBSTEP = 0.05
-NO_CELL = -(1 << 62)            # loop_discretisations: no ramp discretisation loaded
+NO_CELL = -(1 << 62)            # loop_no_grid: no ramp grid cell loaded
 GUARD_REASONS = {kernels.GUARD_NON_FINITE: 'the state is not finite',
                  kernels.GUARD_RADIAL: 'the rotor is beyond the radial air gap at a bearing',
                  kernels.GUARD_AXIAL: 'the rotor is beyond the axial air gap'}
+
+
+def _transposed(disc) -> tuple[np.ndarray, np.ndarray]:
+    """(Adᵀ, Bdᵀ), C-contiguous: the layout the step kernels read (kernels._linear_step)."""
+    return np.ascontiguousarray(disc.ad.T), np.ascontiguousarray(disc.bd.T)
 
 
 def unbalance_to_eccentricity(profile: RigProfile, masses: list[UnbalanceMass]) -> dict[str, complex]:
@@ -423,8 +428,8 @@ class PlantSimulator:
         if not ramping:
             if omega != self._constant_omega:
                 self._constant_omega = omega
-                disc = self.model.discretise(omega)
-                self._constant = (disc.ad, disc.bd, disc.ad, disc.bd, 0.0)
+                ad, bd = _transposed(self.model.discretise(omega))
+                self._constant = (ad, bd, ad, bd, 0.0)
             return self._constant
         grid = omega / (TWO_PI * self.RAMP_GRID_HZ)
         low = math.floor(grid)
@@ -440,20 +445,15 @@ class PlantSimulator:
         found = self._discretised.get(key)
         if found is None:
             omega = cell * TWO_PI * self.RAMP_GRID_HZ
-            if substep:
-                found = self._substep(omega)
-            else:
-                disc = self.model.discretise(omega)
-                found = (disc.ad, disc.bd)
+            found = self._substep(omega) if substep else _transposed(self.model.discretise(omega))
             if len(self._discretised) >= 32:
                 self._discretised.pop(next(iter(self._discretised)))
             self._discretised[key] = found
         return found
 
     def _substep(self, omega: float) -> tuple[np.ndarray, np.ndarray]:
-        """Exact ZOH discretisation over one contact sub-step T/n at one speed."""
-        disc = self.model.discretise_over(omega, self.period_s / self.contact_substeps)
-        return disc.ad, disc.bd
+        """Exact ZOH discretisation over one contact sub-step T/n at one speed (transposed, as the kernels take it)."""
+        return _transposed(self.model.discretise_over(omega, self.period_s / self.contact_substeps))
 
     def _substep_discretisations(self, omega: float, ramping: bool):
         """The sub-step counterpart of :meth:`_discretisations` (same speed grid, same blend)."""
@@ -614,20 +614,33 @@ class PlantSimulator:
         return measure, drive, advance, blocks, counters
 
     def loop_discretisations(self):
-        """The discretisations loaded now, for the kernel: (constant Ω, Ad, Bd, sub-step Ω, Ad, Bd) and
-        (grid cell, Ad0, Bd0, Ad1, Bd1, sub-step cell, Ad0, Bd0, Ad1, Bd1); NaN / NO_CELL when none is loaded."""
+        """The constant-speed discretisations loaded now (transposed), for the kernel: (Ω, Adᵀ, Bdᵀ, sub-step Ω,
+        Adᵀ, Bdᵀ), Ω NaN when none is loaded."""
         n, m = self.model.n_states, self.model.n_inputs
-        none = np.zeros((n, n)), np.zeros((n, m))
-        c = np.ascontiguousarray
-        constant = ((float(self._constant_omega),) + tuple(map(c, self._constant[:2]))
-                    if self._constant_omega is not None else (math.nan,) + none)
-        sub = ((float(self._sub_constant_omega),) + tuple(map(c, self._sub_constant[:2]))
-               if self._sub_constant_omega is not None else (math.nan,) + none)
-        ramp = ((int(self._ramp_low),) + tuple(map(c, self._ramp_pair)) if self._ramp_low is not None
-                else (NO_CELL,) + none + none)
-        sub_ramp = ((int(self._sub_ramp_low),) + tuple(map(c, self._sub_ramp_pair)) if self._sub_ramp_low is not None
-                    else (NO_CELL,) + none + none)
-        return constant + sub, ramp + sub_ramp
+        none = np.zeros((n, n)), np.zeros((m, n))
+        constant = ((float(self._constant_omega),) + self._constant[:2] if self._constant_omega is not None
+                    else (math.nan,) + none)
+        sub = ((float(self._sub_constant_omega),) + self._sub_constant[:2] if self._sub_constant_omega is not None
+               else (math.nan,) + none)
+        return constant + sub
+
+    def loop_grid(self, first_cell: int, count: int):
+        """(first cell, Adᵀ, Bdᵀ, sub-step Adᵀ, Bdᵀ) stacked over the ramp grid cells first_cell … + count − 1
+        (RAMP_GRID_HZ apart): the kernel interpolates between neighbours without coming back for each cell."""
+        cells = range(first_cell, first_cell + count)
+        full = [self._grid_discretisation(c, False) for c in cells]
+        sub = [self._grid_discretisation(c, True) for c in cells]
+        return (int(first_cell), np.stack([d[0] for d in full]), np.stack([d[1] for d in full]),
+                np.stack([d[0] for d in sub]), np.stack([d[1] for d in sub]))
+
+    def loop_no_grid(self):
+        """:meth:`loop_grid` with no cell loaded."""
+        n, m = self.model.n_states, self.model.n_inputs
+        return (NO_CELL, np.zeros((1, n, n)), np.zeros((1, m, n)), np.zeros((1, n, n)), np.zeros((1, m, n)))
+
+    def grid_cell(self, omega: float) -> int:
+        """The ramp grid cell of drive speed ``omega`` [rad/s] (as _discretisations)."""
+        return math.floor(omega / (TWO_PI * self.RAMP_GRID_HZ))
 
     def prepare_discretisations(self, omega: float, ramping: bool) -> None:
         """Load the full- and sub-step discretisations a step at drive speed ``omega`` uses (as advance does)."""
