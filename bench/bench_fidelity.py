@@ -33,7 +33,8 @@ def make_loop(all_on: bool):
                                initial_state='centred', plant_parameters=scenario.plant if all_on else {})
         controller = ControllerCore(profile)
         start = time.perf_counter()
-        run_closed_loop(plant, controller, steps, record=False)
+        # the per-step path, which the README's figures are of (bench_inprocess.py times the compiled loop)
+        run_closed_loop(plant, controller, steps, record=False, compiled=False)
         return (time.perf_counter() - start) / steps
     return run
 

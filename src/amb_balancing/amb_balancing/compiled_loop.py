@@ -35,6 +35,7 @@ from amb_plant import kernels as pk
 TWO_PI = 2.0 * math.pi
 N_SLOTS = 2                 # error plug-in slots of the kernel (a suppression method and the excitation)
 GRID_BELOW, GRID_CELLS = 1, 4   # ramp grid cells loaded at a time: one below the current, two above
+MAX_CHUNK = 1 << 16         # steps per kernel call at most: Python sees a signal (Ctrl-C) between calls
 
 # loop_kernel's status: why it returned (counters tell how far it got)
 DONE, NEED_DISCRETISATION, NEED_NOISE, NEED_JITTER, NEED_BROADBAND, EVENT, GUARD = range(7)
@@ -306,7 +307,7 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
             ctrl = (faulted, controller.setpoint_m, pid.integral, pid.derivative, pid.previous_error,
                     pid.pending_output, pid.kp, pid._ki_t, pid._kd_gain, pid.derivative_pole, float(pid.limit_a),
                     pid_first)
-            got = loop_kernel(n_steps - done, done, measure, drive, advance, blocks, counters,
+            got = loop_kernel(min(n_steps - done, MAX_CHUNK), done, measure, drive, advance, blocks, counters,
                               (plant.loop_discretisations(), grid), ctrl, slots, delays, trace, record, decimate, step,
                               rec['displacement_m'], rec['true_displacement_m'], rec['currents_a'], rec['command_a'],
                               angle, revs, speed, buffers, out_int, out_float)
