@@ -256,3 +256,63 @@ def test_ramp_2hz_s(record_testsuite_property):
 def test_ramp_1hz_s_seed_ramp(record_testsuite_property):
     res = _ramp_goal(1.0, record_testsuite_property)
     assert res['steps'] == 3_340_000
+
+
+def test_closed_loop_ramp_error_is_noise_and_the_ramp_end_not_lag(pump, record_testsuite_property):
+    """What the ramp error is made of (sensorless, cross-feedback, 2 Hz/s from a locked 100 Hz): no lag (mean
+    error in the ramp ≈ 0; the seed's type-1 notch lags rate/k_e = 0.5 Hz); no frequency offset from the plant
+    (the tilt's synchronous part, demodulated with the true angle, turns at the true speed: the closed loop's
+    group delay times the acceleration is negligible); the spread in the ramp is the phase noise of the sensor
+    noise through the loop, 1.32·√S_n·p^{3/2} (S_n = T·s²/A² from the measured noise s and tone A, p the
+    loop's bandwidth); and after the ramp's end the error peaks at about 0.840·Δa/p (plus that noise): the
+    acceleration step, which no zero-lag loop can follow faster without more noise."""
+    from amb_balancing.speed_ramp import build, ramp_steps, scenario_disturbances
+    from amb_common.scenario import disturbances_from_mapping
+    f0, f1, rate, lead, hold = 100.0, 106.0, 2.0, 1.0, 0.6
+    T = pump.control_period_s
+    dist = disturbances_from_mapping(scenario_disturbances(pump, f0, f1, rate, hold, lead), pump)
+    plant = PlantSimulator(pump, dist, seed=0, initial_state='centred')
+    ctrl = build(pump, True, 'estimator', {'initial_speed_hz': f0})
+    est = ctrl.estimator
+    n = ramp_steps(pump, f0, f1, rate, hold, lead)
+    rec = np.empty((n, 5))
+    phi = np.empty(n, dtype=complex)
+    for k in range(n):
+        m = plant.measure()
+        cmd = ctrl.step(m.displacement_m, m.angle_rad, m.speed_hz)
+        alpha, beta = tilt_from_displacement(pump, m.displacement_m)
+        phi[k] = complex(alpha, beta)
+        rec[k] = (m.time_s, m.speed_hz, ctrl.previous_estimate_hz, est.bandwidth_hz,
+                  m.revolutions * 2 * math.pi + m.angle_rad)
+        plant.advance(cmd)
+    t, true, estimate, bw, angle = rec[:, 0], rec[:, 1], rec[:, 2], rec[:, 3], rec[:, 4]
+    err = estimate - true
+    t_end = lead + (f1 - f0) / rate
+    ramp = (t > lead + 1.0) & (t < t_end)
+    assert np.all(np.isfinite(estimate[t > 0.2]))
+    # synchronous part: demodulated with the true angle, averaged over 50 ms
+    w = int(round(0.05 / T))
+    z = np.convolve(phi * np.exp(-1j * angle), np.ones(w) / w, mode='same')
+    offset_hz = np.gradient(np.unwrap(np.angle(z)), T) / (2 * math.pi)
+    amplitude = float(np.mean(np.abs(z[ramp])))
+    noise = phi - z * np.exp(1j * angle)
+    s2 = float(np.mean(np.abs(noise[ramp]) ** 2) / 2.0)          # per component
+    p = 2 * math.pi * float(np.median(bw[ramp]))
+    predicted_std = 1.32 * math.sqrt(T * s2 / amplitude ** 2) * p ** 1.5 / (2 * math.pi)
+    lag, spread = float(np.mean(err[ramp])), float(np.std(err[ramp]))
+    after = t >= t_end
+    peak = float(np.max(np.abs(err[after])))
+    corner = 0.840 * rate / p
+    print(f'2 Hz/s ramp, closed loop: mean error (lag) {lag:+.4f} Hz; plant frequency offset '
+          f'{np.mean(offset_hz[ramp]):+.5f} Hz; spread {spread:.4f} Hz vs phase noise closed form {predicted_std:.4f} '
+          f'Hz (bandwidth {p / 2 / math.pi:.2f} Hz, tone {amplitude:.3g} rad, noise {math.sqrt(s2):.3g} rad); '
+          f'after the ramp end {peak:.4f} Hz vs 0.840·Δa/p = {corner:.4f} Hz')
+    record_testsuite_property('ramp_make_up.lag_hz', lag)
+    record_testsuite_property('ramp_make_up.spread_hz', spread)
+    record_testsuite_property('ramp_make_up.end_peak_hz', peak)
+    assert abs(lag) < 0.2 * spread and abs(lag) < 0.01
+    assert abs(np.mean(offset_hz[ramp])) < 0.003
+    # the noise near the tone is 1.3-2.5 times the broadband figure in closed loop (module docstring of
+    # amb_controller.speed_estimation): 1.14-1.58 times in standard deviation
+    assert 1.0 <= spread / predicted_std <= 1.7
+    assert 0.8 * corner <= peak <= corner + 4.0 * spread
