@@ -168,7 +168,7 @@ SPEED_ESTIMATOR_PARAMETER_DEFAULTS: dict[str, Any] = {
     'speed_estimator.max_speed_hz': 0.0,     # 0: 1.5 × rated_speed_hz of the profile
     'speed_estimator.snr_lock': 0.1,
     'speed_estimator.snr_unlock': 0.05,
-    'speed_estimator.max_accel_hz_s': 20.0,
+    'speed_estimator.max_accel_hz_s': 50.0,   # above any run-up to be tracked (fll: â clamp, unlocks beyond)
     'speed_estimator.average_s': 0.25,
     'speed_estimator.hold_s': 0.5,           # notch
     'speed_estimator.fll.bandwidth_min_hz': 1.0,

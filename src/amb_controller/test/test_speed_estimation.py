@@ -175,17 +175,18 @@ def test_hold_passes_locked_estimates_and_gives_zero_before_the_first_lock(pump)
 
 
 def test_hold_extrapolates_at_the_last_acceleration_clamped(pump):
-    """Unlocked after a lock: last speed + accel·t, accel clamped to max_accel_hz_s (20), t to
+    """Unlocked after a lock: last speed + accel·t, accel clamped to max_accel_hz_s, t to
     hold_extrapolation_s (1 s), the speed to [0, 1.5 x rated]."""
     T = pump.control_period_s
+    max_accel = estimator_parameters(pump)['speed_estimator.max_accel_hz_s']
     hold = SpeedHold(pump)
     hold.update(200.0, 5.0, True)
     held = [hold.update(math.nan, 0.0, False) for _ in range(int(2.0 / T))]
     assert held[0] == pytest.approx(200.0 + 5.0 * T)
     assert held[int(0.5 / T) - 1] == pytest.approx(202.5)
     assert held[-1] == pytest.approx(205.0)                 # extrapolated for 1 s only
-    hold.update(300.0, 500.0, True)                          # implausible acceleration: clamped to 20 Hz/s
-    assert [hold.update(math.nan, 0.0, False) for _ in range(int(1.5 / T))][-1] == pytest.approx(320.0)
+    hold.update(300.0, 10.0 * max_accel, True)               # implausible acceleration: clamped
+    assert [hold.update(math.nan, 0.0, False) for _ in range(int(1.5 / T))][-1] == pytest.approx(300.0 + max_accel)
     hold.update(2.0, -20.0, True)                             # never below 0 Hz
     assert [hold.update(math.nan, 0.0, False) for _ in range(int(0.5 / T))][-1] == 0.0
     hold.update(520.0, 20.0, True)                            # never above the estimator's range
