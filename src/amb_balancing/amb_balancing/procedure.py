@@ -8,6 +8,8 @@ identification from the same samples.
 """
 from __future__ import annotations
 
+import math
+import re
 from dataclasses import dataclass, field
 from typing import Protocol, runtime_checkable
 
@@ -16,6 +18,58 @@ import numpy as np
 from amb_balancing import balancing as bal
 
 DEFAULT_SWEEP_HZ = (10.0, 20.0, 40.0, 60.0, 120.0, 150.0, 200.0, 250.0, 300.0)
+CALIBRATIONS = ('nominal', 'stiffness', 'response')
+
+
+class CalibrationUnavailable(bal.BalancingRefused):
+    """A calibration that this rig or this build cannot run (refused before any capture)."""
+
+
+def check_calibration(calibration: str) -> str:
+    """``calibration`` if it names one of :data:`CALIBRATIONS`, else ValueError naming it."""
+    if calibration not in CALIBRATIONS:
+        raise ValueError(f'calibration must be one of {", ".join(CALIBRATIONS)}, got {calibration!r}')
+    return calibration
+
+
+MASS_RE = re.compile(r'^\s*([0-9.eE+-]+)\s*(mg|g|kg)?\s*@\s*([0-9.eE+-]+)\s*(deg|rad)?\s*$')
+
+
+def parse_mass(text: str) -> tuple[float, float]:
+    """'596mg@-140' -> (5.96e-4 kg, −140° in rad).  Units mg (default), g, kg; deg (default) or rad."""
+    m = MASS_RE.match(text)
+    try:
+        value, unit, angle, aunit = m.groups()
+        mass, ang = float(value), float(angle)
+    except (AttributeError, ValueError):
+        raise ValueError(f"mass must look like '596mg@-140', got {text!r}") from None
+    if not (math.isfinite(mass) and mass >= 0.0 and math.isfinite(ang)):
+        raise ValueError(f'mass must be >= 0 at a finite angle, got {text!r}')
+    scale = {'mg': 1e-6, 'g': 1e-3, 'kg': 1.0, None: 1e-6}[unit]
+    return mass * scale, (ang if aunit == 'rad' else math.radians(ang))
+
+
+def procedure_disturbances(mass_a: str, mass_b: str, runout_1x_um: float, runout_harmonics_um: float,
+                           radius_m: float, seed: int) -> tuple[list, list]:
+    """The balancing experiment's masses ('596mg@-140' per plane, '' for none) and sensor runout: 1× of
+    ``runout_1x_um`` and 3×, 5×, 7× of 1, 0.6, 0.3 × ``runout_harmonics_um`` per plane, phases drawn
+    uniformly from ``default_rng(seed)``."""
+    from amb_common.disturbances import RunoutHarmonic, UnbalanceMass
+
+    rng = np.random.default_rng(seed)
+    masses = []
+    for plane, spec in (('A', mass_a), ('B', mass_b)):
+        if spec:
+            m, a = parse_mass(spec)
+            masses.append(UnbalanceMass(plane, m, a, radius_m))
+    runout = []
+    for plane in ('A', 'B'):
+        if runout_1x_um > 0:
+            runout.append(RunoutHarmonic(plane, 1, runout_1x_um * 1e-6, float(rng.uniform(-math.pi, math.pi))))
+        for k, amp in ((3, runout_harmonics_um), (5, 0.6 * runout_harmonics_um), (7, 0.3 * runout_harmonics_um)):
+            if amp > 0:
+                runout.append(RunoutHarmonic(plane, k, amp * 1e-6, float(rng.uniform(-math.pi, math.pi))))
+    return masses, runout
 
 
 @runtime_checkable
@@ -53,6 +107,8 @@ class ZeroCurrentResult:
     compensation: str
     slow_roll: bal.SyncCapture | None = None
     variants: dict = field(default_factory=dict)  # other identification formulas on the same capture
+    calibration: str = 'nominal'                  # what the identification's loop response came from
+    calibration_report: dict = field(default_factory=dict)   # the calibration's fit: parameters, residual
 
 
 def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = 'zorc',
@@ -60,7 +116,8 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
                                   second_speed_hz: float = 40.0, revolutions: int = 20,
                                   slow_roll_revolutions: int = 10, ident: str = 'zero_current',
                                   holes: int = 36, mass_step_kg: float = 10e-6, round_mode: str = 'split',
-                                  margin: float = 0.2, second_control: str = 'notch') -> ZeroCurrentResult:
+                                  margin: float = 0.2, second_control: str = 'notch',
+                                  calibration: str = 'nominal') -> ZeroCurrentResult:
     """Zero-current identification (thesis §4.3, Fig 4.12) and the correction masses.
 
     compensation 'slow_roll' adds a PID capture at ``slow_roll_hz``; 'two_speed' a zero-current capture at
@@ -68,7 +125,10 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     speed on the thesis rig, and only the 1× matters for the runout); both solved jointly
     (:func:`balancing.identify_with_runout`).
     """
+    check_calibration(calibration)
     bal.check_speed(profile, speed_hz, margin)
+    if calibration != 'nominal':
+        raise CalibrationUnavailable(f'calibration {calibration!r} is not available yet', 'calibration')
     cap = rig.capture(speed_hz, method, revolutions, label=f'{method} zero-current @ {speed_hz:g} Hz')
     raw = bal.identify(cap, profile, ident)
     variants = {m: bal.identify(cap, profile, m) for m in ('zero_current', 'zero_current_thesis', 'general')}
@@ -90,7 +150,7 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     corr = bal.correction_from_unbalance(ident_u, profile)
     rounded = bal.round_correction(corr, holes, mass_step_kg, round_mode)
     return ZeroCurrentResult(method, speed_hz, cap, raw, ident_u, runout, corr, rounded, compensation, slow,
-                             variants)
+                             variants, calibration)
 
 
 @dataclass
@@ -203,6 +263,7 @@ def zero_current_summary(res: ZeroCurrentResult, rig: BalancingRig) -> dict:
             'variants': {k: v.as_dict(r) for k, v in res.variants.items()},
             'correction': res.correction.as_dict(), 'correction_rounded': res.rounded.as_dict(),
             'capture': res.capture.as_dict(), 'compensation': res.compensation,
+            'calibration': res.calibration, 'calibration_report': res.calibration_report,
             'touched_down': bool(rig.touched_down)}
 
 
