@@ -63,6 +63,16 @@ a fast ramp it widens so that the ramp's end costs little; a ramp that starts fr
 the narrow loop, which widens as â grows (at most 0.84·Δa/p_min; 0.56 Hz measured when 10 Hz/s starts
 after a hold at 100 Hz).
 
+What the error of a ramp is made of, in closed loop (test_speed_estimation_closed_loop.py,
+``..._ramp_error_is_noise_and_the_ramp_end_not_lag``): no lag (mean error in the ramp ≈ 1e-3 Hz at 2 Hz/s),
+no frequency offset from the plant (the closed loop's group delay at Ω times Ω̇: < 1e-3 Hz), the timing
+of the estimate (Ω̃ after sample k turns Y over [t_{k+1}, t_{k+2}]: 1.5·T·Ω̇, 1.5e-4 Hz at 1 Hz/s)
+negligible; what is left is the phase noise through the loop, 1.32·√S_n·p^{3/2}, and the acceleration
+step at the ramp's end, 0.840·Δa/p.  Both are set by p against S_n; neither a fixed bandwidth, another
+noise margin nor another third-order loop shape (s³ + c₂ps² + c₁p²s + c₀p³, optimised: 1 % better than
+(s + p)³ on corner^{3/5}·noise^{2/5}) does materially better, and a change detector that keeps the loop
+narrow cannot tell an acceleration step Δa from noise sooner than √(Δa²τ⁵/(20 S_n)) ≈ 3 allows.
+
 While not locked the loop runs at ``fll.acquisition_bandwidth_hz`` (wide pull-in), narrowed linearly to
 the tracking bandwidth over the hold that precedes a lock (so that the state published at the lock has
 been filtered by the tracking loop, not only by the wide one); while the phase does not hold
