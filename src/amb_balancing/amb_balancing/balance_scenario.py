@@ -319,6 +319,9 @@ def run_graph(args) -> dict:
     from amb_common.profiles import load_profile
 
     check_calibration_argument(args)
+    if args.calibration != 'nominal':     # refused here, before the graph starts (balancing_node would refuse too)
+        raise bal.BalancingRefused(f'--calibration {args.calibration} is not available on --graph yet: the graph rig '
+                                   'cannot hold static offsets or inject (run it in-process)', 'calibration')
     profile = load_profile(args.profile)
     r = profile.correction_radius_m
     masses, runout = _disturbances(args, r)

@@ -213,7 +213,26 @@ def test_calibration_option_is_checked_and_reported(tmp_path, capsys):
     assert rig.captures == []          # refused before any capture
     assert bs.main(['--method', 'influence', '--calibration', 'response', '--sweep', '']) == 2
     assert 'applies to --method zorc or notch' in capsys.readouterr().err
+    assert bs.main(['--graph', '--calibration', 'stiffness']) == 2
+    assert 'not available on --graph yet' in capsys.readouterr().err
     out = tmp_path / 'nominal.json'
     assert bs.main(['--method', 'zorc', '--compensation', 'none', '--sweep', '', '--revolutions', '10',
                     '--json', str(out)]) == 0
     assert json.loads(out.read_text())['calibration'] == 'nominal'
+
+
+def test_cli_self_calibration_reports_each_fit_with_its_residual(tmp_path, capsys):
+    out = tmp_path / 'response.json'
+    assert bs.main(['--method', 'zorc', '--compensation', 'none', '--sweep', '', '--calibration', 'response',
+                    '--mismatch', 'k_i=-10%', '--mismatch', 'k_x=+10%', '--mismatch', 'sensor_gain=-5%',
+                    '--runout-1x-um', '0', '--json', str(out)]) == 0
+    text = capsys.readouterr().out
+    assert 'calibration stiffness' in text and 'residual rms' in text and 'calibration response' in text
+    data = json.loads(out.read_text())
+    rep = data['calibration_report']
+    assert data['calibration'] == 'response' and rep['zorc']['margin'] >= 2.0
+    assert rep['stiffness']['residual_rms_n']['ya'] >= 0.0 and 0.0 <= rep['response']['residual'] < 0.05
+    assert rep['response']['sensor_gain']['A'] == pytest.approx(0.95, abs=0.015)
+    worst = max(abs(e['mag_err']) for e in data['error'].values())
+    worst_nominal = max(abs(e['mag_err']) for e in data['error_variants']['nominal'].values())
+    assert worst <= 0.02 < 0.03 <= worst_nominal
