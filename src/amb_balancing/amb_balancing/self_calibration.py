@@ -26,9 +26,9 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   capture without injection: the unbalance cancels).  It includes the sensor gain, k_x and the geometry.
   The identification (module docstring of balancing: 0 = A·T_s⁻¹·g⁻¹·ΔS − k_i·E·T_b·ΔI) then uses
       Ω²·T_c·U = T_b·K_i·E·(M⁻¹·s − i),      K_i = diag(k_iA, k_iB) from the stiffness calibration,
-  in which g cancels.  E(Ω) is the lag of the force behind the coil current (eddy currents): the current is
-  the only handle on the force, so no measurement on the rig separates E from the sensor's own phase; the
-  profile's declared eddy time constant gives it (:func:`force_lag`, E = 1 when none is declared).
+  in which g cancels.  E(Ω) relates the force to the *sampled* current: the eddy-current lag and the
+  amplifier's inter-sample response; the current is the only handle on the force, so no measurement on the
+  rig separates E from the sensor's own phase, and the profile's declared values give it (:func:`force_lag`).
   The sensor gain per plane is reported as the least-squares ĝ of M ≈ diag(ĝ)·E·M_model(k_i, k_x/g) and
   used where a parametric loop model is still needed (the PID slow-roll rows of the runout compensation
   and the ZORC gain).
@@ -193,16 +193,26 @@ def zero_current_current_response(profile, speed_hz: float, k_i_per_bearing=None
 
 
 def force_lag(profile, speed_hz: float) -> complex:
-    """E(Ω) = 1/(1 + jΩτ_e): the force behind the coil current, τ_e the eddy-current time constant the
-    profile declares (``imperfections.amplifier.eddy_time_constant_s``, amb_plant.imperfections; 0: E = 1).
-    No measurement on the rig can tell it apart (the current is the only handle on the force), so the
-    declared value is used and said so."""
+    """E(Ω): the force's 1× phasor per 1× phasor of the *sampled* coil current, over k_i.  Two factors:
+
+    * eddy currents, 1/(1 + jΩτ_e), τ_e the time constant the profile declares
+      (``imperfections.amplifier.eddy_time_constant_s``, amb_plant.imperfections; none: 1);
+    * sampling: the coil current is the first-order amplifier's response to the held command, so its
+      fundamental is G_a(jΩ)·ZOH(jΩ)·i_cmd while its samples carry G_a,d(e^{jΩT})·i_cmd (the images of the
+      staircase alias onto 1×): the ratio G_a·ZOH/G_a,d (0.59° at 250 Hz on the thesis compressor).
+
+    No measurement on the rig can tell either apart from the sensor's own phase (the current is the only
+    handle on the force), so the declared amplifier bandwidth, control rate and eddy constant are used."""
     from amb_plant.imperfections import imperfections_from_parameters
     from amb_plant.truth import plant_parameters_of
 
     params = {k: v for k, v in plant_parameters_of(profile).items() if k.startswith('imperfections.')}
     tau = imperfections_from_parameters(params, profile).eddy_time_constant_s if params else 0.0
-    return 1.0 / (1.0 + 1j * 2.0 * math.pi * speed_hz * tau)
+    w, t = 2.0 * math.pi * speed_hz, profile.control_period_s
+    wa = 2.0 * math.pi * profile.amplifier_bandwidth_hz
+    s, z, a = 1j * w, np.exp(1j * w * t), math.exp(-wa * t)
+    sampling = (wa / (s + wa)) * ((1.0 - np.exp(-s * t)) / (s * t)) / ((1.0 - a) / (z - a))
+    return complex(sampling / (1.0 + s * tau))
 
 
 def injection_amplitude_m(profile, speed_hz: float) -> float:

@@ -165,3 +165,21 @@ def test_self_calibrated_identification_within_2_percent_and_2_degrees(draw):
         for plane in 'AB':
             assert rep['response']['sensor_gain'][plane] == pytest.approx(1.0 + d_g, abs=0.015)
         assert rep['response']['residual'] < 0.05
+
+
+def test_the_measured_response_is_the_rigid_model_with_the_sampled_current_lag():
+    """On the exact plant (no noise, no mismatch) the injections give M = E·M_model: E's sampling factor
+    (0.59° at 250 Hz) is the whole difference; without it M would be off by it."""
+    masses = [UnbalanceMass(p, m, math.radians(a), R) for p, m, a in MASSES]
+    rig = rigs.InProcessRig(PROFILE, masses, [], settle_s=0.15)
+    base = rig.capture(250.0, 'zorc', 10)
+    stiffness = sc.fit_stiffness(PROFILE, sc.static_offsets(PROFILE), *_static_data(
+        PROFILE, np.full(4, PROFILE.current_stiffness_n_per_a), np.full(2, PROFILE.position_stiffness_n_per_m),
+        sc.static_offsets(PROFILE)))
+    resp = sc.calibrate_response(rig, PROFILE, 250.0, 'zorc', stiffness, base, 10)
+    lag = sc.force_lag(PROFILE, 250.0)
+    assert math.degrees(np.angle(lag)) == pytest.approx(0.593, abs=0.01)
+    ratio = np.diag(resp.measured) / np.diag(resp.model)          # model includes E
+    assert np.max(np.abs(np.abs(ratio) - 1.0)) < 0.005 and np.max(np.abs(np.degrees(np.angle(ratio)))) < 0.2
+    assert resp.residual < 0.02
+    np.testing.assert_allclose(resp.sensor_gain, 1.0, atol=0.005)
