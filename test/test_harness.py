@@ -314,7 +314,9 @@ def test_a_second_plant_in_a_namespace_is_refused_as_a_clash(tmp_path, ros_env, 
             f"master (pid {first.pid}, plant_node started by hand); another run uses it" in log), log
     assert 'steps of' not in log and 'Traceback' not in log
     assert first.poll() is None, proc_log(first)
-    ros_proc(argv('controller_node', 'controller', master_timeout_s=5.0))
+    # lock-step by hand: the harness' stale timeout for lock-step (60 s), not the 0.5 s of a paced loop (under
+    # load the plant may not be scheduled for 0.5 s; the controller's stale fault then ends the lock-step)
+    ros_proc(argv('controller_node', 'controller', master_timeout_s=5.0, stale_timeout_s=60.0))
     assert first.wait(timeout=120) == 0, proc_log(first)
     assert 'steps of' in proc_log(first)
     assert not claim.exists()           # released at the end of the run, so the namespace is free again
