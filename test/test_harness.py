@@ -322,6 +322,39 @@ def test_a_second_plant_in_a_namespace_is_refused_as_a_clash(tmp_path, ros_env, 
     assert not claim.exists()           # released at the end of the run, so the namespace is free again
 
 
+@pytest.mark.ros
+def test_the_plant_keeps_the_awaited_command_when_a_later_one_follows_in_the_same_spin(tmp_path, ros_env):
+    """Lock-step by hand under load: the plant was not scheduled for 0.5 s after publishing step k, so the
+    controller's stale watchdog sent a zero-current fault for step k + 1 right after its command for k; the
+    plant took both in one spin, kept k + 1, and waited for k until its command timeout (exit 3, one of 10
+    repeats of the clash test).  The awaited command now stays; the later one is answered again in its turn."""
+    import rclpy
+    from amb_common.ros_common import StopFlag
+    from amb_interfaces.msg import CurrentCommand
+    from amb_plant.plant_node import PlantNode
+    from conftest import profile_params
+
+    path = harness.write_params(tmp_path / 'p.yaml', profile_params())
+    rclpy.init(args=['--ros-args', '--params-file', str(path)])
+    node = PlantNode(StopFlag())
+    try:
+        node.awaited_step = 7
+        for step, current in ((7, 1.5), (8, 0.0)):      # the command of step 7, then the fault for step 8
+            msg = CurrentCommand()
+            msg.step = step
+            msg.i_xa_a = current
+            msg.fault = step == 8
+            node._on_command(msg)
+        assert node.command_step == 7 and node.command[0] == 1.5
+        node.awaited_step = 8                             # the loop has moved on: step 8's command is taken
+        node._on_command(msg)
+        assert node.command_step == 8 and node.command[0] == 0.0
+    finally:
+        node.spinner.shutdown()
+        node.destroy_node()
+        rclpy.shutdown()
+
+
 ENDS_BY_ITSELF = """
 import sys
 from amb_common import ros_common

@@ -108,6 +108,7 @@ class PlantNode(Node):
                          for t in self.acks]
         self.create_service(AttachMass, 'amb/attach_mass', self._on_attach_mass)
         self.command_step = -1
+        self.awaited_step = -2          # lock-step: the step whose command the loop waits for
         self.command = np.zeros(5)
         self.stats = RunStatistics(p.control_period_s, float(params['settle_tolerance_m']), p.backup_clearance_m,
                                    p.current_limit_a, self.plant.current_adc_full_scale_a,
@@ -126,6 +127,11 @@ class PlantNode(Node):
     def _on_command(self, msg: CurrentCommand) -> None:
         if msg.step < self.realtime_step:
             self.late_commands += 1     # arrived after its step's deadline (real-time mode)
+        if self.command_step == self.awaited_step != msg.step:
+            # lock-step: the awaited step's command is in and must not be overwritten by a later one taken in
+            # the same spin (a controller's stale fault for the next step, when the plant was slow): the
+            # controller answers that step again once it has been published
+            return
         self.command_step = msg.step
         self.command = message_values(msg, CURRENT_FIELDS)
 
@@ -334,6 +340,7 @@ class PlantNode(Node):
                                         f'{", ".join(self.acks)} to acknowledge step {k - self.recorder_window}'):
                     return self._finish(interrupted=True)
             meas = self.plant.measure()
+            self.awaited_step = k
             self._publish(meas)
             if not self._spin_until(lambda k=k: self.command_step == k, timeout, f'the current command of step {k}'):
                 return self._finish(interrupted=True)
