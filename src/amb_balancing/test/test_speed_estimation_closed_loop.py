@@ -214,10 +214,10 @@ def test_start_up_from_standstill_locks_and_the_controller_switches_over(plant, 
 
 # The ramp goals (max_error_above_50hz, the report's figure: every 10 ms record above 50 Hz), what
 # the FLL reaches here, and the seed's notch for comparison (its type-1 lag rate/k_e = 0.25 Hz per Hz/s;
-# beyond 1.27 Hz/s its phase detector cannot follow).  Measured 0.1134 Hz at 2 Hz/s and 0.3235 Hz at 10 Hz/s
-# (every sample 0.1155, 0.381 Hz); with max_accel_hz_s 20, the same loop on another noise alignment from the
-# acquisition on, 0.068 / 0.104 / 0.290 Hz at 1 / 2 / 10 Hz/s (every sample 0.075, 0.111, 0.344 Hz): NONE of
-# the three goals is met with margin, 1 and 2 Hz/s not at all.
+# beyond 1.27 Hz/s its phase detector cannot follow).  Measured 0.0684 / 0.1134 / 0.3235 Hz at 1 / 2 / 10 Hz/s
+# (every sample 0.0716, 0.1155, 0.381 Hz); with max_accel_hz_s 20, the same loop on another noise alignment
+# from the acquisition on, 0.068 / 0.104 / 0.290 Hz (every sample 0.075, 0.111, 0.344 Hz): NONE of the three
+# goals is met with margin, 1 and 2 Hz/s not at all.
 # There is no lag (test_closed_loop_ramp_error_is_noise_and_the_ramp_end_not_lag): what is left is the
 # acceleration step at the ramp's end (0.840·Δa/p) plus estimate noise (1.32·√S_n·p^{3/2}), the bandwidth p
 # trading one against the other (module docstring of amb_controller.speed_estimation), with this profile's
