@@ -7,9 +7,11 @@ the seed's tilt runout and sensor noise (``speed_ramp --in-process --speed-sourc
     python bench/bench_speed_estimator.py [--full] [--rates 1 2 10] [--no-jumps] [--json out.json]
 
 Ramps: ``--full`` the issue's 30 -> 300 Hz at each rate (1 Hz/s: 2.7 M steps per method, ~10 min per method
-on a loaded machine); default a short ramp ending at 300 Hz (8 s at the rate, estimator started at the ramp's
-first speed), the error taken once the ramp has run 3 s: the same ramp end (the acceleration step that
-dominates the error) on a shorter run, so the figures are close to, not equal to, the full ramp's.  Figure:
+on a loaded machine); default a short ramp ending at 150 Hz (8 s at the rate, estimator started at the ramp's
+first speed), the error taken once the ramp has run 3 s: the same kind of ramp end (the acceleration step
+that dominates the error) on a shorter run, so the figures are close to, not equal to, the full ramp's.  (At
+300 Hz the seed's notch, unlocked for its first 0.5 s, leaves the controller without cross-feedback and the
+pump touches down: 150 Hz is where that start does not matter.)  Figure:
 max |estimate - true| on the 10 ms record (the report's ``max_error_above_50hz``) and at every sample.
 Jumps 200 -> 220 and 300 -> 250 Hz in closed loop: touchdowns and the re-acquisition time (every sample
 within 0.5 Hz and locked from then on, 1 ms record).
@@ -26,23 +28,25 @@ GOALS = {1.0: 0.05, 2.0: 0.10, 10.0: 0.30}       # Hz, max error above 50 Hz (is
 JUMPS = ((200.0, 220.0), (300.0, 250.0))
 JUMP_GOAL_S = 0.5
 END_HZ = 300.0
+SHORT_END_HZ = 150.0     # the short ramps end here: the seed's notch starts unlocked (cross-feedback off)
 
 
 def _ramp(method: str, rate: float, full: bool) -> dict:
     import numpy as np
     from amb_balancing.speed_ramp import speed_ramp
     if full:
-        from_hz, params, settle_hz = 30.0, {'method': method}, 50.0
+        to_hz, from_hz, params, settle_hz = END_HZ, 30.0, {'method': method}, 50.0
     else:
-        from_hz = END_HZ - 8.0 * rate
+        to_hz = SHORT_END_HZ
+        from_hz = to_hz - 8.0 * rate
         params, settle_hz = {'method': method, 'initial_speed_hz': from_hz}, from_hz + 3.0 * rate
     t0 = time.perf_counter()
-    res = speed_ramp('molecular_pump', from_hz, END_HZ, rate, hold_s=2.0, window_s=1.0, speed_source='estimator',
+    res = speed_ramp('molecular_pump', from_hz, to_hz, rate, hold_s=2.0, window_s=1.0, speed_source='estimator',
                      cross_feedback=True, compare_off=False, estimator_params=params, log=None, decimate=100)
     rec = res['_record']
     sel = rec['true_hz'] > settle_hz
     err = np.abs(rec['estimate_hz'] - rec['true_hz'])[sel]
-    out = {'from_hz': from_hz, 'to_hz': END_HZ, 'rate_hz_s': rate, 'error_above_hz': settle_hz,
+    out = {'from_hz': from_hz, 'to_hz': to_hz, 'rate_hz_s': rate, 'error_above_hz': settle_hz,
            'max_error_hz': float(np.max(np.where(np.isfinite(err), err, np.inf))) if err.size else math.nan,
            'touchdowns': len(res['touchdowns']), 'steps': res['steps'], 'wall_s': time.perf_counter() - t0}
     if full:
@@ -78,7 +82,7 @@ def main(argv=None) -> int:
         print(f'bench_speed_estimator: --rates must be positive numbers, got {a.rates}', file=sys.stderr)
         return 2
     report = {'mode': 'full' if a.full else 'short', 'ramps': [], 'jumps': []}
-    kind = '30 -> 300 Hz' if a.full else 'short ramp ending at 300 Hz'
+    kind = '30 -> 300 Hz' if a.full else f'short ramp ending at {SHORT_END_HZ:g} Hz'
     print(f'speed estimation, molecular_pump, sensorless with cross-feedback, in-process ({kind}):')
     print(f"  {'case':<22} {'goal':>8} {'fll':>10} {'notch (seed)':>14}")
     for rate in a.rates:
