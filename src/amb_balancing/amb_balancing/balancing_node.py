@@ -30,6 +30,11 @@ Runout compensation (``compensation``): ``none`` (thesis eq 4.38, runout neglect
 node commands the plant's motor (its ``speed.command_hz`` parameter) down to ``slow_roll_hz`` for a PID
 capture, then back (the same procedure as in-process ``balance_scenario``).
 
+Identification model (``calibration``, amb_balancing.self_calibration): ``nominal`` runs here.  ``stiffness``
+and ``response`` are refused on the graph and on a bag with the reason (code ``calibration``): the graph rig
+cannot yet hold static setpoint offsets or inject on two channels at once (one ``excitation.channel``);
+``balance_scenario`` runs them in-process.
+
 Bag mode: ``-p bag:=<dir>`` reads a recording (``rigs.BagRig``) made under zero-current control,
 takes the last ``revolutions`` whole revolutions of ``bag_window_s`` ('t0:t1', default the whole bag),
 identifies, publishes / prints / writes the result and exits (exit code 0; 2 on a refusal or a bad bag).
