@@ -58,6 +58,7 @@ def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order,
     """
     clipped = 0
     n_states = state.shape[0]
+    new = np.empty(filt_a.shape[0])
     for i in range(5):
         acc = 0.0
         for j in range(n_states):
@@ -79,7 +80,6 @@ def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order,
                 out = filt_bcd[2 * order] * signal
                 for r in range(order):
                     out += filt_bcd[order + r] * x[r]
-                new = np.empty(order)
                 for r in range(order):
                     acc_f = filt_bcd[r] * signal
                     for c in range(order):
@@ -113,23 +113,35 @@ def _plane_xy(s, offset, z):
 
 @_JIT
 def _linear_step(state, ad0, bd0, ad1, bd1, blend, work, out):
-    """out = Ad·state + Bd·w, with (Ad, Bd) blended between two discretisations (simulator docstring)."""
+    """out = Ad·state + Bd·w, with (Ad, Bd) blended between two discretisations (simulator docstring).
+
+    The matrices come TRANSPOSED (``ad0[j, i]`` = Ad0[i, j], C-contiguous; simulator._transposed).  Each out[i]
+    sums its terms in the order j = 0, 1, … (state, then input); the loops run j outside and i inside over
+    contiguous memory so that the n sums proceed side by side (vectorised) instead of as one chain of dependent
+    additions: the same roundings, several times faster."""
     n = state.shape[0]
-    m = bd0.shape[1]
+    m = bd0.shape[0]
     keep = 1.0 - blend
     for i in range(n):
-        acc = 0.0
-        if blend == 0.0:
-            for j in range(n):
-                acc += ad0[i, j] * state[j]
-            for j in range(m):
-                acc += bd0[i, j] * work[j]
-        else:
-            for j in range(n):
-                acc += (keep * ad0[i, j] + blend * ad1[i, j]) * state[j]
-            for j in range(m):
-                acc += (keep * bd0[i, j] + blend * bd1[i, j]) * work[j]
-        out[i] = acc
+        out[i] = 0.0
+    if blend == 0.0:
+        for j in range(n):
+            x = state[j]
+            for i in range(n):
+                out[i] += ad0[j, i] * x
+        for j in range(m):
+            x = work[j]
+            for i in range(n):
+                out[i] += bd0[j, i] * x
+    else:
+        for j in range(n):
+            x = state[j]
+            for i in range(n):
+                out[i] += (keep * ad0[j, i] + blend * ad1[j, i]) * x
+        for j in range(m):
+            x = work[j]
+            for i in range(n):
+                out[i] += (keep * bd0[j, i] + blend * bd1[j, i]) * x
 
 
 @_JIT
@@ -208,20 +220,22 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
                    stiffness, damping, friction, out_depth):
     """Integrate one step with backup-bearing contact in ``n_sub`` sub-steps (module docstring).
 
-    (ads, bds) are the discretisations over T/n_sub, blended like the full step's; ``work`` is the held
+    (ads, bds) are the discretisations over T/n_sub, transposed (as _linear_step's), blended like the full step's;
+    ``work`` is the held
     input of :func:`advance_kernel`.  Returns the contact bits (planes touched during the step) and puts
     the largest penetration of each plane (A, B, axial) [m] into ``out_depth``.
     """
     n = state.shape[0]
-    m = bds0.shape[1]
+    m = bds0.shape[0]
     keep = 1.0 - blend
-    phi = np.empty((n, n))
-    gam = np.empty((n, m))
-    for i in range(n):
-        for j in range(n):
-            phi[i, j] = ads0[i, j] if blend == 0.0 else keep * ads0[i, j] + blend * ads1[i, j]
-        for j in range(m):
-            gam[i, j] = bds0[i, j] if blend == 0.0 else keep * bds0[i, j] + blend * bds1[i, j]
+    phi = np.empty((n, n))       # Φᵀ: phi[j, i] = Φ[i, j]
+    gam = np.empty((n, m))       # Γ (not transposed)
+    for j in range(n):
+        for i in range(n):
+            phi[j, i] = ads0[j, i] if blend == 0.0 else keep * ads0[j, i] + blend * ads1[j, i]
+    for j in range(m):
+        for i in range(n):
+            gam[i, j] = bds0[j, i] if blend == 0.0 else keep * bds0[j, i] + blend * bds1[j, i]
     # state response to a unit force along x or y at each backup plane (Q = [F_x, F_y, −z·F_y, z·F_x])
     ex = np.empty((2, n))
     ey = np.empty((2, n))
@@ -245,13 +259,16 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
     for k in range(3):
         out_depth[k] = 0.0
     for _ in range(n_sub):
-        for i in range(n):
-            acc = 0.0
-            for j in range(n):
-                acc += phi[i, j] * state[j]
-            for j in range(m):
-                acc += gam[i, j] * work[j]
-            pred[i] = acc
+        for i in range(n):          # pred = Φ·state + Γ·w, each row summed in order j (as _linear_step)
+            pred[i] = 0.0
+        for j in range(n):
+            x = state[j]
+            for i in range(n):
+                pred[i] += phi[j, i] * x
+        for j in range(m):
+            x = work[j]
+            for i in range(n):
+                pred[i] += gam[i, j] * x
         # ---- the held contact force is the mean of the forces at the sub-step's start and end
         for plane in range(2):
             start, sx, sy = _radial_contact(state, backup_z[plane], clearance, stiffness, damping)
@@ -471,3 +488,61 @@ def imperfection_kernel(state, command, amp, channel, tones, t_mid, broadband, b
             work[modal_input + 2 * mode] = fx
             work[modal_input + 2 * mode + 1] = fy
     return flags
+
+
+# ------------------------------------------------------------------------------ drive speed (one step)
+# ``wander_params`` = [active (0/1), ripple_fraction, ripple_hz, ripple_phase_rad];
+# ``wander_state`` = [Δθ at t_k, ε_j over the current step, Ω_s·ε at t_mid] (simulator._speed).
+WANDER_ANGLE, WANDER_JITTER, WANDER_MID = 0, 1, 2
+
+
+@_JIT
+def drive_motion(times, angles, omegas, slopes, segment, t, into_step, wander_params, wander_state, out):
+    """out ← (θ, Ω, Ω̇) of the drive at t: the piecewise-linear schedule (amb_common.disturbances.SpeedSchedule,
+    angle integrated exactly) plus ripple and jitter (amb_plant.imperfections.SpeedWander).
+
+    ``segment[0]`` caches the schedule segment of the last call.  ``into_step`` > 0 (t = t_mid) also stores
+    Ω_s·ε in ``wander_state[WANDER_MID]`` for :func:`wander_advance`.
+    """
+    j = segment[0]
+    n = times.shape[0]
+    if not (times[j] <= t and (j + 1 >= n or t < times[j + 1])):
+        j = 0
+        while j + 1 < n and times[j + 1] <= t:
+            j += 1
+        segment[0] = j
+    tau = t - times[j]
+    slope = slopes[j]
+    omega = omegas[j]
+    angle = angles[j] + omega * tau + 0.5 * slope * tau * tau
+    omega = omega + slope * tau
+    if wander_params[0] == 0.0:
+        out[0] = angle
+        out[1] = omega
+        out[2] = slope
+        return
+    ripple = 0.0
+    ripple_rate = 0.0
+    if wander_params[1] != 0.0:
+        w = 2.0 * math.pi * wander_params[2]
+        arg = w * t + wander_params[3]
+        ripple = wander_params[1] * math.sin(arg)
+        ripple_rate = wander_params[1] * w * math.cos(arg)
+    eps = ripple + wander_state[WANDER_JITTER]
+    if into_step > 0.0:
+        wander_state[WANDER_MID] = omega * eps
+        angle += wander_state[WANDER_ANGLE] + into_step * omega * eps
+    else:
+        angle += wander_state[WANDER_ANGLE]
+    out[0] = angle
+    out[1] = omega * (1.0 + eps)
+    out[2] = slope * (1.0 + eps) + omega * ripple_rate
+
+
+@_JIT
+def wander_advance(wander_state, period, jitter_decay, jitter_drive, jitter_draw, jittered):
+    """Δθ(t_{k+1}) = Δθ(t_k) + T·Ω_s(t_mid)·ε(t_mid); with ``jittered`` the jitter's next (Ornstein-Uhlenbeck)
+    step from the standard normal ``jitter_draw``."""
+    wander_state[WANDER_ANGLE] += period * wander_state[WANDER_MID]
+    if jittered:
+        wander_state[WANDER_JITTER] = jitter_decay * wander_state[WANDER_JITTER] + jitter_drive * jitter_draw
