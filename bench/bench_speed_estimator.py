@@ -50,8 +50,10 @@ def _ramp(method: str, rate: float, full: bool) -> dict:
            'max_error_hz': float(np.max(np.where(np.isfinite(err), err, np.inf))) if err.size else math.nan,
            'touchdowns': len(res['touchdowns']), 'steps': res['steps'], 'wall_s': time.perf_counter() - t0}
     if full:
-        out['max_error_full_rate_hz'] = res['full_rate_above_50hz']['max_error_hz']
-        out['not_locked_full_rate'] = res['full_rate_above_50hz']['not_locked']
+        fr = res['full_rate_above_50hz']
+        out['not_locked_full_rate'] = fr['not_locked']
+        # a sample without an estimate counts as an unbounded error (as the 10 ms figure)
+        out['max_error_full_rate_hz'] = math.inf if fr['not_locked'] else fr['max_error_hz']
     return out
 
 
