@@ -94,7 +94,7 @@ def test_a_20_g_unbalance_at_250_hz_whirls_on_the_retainer_within_a_fifth_of_the
 def test_a_rotor_dropped_at_250_hz_lands_and_runs_on_the_retainers(thesis, mass_a_kg):
     """Levitated at 250 Hz, then the controller stops (zero current): the rotor falls and runs on the
     retainers, pulled outward by k_x.  With the default 300 mg it stays down at the bottom; with 2 g its
-    unbalance whirls it forward round the retainer.  Either way within 20 % of the clearance, touchdowns
+    unbalance whirls it forward, bouncing round the retainer.  Either way within 20 % of the clearance, touchdowns
     are events, the guard never trips.  On the old contact both drops diverged (1e7 m and 1e22 m)."""
     masses = [UnbalanceMass('A', mass_a_kg, 0.5, thesis.correction_radius_m),
               UnbalanceMass('B', 250e-6, 3.5, thesis.correction_radius_m)]
@@ -111,5 +111,10 @@ def test_a_rotor_dropped_at_250_hz_lands_and_runs_on_the_retainers(thesis, mass_
     if mass_a_kg < 1e-3:
         assert np.min(dropped) > 0.5 * c and abs(angle[-1] - angle[0]) < math.pi
     else:
-        assert np.mean(dropped > c) > 0.2
+        # it bounces round the retainer rather than rolling on it: which 7-23 % of each 40 ms it spends in
+        # contact is chaotic (it moved with the CPU's BLAS summation order), but with no current it cannot stay
+        # off the retainer for long (it falls the clearance in about 7 ms), so every plane touches in every 50 ms
+        window = int(0.05 * rate)
+        touched = [np.any(dropped[k:k + window] > c, axis=0) for k in range(0, len(dropped) - window + 1, window)]
+        assert np.all(touched), touched
         assert (angle[-1] - angle[0]) / TWO_PI > 5.0       # forward whirl, with the rotation
