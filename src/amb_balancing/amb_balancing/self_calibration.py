@@ -204,9 +204,9 @@ def force_lag(profile, speed_hz: float) -> complex:
     No measurement on the rig can tell either apart from the sensor's own phase (the current is the only
     handle on the force), so the declared amplifier bandwidth, control rate and eddy constant are used."""
     from amb_plant.imperfections import imperfections_from_parameters
-    from amb_plant.truth import plant_parameters_of
 
-    params = {k: v for k, v in plant_parameters_of(profile).items() if k.startswith('imperfections.')}
+    # the profile's own declaration only, never its truth file: what the rig's maker states, not what it is
+    params = {k: v for k, v in profile.extra.items() if k.startswith('imperfections.')}
     tau = imperfections_from_parameters(params, profile).eddy_time_constant_s if params else 0.0
     w, t = 2.0 * math.pi * speed_hz, profile.control_period_s
     wa = 2.0 * math.pi * profile.amplifier_bandwidth_hz
