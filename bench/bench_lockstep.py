@@ -6,7 +6,14 @@
   waiting on an rcl wait set as the nodes do (ros_common.LockStepSpinner), and with an executor;
 * the in-process simulation (same core classes, no ROS) — goal ≥ 125,000 steps/s (10 × real time).
 
-    python bench/bench_lockstep.py [--graph-steps 6000] [--inprocess-steps 200000]
+    python bench/bench_lockstep.py [--graph-steps 6000] [--inprocess-steps 200000] [--repeats 3] [--json F]
+    python bench/bench_lockstep.py --variants msg,raw,raw+wake --repeats 5 --inprocess-steps 0
+
+The machine is shared: each repeat measures the ceiling and then the graph right after it, and the ratio is
+taken per repeat; the median and the spread (min..max) over the repeats are reported.  ``--variants``
+runs the graph once per repeat for each named variant of the node shells' transport (``AMB_GRAPH_VARIANT``,
+comma-joined features: ``raw`` CDR bytes, ``wake`` the controller sleeps on amb/displacement only, ``events``
+rclpy's EventsExecutor; ``msg`` is none of them); the first is the one the JSON's top-level keys report.
 """
 from __future__ import annotations
 
@@ -14,6 +21,7 @@ import argparse
 import json
 import os
 import random
+import statistics
 import subprocess
 import sys
 import tempfile
@@ -46,7 +54,7 @@ def in_process_rate(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def graph_rate(steps: int, env: dict) -> float:
+def graph_rate(steps: int, env: dict, variant: str | None = None) -> float:
     with tempfile.TemporaryDirectory() as tmp:
         scenario = yaml.safe_load((ROOT / 'src/amb_plant/scenarios/default.yaml').read_text())
         scenario['scenario']['duration_s'] = steps / 12500.0
@@ -54,14 +62,16 @@ def graph_rate(steps: int, env: dict) -> float:
         path = Path(tmp) / 'bench.yaml'
         path.write_text(yaml.safe_dump(scenario))
         result = Path(tmp) / 'result.json'
+        if variant is not None:
+            env = dict(env, AMB_GRAPH_VARIANT='' if variant == 'msg' else variant.replace('+', ','))
         subprocess.run(['run_scenario', str(path), '--run-dir', str(Path(tmp) / 'run'), '--json', str(result)],
                        env=env, check=True, stdout=subprocess.DEVNULL)
         return json.loads(result.read_text())['summary']['steps_per_s']
 
 
-def pingpong_rates(steps: int, env: dict) -> dict[str, float]:
+def pingpong_rates(steps: int, env: dict, variants: str = 'waitset,executor') -> dict[str, float]:
     """steps/s of bench_pingpong's variants that wait the way a node can: executor and wait set."""
-    proc = subprocess.run([sys.executable, str(ROOT / 'bench/bench_pingpong.py'), '--variants', 'waitset,executor',
+    proc = subprocess.run([sys.executable, str(ROOT / 'bench/bench_pingpong.py'), '--variants', variants,
                            '-n', str(steps)], env=env, capture_output=True, text=True)
     rates = {}
     for line in proc.stdout.splitlines():
@@ -71,26 +81,70 @@ def pingpong_rates(steps: int, env: dict) -> dict[str, float]:
     return rates
 
 
+def spread(values: list[float]) -> dict:
+    return {'median': statistics.median(values), 'min': min(values), 'max': max(values), 'runs': values}
+
+
 def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--graph-steps', type=int, default=6000)
     parser.add_argument('--pingpong-steps', type=int, default=5000)
-    parser.add_argument('--inprocess-steps', type=int, default=200000)
+    parser.add_argument('--inprocess-steps', type=int, default=200000, help='0: skip the in-process figure')
+    parser.add_argument('--repeats', type=int, default=3)
+    parser.add_argument('--variants', default=None,
+                        help="comma list of graph variants ('msg', 'raw', 'raw+wake', 'events', ...); "
+                             'default: the node shells as they are')
+    parser.add_argument('--executor-pingpong', action='store_true',
+                        help='also time the ping-pong with SingleThreadedExecutor.spin_once (every repeat)')
+    parser.add_argument('--json', type=Path, default=None, help='write the figures here')
     args = parser.parse_args()
     env = dict(os.environ, ROS_DOMAIN_ID=str(random.randint(150, 199)), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    inproc = in_process_rate(args.inprocess_steps)
-    graph = graph_rate(args.graph_steps, env)
-    rates = pingpong_rates(args.pingpong_steps, env)
-    ceiling = rates.get('waitset', float('nan'))
-    print('| measurement (one run) | steps/s | vs baseline |')
+    env.pop('AMB_GRAPH_VARIANT', None)
+    variants = [v.strip() for v in args.variants.split(',')] if args.variants else [None]
+    names = ['nodes' if v is None else v for v in variants]
+    inproc = in_process_rate(args.inprocess_steps) if args.inprocess_steps > 0 else None
+    ceilings, executors = [], []
+    graphs: dict[str, list[float]] = {n: [] for n in names}
+    ratios: dict[str, list[float]] = {n: [] for n in names}
+    for repeat in range(args.repeats):
+        rates = pingpong_rates(args.pingpong_steps, env,
+                               'waitset,executor' if args.executor_pingpong else 'waitset')
+        ceiling = rates.get('waitset', float('nan'))
+        ceilings.append(ceiling)
+        if 'executor' in rates:
+            executors.append(rates['executor'])
+        for name, variant in zip(names, variants):
+            graph = graph_rate(args.graph_steps, env, variant)
+            graphs[name].append(graph)
+            ratios[name].append(graph / ceiling)
+            print(f'repeat {repeat + 1}/{args.repeats}: ceiling {ceiling:,.0f}, {name} {graph:,.0f} steps/s '
+                  f'({graph / ceiling:.2f})', flush=True)
+    ceiling = statistics.median(ceilings)
+    print('| measurement (median over repeats, min..max) | steps/s | vs ceiling (per repeat) |')
     print('| --- | --- | --- |')
-    print(f'| raw rclpy ping-pong, same messages and QoS, rcl wait set (the ceiling) | {ceiling:,.0f} | 1.00 |')
-    print(f'| raw rclpy ping-pong, SingleThreadedExecutor.spin_once | {rates.get("executor", float("nan")):,.0f} | '
-          f'{rates.get("executor", float("nan")) / ceiling:.2f} |')
-    print(f'| lock-step graph, plant_node + controller_node (PID) | {graph:,.0f} | {graph / ceiling:.2f} '
-          f'(goal >= 0.80) |')
-    print(f'| in-process closed loop, same core classes | {inproc:,.0f} | {inproc / 12500.0:.1f} x real time '
-          f'(goal >= 10 x: 125,000) |')
+    print(f'| raw rclpy ping-pong, same messages and QoS, rcl wait set (the ceiling) | {ceiling:,.0f} '
+          f'({min(ceilings):,.0f}..{max(ceilings):,.0f}) | 1.00 |')
+    if executors:
+        ex = statistics.median(executors)
+        print(f'| raw rclpy ping-pong, SingleThreadedExecutor.spin_once | {ex:,.0f} | {ex / ceiling:.2f} |')
+    for name in names:
+        g, r = spread(graphs[name]), spread(ratios[name])
+        print(f'| lock-step graph, plant_node + controller_node (PID), {name} | {g["median"]:,.0f} '
+              f'({g["min"]:,.0f}..{g["max"]:,.0f}) | {r["median"]:.2f} ({r["min"]:.2f}..{r["max"]:.2f}) '
+              f'(goal >= 0.80) |')
+    if inproc is not None:
+        print(f'| in-process closed loop, same core classes | {inproc:,.0f} | {inproc / 12500.0:.1f} x real time '
+              f'(goal >= 10 x: 125,000) |')
+    if args.json is not None:
+        first = names[0]
+        result = {'graph_steps_per_s': statistics.median(graphs[first]), 'ceiling_steps_per_s': ceiling,
+                  'ratio': statistics.median(ratios[first]), 'goal_ratio': 0.8,
+                  'goal_met': statistics.median(ratios[first]) >= 0.8, 'repeats': args.repeats,
+                  'ceiling': spread(ceilings), 'load_average': os.getloadavg(),
+                  'variants': {n: {'graph_steps_per_s': spread(graphs[n]), 'ratio': spread(ratios[n])}
+                               for n in names},
+                  'in_process_steps_per_s': inproc}
+        args.json.write_text(json.dumps(result, indent=2))
     return 0
 
 

@@ -163,9 +163,14 @@ def profile_from_node(node: Node) -> RigProfile:
     return profile_from_parameters(all_parameters(node), source=f'parameters of {node.get_name()}')
 
 
+def step_stamp_ns(step: int, period_ns: int, rate_hz: float) -> int:
+    """Simulated time of the step in integer nanoseconds (exact when the period is a whole number of ns)."""
+    return step * period_ns if period_ns else round(step * 1e9 / rate_hz)
+
+
 def stamp(msg_header, step: int, period_ns: int, rate_hz: float) -> None:
     """Header stamp = simulated time of the step (exact in integer nanoseconds)."""
-    ns = step * period_ns if period_ns else round(step * 1e9 / rate_hz)
+    ns = step_stamp_ns(step, period_ns, rate_hz)
     msg_header.stamp.sec = ns // 1_000_000_000
     msg_header.stamp.nanosec = ns % 1_000_000_000
 
@@ -200,17 +205,30 @@ class LockStepSpinner:
     executor, at least every ``housekeeping_s``.  Callbacks and their order per subscription are the same
     either way, so results do not depend on which path took a message.
 
+    ``spin_once(timeout, wait_on=[...])`` sleeps on those hot subscriptions only and then also takes, without
+    waiting, one message from each other hot one: a node that needs several messages of one step waits for
+    the one its sender publishes last and is woken once per step, not once per message.
+
     The wait set is rclpy's internal binding (pinned rclpy 7.1.6); without it this falls back to the
-    executor alone.
+    executor alone.  ``events=True`` hands everything to rclpy's EventsExecutor instead (measured slower
+    here: docs/PERFORMANCE or bench/bench_lockstep.py).
     """
 
-    def __init__(self, node: Node, hot_subscriptions, housekeeping_s: float = 0.02):
+    def __init__(self, node: Node, hot_subscriptions, housekeeping_s: float = 0.02, events: bool = False):
         from rclpy.executors import SingleThreadedExecutor
-        self.executor = SingleThreadedExecutor()
+        self.events = events
+        if events:
+            from rclpy.experimental import EventsExecutor
+            self.executor = EventsExecutor(context=node.context)
+        else:
+            self.executor = SingleThreadedExecutor()
         self.executor.add_node(node)
         self.hot = list(hot_subscriptions)
         self.housekeeping_s = housekeeping_s
         self._next_housekeeping = 0.0
+        self.wait_set = None
+        if events:
+            return
         try:
             from rclpy.impl.implementation_singleton import rclpy_implementation as _rclpy
             self.wait_set = _rclpy.WaitSet(len(self.hot), 0, 0, 0, 0, 0, node.context.handle)
@@ -225,7 +243,7 @@ class LockStepSpinner:
         sub.callback(got[0])
         return True
 
-    def spin_once(self, timeout_s: float) -> None:
+    def spin_once(self, timeout_s: float, wait_on=None) -> None:
         if self.wait_set is None:
             self.executor.spin_once(timeout_sec=timeout_s)
             return
@@ -235,13 +253,18 @@ class LockStepSpinner:
             self.executor.spin_once(timeout_sec=0.0)
         # wait first and take one message per ready subscription: a take on an empty subscription costs
         # as much as a take that returns a message, and the wait returns at once while data is queued
+        waited = self.hot if wait_on is None else wait_on
         ws = self.wait_set
         ws.clear_entities()
-        for sub in self.hot:
+        for sub in waited:
             ws.add_subscription(sub.handle)
         ws.wait(int(min(timeout_s, self.housekeeping_s) * 1e9))
         for pointer in ws.get_ready_entities('subscription'):
             self._take_one(self.by_pointer[pointer])
+        if wait_on is not None:
+            for sub in self.hot:
+                if sub not in wait_on:
+                    self._take_one(sub)
 
     def shutdown(self) -> None:
         self.executor.shutdown()
@@ -410,5 +433,5 @@ __all__ = ['STEP_QOS', 'EVENT_QOS', 'INT64_MAX', 'StopFlag', 'LockStepSpinner', 
            'TimeMasterWatch', 'run_subscribers', 'MASTER_TIMEOUT_S', 'ParameterSpec', 'RUN_ID_PARAMETER',
            'MASTER_TIMEOUT_PARAMETER', 'PROGRESS_READY', 'PROGRESS_QOS', 'descriptor',
            'init_ros', 'all_parameters', 'declare_defaults', 'declare_parameters', 'plain_value', 'with_changes',
-           'profile_from_node', 'run_node', 'stamp', 'exact_period_ns', 'fail', 'shutdown',
+           'profile_from_node', 'run_node', 'stamp', 'step_stamp_ns', 'exact_period_ns', 'fail', 'shutdown',
            'ProfileError']

@@ -9,8 +9,9 @@ the recorder, ``ros2 topic echo``, a bag -- sees the same messages as before.
 Layout (little-endian XCDR1, ``bag_io._decode_fixed`` reads the same): the 4-byte encapsulation header
 ``00 01 00 00``, then, counted from its end, ``std_msgs/Header`` (int32 sec @0, uint32 nanosec @4,
 uint32 frame_id length @8 including the NUL, the characters @12), then each field aligned to its own
-size, with no padding after the last one.  The padding bytes are not part of the value (rmw leaves them
-uninitialised).  The nodes write an empty frame_id; a message with any frame_id decodes.
+size, with no padding after the last one (rclpy.serialization); between processes Fast DDS pads the payload
+to a multiple of 4 bytes (a CurrentCommand arrives as 72 bytes, not 69).  Padding bytes are not part of the
+value (rmw leaves them uninitialised).  The nodes write an empty frame_id; a message with any frame_id decodes.
 """
 from __future__ import annotations
 
@@ -64,7 +65,7 @@ class FixedLayout:
             raise ValueError(f'not little-endian CDR ({raw[:4].hex()}, {len(raw)} bytes)')
         frame_id_length = int.from_bytes(raw[12:16], 'little')
         fields, offset = self._struct_for(frame_id_length)
-        if len(raw) != offset + fields.size:
+        if not 0 <= len(raw) - (offset + fields.size) <= 3:     # the transport pads a payload to 4 bytes
             raise ValueError(f'{len(raw)} bytes are not a header and the fields {", ".join(self.names)}')
         return fields.unpack_from(raw, offset)
 

@@ -55,6 +55,12 @@ def test_bytes_of_another_layout_are_refused():
     raw = layout.encode(0, (1, *VALUES))
     with pytest.raises(ValueError, match='bytes are not a header and the fields step, x_sa_m'):
         layout.decode(raw[:-8])
+    with pytest.raises(ValueError, match='bytes are not a header and the fields step, x_sa_m'):
+        layout.decode(raw + bytes(4))
+    # a payload padded to a multiple of 4 bytes (between processes) decodes to the same values
+    command = layout_of(msgs.CurrentCommand)
+    values = (3, *VALUES, True)
+    assert command.decode(command.encode(0, values) + bytes(3)) == values
     with pytest.raises(ValueError, match='not little-endian CDR'):
         layout.decode(b'\x00\x00' + raw[2:])
     with pytest.raises(TypeError, match='fixed-size primitive'):

@@ -22,6 +22,7 @@ enough (a late one is applied at once and logged).
 from __future__ import annotations
 
 import math
+import os
 import time
 
 import numpy as np
@@ -30,7 +31,9 @@ from amb_common import ros_common
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS, message_values, set_message_values
 from amb_common.profiles import ProfileError
 from amb_common.node_parameters import CONTROLLER_PARAMETERS
-from amb_common.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, MatchedPublisher, fail, stamp
+from amb_common.ros_common import (EVENT_QOS, STEP_QOS, LockStepSpinner, MatchedPublisher, fail, stamp,
+                                   step_stamp_ns)
+from amb_common.step_cdr import layout_of
 
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
@@ -40,6 +43,9 @@ from amb_interfaces.msg import ControllerStatus, CurrentCommand, Displacement, R
 from amb_controller.core import ControllerCore
 from amb_controller.registry import own_parameters as _own_parameters, plugin_registry as _plugin_registry
 from amb_controller.speed_estimation import SpeedHold
+
+GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw,wake').split(','))   # experiment toggle
+ANGLE_CDR, DISPLACEMENT_CDR, COMMAND_CDR = layout_of(RotorAngle), layout_of(Displacement), layout_of(CurrentCommand)
 
 
 class ControllerNode(Node):
@@ -69,9 +75,16 @@ class ControllerNode(Node):
         self.pub_cmd = MatchedPublisher(self.create_publisher(CurrentCommand, 'amb/current_command', STEP_QOS),
                                         subscribers=subscribers)
         self.pub_status = self.create_publisher(ControllerStatus, 'amb/controller_status', EVENT_QOS)
-        self.hot_subscriptions = [
-            self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS),
-            self.create_subscription(RotorAngle, 'amb/rotor_angle', self._on_angle, STEP_QOS)]
+        self.raw = 'raw' in GRAPH_VARIANT
+        if self.raw:
+            self.hot_subscriptions = [
+                self.create_subscription(Displacement, 'amb/displacement', self._on_displacement_cdr, STEP_QOS,
+                                         raw=True),
+                self.create_subscription(RotorAngle, 'amb/rotor_angle', self._on_angle_cdr, STEP_QOS, raw=True)]
+        else:
+            self.hot_subscriptions = [
+                self.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS),
+                self.create_subscription(RotorAngle, 'amb/rotor_angle', self._on_angle, STEP_QOS)]
         self.sensorless = params['speed_source'] == 'estimator'
         if self.sensorless:
             self.hot_subscriptions.append(
@@ -145,6 +158,38 @@ class ControllerNode(Node):
         self.pending_angle[msg.step] = (msg.angle_rad, msg.speed_hz)
         self._try_steps()
 
+    def _decoded(self, layout, raw: bytes, topic: str):
+        try:
+            return layout.decode(raw)
+        except ValueError as error:
+            self.get_logger().error(f'{topic}: dropped a message of another layout: {error}')
+            return None
+
+    def _on_displacement_cdr(self, raw: bytes) -> None:
+        values = self._decoded(DISPLACEMENT_CDR, raw, 'amb/displacement')
+        if values is not None:
+            self.last_sample_wall = time.monotonic()
+            self.pending_displacement[values[0]] = np.array(values[1:])
+            self._try_steps()
+
+    def _on_angle_cdr(self, raw: bytes) -> None:
+        values = self._decoded(ANGLE_CDR, raw, 'amb/rotor_angle')
+        if values is not None:
+            step, angle, _revolutions, speed = values
+            self.pending_angle[step] = (angle, speed)
+            self._try_steps()
+
+    def _awaited(self):
+        """The hot subscriptions to sleep on for the next step: amb/displacement, which the plant publishes
+        after the step's angle (so one wake-up finds both), else whichever of the step's messages is missing."""
+        k = self.last_step + 1 if self.last_step >= 0 else min(self.pending_displacement, default=0)
+        displacement, angle = self.hot_subscriptions[:2]
+        awaited = ([displacement] if k not in self.pending_displacement else
+                   [angle] if k not in self.pending_angle else [])
+        if self.sensorless and k > 0 and (k - 1) not in self.estimates:
+            awaited.append(self.hot_subscriptions[2])
+        return awaited or None
+
     def _on_estimate(self, msg: SpeedEstimate) -> None:
         self.estimates[msg.step] = (msg.speed_hz, msg.accel_hz_s, msg.locked)
         self._try_steps()
@@ -171,12 +216,16 @@ class ControllerNode(Node):
         if self.sensorless:
             speed = self.speed_hold.update(*self.estimates.pop(k - 1, (math.nan, 0.0, False)))
         command = self.core.step(displacement, angle, speed)
-        msg = self._command_msg
-        stamp(msg.header, k, self.period_ns, self.profile.control_rate_hz)
-        msg.step = k
-        set_message_values(msg, CURRENT_FIELDS, command.tolist())
-        msg.fault = self.core.faulted
-        self.pub_cmd.publish(msg)
+        if self.raw:
+            self.pub_cmd.publish(COMMAND_CDR.encode(step_stamp_ns(k, self.period_ns, self.profile.control_rate_hz),
+                                                    (k, *command.tolist(), self.core.faulted)))
+        else:
+            msg = self._command_msg
+            stamp(msg.header, k, self.period_ns, self.profile.control_rate_hz)
+            msg.step = k
+            set_message_values(msg, CURRENT_FIELDS, command.tolist())
+            msg.fault = self.core.faulted
+            self.pub_cmd.publish(msg)
         self.last_step = k
         if self.core.fault_reason != self.reported_fault or k % int(self.params['status_period_steps']) == 0:
             self._publish_status()
@@ -208,12 +257,13 @@ class ControllerNode(Node):
         self.reported_fault = self.core.fault_reason
 
     def run(self) -> int:
-        spinner = LockStepSpinner(self, self.hot_subscriptions)
+        spinner = LockStepSpinner(self, self.hot_subscriptions, events='events' in GRAPH_VARIANT)
         master = ros_common.TimeMasterWatch(self, float(self.params['master_timeout_s']))
+        wake_once = 'wake' in GRAPH_VARIANT
         gone = ''
         try:
             while not self.stop and not gone:
-                spinner.spin_once(0.05)
+                spinner.spin_once(0.05, self._awaited() if wake_once else None)
                 gone = master.poll()
         except ProfileError as clash:
             fail(self, str(clash), code=4)

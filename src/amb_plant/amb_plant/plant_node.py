@@ -23,6 +23,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 
 import numpy as np
@@ -30,7 +31,8 @@ import numpy as np
 from amb_common import ros_common
 from amb_common.harness import ClaimTaken, DomainClaim
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS, message_values, set_message_values
-from amb_common.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp
+from amb_common.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp, step_stamp_ns
+from amb_common.step_cdr import layout_of
 
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
@@ -58,6 +60,9 @@ EVENT_KINDS = {'touchdown': PlantEvent.TOUCHDOWN, 'liftoff': PlantEvent.LIFTOFF,
                'mass_changed': PlantEvent.MASS_CHANGED, 'diverged': PlantEvent.DIVERGED,
                'adc_clip': PlantEvent.ADC_CLIP, 'adc_clip_end': PlantEvent.ADC_CLIP_END}
 WARNING_EVENTS = ('touchdown', 'saturation', 'adc_clip', 'diverged')
+GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw,wake').split(','))   # experiment toggle
+ANGLE_CDR, DISPLACEMENT_CDR = layout_of(RotorAngle), layout_of(Displacement)
+CURRENTS_CDR, COMMAND_CDR = layout_of(CoilCurrents), layout_of(CurrentCommand)
 
 
 class PlantNode(Node):
@@ -90,7 +95,10 @@ class PlantNode(Node):
                          if params['publish_truth'] else None)
         self.pub_events = self.create_publisher(PlantEvent, 'amb/plant_events', EVENT_QOS)
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
-        command_sub = self.create_subscription(CurrentCommand, 'amb/current_command', self._on_command, STEP_QOS)
+        self.raw = 'raw' in GRAPH_VARIANT
+        command_sub = (self.create_subscription(CurrentCommand, 'amb/current_command', self._on_command_cdr, STEP_QOS,
+                                                raw=True) if self.raw else
+                       self.create_subscription(CurrentCommand, 'amb/current_command', self._on_command, STEP_QOS))
         self.command_sub = command_sub
         self.step_publishers = {'amb/rotor_angle': self.pub_angle, 'amb/displacement': self.pub_disp,
                                 'amb/coil_currents': self.pub_curr}
@@ -119,21 +127,32 @@ class PlantNode(Node):
         self.pending_speed_command = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
-        self.spinner = LockStepSpinner(self, [command_sub, *progress_subs])
+        self.spinner = LockStepSpinner(self, [command_sub, *progress_subs], events='events' in GRAPH_VARIANT)
         self._messages = (RotorAngle(), Displacement(), Displacement(), CoilCurrents())
         self.clock_decimation = int(params['clock_decimation'])
 
     # ----------------------------------------------------------------------------- callbacks
     def _on_command(self, msg: CurrentCommand) -> None:
-        if msg.step < self.realtime_step:
+        self._command(msg.step, message_values(msg, CURRENT_FIELDS))
+
+    def _on_command_cdr(self, raw: bytes) -> None:
+        try:
+            values = COMMAND_CDR.decode(raw)
+        except ValueError as error:
+            self.get_logger().error(f'amb/current_command: dropped a message that is not a CurrentCommand: {error}')
+            return
+        self._command(values[0], np.array(values[1:6]))
+
+    def _command(self, step: int, currents: np.ndarray) -> None:
+        if step < self.realtime_step:
             self.late_commands += 1     # arrived after its step's deadline (real-time mode)
-        if self.command_step == self.awaited_step != msg.step:
+        if self.command_step == self.awaited_step != step:
             # lock-step: the awaited step's command is in and must not be overwritten by a later one taken in
             # the same spin (a controller's stale fault for the next step, when the plant was slow): the
             # controller answers that step again once it has been published
             return
-        self.command_step = msg.step
-        self.command = message_values(msg, CURRENT_FIELDS)
+        self.command_step = step
+        self.command = currents
 
     def _on_progress(self, topic: str, msg: UInt64) -> None:
         value = -1 if msg.data == RECORDER_READY else int(msg.data)    # READY: "nothing taken yet"
@@ -213,6 +232,9 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------------------ publishing
     def _publish(self, meas) -> None:
+        if self.raw:
+            self._publish_cdr(meas)
+            return
         # one message object per topic, refilled every step: construction costs more than the fields
         angle, disp, true, curr = self._messages
         stamp(angle.header, meas.step, self.period_ns, self.profile.control_rate_hz)
@@ -236,6 +258,21 @@ class PlantNode(Node):
         if self.clock_decimation > 0 and meas.step % self.clock_decimation == 0:
             clock = Clock()
             clock.clock = angle.header.stamp
+            self.pub_clock.publish(clock)
+
+    def _publish_cdr(self, meas) -> None:
+        """The step's messages as CDR bytes (amb_common.step_cdr): rclpy's message conversion is the dearer part
+        of a publish.  amb/displacement goes last: the controller sleeps on it alone and finds the angle in."""
+        k = meas.step
+        ns = step_stamp_ns(k, self.period_ns, self.profile.control_rate_hz)
+        self.pub_angle.publish(ANGLE_CDR.encode(ns, (k, meas.angle_rad, meas.revolutions, meas.speed_hz)))
+        self.pub_curr.publish(CURRENTS_CDR.encode(ns, (k, *meas.currents_a.tolist())))
+        if self.pub_true is not None:
+            self.pub_true.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.true_displacement_m.tolist())))
+        self.pub_disp.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.displacement_m.tolist())))
+        if self.clock_decimation > 0 and k % self.clock_decimation == 0:
+            clock = Clock()
+            clock.clock.sec, clock.clock.nanosec = divmod(ns, 1_000_000_000)
             self.pub_clock.publish(clock)
 
     def _publish_events(self) -> None:
