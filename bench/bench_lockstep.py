@@ -9,11 +9,11 @@
     python bench/bench_lockstep.py [--graph-steps 6000] [--inprocess-steps 200000] [--repeats 3] [--json F]
     python bench/bench_lockstep.py --variants msg,raw,raw+wake --repeats 5 --inprocess-steps 0
 
-The machine is shared: each repeat measures the ceiling and then the graph right after it, and the ratio is
-taken per repeat; the median and the spread (min..max) over the repeats are reported.  ``--variants``
-runs the graph once per repeat for each named variant of the node shells' transport (``AMB_GRAPH_VARIANT``,
-comma-joined features: ``raw`` CDR bytes, ``wake`` the controller sleeps on amb/displacement only, ``events``
-rclpy's EventsExecutor; ``msg`` is none of them); the first is the one the JSON's top-level keys report.
+The machine is shared: the ceiling is measured right before each graph run and the ratio is taken per
+pair; the median and the spread (min..max) over the repeats are reported.  ``--variants`` runs the graph
+once per repeat for each named variant of the node shells' transport (``AMB_GRAPH_VARIANT``, '+'-joined
+features: ``raw`` CDR bytes, ``wake`` the controller sleeps on amb/displacement only, ``events`` rclpy's
+EventsExecutor; ``msg`` is none of them); the first is the one the JSON's top-level keys report.
 """
 from __future__ import annotations
 
@@ -107,18 +107,19 @@ def main() -> int:
     graphs: dict[str, list[float]] = {n: [] for n in names}
     ratios: dict[str, list[float]] = {n: [] for n in names}
     for repeat in range(args.repeats):
-        rates = pingpong_rates(args.pingpong_steps, env,
-                               'waitset,executor' if args.executor_pingpong else 'waitset')
-        ceiling = rates.get('waitset', float('nan'))
-        ceilings.append(ceiling)
-        if 'executor' in rates:
-            executors.append(rates['executor'])
         for name, variant in zip(names, variants):
+            # the ceiling right before each graph run: the other engineers' load changes within minutes
+            rates = pingpong_rates(args.pingpong_steps, env,
+                                   'waitset,executor' if args.executor_pingpong else 'waitset')
+            ceiling = rates.get('waitset', float('nan'))
+            ceilings.append(ceiling)
+            if 'executor' in rates:
+                executors.append(rates['executor'])
             graph = graph_rate(args.graph_steps, env, variant)
             graphs[name].append(graph)
             ratios[name].append(graph / ceiling)
             print(f'repeat {repeat + 1}/{args.repeats}: ceiling {ceiling:,.0f}, {name} {graph:,.0f} steps/s '
-                  f'({graph / ceiling:.2f})', flush=True)
+                  f'({graph / ceiling:.2f}), load {os.getloadavg()[0]:.1f}', flush=True)
     ceiling = statistics.median(ceilings)
     print('| measurement (median over repeats, min..max) | steps/s | vs ceiling (per repeat) |')
     print('| --- | --- | --- |')
