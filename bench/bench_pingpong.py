@@ -131,7 +131,7 @@ def run_controller(args) -> int:
     rclpy.init(args=None)
     node = rclpy.create_node('bench_pingpong_controller')
     qos = make_qos(args.qos, args.depth)
-    state = {'disp': -1, 'angle': -1, 'answered': -1, 'stop': False}
+    state = {'disp': -1, 'angle': -1, 'answered': -1, 'stop': False, 'cpu': {}}
     pub = node.create_publisher(CurrentCommand, 'amb/current_command', qos)
     cmd = CurrentCommand()
 
@@ -142,6 +142,8 @@ def run_controller(args) -> int:
             cmd.i_xa_a = 1e-3 * (k % 7)
             pub.publish(cmd)
             state['answered'] = k
+            if k == args.warmup or k == args.warmup + args.steps:
+                state['cpu'][k] = time.process_time()
 
     def on_disp(m):
         if m.step == 2**64 - 1:
@@ -166,6 +168,10 @@ def run_controller(args) -> int:
         w.close()
         node.destroy_node()
         rclpy.shutdown()
+    cpu = state['cpu']
+    if cpu.get(args.warmup) is not None and cpu.get(args.warmup + args.steps) is not None:
+        print(f'CONTROLLER_CPU_US {1e6 * (cpu[args.warmup + args.steps] - cpu[args.warmup]) / args.steps:.2f}',
+              flush=True)
     return 0
 
 
@@ -221,6 +227,7 @@ def run_plant(args) -> dict:
             k += 1
             if k == args.warmup + 1:
                 t_start = time.perf_counter()
+                cpu_start = time.process_time()
             ts = time.perf_counter()
             publish(k)
             t_resend = time.monotonic() + args.resend_after
@@ -234,6 +241,7 @@ def run_plant(args) -> dict:
             if k > args.warmup:
                 lat.append(time.perf_counter() - ts)
         elapsed = time.perf_counter() - t_start
+        cpu = time.process_time() - cpu_start
         lat.sort()
         result = {
             'ok': True, 'steps': args.steps, 'elapsed_s': elapsed,
@@ -241,7 +249,7 @@ def run_plant(args) -> dict:
             'p50_us': 1e6 * lat[len(lat) // 2],
             'p99_us': 1e6 * lat[min(len(lat) - 1, int(0.99 * len(lat)))],
             'max_us': 1e6 * lat[-1], 'mean_us': 1e6 * statistics.fmean(lat),
-            'resends': lost, 'discovery_s': t_disc,
+            'resends': lost, 'discovery_s': t_disc, 'plant_cpu_us': 1e6 * cpu / args.steps,
         }
     finally:
         # tell B to stop
@@ -275,22 +283,32 @@ def run_variant(name, wait, qos, transport, args) -> dict:
     common = [sys.executable, os.path.abspath(__file__), '--wait', wait, '--qos', qos,
               '--depth', str(args.depth), '-n', str(args.steps), '--warmup', str(args.warmup),
               '--max-seconds', str(args.max_seconds), '--resend-after', str(args.resend_after)]
-    b = subprocess.Popen(common + ['--role', 'controller'], env=env, stdin=subprocess.DEVNULL)
+    b = subprocess.Popen(common + ['--role', 'controller'], env=env, stdin=subprocess.DEVNULL, stdout=subprocess.PIPE,
+                         text=True)
     try:
         a = subprocess.run(common + ['--role', 'plant'], env=env, stdin=subprocess.DEVNULL,
                            capture_output=True, text=True, timeout=args.max_seconds + 30)
         line = [ln for ln in a.stdout.splitlines() if ln.startswith('RESULT ')]
         if a.returncode != 0 or not line:
             return {'ok': False, 'error': (a.stderr or a.stdout).strip().splitlines()[-1:]}
-        return json.loads(line[-1][len('RESULT '):])
+        result = json.loads(line[-1][len('RESULT '):])
+        try:
+            out = b.communicate(timeout=5)[0]
+            cpu = [ln.split()[1] for ln in out.splitlines() if ln.startswith('CONTROLLER_CPU_US ')]
+            if cpu:
+                result['controller_cpu_us'] = float(cpu[-1])
+        except subprocess.TimeoutExpired:
+            pass
+        return result
     except subprocess.TimeoutExpired:
         return {'ok': False, 'error': ['timeout']}
     finally:
-        try:
-            b.wait(timeout=5)
-        except subprocess.TimeoutExpired:
-            b.kill()
-            b.wait()
+        if b.poll() is None:
+            try:
+                b.wait(timeout=5)
+            except subprocess.TimeoutExpired:
+                b.kill()
+                b.wait()
 
 
 def main(argv=None) -> int:
@@ -331,7 +349,7 @@ def main(argv=None) -> int:
           f'depth {args.depth}, RMW {os.environ.get("RMW_IMPLEMENTATION", "rmw_fastrtps_cpp")}, '
           f'discovery {os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "LOCALHOST")}', flush=True)
     hdr = (f'{"variant":<14} {"wait":<10} {"qos":<12} {"transport":<9} {"steps/s":>9} '
-           f'{"p50 us":>8} {"p99 us":>8} {"max us":>9} {"resend":>6}')
+           f'{"p50 us":>8} {"p99 us":>8} {"max us":>9} {"resend":>6} {"A cpu us":>9} {"B cpu us":>9}')
     rows = []
     print(hdr)
     print('-' * len(hdr), flush=True)
@@ -340,7 +358,8 @@ def main(argv=None) -> int:
         rows.append((name, r))
         if r.get('ok'):
             print(f'{name:<14} {wait:<10} {qos:<12} {transport:<9} {r["steps_per_s"]:>9.0f} '
-                  f'{r["p50_us"]:>8.0f} {r["p99_us"]:>8.0f} {r["max_us"]:>9.0f} {r["resends"]:>6}', flush=True)
+                  f'{r["p50_us"]:>8.0f} {r["p99_us"]:>8.0f} {r["max_us"]:>9.0f} {r["resends"]:>6} '
+                  f'{r["plant_cpu_us"]:>9.1f} {r.get("controller_cpu_us", float("nan")):>9.1f}', flush=True)
         else:
             print(f'{name:<14} {wait:<10} {qos:<12} {transport:<9} {"FAILED":>9}  {r.get("error")}', flush=True)
     good = [(n, r) for n, r in rows if r.get('ok')]

@@ -44,7 +44,7 @@ from amb_controller.core import ControllerCore
 from amb_controller.registry import own_parameters as _own_parameters, plugin_registry as _plugin_registry
 from amb_controller.speed_estimation import SpeedHold
 
-GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw,wake').split(','))   # experiment toggle
+GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw').split(','))   # experiment toggle
 ANGLE_CDR, DISPLACEMENT_CDR, COMMAND_CDR = layout_of(RotorAngle), layout_of(Displacement), layout_of(CurrentCommand)
 
 
@@ -226,7 +226,10 @@ class ControllerNode(Node):
             set_message_values(msg, CURRENT_FIELDS, command.tolist())
             msg.fault = self.core.faulted
             self.pub_cmd.publish(msg)
+        if self.last_step < 0:
+            self.first_step_cpu_s = time.process_time()
         self.last_step = k
+        self.last_step_cpu_s = time.process_time()
         if self.core.fault_reason != self.reported_fault or k % int(self.params['status_period_steps']) == 0:
             self._publish_status()
 
@@ -269,7 +272,9 @@ class ControllerNode(Node):
             fail(self, str(clash), code=4)
         finally:
             spinner.shutdown()
-        self.get_logger().info(f'stopping on {gone or self.stop.signal_name} after step {self.last_step}')
+        cpu = (f', {1e6 * (self.last_step_cpu_s - self.first_step_cpu_s) / self.last_step:.1f} us of CPU per step'
+               if self.last_step > 0 else '')
+        self.get_logger().info(f'stopping on {gone or self.stop.signal_name} after step {self.last_step}{cpu}')
         return 0
 
 

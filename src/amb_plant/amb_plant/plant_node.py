@@ -60,7 +60,7 @@ EVENT_KINDS = {'touchdown': PlantEvent.TOUCHDOWN, 'liftoff': PlantEvent.LIFTOFF,
                'mass_changed': PlantEvent.MASS_CHANGED, 'diverged': PlantEvent.DIVERGED,
                'adc_clip': PlantEvent.ADC_CLIP, 'adc_clip_end': PlantEvent.ADC_CLIP_END}
 WARNING_EVENTS = ('touchdown', 'saturation', 'adc_clip', 'diverged')
-GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw,wake').split(','))   # experiment toggle
+GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw').split(','))   # experiment toggle
 ANGLE_CDR, DISPLACEMENT_CDR = layout_of(RotorAngle), layout_of(Displacement)
 CURRENTS_CDR, COMMAND_CDR = layout_of(CoilCurrents), layout_of(CurrentCommand)
 
@@ -130,6 +130,7 @@ class PlantNode(Node):
         self.spinner = LockStepSpinner(self, [command_sub, *progress_subs], events='events' in GRAPH_VARIANT)
         self._messages = (RotorAngle(), Displacement(), Displacement(), CoilCurrents())
         self.clock_decimation = int(params['clock_decimation'])
+        self._unrecorded = None         # overlap: (measurement, command) of the step advanced, not yet recorded
 
     # ----------------------------------------------------------------------------- callbacks
     def _on_command(self, msg: CurrentCommand) -> None:
@@ -266,10 +267,16 @@ class PlantNode(Node):
         k = meas.step
         ns = step_stamp_ns(k, self.period_ns, self.profile.control_rate_hz)
         self.pub_angle.publish(ANGLE_CDR.encode(ns, (k, meas.angle_rad, meas.revolutions, meas.speed_hz)))
-        self.pub_curr.publish(CURRENTS_CDR.encode(ns, (k, *meas.currents_a.tolist())))
-        if self.pub_true is not None:
-            self.pub_true.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.true_displacement_m.tolist())))
-        self.pub_disp.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.displacement_m.tolist())))
+        if 'wake' in GRAPH_VARIANT:
+            self.pub_curr.publish(CURRENTS_CDR.encode(ns, (k, *meas.currents_a.tolist())))
+            if self.pub_true is not None:
+                self.pub_true.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.true_displacement_m.tolist())))
+            self.pub_disp.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.displacement_m.tolist())))
+        else:
+            self.pub_disp.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.displacement_m.tolist())))
+            self.pub_curr.publish(CURRENTS_CDR.encode(ns, (k, *meas.currents_a.tolist())))
+            if self.pub_true is not None:
+                self.pub_true.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.true_displacement_m.tolist())))
         if self.clock_decimation > 0 and k % self.clock_decimation == 0:
             clock = Clock()
             clock.clock.sec, clock.clock.nanosec = divmod(ns, 1_000_000_000)
@@ -370,7 +377,8 @@ class PlantNode(Node):
         if self.params['realtime']:
             return self._run_realtime()
         timeout = float(self.params['command_timeout_s'])
-        start = time.monotonic()
+        start, cpu_start = time.monotonic(), time.process_time()
+        overlap = 'overlap' in GRAPH_VARIANT
         for k in range(self.n_steps):
             if self.recorder_window > 0 and k - self.recorder_window > self.recorder_progress:
                 if not self._spin_until(lambda k=k: self._readers_acked(k - self.recorder_window), timeout,
@@ -379,10 +387,15 @@ class PlantNode(Node):
             meas = self.plant.measure()
             self.awaited_step = k
             self._publish(meas)
+            if overlap:
+                self._record_previous()
             if not self._spin_until(lambda k=k: self.command_step == k, timeout, f'the current command of step {k}'):
                 return self._finish(interrupted=True)
-            self._record(meas, self.command)
-            if not self._advance(self.command):
+            if overlap:
+                self._unrecorded = (meas, self.command)
+            else:
+                self._record(meas, self.command)
+            if not self._advance(self.command, publish_events=not overlap):
                 return self._finish(interrupted=False)
             if self.pending_speed_command is not None and self.plant.step_index >= self.pending_speed_command[2]:
                 target, rate, at = self.pending_speed_command
@@ -392,6 +405,7 @@ class PlantNode(Node):
                 self.get_logger().info(f'step {self.plant.step_index}: speed command {target:g} Hz '
                                        f'at {rate:g} Hz/s{late}')
         self.wall_time_s = time.monotonic() - start
+        self.cpu_time_s = time.process_time() - cpu_start
         if self.recorder_window > 0:
             self._spin_until(lambda: self._readers_acked(self.n_steps - 1), timeout, 'the flow-controlled readers to '
                                                                                      'finish')
@@ -439,7 +453,15 @@ class PlantNode(Node):
         self.spinner.shutdown()
         self.claim.release()
 
-    def _advance(self, command) -> bool:
+    def _record_previous(self) -> None:
+        """The statistics, trace and events of the step last advanced (overlap: done while the controller
+        computes the next step, since they are not on the lock-step path)."""
+        if self._unrecorded is not None:
+            self._record(*self._unrecorded)
+            self._unrecorded = None
+        self._publish_events()
+
+    def _advance(self, command, publish_events: bool = True) -> bool:
         """Step the plant and publish its events; False when the divergence guard ended the run."""
         try:
             self.plant.advance(command)
@@ -450,7 +472,8 @@ class PlantNode(Node):
             return False
         finally:
             self.stats.contact(self.plant.in_contact, self.plant.max_penetration_m)
-        self._publish_events()
+        if publish_events:
+            self._publish_events()
         return True
 
     def _record(self, meas, command) -> None:
@@ -465,11 +488,12 @@ class PlantNode(Node):
             self.trace['speed_hz'].append(meas.speed_hz)
 
     def _finish(self, interrupted: bool) -> int:
-        self._publish_events()
+        self._record_previous()
         summary = self.stats.as_dict()
         summary.update({'profile': self.profile.name, 'interrupted': interrupted,
                         'stop_signal': self.stop.signal_name,
                         'wall_time_s': getattr(self, 'wall_time_s', None),
+                        'cpu_time_s': getattr(self, 'cpu_time_s', None),    # of this process, while stepping
                         'steps_per_s': (summary['steps'] / self.wall_time_s
                                         if getattr(self, 'wall_time_s', None) else None),
                         'realtime': bool(self.params['realtime']),
