@@ -54,7 +54,8 @@ def in_process_rate(steps: int) -> float:
     return steps / (time.perf_counter() - start)
 
 
-def graph_rate(steps: int, env: dict, variant: str | None = None) -> float:
+def graph_rate(steps: int, env: dict, variant: str | None = None) -> tuple[float, float]:
+    """(steps/s, CPU µs per step of plant_node + controller_node, every thread of each: rclpy, Fast DDS)."""
     with tempfile.TemporaryDirectory() as tmp:
         scenario = yaml.safe_load((ROOT / 'src/amb_plant/scenarios/default.yaml').read_text())
         scenario['scenario']['duration_s'] = steps / 12500.0
@@ -66,11 +67,15 @@ def graph_rate(steps: int, env: dict, variant: str | None = None) -> float:
             env = dict(env, AMB_GRAPH_VARIANT='' if variant == 'msg' else variant.replace('+', ','))
         subprocess.run(['run_scenario', str(path), '--run-dir', str(Path(tmp) / 'run'), '--json', str(result)],
                        env=env, check=True, stdout=subprocess.DEVNULL)
-        return json.loads(result.read_text())['summary']['steps_per_s']
+        summary = json.loads(result.read_text())['summary']
+        log = (Path(tmp) / 'run' / 'controller_node.log').read_text()
+        controller_us = float(log.rsplit(' us of CPU per step', 1)[0].rsplit(' ', 1)[1])
+        return summary['steps_per_s'], 1e6 * summary['cpu_time_s'] / summary['steps'] + controller_us
 
 
 def pingpong_rates(steps: int, env: dict, variants: str = 'waitset,executor') -> dict[str, float]:
-    """steps/s of bench_pingpong's variants that wait the way a node can: executor and wait set."""
+    """steps/s of bench_pingpong's variants that wait the way a node can: executor and wait set; and
+    ``<variant>_cpu_us``, the CPU µs per step of its two processes."""
     proc = subprocess.run([sys.executable, str(ROOT / 'bench/bench_pingpong.py'), '--variants', variants,
                            '-n', str(steps)], env=env, capture_output=True, text=True)
     rates = {}
@@ -78,6 +83,7 @@ def pingpong_rates(steps: int, env: dict, variants: str = 'waitset,executor') ->
         fields = line.split()
         if len(fields) >= 5 and fields[0] in ('waitset', 'executor') and fields[4].isdigit():
             rates[fields[0]] = float(fields[4])
+            rates[f'{fields[0]}_cpu_us'] = float(fields[9]) + float(fields[10])
     return rates
 
 
@@ -103,7 +109,8 @@ def main() -> int:
     variants = [v.strip() for v in args.variants.split(',')] if args.variants else [None]
     names = ['nodes' if v is None else v for v in variants]
     inproc = in_process_rate(args.inprocess_steps) if args.inprocess_steps > 0 else None
-    ceilings, executors = [], []
+    ceilings, executors, ceiling_cpus = [], [], []
+    cpus: dict[str, list[float]] = {n: [] for n in names}
     graphs: dict[str, list[float]] = {n: [] for n in names}
     ratios: dict[str, list[float]] = {n: [] for n in names}
     for repeat in range(args.repeats):
@@ -113,13 +120,16 @@ def main() -> int:
                                    'waitset,executor' if args.executor_pingpong else 'waitset')
             ceiling = rates.get('waitset', float('nan'))
             ceilings.append(ceiling)
+            ceiling_cpus.append(rates.get('waitset_cpu_us', float('nan')))
             if 'executor' in rates:
                 executors.append(rates['executor'])
-            graph = graph_rate(args.graph_steps, env, variant)
+            graph, cpu = graph_rate(args.graph_steps, env, variant)
             graphs[name].append(graph)
+            cpus[name].append(cpu)
             ratios[name].append(graph / ceiling)
             print(f'repeat {repeat + 1}/{args.repeats}: ceiling {ceiling:,.0f}, {name} {graph:,.0f} steps/s '
-                  f'({graph / ceiling:.2f}), load {os.getloadavg()[0]:.1f}', flush=True)
+                  f'({graph / ceiling:.2f}); CPU per step {ceiling_cpus[-1]:.0f} / {cpu:.0f} us, load '
+                  f'{os.getloadavg()[0]:.1f}', flush=True)
     ceiling = statistics.median(ceilings)
     print('| measurement (median over repeats, min..max) | steps/s | vs ceiling (per repeat) |')
     print('| --- | --- | --- |')
@@ -133,6 +143,12 @@ def main() -> int:
         print(f'| lock-step graph, plant_node + controller_node (PID), {name} | {g["median"]:,.0f} '
               f'({g["min"]:,.0f}..{g["max"]:,.0f}) | {r["median"]:.2f} ({r["min"]:.2f}..{r["max"]:.2f}) '
               f'(goal >= 0.80) |')
+    print('\nCPU per step, both processes with all their threads (median, min..max; less sensitive to the load):')
+    c = spread(ceiling_cpus)
+    print(f'  ceiling ping-pong: {c["median"]:.0f} us ({c["min"]:.0f}..{c["max"]:.0f})')
+    for name in names:
+        c = spread(cpus[name])
+        print(f'  graph, {name}: {c["median"]:.0f} us ({c["min"]:.0f}..{c["max"]:.0f})')
     if inproc is not None:
         print(f'| in-process closed loop, same core classes | {inproc:,.0f} | {inproc / 12500.0:.1f} x real time '
               f'(goal >= 10 x: 125,000) |')
@@ -142,8 +158,9 @@ def main() -> int:
                   'ratio': statistics.median(ratios[first]), 'goal_ratio': 0.8,
                   'goal_met': statistics.median(ratios[first]) >= 0.8, 'repeats': args.repeats,
                   'ceiling': spread(ceilings), 'load_average': os.getloadavg(),
-                  'variants': {n: {'graph_steps_per_s': spread(graphs[n]), 'ratio': spread(ratios[n])}
-                               for n in names},
+                  'ceiling_cpu_us_per_step': spread(ceiling_cpus),
+                  'variants': {n: {'graph_steps_per_s': spread(graphs[n]), 'ratio': spread(ratios[n]),
+                                   'cpu_us_per_step': spread(cpus[n])} for n in names},
                   'in_process_steps_per_s': inproc}
         args.json.write_text(json.dumps(result, indent=2))
     return 0
