@@ -10,12 +10,15 @@ call, bit-identical) whenever the controller's plug-ins are compiled, else this 
 """
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 
 import numpy as np
 
 from amb_plant.simulator import PlantSimulator
 from amb_controller.core import ControllerCore
+
+TWO_PI = 2.0 * math.pi
 
 
 @dataclass
@@ -30,6 +33,14 @@ class ClosedLoopRecord:
     angle_rad: np.ndarray
     revolutions: np.ndarray
     speed_hz: np.ndarray
+    # a sensorless controller (speed_ramp.SensorlessController), after its step: the speed its plug-ins got, the
+    # estimate it published (NaN while not locked), the estimator's raw Ω̃/2π, its lock and bandwidth (fll; NaN
+    # for the notch); None for a ControllerCore
+    fed_speed_hz: np.ndarray | None = None
+    estimate_hz: np.ndarray | None = None
+    raw_estimate_hz: np.ndarray | None = None
+    estimate_locked: np.ndarray | None = None
+    estimate_bandwidth_hz: np.ndarray | None = None
 
     @property
     def unwrapped_angle_rad(self) -> np.ndarray:
@@ -44,7 +55,9 @@ def run_closed_loop(plant: PlantSimulator, controller: ControllerCore, n_steps: 
                     record: bool = True, decimate: int = 1, compiled: bool | None = None) -> ClosedLoopRecord | None:
     """Step plant and controller ``n_steps`` times; record every ``decimate``-th step.
 
-    ``compiled`` False: the per-step reference path even when the compiled loop could run (None: ``COMPILED``)."""
+    ``controller``: a ControllerCore, or a speed_ramp.SensorlessController (core + speed estimator; the record then
+    has the estimator's fields too).  ``compiled`` False: the per-step reference path even when the compiled loop
+    could run (None: ``COMPILED``)."""
     from amb_balancing import compiled_loop
 
     if COMPILED if compiled is None else compiled:
@@ -53,6 +66,9 @@ def run_closed_loop(plant: PlantSimulator, controller: ControllerCore, n_steps: 
             return compiled_loop.run_compiled(plant, controller, n_steps, record, decimate)
         compiled_loop.announce_fallback(reason)
     return run_per_step(plant, controller, n_steps, record, decimate)
+
+
+SENSORLESS_FIELDS = ('fed_speed_hz', 'estimate_hz', 'raw_estimate_hz', 'estimate_locked', 'estimate_bandwidth_hz')
 
 
 def run_per_step(plant: PlantSimulator, controller: ControllerCore, n_steps: int,
@@ -65,6 +81,10 @@ def run_per_step(plant: PlantSimulator, controller: ControllerCore, n_steps: int
     angle = np.zeros(rows)
     revs = np.zeros(rows, dtype=np.int64)
     speed = np.zeros(rows)
+    estimator = getattr(controller, 'estimator', None)
+    if estimator is not None:
+        extra = {name: np.zeros(rows, dtype=bool if name == 'estimate_locked' else float)
+                 for name in SENSORLESS_FIELDS}
     for n in range(n_steps):
         meas = plant.measure()
         command = controller.step(meas.displacement_m, meas.angle_rad, meas.speed_hz)
@@ -78,7 +98,15 @@ def run_per_step(plant: PlantSimulator, controller: ControllerCore, n_steps: int
             angle[r] = meas.angle_rad
             revs[r] = meas.revolutions
             speed[r] = meas.speed_hz
+            if estimator is not None:
+                extra['fed_speed_hz'][r] = controller.speed_fed_hz
+                extra['estimate_hz'][r] = controller.previous_estimate_hz
+                extra['raw_estimate_hz'][r] = estimator.omega / TWO_PI
+                extra['estimate_locked'][r] = estimator.locked
+                extra['estimate_bandwidth_hz'][r] = estimator.bandwidth_hz
         plant.advance(command)
     if not record:
         return None
+    if estimator is not None:
+        out.update(extra)
     return ClosedLoopRecord(step=step, angle_rad=angle, revolutions=revs, speed_hz=speed, **out)

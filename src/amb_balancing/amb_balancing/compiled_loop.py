@@ -28,8 +28,10 @@ import sys
 import numba
 import numpy as np
 
+from amb_controller.cross_feedback import FilteredCrossFeedback, cross_feedback_step
 from amb_controller.pid import pid_kernel
 from amb_controller.plugins import COMPILED_ERROR_PLUGINS, DelayedStart, empty_pack, error_plugin_kernel
+from amb_controller.speed_estimation import METHOD_FLL, estimator_kernel, hold_kernel
 from amb_plant import kernels as pk
 
 TWO_PI = 2.0 * math.pi
@@ -45,6 +47,13 @@ FAULT_NONE, FAULT_DISPLACEMENT, FAULT_MOTION = 0, 1, 2
 STATUS, FLAGS, CLIPPED, GUARD_CODE, FAULT, TRACE_COUNT = range(6)
 # counters layout (PlantSimulator.loop_pack)
 C_STEP, C_NOISE, C_JITTER, C_BROADBAND, C_FLAGS, C_CLIPPED = range(6)
+# the speed estimator's part (speed_ramp.SensorlessController): none; it runs, the plug-ins get the encoder's speed;
+# it runs, the plug-ins get SpeedHold's speed from the estimate of the previous sample
+NO_ESTIMATOR, ESTIMATOR_ENCODER_FED, ESTIMATOR_FED = range(3)
+# SensorlessController.published layout
+P_ESTIMATE, P_ACCEL, P_LOCKED, P_FED = range(4)
+# estimator state slots the record reads (the same in both kernels' state vectors: speed_estimation)
+E_OMEGA, E_LOCKED, E_BANDWIDTH = 2, 7, 11
 
 _announced: set[str] = set()
 
@@ -63,12 +72,16 @@ def _slot_step(slot, delay, error, angle, speed, out):
 
 @numba.njit(cache=True, nogil=True)
 def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, discs, controller, slots, delays,
-                trace, record, decimate, rec_step, rec_disp, rec_true, rec_curr, rec_cmd, rec_angle, rec_revs,
-                rec_speed, buffers, out_int, out_float):
+                command_plugin, sensorless, trace, record, decimate, rec_step, rec_disp, rec_true, rec_curr, rec_cmd,
+                rec_angle, rec_revs, rec_speed, rec_estimator, buffers, out_int, out_float):
     """Run up to ``n_steps`` steps (module docstring); returns the number of steps completed.
 
     ``n_first`` is the index of the first step within the caller's run (for the decimated record);
-    ``buffers`` = (displacement, true displacement, currents, true currents, command) of the last step.
+    ``command_plugin`` = (on, state, parameters, coefficients, pending) of the cross-feedback;
+    ``sensorless`` = (mode, method, estimator state, parameters, sensor span, acceleration slot, SpeedHold state,
+    parameters, published) of a SensorlessController; ``rec_estimator`` = (fed speed, estimate, raw estimate,
+    bandwidth, locked) records of it; ``buffers`` = (displacement, true displacement, currents, true currents,
+    command) of the last step.
     """
     (state, sensor_output, runout_amp, runout_phase, runout_orders, displacement_scale, current_scale, adc_min,
      adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, noisy) = measure
@@ -86,6 +99,10 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
     (faulted, setpoint, integral, derivative, previous_error, pending, kp, ki_t, kd_gain, pole, limit,
      pid_first) = controller
     displacement, true, currents, true_currents, command = buffers
+    cf_on, cf_state, cf_params, cf_coef, cf_pending = command_plugin
+    (mode, method, est_state, est_params, span, accel_slot, hold_state, hold_params, published) = sensorless
+    rec_fed, rec_estimate, rec_raw, rec_bandwidth, rec_locked = rec_estimator
+    cf_out = np.empty(5)
     error = np.empty(5)
     correction = np.empty(5)
     zero_noise = np.zeros(5)
@@ -147,13 +164,19 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
         revolutions = math.floor(now[0] / TWO_PI)
         angle = now[0] - revolutions * TWO_PI
         speed_hz = now[1] / TWO_PI
-        # ---- controller.step()
+        # ---- controller.step() (SensorlessController.step: the speed from SpeedHold, the core, the estimator)
+        if mode == ESTIMATOR_FED:
+            fed = hold_kernel(hold_state, hold_params, published[P_ESTIMATE], published[P_ACCEL],
+                              published[P_LOCKED] != 0.0)
+        else:
+            fed = speed_hz
+        published[P_FED] = fed
         fault = FAULT_NONE
         if faulted[0] == 0:
             for ch in range(5):
                 if not math.isfinite(displacement[ch]):
                     fault = FAULT_DISPLACEMENT
-            if fault == FAULT_NONE and not (math.isfinite(angle) and math.isfinite(speed_hz)):
+            if fault == FAULT_NONE and not (math.isfinite(angle) and math.isfinite(fed)):
                 fault = FAULT_MOTION
             if fault != FAULT_NONE:
                 faulted[0] = 1
@@ -164,8 +187,8 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
             for ch in range(5):
                 error[ch] = setpoint[ch] - displacement[ch]
             for s in range(len(slots)):
-                fed = _slot_step(slots[s], delays[s], error, angle, speed_hz, correction)
-                if fed and slots[s][0] == 5 and trace.shape[0] > 0:
+                fed_slot = _slot_step(slots[s], delays[s], error, angle, fed, correction)
+                if fed_slot and slots[s][0] == 5 and trace.shape[0] > 0:
                     channel_x = int(slots[s][1][1])
                     row_t = out_int[TRACE_COUNT]
                     trace[row_t, 0] = correction[channel_x]
@@ -179,6 +202,14 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
                 pid_first[0] = 0
             pid_kernel(error, integral, derivative, previous_error, pending, kp, ki_t, kd_gain, pole, limit,
                        command)
+            if cf_on:
+                cross_feedback_step(cf_state, cf_params, cf_coef, cf_pending, displacement, fed, cf_out)
+                for ch in range(5):
+                    command[ch] = command[ch] + cf_out[ch]
+        if mode != NO_ESTIMATOR:
+            published[P_ESTIMATE] = estimator_kernel(method, est_state, est_params, span, displacement)
+            published[P_ACCEL] = est_state[accel_slot] / TWO_PI
+            published[P_LOCKED] = est_state[E_LOCKED]
         n = n_first + done
         if record and n % decimate == 0:
             r = n // decimate
@@ -191,6 +222,12 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
             rec_angle[r] = angle
             rec_revs[r] = revolutions
             rec_speed[r] = speed_hz
+            if mode != NO_ESTIMATOR:
+                rec_fed[r] = fed
+                rec_estimate[r] = published[P_ESTIMATE]
+                rec_raw[r] = est_state[E_OMEGA] / TWO_PI
+                rec_locked[r] = est_state[E_LOCKED] != 0.0
+                rec_bandwidth[r] = est_state[E_BANDWIDTH] / TWO_PI if method == METHOD_FLL else math.nan
         # ---- plant.advance(command)
         applied = command
         command_flags = 0
@@ -234,7 +271,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
             out_int[FAULT] = fault
             out_int[GUARD_CODE] = guard
             out_float[2] = angle
-            out_float[3] = speed_hz
+            out_float[3] = fed
             return done
         if guard != pk.GUARD_OK:
             out_int[STATUS] = GUARD
@@ -243,10 +280,22 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
     return done
 
 
+def _sensorless(controller):
+    """The speed_ramp.SensorlessController ``controller`` is, or None (a ControllerCore)."""
+    from amb_balancing.speed_ramp import SensorlessController
+
+    return controller if isinstance(controller, SensorlessController) else None
+
+
 def unsupported(controller) -> str:
-    """Why ``controller`` cannot run in the compiled loop ('' when it can)."""
-    if controller.command_plugins:
-        return 'command plug-ins (' + ', '.join(p.name for p in controller.command_plugins) + ')'
+    """Why ``controller`` (a ControllerCore or a speed_ramp.SensorlessController) cannot run in the compiled loop
+    ('' when it can)."""
+    sensorless = _sensorless(controller)
+    if sensorless is not None:
+        controller = sensorless.core
+    commands = controller.command_plugins
+    if len(commands) > 1 or (commands and type(commands[0]) is not FilteredCrossFeedback):
+        return 'command plug-ins (' + ', '.join(p.name for p in commands) + ')'
     if len(controller.error_plugins) > N_SLOTS:
         return f'more than {N_SLOTS} error plug-ins'
     for plugin in controller.error_plugins:
@@ -282,8 +331,11 @@ def _slots(controller):
 def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate: int = 1):
     """``closed_loop.run_closed_loop`` through :func:`loop_kernel`: the same record, the same plant and controller
     state afterwards, bit for bit."""
-    from amb_balancing.closed_loop import ClosedLoopRecord
+    from amb_balancing.closed_loop import SENSORLESS_FIELDS, ClosedLoopRecord
 
+    sensorless = _sensorless(controller)
+    if sensorless is not None:
+        controller = sensorless.core
     rows = (n_steps + decimate - 1) // decimate if record else 0
     rec = {name: np.zeros((rows, 5)) for name in ('displacement_m', 'true_displacement_m', 'currents_a', 'command_a')}
     step = np.zeros(rows, dtype=np.int64)
@@ -292,6 +344,18 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
     speed = np.zeros(rows)
     pid = controller.pid
     slots, delays = _slots(controller)
+    if controller.command_plugins:
+        command_plugin = (True,) + controller.command_plugins[0].compiled_pack()
+    else:
+        command_plugin = (False, np.zeros(9), np.zeros(7), np.zeros(10), np.zeros(5))
+    est_rows = rows if sensorless is not None else 0
+    rec_estimator = tuple(np.zeros(est_rows) for _ in range(4)) + (np.zeros(est_rows, dtype=np.bool_),)
+    if sensorless is not None:
+        mode = ESTIMATOR_FED if sensorless.speed_source == 'estimator' else ESTIMATOR_ENCODER_FED
+        est = ((mode,) + sensorless.estimator.compiled_pack() + sensorless.hold.compiled_pack()
+               + (sensorless.published,))
+    else:
+        est = (NO_ESTIMATOR, METHOD_FLL, np.zeros(13), np.zeros(15), 1.0, 0, np.zeros(3), np.zeros(4), np.zeros(4))
     tracing = [p for p in controller.error_plugins if getattr(p, 'kind', 0) == 5 and getattr(p, 'record', False)]
     trace = np.zeros((n_steps if tracing else 0, 2))
     buffers = tuple(np.zeros(5) for _ in range(5))
@@ -308,9 +372,10 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
                     pid.pending_output, pid.kp, pid._ki_t, pid._kd_gain, pid.derivative_pole, float(pid.limit_a),
                     pid_first)
             got = loop_kernel(min(n_steps - done, MAX_CHUNK), done, measure, drive, advance, blocks, counters,
-                              (plant.loop_discretisations(), grid), ctrl, slots, delays, trace, record, decimate, step,
-                              rec['displacement_m'], rec['true_displacement_m'], rec['currents_a'], rec['command_a'],
-                              angle, revs, speed, buffers, out_int, out_float)
+                              (plant.loop_discretisations(), grid), ctrl, slots, delays, command_plugin, est, trace,
+                              record, decimate, step, rec['displacement_m'], rec['true_displacement_m'],
+                              rec['currents_a'], rec['command_a'], angle, revs, speed, rec_estimator, buffers, out_int,
+                              out_float)
             done += got
             plant.loop_commit(counters)
             status = int(out_int[STATUS])
@@ -340,5 +405,8 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
             tracing[0].v2.extend(trace[:count, 1].tolist())
     if not record:
         return None
+    if sensorless is not None:
+        fed, estimate, raw, bandwidth, locked = rec_estimator
+        rec.update(zip(SENSORLESS_FIELDS, (fed, estimate, raw, locked, bandwidth)))
     return ClosedLoopRecord(step=step, angle_rad=angle, revolutions=revs, speed_hz=speed, **rec)
 

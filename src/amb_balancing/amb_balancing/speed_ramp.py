@@ -114,6 +114,15 @@ def make_scenario(profile, from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
     return Disturbances(runout=runout, speed=speed)
 
 
+def _published(index, kind=float):
+    def get(self):
+        return kind(self.published[index])
+
+    def put(self, value):
+        self.published[index] = float(value)
+    return property(get, put)
+
+
 class SensorlessController:
     """Controller core + speed estimator; the plug-ins get the speed of the previous sample.
 
@@ -122,6 +131,10 @@ class SensorlessController:
     estimate while locked; while not, the last locked one extrapolated at its acceleration, clamped; 0 Hz
     before the first lock), as controller_node does in the graph.  ``speed_fed_hz`` is the speed the
     plug-ins got at the last step.
+
+    The step's state (the last published estimate, its acceleration and lock, the speed fed) lives in the array
+    ``published``, which amb_balancing.compiled_loop steps in place with the same kernels (SpeedHold's
+    ``hold_kernel``, the core's, the estimator's ``estimator_kernel``) in this order.
     """
 
     def __init__(self, core: ControllerCore, estimator: SpeedEstimator, speed_source: str = 'encoder'):
@@ -131,10 +144,12 @@ class SensorlessController:
         self.estimator = estimator
         self.speed_source = speed_source
         self.hold = SpeedHold(core.profile)
-        self.previous_estimate_hz = math.nan
-        self.previous_accel_hz_s = 0.0
-        self.previous_locked = False
-        self.speed_fed_hz = 0.0
+        self.published = np.array([math.nan, 0.0, 0.0, 0.0])
+
+    previous_estimate_hz = _published(0)
+    previous_accel_hz_s = _published(1)
+    previous_locked = _published(2, bool)
+    speed_fed_hz = _published(3)
 
     def step(self, displacement_m, angle_rad, encoder_speed_hz):
         if self.speed_source == 'encoder':
@@ -157,13 +172,20 @@ def build(profile, cross_feedback=True, speed_source='encoder', estimator_params
     return SensorlessController(core, SpeedEstimator(profile, estimator_params), speed_source)
 
 
+RUN_CHUNK = 1 << 16      # steps per run_closed_loop call of :func:`run` (its full-rate record is per chunk)
+
+
 def run(plant: PlantSimulator, ctrl: SensorlessController, n_steps: int, decimate: int = 100,
-        full_rate_tail: int = 0, check_above_hz: float = 50.0) -> dict:
+        full_rate_tail: int = 0, check_above_hz: float = 50.0, compiled: bool | None = None) -> dict:
     """Step the loop; decimated speed/estimate record, full-rate displacement for the last steps.
 
-    Full-rate check (every sample, not only the decimated record): while the true speed is above
-    ``check_above_hz``, the largest |estimate − true| (``max_error_full_rate_hz``) and the number of
-    samples without a published estimate (``not_locked_full_rate``)."""
+    The steps are ``closed_loop.run_closed_loop``'s (the compiled whole loop; ``compiled`` False: the per-step
+    reference), in chunks of RUN_CHUNK steps recorded at full rate, from which the decimated record, the tail
+    and the checks are taken.  Full-rate check (every sample, not only the decimated record): while the true
+    speed is above ``check_above_hz``, the largest |estimate − true| (``max_error_full_rate_hz``) and the number
+    of samples without a published estimate (``not_locked_full_rate``)."""
+    from amb_balancing.closed_loop import run_closed_loop
+
     rows = (n_steps + decimate - 1) // decimate
     t = np.zeros(rows)
     true_hz = np.zeros(rows)
@@ -173,36 +195,35 @@ def run(plant: PlantSimulator, ctrl: SensorlessController, n_steps: int, decimat
     locked = np.zeros(rows, dtype=bool)
     tail = np.zeros((full_rate_tail, 5))
     touchdowns = []
-    est = ctrl.estimator
     tail_start = n_steps - full_rate_tail
     max_err = 0.0
     not_locked = 0
     checked = 0
-    for n in range(n_steps):
-        meas = plant.measure()
-        command = ctrl.step(meas.displacement_m, meas.angle_rad, meas.speed_hz)
-        if meas.speed_hz > check_above_hz:
-            checked += 1
-            e = abs(ctrl.previous_estimate_hz - meas.speed_hz)
-            if e > max_err:
-                max_err = e
-            elif e != e:
-                not_locked += 1
-        if n % decimate == 0:
-            r = n // decimate
-            t[r] = meas.time_s
-            true_hz[r] = meas.speed_hz
-            est_hz[r] = ctrl.previous_estimate_hz
-            raw_hz[r] = est.omega / (2 * math.pi)
-            fed_hz[r] = ctrl.speed_fed_hz
-            locked[r] = est.locked
-        if n >= tail_start:
-            tail[n - tail_start] = meas.displacement_m
-        plant.advance(command)
-        if plant.events:
-            for ev in plant.take_events():
-                if ev.kind == 'touchdown':
-                    touchdowns.append((ev.step, ev.channel))
+    period = plant.period_s
+    n = 0
+    while n < n_steps:
+        chunk = min(RUN_CHUNK, n_steps - n)
+        rec = run_closed_loop(plant, ctrl, chunk, record=True, decimate=1, compiled=compiled)
+        above = rec.speed_hz > check_above_hz
+        checked += int(np.count_nonzero(above))
+        err = np.abs(rec.estimate_hz[above] - rec.speed_hz[above])
+        missing = np.isnan(err)
+        not_locked += int(np.count_nonzero(missing))
+        if not missing.all():
+            max_err = max(max_err, float(np.max(err[~missing])))
+        first = -n % decimate              # the chunk's first step on the decimated grid
+        rows_here = slice((n + first) // decimate, (n + first) // decimate + len(range(first, chunk, decimate)))
+        t[rows_here] = rec.step[first::decimate] * period
+        true_hz[rows_here] = rec.speed_hz[first::decimate]
+        est_hz[rows_here] = rec.estimate_hz[first::decimate]
+        raw_hz[rows_here] = rec.raw_estimate_hz[first::decimate]
+        fed_hz[rows_here] = rec.fed_speed_hz[first::decimate]
+        locked[rows_here] = rec.estimate_locked[first::decimate]
+        if n + chunk > tail_start:
+            skip = max(0, tail_start - n)
+            tail[n + skip - tail_start:n + chunk - tail_start] = rec.displacement_m[skip:]
+        touchdowns += [(ev.step, ev.channel) for ev in plant.take_events() if ev.kind == 'touchdown']
+        n += chunk
     return {'time_s': t, 'true_hz': true_hz, 'estimate_hz': est_hz, 'raw_hz': raw_hz, 'fed_hz': fed_hz,
             'locked': locked, 'tail_displacement_m': tail, 'touchdowns': touchdowns, 'max_error_full_rate_hz': max_err,
             'not_locked_full_rate': not_locked, 'checked_full_rate': checked, 'check_above_hz': check_above_hz}
@@ -321,10 +342,12 @@ def alpha_noise_check(profile, displacement_m, gyro: dict, half_band_hz=(3.0, 1.
 
 def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
                window_s=2.0, speed_source='encoder', cross_feedback=True, seed=0, compare_off=True,
-               estimator_params=None, log=print, lead_s=0.0, jump=None, decimate=100, plant_parameters=None) -> dict:
+               estimator_params=None, log=print, lead_s=0.0, jump=None, decimate=100, plant_parameters=None,
+               compiled=None) -> dict:
     """The §5.2 ramp in-process (module docstring).  ``jump=(t_s, new_hz)``: instead of the ramp, the speed
     holds ``from_hz`` until t_s and then jumps to new_hz for ``hold_s``; the report then has
-    ``reacquisition`` (:func:`reacquisition`, record every ``decimate`` steps)."""
+    ``reacquisition`` (:func:`reacquisition`, record every ``decimate`` steps).  ``compiled`` False: the per-step
+    reference path instead of the compiled whole loop (:func:`run`)."""
     from amb_common.scenario import disturbances_from_mapping
     profile = load_profile(profile_name)
     if jump is not None:
@@ -337,7 +360,7 @@ def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz
     n_ramp = ramp_steps(profile, from_hz, to_hz, rate_hz_s, hold_s, lead_s, jump)
     n_tail = int(round(window_s / profile.control_period_s))
     t0 = time.perf_counter()
-    rec = run(plant, ctrl, n_ramp, decimate=decimate, full_rate_tail=n_tail)
+    rec = run(plant, ctrl, n_ramp, decimate=decimate, full_rate_tail=n_tail, compiled=compiled)
     wall = time.perf_counter() - t0
     result = {'profile': profile.name, 'from_hz': from_hz, 'to_hz': to_hz, 'rate_hz_s': rate_hz_s,
               'speed_source': speed_source, 'cross_feedback': cross_feedback, 'steps': n_ramp,
@@ -361,7 +384,7 @@ def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz
         plant_off = copy.deepcopy(plant)
         ctrl_off = copy.deepcopy(ctrl)
         ctrl_off.core.command_plugins = [p for p in ctrl_off.core.command_plugins if p.name != 'cross_feedback']
-        rec_off = run(plant_off, ctrl_off, n_tail, full_rate_tail=n_tail)
+        rec_off = run(plant_off, ctrl_off, n_tail, full_rate_tail=n_tail, compiled=compiled)
         result['peaks_without'] = alpha_peaks(profile, rec_off['tail_displacement_m'], to_hz)
         result['touchdowns_without'] = rec_off['touchdowns']
         result['first_touchdown_after_switch_off_s'] = (

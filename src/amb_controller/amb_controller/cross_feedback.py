@@ -382,18 +382,27 @@ def _biquad(st, i, x, c, j):
 @numba.njit(cache=True, nogil=True)
 def cross_feedback_kernel(st, p, coef, pending, d, speed_hz):
     """One sample of :class:`FilteredCrossFeedback`: returns the command computed from the previous sample
-    and stores this sample's in ``pending``.  st: 8 biquad states (HF α, HF β, LF α, LF β) and the ω_h
-    key [Hz, 1e-3 Hz rounding] the high-pass coefficients coef[5:10] were computed for."""
-    out = pending.copy()
+    (:func:`cross_feedback_step` into a new array)."""
+    out = np.empty(5)
+    cross_feedback_step(st, p, coef, pending, d, speed_hz, out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def cross_feedback_step(st, p, coef, pending, d, speed_hz, out):
+    """One sample of :class:`FilteredCrossFeedback`: out ← the command computed from the previous sample;
+    this sample's is stored in ``pending``.  st: 8 biquad states (HF α, HF β, LF α, LF β) and the ω_h key
+    [Hz, 1e-3 Hz rounding] the high-pass coefficients coef[5:10] were computed for.  What the plug-in's
+    update and amb_balancing.compiled_loop's whole loop both call."""
+    for ch in range(5):
+        out[ch] = pending[ch]
     alpha = (d[2] - d[3]) / p[6]
     beta = (d[1] - d[0]) / p[6]
     kh, wh, kl = _table1(speed_hz, p[0])
     key = round(wh, 3)
     if key != st[8]:
         st[8] = key
-        hp = np.empty(5)
-        _tustin_coefficients(True, 2.0 * math.pi * key, p[1], p[2], hp)
-        coef[5:10] = hp
+        _tustin_coefficients(True, 2.0 * math.pi * key, p[1], p[2], coef[5:10])
     cr_a = kh * _biquad(st, 0, alpha, coef, 5) - kl * _biquad(st, 4, alpha, coef, 0)
     cr_b = kh * _biquad(st, 2, beta, coef, 5) - kl * _biquad(st, 6, beta, coef, 0)
     k = p[3]
@@ -402,7 +411,6 @@ def cross_feedback_kernel(st, p, coef, pending, d, speed_hz):
     pending[2] = p[4] * k * cr_b
     pending[3] = -p[5] * k * cr_b
     pending[4] = 0.0
-    return out
 
 
 class FilteredCrossFeedback:
@@ -440,6 +448,11 @@ class FilteredCrossFeedback:
 
     def gains(self, speed_hz: float) -> dict:
         return table1_schedule(speed_hz, self.k_l, self.omega_l_hz)
+
+    def compiled_pack(self) -> tuple:
+        """(state, parameters, coefficients, pending command) of :func:`cross_feedback_step`, the arrays
+        themselves (stepped in place by amb_balancing.compiled_loop)."""
+        return self._st, self._p, self._coef, self._pending
 
     def update(self, displacement_m, angle_rad: float, speed_hz: float) -> np.ndarray:
         return cross_feedback_kernel(self._st, self._p, self._coef, self._pending,

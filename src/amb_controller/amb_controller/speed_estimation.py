@@ -338,6 +338,22 @@ def fll_kernel(st, p, alpha, beta):
     return omega / TWO_PI if locked else math.nan
 
 
+# SpeedEstimator.method as the kernels take it
+METHOD_FLL, METHOD_NOTCH = 0, 1
+
+
+@numba.njit(cache=True, nogil=True)
+def estimator_kernel(method, st, p, span, d):
+    """One sample of the estimator of ``method`` (METHOD_FLL / METHOD_NOTCH) from the displacement ``d``
+    [x_sA, x_sB, y_sA, y_sB, z] (tilt of the module docstring); returns the published speed [Hz].  What
+    :meth:`SpeedEstimator.update` and amb_balancing.compiled_loop's whole loop both call."""
+    alpha = (d[2] - d[3]) / span
+    beta = (d[1] - d[0]) / span
+    if method == METHOD_NOTCH:
+        return notch_kernel(st, p, alpha, beta)
+    return fll_kernel(st, p, alpha, beta)
+
+
 def _state_property(index, kind=float):
     def get(self):
         return kind(self._st[index])
@@ -382,6 +398,7 @@ class SpeedEstimator:
             coupling = self.period_s * self.epsilon * cmath.exp(1j * self.theta)
             rot = cmath.exp(1j * self.theta)
             self._kernel = notch_kernel
+            self.method_code = METHOD_NOTCH
             self._p = np.array([self.epsilon, rot.real, rot.imag, self.k_e, self.period_s, self.max_omega,
                                 self.avg_gain, self.max_accel, self.snr_lock, self.snr_unlock,
                                 float(self.hold_steps), coupling.real, coupling.imag])
@@ -391,6 +408,7 @@ class SpeedEstimator:
             self.hold_steps = max(1, int(round(p['speed_estimator.fll.hold_s'] / self.period_s)))
             psi_gain = min(1.0, self.period_s / p['speed_estimator.fll.phase_average_s'])
             self._kernel = fll_kernel
+            self.method_code = METHOD_FLL
             self._p = np.array([
                 self.period_s, self.max_omega, self.avg_gain, psi_gain, self.max_accel, self.snr_lock,
                 self.snr_unlock, float(self.hold_steps), TWO_PI * p['speed_estimator.fll.bandwidth_min_hz'],
@@ -400,7 +418,8 @@ class SpeedEstimator:
                 TWO_PI * p['speed_estimator.fll.min_lock_speed_hz'], p['speed_estimator.fll.noise_inband_max']])
             self._st = np.zeros(13)
             self._i_accel = _F_ACCEL
-        self._kernel(np.zeros_like(self._st), self._p, 0.0, 0.0)   # compile / load from cache now, not at step 0
+        # compile / load from cache now, not at step 0
+        estimator_kernel(self.method_code, np.zeros_like(self._st), self._p, self._span, np.zeros(5))
         self.reset()
 
     omega = _state_property(_OMEGA)            # Ω̃ [rad/s]  (same slot in both kernels)
@@ -459,8 +478,14 @@ class SpeedEstimator:
 
     def update(self, displacement_m) -> float:
         """Advance one sample from the displacement [x_sA, x_sB, y_sA, y_sB, z]; returns the published speed."""
-        d = displacement_m
-        return self._kernel(self._st, self._p, (d[2] - d[3]) / self._span, (d[1] - d[0]) / self._span)
+        return estimator_kernel(self.method_code, self._st, self._p, self._span,
+                                np.asarray(displacement_m, dtype=np.float64))
+
+    def compiled_pack(self) -> tuple:
+        """(method code, state, parameters, sensor span): what :func:`estimator_kernel` takes, the state array
+        itself (stepped in place by amb_balancing.compiled_loop), and the state slot of the published
+        acceleration [rad/s²]."""
+        return self.method_code, self._st, self._p, float(self._span), int(self._i_accel)
 
     def estimate(self) -> SpeedEstimate:
         return SpeedEstimate(step=self.step, speed_hz=self.speed_hz, locked=self.locked,
@@ -488,6 +513,11 @@ class SpeedEstimator:
         return {'speed_hz': speed, 'raw_speed_hz': raw, 'locked': locked, 'snr': snr}
 
 
+# SpeedHold's state (last locked speed [Hz], its acceleration [Hz/s], samples since) and parameters
+_H_SPEED, _H_ACCEL, _H_STEPS = range(3)
+_H_PERIOD, _H_MAX_SPEED, _H_MAX_ACCEL, _H_MAX_STEPS = range(4)
+
+
 class SpeedHold:
     """The speed a sensorless controller gives its plug-ins, from the estimates it receives.
 
@@ -508,27 +538,45 @@ class SpeedHold:
         self.max_speed_hz = min(max_hz, 0.45 * profile.control_rate_hz)
         self.max_accel_hz_s = p['speed_estimator.max_accel_hz_s']
         self.max_steps = int(round(p['speed_estimator.hold_extrapolation_s'] / self.period_s))
+        self._p = np.array([self.period_s, self.max_speed_hz, self.max_accel_hz_s, float(self.max_steps)])
+        self._st = np.zeros(3)
         self.reset()
 
+    last_speed_hz = _state_property(_H_SPEED)
+    last_accel_hz_s = _state_property(_H_ACCEL)
+    steps_since = _state_property(_H_STEPS, int)
+
     def reset(self) -> None:
-        self.last_speed_hz = math.nan
-        self.last_accel_hz_s = 0.0
-        self.steps_since = 0
+        self._st[:] = (math.nan, 0.0, 0.0)
 
     def update(self, speed_hz: float, accel_hz_s: float, locked: bool) -> float:
         """One estimate (one per control step); returns the speed for the plug-ins [Hz]."""
-        if locked and math.isfinite(speed_hz):
-            self.last_speed_hz = speed_hz
-            a = accel_hz_s if math.isfinite(accel_hz_s) else 0.0
-            self.last_accel_hz_s = max(-self.max_accel_hz_s, min(self.max_accel_hz_s, a))
-            self.steps_since = 0
-            return speed_hz
-        if not math.isfinite(self.last_speed_hz):
-            return 0.0
-        if self.steps_since < self.max_steps:
-            self.steps_since += 1
-        held = self.last_speed_hz + self.last_accel_hz_s * (self.steps_since * self.period_s)
-        return max(0.0, min(self.max_speed_hz, held))
+        return hold_kernel(self._st, self._p, float(speed_hz), float(accel_hz_s), bool(locked))
+
+    def compiled_pack(self) -> tuple:
+        """(state, parameters) of :func:`hold_kernel`, the state array itself."""
+        return self._st, self._p
+
+
+@numba.njit(cache=True, nogil=True)
+def hold_kernel(st, p, speed_hz, accel_hz_s, locked):
+    """One estimate through :class:`SpeedHold` (its docstring); returns the speed for the plug-ins [Hz].
+    min/max written out as Python's builtins resolve ties (the first argument wins)."""
+    if locked and math.isfinite(speed_hz):
+        st[_H_SPEED] = speed_hz
+        a = accel_hz_s if math.isfinite(accel_hz_s) else 0.0
+        limit = p[_H_MAX_ACCEL]
+        a = a if a < limit else limit
+        st[_H_ACCEL] = a if a > -limit else -limit
+        st[_H_STEPS] = 0.0
+        return speed_hz
+    if not math.isfinite(st[_H_SPEED]):
+        return 0.0
+    if st[_H_STEPS] < p[_H_MAX_STEPS]:
+        st[_H_STEPS] += 1.0
+    held = st[_H_SPEED] + st[_H_ACCEL] * (st[_H_STEPS] * p[_H_PERIOD])
+    held = held if held < p[_H_MAX_SPEED] else p[_H_MAX_SPEED]
+    return held if held > 0.0 else 0.0
 
 
 def tilt_from_displacement_span(d: np.ndarray, span: float):
