@@ -50,19 +50,16 @@ def test_tilt_runout_is_seen_as_forward_tilt(pump):
 @pytest.mark.parametrize('method', ['notch', 'fll'])
 def test_no_synchronous_signal_never_locks(pump, method):
     """Perfectly balanced rotor, no runout, sensor noise only, closed loop at 200 Hz with cross-feedback."""
+    from amb_balancing.closed_loop import run_closed_loop
+    from amb_balancing.speed_ramp import SensorlessController
     dist = Disturbances(speed=SpeedSchedule.constant(200.0))
     plant = PlantSimulator(pump, dist, seed=3, initial_state='centred')
     core = ControllerCore(pump)
     core.command_plugins.append(build_cross_feedback(pump))
     est = SpeedEstimator(pump, {'method': method})
     n = int(4.0 / pump.control_period_s)
-    published = []
-    for _ in range(n):
-        meas = plant.measure()
-        cmd = core.step(meas.displacement_m, meas.angle_rad, meas.speed_hz)
-        published.append(est.update(meas.displacement_m))
-        plant.advance(cmd)
-    published = np.array(published)
+    # the controller on the encoder's speed, the estimator fed every sample (compiled whole loop)
+    published = run_closed_loop(plant, SensorlessController(core, est, 'encoder'), n).estimate_hz
     print(f'balanced rotor: max SNR {est.snr:.2e}, raw estimate wandered to {est.omega / 2 / np.pi:.1f} Hz')
     assert not est.locked
     assert np.all(np.isnan(published))
@@ -271,6 +268,7 @@ def test_closed_loop_ramp_error_is_noise_and_the_ramp_end_not_lag(pump, record_t
     noise through the loop, 1.32·√S_n·p^{3/2} (S_n = T·s²/A² from the measured noise s and tone A, p the
     loop's bandwidth); and after the ramp's end the error peaks at about 0.840·Δa/p (plus that noise): the
     acceleration step, which no zero-lag loop can follow faster without more noise."""
+    from amb_balancing.closed_loop import run_closed_loop
     from amb_balancing.speed_ramp import build, ramp_steps, scenario_disturbances
     from amb_common.scenario import disturbances_from_mapping
     f0, f1, rate, lead, hold = 100.0, 106.0, 2.0, 1.0, 0.6
@@ -278,19 +276,13 @@ def test_closed_loop_ramp_error_is_noise_and_the_ramp_end_not_lag(pump, record_t
     dist = disturbances_from_mapping(scenario_disturbances(pump, f0, f1, rate, hold, lead), pump)
     plant = PlantSimulator(pump, dist, seed=0, initial_state='centred')
     ctrl = build(pump, True, 'estimator', {'initial_speed_hz': f0})
-    est = ctrl.estimator
     n = ramp_steps(pump, f0, f1, rate, hold, lead)
-    rec = np.empty((n, 5))
+    rec = run_closed_loop(plant, ctrl, n)          # the compiled whole loop, every step recorded
+    alpha, beta = tilt_from_displacement(pump, rec.displacement_m)
     phi = np.empty(n, dtype=complex)
-    for k in range(n):
-        m = plant.measure()
-        cmd = ctrl.step(m.displacement_m, m.angle_rad, m.speed_hz)
-        alpha, beta = tilt_from_displacement(pump, m.displacement_m)
-        phi[k] = complex(alpha, beta)
-        rec[k] = (m.time_s, m.speed_hz, ctrl.previous_estimate_hz, est.bandwidth_hz,
-                  m.revolutions * 2 * math.pi + m.angle_rad)
-        plant.advance(cmd)
-    t, true, estimate, bw, angle = rec[:, 0], rec[:, 1], rec[:, 2], rec[:, 3], rec[:, 4]
+    phi.real, phi.imag = alpha, beta
+    t, true, estimate, bw = rec.step * T, rec.speed_hz, rec.estimate_hz, rec.estimate_bandwidth_hz
+    angle = rec.revolutions * 2 * math.pi + rec.angle_rad
     err = estimate - true
     t_end = lead + (f1 - f0) / rate
     ramp = (t > lead + 1.0) & (t < t_end)
