@@ -2,13 +2,17 @@
 """In-process closed-loop rates from one run, side by side: the per-step path (plant.measure, controller.step,
 plant.advance from Python) against the compiled whole loop (amb_balancing.compiled_loop, N steps per numba call),
 on thesis_rig with its imperfections on (noise, filter, amplifier, eddy lag, nonlinear force, drive ripple and
-jitter, bending mode, truth), at a constant 250 Hz with unbalance and runout, for PID alone and PID + ZORC.
-Goal: ratio >= 15 and >= 2M steps/s for PID + ZORC.
+jitter, bending mode, truth), at a constant 250 Hz with unbalance and runout, for PID alone, PID + ZORC and PID +
+cross-feedback (the command plug-in, seed 002).  Goal: ratio >= 15 and >= 2M steps/s for PID + ZORC.
+
+speed_ramp: the sensorless ramp of seed 002 §5.2 in-process (molecular_pump, the FLL estimator feeding the
+cross-feedback through SpeedHold, seed tilt and noise), ``--ramp-s`` of a 1 Hz/s ramp from 100 Hz, per-step vs
+compiled (speed_ramp.run, the report's record included), in the same run.
 
 Campaign throughput: the wall time of one balance_scenario in-process case (ZORC zero-current procedure, no
 sweep) on each path, in the same run.
 
-    python bench/bench_inprocess.py [--per-step-steps 20000] [--compiled-steps 1000000] [--json out.json]
+    python bench/bench_inprocess.py [--per-step-steps 20000] [--compiled-steps 1000000] [--ramp-s 2] [--json out.json]
 
 Rates are per wall-clock second (the keys the goal reads); per CPU second of the process alongside, which is
 what a loaded shared machine still measures fairly.
@@ -22,7 +26,7 @@ import json
 import sys
 import time
 
-CASES = {'pid': {}, 'pid+zorc': {'suppression.method': 'zorc'}}
+CASES = {'pid': {}, 'pid+zorc': {'suppression.method': 'zorc'}, 'pid+cross_feedback': {'cross_feedback': True}}
 
 
 def fresh(profile, params):
@@ -35,8 +39,12 @@ def fresh(profile, params):
                         runout=[RunoutHarmonic('A', 1, 1e-6, 0.3)], speed=SpeedSchedule.constant(250.0))
     plant = PlantSimulator(profile, dist, seed=1, initial_state='centred')
     core = ControllerCore(profile)
-    if params:
-        core.error_plugins.extend(build_plugins(profile, params)[0])
+    suppression = {k: v for k, v in params.items() if k.startswith('suppression.')}
+    if suppression:
+        core.error_plugins.extend(build_plugins(profile, suppression)[0])
+    if params.get('cross_feedback'):
+        from amb_controller.cross_feedback import build_cross_feedback
+        core.command_plugins.append(build_cross_feedback(profile))
     return plant, core
 
 
@@ -49,6 +57,19 @@ def rate(profile, params, steps: int, compiled: bool) -> tuple[float, float]:
     start, cpu = time.perf_counter(), time.process_time()
     run_closed_loop(plant, core, steps, record=False, compiled=compiled)
     return steps / (time.perf_counter() - start), steps / (time.process_time() - cpu)
+
+
+def ramp_rate(ramp_s: float, compiled: bool) -> tuple[float, float, float]:
+    """(steps per wall-clock second, per CPU second, the report's max error above 50 Hz) of speed_ramp's
+    in-process ramp (module docstring) on one path."""
+    from amb_balancing.speed_ramp import speed_ramp
+
+    kwargs = dict(hold_s=0.1, window_s=0.1, speed_source='estimator', compare_off=False, log=None,
+                  estimator_params={'initial_speed_hz': 100.0}, compiled=compiled)
+    speed_ramp('molecular_pump', 100.0, 100.02, 1.0, **kwargs)     # compile / load
+    cpu = time.process_time()
+    result = speed_ramp('molecular_pump', 100.0, 100.0 + ramp_s, 1.0, **kwargs)
+    return result['steps_per_s'], result['steps'] / (time.process_time() - cpu), result['max_error_above_50hz']
 
 
 def campaign_case_s(compiled: bool) -> float:
@@ -70,6 +91,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--per-step-steps', type=int, default=20000)
     parser.add_argument('--compiled-steps', type=int, default=1000000)
+    parser.add_argument('--ramp-s', type=float, default=2.0, help='length of the speed_ramp case [s] (0: skip it)')
     parser.add_argument('--no-campaign', action='store_true', help='skip the balance_scenario case')
     parser.add_argument('--json', default='')
     args = parser.parse_args()
@@ -77,15 +99,27 @@ def main() -> int:
 
     profile = load_profile('thesis_rig')
     out: dict = {'profile': 'thesis_rig', 'speed_hz': 250.0}
-    print(f'{"loop":<10} {"per-step [steps/s]":>20} {"compiled [steps/s]":>20} {"ratio":>8}')
+    print(f'{"loop":<20} {"per-step [steps/s]":>20} {"compiled [steps/s]":>20} {"ratio":>8}')
     for name, params in CASES.items():
         per_step, per_step_cpu = rate(profile, params, args.per_step_steps, False)
         compiled, compiled_cpu = rate(profile, params, args.compiled_steps, True)
         out[name] = {'per_step_steps_per_s': per_step, 'compiled_steps_per_s': compiled,
                      'ratio': compiled / per_step, 'per_step_steps_per_cpu_s': per_step_cpu,
                      'compiled_steps_per_cpu_s': compiled_cpu}
-        print(f'{name:<10} {per_step:>20,.0f} {compiled:>20,.0f} {compiled / per_step:>8.1f}'
+        print(f'{name:<20} {per_step:>20,.0f} {compiled:>20,.0f} {compiled / per_step:>8.1f}'
               f'   (per CPU second: {per_step_cpu:,.0f} / {compiled_cpu:,.0f})')
+    if args.ramp_s > 0.0:
+        per_step, per_step_cpu, error_per_step = ramp_rate(args.ramp_s, False)
+        compiled, compiled_cpu, error_compiled = ramp_rate(args.ramp_s, True)
+        out['speed_ramp'] = {'what': f'speed_ramp in-process, molecular_pump, FLL + cross-feedback, 100 -> '
+                                     f'{100.0 + args.ramp_s:g} Hz at 1 Hz/s',
+                             'per_step_steps_per_s': per_step, 'compiled_steps_per_s': compiled,
+                             'ratio': compiled / per_step, 'per_step_steps_per_cpu_s': per_step_cpu,
+                             'compiled_steps_per_cpu_s': compiled_cpu,
+                             'max_error_above_50hz': [error_per_step, error_compiled]}
+        print(f'{"speed_ramp":<20} {per_step:>20,.0f} {compiled:>20,.0f} {compiled / per_step:>8.1f}'
+              f'   (per CPU second: {per_step_cpu:,.0f} / {compiled_cpu:,.0f}; max error above 50 Hz '
+              f'{error_per_step:.4f} / {error_compiled:.4f} Hz)')
     if not args.no_campaign:
         campaign_case_s(True)            # compile / load everything the case uses once
         before = campaign_case_s(False)

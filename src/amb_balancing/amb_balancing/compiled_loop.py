@@ -4,9 +4,14 @@
 (amb_balancing.closed_loop): the plant's ``measure_kernel``, ``drive_motion``, ``imperfection_kernel``,
 ``advance_kernel``, ``contact_kernel``, ``guard_kernel``, ``wander_advance`` (amb_plant.kernels), the PID's
 ``pid_kernel`` and the error plug-ins' kernels (``amb_controller.plugins.error_plugin_kernel``: CRC, ZORC, notch,
-LMS, excitation, each optionally behind a DelayedStart), on the plant's and controller's own state arrays, in the
-order ``plant.measure() → controller.step() → plant.advance()``.  There is one implementation of each piece's
-arithmetic, ``fastmath`` is off, so the compiled path is bit-identical to the per-step path (and so to the graph).
+LMS, excitation, each optionally behind a DelayedStart), the cross-feedback's ``cross_feedback_step``
+(amb_controller.cross_feedback, the one command plug-in compiled) and, for a sensorless controller
+(amb_balancing.speed_ramp.SensorlessController), SpeedHold's ``hold_kernel`` and the speed estimator's
+``estimator_kernel`` (amb_controller.speed_estimation: FLL or the seed's notch), on the plant's and controller's own
+state arrays, in the order ``plant.measure() → controller.step() → plant.advance()`` (the sensorless step: the speed
+SpeedHold makes of the estimate of step k − 1, the core with it, then the estimator on sample k).  There is one
+implementation of each piece's arithmetic, ``fastmath`` is off, so the compiled path is bit-identical to the
+per-step path (and so to the graph).
 
 Whatever needs Python stops the kernel and is handled by the same Python code the per-step path runs, then the
 kernel continues:
@@ -16,9 +21,8 @@ kernel continues:
 * after a step: an ADC, contact or saturation transition (the plant records the events), a controller fault
   (a non-finite sample: the core latches the reason), the divergence guard (PlantDiverged, as ``advance``).
 
-Not compiled (the run falls back to the per-step path and says so once on stderr): command plug-ins
-(cross-feedback), error plug-ins other than those above, a plant that has already failed.  The speed estimator
-and the sensorless controller of amb_balancing.speed_ramp run per step.
+Not compiled (the run falls back to the per-step path and says so once on stderr): command plug-ins other than one
+FilteredCrossFeedback, error plug-ins other than those above, a plant that has already failed.
 """
 from __future__ import annotations
 

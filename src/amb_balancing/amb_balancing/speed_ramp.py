@@ -12,6 +12,9 @@ every node starts at once); the report comes from the plant's trace (true speed,
 summary (touchdowns) and the estimator's trace (``trace_file``: step, speed_hz, locked).  The graph runs only a few
 hundred lock-step steps per second, so the full seed ramp (3.3 M steps) takes hours there; use a short
 ramp (``--from-hz 100 --to-hz 101 --lead-s 1.5``).  The comparison without cross-feedback is in-process only.
+In-process the ramp steps on ``closed_loop.run_closed_loop``'s compiled whole loop (estimator, SpeedHold,
+cross-feedback and plant in one numba kernel, bit-identical to the per-step path: ``speed_ramp(...,
+compiled=False)``); the seed's 3.34 M-step ramp takes about a minute there.
 
 The scenario of §5.2: speed ramps at ``rate`` from ``from`` to ``to`` and holds; a synchronous tilt of
 2e-5 rad at π/3 (the paper's "dynamic unbalance added on the plant output", modelled as order-1 sensor
