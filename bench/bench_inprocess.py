@@ -7,7 +7,8 @@ cross-feedback (the command plug-in, seed 002).  Goal: ratio >= 15 and >= 2M ste
 
 speed_ramp: the sensorless ramp of seed 002 §5.2 in-process (molecular_pump, the FLL estimator feeding the
 cross-feedback through SpeedHold, seed tilt and noise), ``--ramp-s`` of a 1 Hz/s ramp from 100 Hz, per-step vs
-compiled (speed_ramp.run, the report's record included), in the same run.
+compiled in the same run: steps per second of the stepping (speed_ramp.run, the report's record included) and the
+wall time of the whole speed_ramp call (with its analysis: discrete stability, gyroscopic peaks).
 
 Campaign throughput: the wall time of one balance_scenario in-process case (ZORC zero-current procedure, no
 sweep) on each path, in the same run.
@@ -60,16 +61,16 @@ def rate(profile, params, steps: int, compiled: bool) -> tuple[float, float]:
 
 
 def ramp_rate(ramp_s: float, compiled: bool) -> tuple[float, float, float]:
-    """(steps per wall-clock second, per CPU second, the report's max error above 50 Hz) of speed_ramp's
-    in-process ramp (module docstring) on one path."""
+    """(steps per wall-clock second of the stepping, wall-clock seconds of the whole speed_ramp call, the largest
+    |estimate - true| once locked above 50 Hz) of speed_ramp's in-process ramp (module docstring) on one path."""
     from amb_balancing.speed_ramp import speed_ramp
 
     kwargs = dict(hold_s=0.1, window_s=0.1, speed_source='estimator', compare_off=False, log=None,
                   estimator_params={'initial_speed_hz': 100.0}, compiled=compiled)
     speed_ramp('molecular_pump', 100.0, 100.02, 1.0, **kwargs)     # compile / load
-    cpu = time.process_time()
+    start = time.perf_counter()
     result = speed_ramp('molecular_pump', 100.0, 100.0 + ramp_s, 1.0, **kwargs)
-    return result['steps_per_s'], result['steps'] / (time.process_time() - cpu), result['max_error_above_50hz']
+    return result['steps_per_s'], time.perf_counter() - start, result['max_error_once_locked_above_50hz']
 
 
 def campaign_case_s(compiled: bool) -> float:
@@ -109,16 +110,15 @@ def main() -> int:
         print(f'{name:<20} {per_step:>20,.0f} {compiled:>20,.0f} {compiled / per_step:>8.1f}'
               f'   (per CPU second: {per_step_cpu:,.0f} / {compiled_cpu:,.0f})')
     if args.ramp_s > 0.0:
-        per_step, per_step_cpu, error_per_step = ramp_rate(args.ramp_s, False)
-        compiled, compiled_cpu, error_compiled = ramp_rate(args.ramp_s, True)
+        per_step, per_step_s, error_per_step = ramp_rate(args.ramp_s, False)
+        compiled, compiled_s, error_compiled = ramp_rate(args.ramp_s, True)
         out['speed_ramp'] = {'what': f'speed_ramp in-process, molecular_pump, FLL + cross-feedback, 100 -> '
                                      f'{100.0 + args.ramp_s:g} Hz at 1 Hz/s',
                              'per_step_steps_per_s': per_step, 'compiled_steps_per_s': compiled,
-                             'ratio': compiled / per_step, 'per_step_steps_per_cpu_s': per_step_cpu,
-                             'compiled_steps_per_cpu_s': compiled_cpu,
-                             'max_error_above_50hz': [error_per_step, error_compiled]}
+                             'ratio': compiled / per_step, 'per_step_call_s': per_step_s, 'compiled_call_s': compiled_s,
+                             'max_error_once_locked_hz': [error_per_step, error_compiled]}
         print(f'{"speed_ramp":<20} {per_step:>20,.0f} {compiled:>20,.0f} {compiled / per_step:>8.1f}'
-              f'   (per CPU second: {per_step_cpu:,.0f} / {compiled_cpu:,.0f}; max error above 50 Hz '
+              f'   (whole call {per_step_s:.2f} s / {compiled_s:.2f} s; max error once locked '
               f'{error_per_step:.4f} / {error_compiled:.4f} Hz)')
     if not args.no_campaign:
         campaign_case_s(True)            # compile / load everything the case uses once
