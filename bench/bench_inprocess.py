@@ -13,7 +13,7 @@ wall time of the whole speed_ramp call (with its analysis: discrete stability, g
 Campaign throughput: the wall time of one balance_scenario in-process case (ZORC zero-current procedure, no
 sweep) on each path, in the same run.
 
-    python bench/bench_inprocess.py [--per-step-steps 20000] [--compiled-steps 1000000] [--ramp-s 2] [--json out.json]
+    python bench/bench_inprocess.py [--per-step-steps 20000] [--compiled-steps 1000000] [--ramp-s 4] [--json out.json]
 
 Rates are per wall-clock second (the keys the goal reads); per CPU second of the process alongside, which is
 what a loaded shared machine still measures fairly.
@@ -92,7 +92,7 @@ def main() -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--per-step-steps', type=int, default=20000)
     parser.add_argument('--compiled-steps', type=int, default=1000000)
-    parser.add_argument('--ramp-s', type=float, default=2.0, help='length of the speed_ramp case [s] (0: skip it)')
+    parser.add_argument('--ramp-s', type=float, default=4.0, help='length of the speed_ramp case [s] (0: skip it)')
     parser.add_argument('--no-campaign', action='store_true', help='skip the balance_scenario case')
     parser.add_argument('--json', default='')
     args = parser.parse_args()
