@@ -253,10 +253,12 @@ def _same(a, b, where=''):
         assert a == b, where
 
 
-def test_speed_ramp_report_is_the_per_step_report(monkeypatch):
+@pytest.mark.parametrize('jump', [None, (0.4, 102.0)])
+def test_speed_ramp_report_is_the_per_step_report(monkeypatch, jump):
     """speed_ramp in-process (molecular_pump with its rig-like imperfections, sensorless, cross-feedback, the
-    switch-off experiment) on the compiled loop gives the per-step path's report, every field and record to the
-    bit; chunks of 3001 steps, so that chunk ends cut the decimated record and the full-rate tail."""
+    switch-off experiment; a ramp and a speed jump) on the compiled loop gives the per-step path's report, every
+    field and record to the bit; chunks of 3001 steps, so that chunk ends cut the decimated record and the
+    full-rate tail."""
     from pathlib import Path
     from amb_balancing import speed_ramp as sr
     from amb_plant.truth import checked_plant_parameters, plant_overrides
@@ -266,9 +268,13 @@ def test_speed_ramp_report_is_the_per_step_report(monkeypatch):
     monkeypatch.setattr(sr, 'RUN_CHUNK', 3001)
     reports = [sr.speed_ramp('molecular_pump', 100.0, 101.0, 2.0, hold_s=0.2, window_s=0.25, lead_s=0.3,
                              speed_source='estimator', estimator_params={'initial_speed_hz': 99.5}, decimate=7,
-                             plant_parameters=imperfections, log=None, compiled=compiled) for compiled in (False, True)]
+                             plant_parameters=imperfections, log=None, jump=jump, compiled=compiled)
+               for compiled in (False, True)]
     for report in reports:
         del report['wall_s'], report['steps_per_s']
     _same(reports[0], reports[1])
     rec = reports[1]['_record']
-    assert rec['locked'].any() and reports[1]['steps'] == 10000 and rec['tail_displacement_m'].shape == (2500, 5)
+    assert rec['locked'].any() and rec['tail_displacement_m'].shape == (2500, 5)
+    assert reports[1]['steps'] == (10000 if jump is None else 6000)
+    if jump is not None:
+        assert reports[1]['reacquisition']['not_locked_s'] > 0.0      # the jump unlocked the estimator
