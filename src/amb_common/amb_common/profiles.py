@@ -104,8 +104,9 @@ _SCALARS: dict[str, tuple[type, bool, str, Any]] = {
     'axial_backup_clearance_m': (float, True, 'pos', None),
     'air_gap_m': (float, True, 'pos', None),
     'axial_air_gap_m': (float, True, 'pos', None),
-    'contact_stiffness_n_per_m': (float, False, 'pos', 1.0e7),
-    'contact_damping_ns_per_m': (float, False, 'nonneg', 2.0e3),
+    'backup_hertz_constant_n_per_m1_5': (float, True, 'pos', None),
+    'backup_restitution': (float, True, 'pos', None),
+    'backup_restitution_speed_m_per_s': (float, True, 'pos', None),
     'contact_friction': (float, False, 'nonneg', 0.1),
     'gravity_m_s2': (float, False, 'nonneg', 9.81),
     'rated_speed_hz': (float, True, 'pos', None),
@@ -145,8 +146,9 @@ class RigProfile:
     axial_backup_clearance_m: float
     air_gap_m: float                 # radial magnet air gap at the bearing planes (the divergence guard's limit)
     axial_air_gap_m: float
-    contact_stiffness_n_per_m: float
-    contact_damping_ns_per_m: float
+    backup_hertz_constant_n_per_m1_5: float   # K of the retainer's N = K·δ^1.5 (amb_plant.kernels docstring)
+    backup_restitution: float        # coefficient of restitution e of an impact at backup_restitution_speed_m_per_s
+    backup_restitution_speed_m_per_s: float
     contact_friction: float          # Coulomb coefficient of the journal on the retainer (simulator docstring)
     gravity_m_s2: float
     rated_speed_hz: float
@@ -267,6 +269,9 @@ def profile_from_parameters(params: Mapping[str, Any], source: str = '') -> RigP
         if values[gap] <= values[clearance]:
             raise ProfileError(gap, f'must exceed {clearance} = {values[clearance]!r} (the backup bearing keeps the '
                                     f'rotor off the magnet), got {values[gap]!r}', source)
+    if values['backup_restitution'] > 1.0:
+        raise ProfileError('backup_restitution', f'must be in (0, 1] (a contact cannot return more energy than it '
+                                                 f'took), got {values["backup_restitution"]!r}', source)
     if values['adc_bits'] < 2 or values['adc_bits'] > 32:
         raise ProfileError('adc_bits', f'must be between 2 and 32, got {values["adc_bits"]}', source)
 

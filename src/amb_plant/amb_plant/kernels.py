@@ -8,18 +8,23 @@ Python.
 
 Backup-bearing contact (simulator docstring for the model) is integrated by :func:`contact_kernel`, only
 for the steps where the rotor may touch: the step is split into ``n_sub`` sub-steps, each the exact ZOH
-step of the linear model over h = T/n_sub plus a contact force held over the sub-step: the mean of the
-force at the sub-step's start and the force at its end, the latter implicit,
+step of the linear model over h = T/n_sub plus a normal force N̄ held over the sub-step.  The law is Hertz
+point contact with Hunt–Crossley damping (Hunt & Crossley 1975, J. Appl. Mech. 42; Harris & Kotzalas vol. 1
+ch. 6 for K), N = K·δ^1.5·(1 + β·δ̇), δ the penetration, β = 1.5·α.  The held force is implicit in the
+sub-step's end gap g⁺:
 
-    N⁺ = max(0, k_c·g⁺ + c_c·ġ⁺),   g⁺ = g⁰ + a·N⁺/2,  ġ⁺ = ġ⁰ + b·N⁺/2   (g gap, a, b the compliances of Γ_h)
+    N̄ = max(0, S(g⁰, g⁺)·(1 + β·(g⁺ − g⁰)/h)),   S = (U(g⁺) − U(g⁰))/(g⁺ − g⁰),   U(g) = (2/5)·K·max(g, 0)^2.5
 
-so N⁺ solves a linear equation (both radial planes together: a force at A tilts the rotor at B).  For a
-spring x'' = −ω²x this trapezoidal hold gives the one-step map det = 1 and trace (2 − a/2)/(1 + a/4),
-a = (ω·h)²: stable at every stiffness and step and without numerical energy gain or loss, so the contact
-dissipates exactly what its damper c_c does (tested against the continuous impact's restitution).
-Friction is then the force that would stop the tangential slip at the end of the sub-step, projected onto
-the Coulomb limit |F_t| ≤ μ·N̄ (N̄ the held normal force): it opposes the slip and is never larger than
-what stops it, so it cannot pump energy into the whirl.
+with g⁺ = g_free + a·N̄ (a the gap per unit normal force through Γ_h; a force at one plane also moves the other
+through the tilt), solved by Newton (the tangent ∂S/∂g⁺ → 0.75·K·g^0.5, half the 1.5·K·g^0.5 of the law,
+as the discrete gradient weighs both ends).  S is the discrete gradient of the Hertz energy: a held force does
+work N̄·(g⁰ − g⁺) exactly, so the spring part stores and returns exactly ΔU (also when the contact starts or
+ends inside a sub-step, U being 0 off contact) and the damper part removes β·S·(g⁺ − g⁰)²/h ≥ 0: no step can
+add energy, at any stiffness or sub-step, and the force is never tensile (the max: Hunt–Crossley lets go when
+the rotor leaves faster than 1/β).  The gaps are taken along the normal of the contact-free end position, so the
+race's curvature within a sub-step only loses energy (|x₀| − c ≥ n·x₀ − c).  Friction is then the force that
+would stop the tangential slip at the end of the sub-step, projected onto the Coulomb limit |F_t| ≤ μ·N̄: it
+opposes the slip and is never larger than what stops it, so it cannot pump energy into the whirl.
 """
 from __future__ import annotations
 
@@ -203,31 +208,49 @@ def advance_kernel(state, ad0, bd0, ad1, bd1, blend, command, current_limit, gra
 
 
 @_JIT
-def _radial_contact(s, plane_z, clearance, stiffness, damping):
-    """(N, n_x, n_y) of the spring-damper law N = max(0, k·g + c·ġ) at one backup plane in state s."""
-    x, y = _plane_xy(s, 0, plane_z)
-    r = math.sqrt(x * x + y * y)
-    if not r > clearance:
-        return 0.0, 0.0, 0.0
-    nx = x / r
-    ny = y / r
-    vx, vy = _plane_xy(s, 4, plane_z)
-    return max(0.0, stiffness * (r - clearance) + damping * (vx * nx + vy * ny)), nx, ny
+def hertz_held_force(g0, g1, hertz, rate_factor, substep):
+    """(N̄, ∂N̄/∂g1) of the normal force held over a sub-step whose gap goes from g0 to g1 (module docstring).
+
+    N̄ = max(0, S·(1 + β·(g1 − g0)/h)), S = (U(g1) − U(g0))/(g1 − g0) the discrete gradient of the Hertz energy
+    U(g) = (2/5)·K·max(g, 0)^2.5 (S = K·g^1.5 when g0 = g1), β the Hunt–Crossley factor (1.5·α).  Written in
+    √g so that no difference of nearly equal numbers is formed."""
+    if g0 <= 0.0 and g1 <= 0.0:
+        return 0.0, 0.0
+    if g0 > 0.0 and g1 > 0.0:
+        a = math.sqrt(g0)
+        b = math.sqrt(g1)
+        ab = a + b
+        spring = 0.4 * hertz * (b ** 4 + b ** 3 * a + b * b * a * a + b * a ** 3 + a ** 4) / ab
+        slope = 0.2 * hertz * (3.0 * b ** 4 + 6.0 * b ** 3 * a + 4.0 * b * b * a * a + 2.0 * b * a ** 3) / (b * ab * ab)
+    elif g1 > 0.0:                  # the contact starts inside the sub-step
+        span = g1 - g0
+        spring = 0.4 * hertz * g1 ** 2.5 / span
+        slope = 0.4 * hertz * g1 ** 1.5 * (1.5 * g1 - 2.5 * g0) / (span * span)
+    else:                           # it ends inside the sub-step
+        span = g0 - g1
+        spring = 0.4 * hertz * g0 ** 2.5 / span
+        slope = 0.4 * hertz * g0 ** 2.5 / (span * span)
+    damper = 1.0 + rate_factor * (g1 - g0) / substep
+    force = spring * damper
+    if not force > 0.0:             # Hunt–Crossley never pulls: the rotor leaves faster than the race recovers
+        return 0.0, 0.0
+    return force, slope * damper + spring * rate_factor / substep
 
 
 @_JIT
 def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, clearance, axial_clearance,
-                   stiffness, damping, friction, out_depth):
+                   period, hertz, rate_factor, friction, out_depth):
     """Integrate one step with backup-bearing contact in ``n_sub`` sub-steps (module docstring).
 
     (ads, bds) are the discretisations over T/n_sub, transposed (as _linear_step's), blended like the full step's;
-    ``work`` is the held
-    input of :func:`advance_kernel`.  Returns the contact bits (planes touched during the step) and puts
-    the largest penetration of each plane (A, B, axial) [m] into ``out_depth``.
+    ``work`` is the held input of :func:`advance_kernel`; ``hertz`` K [N/m^1.5], ``rate_factor`` β [s/m] of
+    :func:`hertz_held_force`.  Returns the contact bits (planes that carried load during the step) and puts the
+    largest penetration of each plane (A, B, axial) [m] into ``out_depth``.
     """
     n = state.shape[0]
     m = bds0.shape[0]
     keep = 1.0 - blend
+    substep = period / n_sub
     phi = np.empty((n, n))       # Φᵀ: phi[j, i] = Φ[i, j]
     gam = np.empty((n, m))       # Γ (not transposed)
     for j in range(n):
@@ -247,14 +270,14 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
     pred = np.empty(n)
     resp = np.empty((2, n))
     normal = np.zeros(2)
-    held = np.zeros(2)
     nx = np.zeros(2)
     ny = np.zeros(2)
     gap0 = np.zeros(2)
-    rate0 = np.zeros(2)
+    gap_free = np.zeros(2)
     active = np.zeros(2, dtype=np.bool_)
-    mat = np.zeros((2, 2))
-    rhs = np.zeros(2)
+    comp = np.zeros((2, 2))      # comp[p, q]: end gap at plane p per unit normal force at plane q
+    force = np.zeros(2)
+    slope = np.zeros(2)
     flags = 0
     for k in range(3):
         out_depth[k] = 0.0
@@ -269,68 +292,69 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
             x = work[j]
             for i in range(n):
                 pred[i] += gam[i, j] * x
-        # ---- the held contact force is the mean of the forces at the sub-step's start and end
-        for plane in range(2):
-            start, sx, sy = _radial_contact(state, backup_z[plane], clearance, stiffness, damping)
-            held[plane] = 0.5 * start
-            if start > 0.0:
-                for i in range(n):
-                    pred[i] -= 0.5 * start * (sx * ex[plane, i] + sy * ey[plane, i])
+        # ---- radial: the normal of each plane is the direction of its contact-free end position; the gaps at the
+        # sub-step's start and end are measured along it, so the held force does work N̄·(g⁰ − g⁺) exactly
         any_active = False
         for plane in range(2):
             z = backup_z[plane]
             x, y = _plane_xy(pred, 0, z)
             r = math.sqrt(x * x + y * y)
-            active[plane] = r > clearance
+            x0, y0 = _plane_xy(state, 0, z)
+            r0 = math.sqrt(x0 * x0 + y0 * y0)
+            active[plane] = r > clearance or r0 > clearance
             normal[plane] = 0.0
             if active[plane]:
                 any_active = True
-                flags |= 1 << plane
-                nx[plane] = x / r
-                ny[plane] = y / r
-                vx, vy = _plane_xy(pred, 4, z)
-                gap0[plane] = r - clearance
-                rate0[plane] = vx * nx[plane] + vy * ny[plane]
+                if r > 0.0:
+                    nx[plane] = x / r
+                    ny[plane] = y / r
+                else:
+                    nx[plane] = x0 / r0
+                    ny[plane] = y0 / r0
+                gap_free[plane] = x * nx[plane] + y * ny[plane] - clearance
+                gap0[plane] = x0 * nx[plane] + y0 * ny[plane] - clearance
                 for i in range(n):   # unit normal force, pushing the rotor back towards the centre
                     resp[plane, i] = -(nx[plane] * ex[plane, i] + ny[plane] * ey[plane, i])
         if any_active:
-            # end force N with weight ½: M·N = k·g⁰ + c·ġ⁰, M = I − ½(k·a + c·b) (a, b: gap and gap-rate
-            # per unit normal force; a force at one plane also moves the other through the tilt)
             for p in range(2):
-                rhs[p] = stiffness * gap0[p] + damping * rate0[p] if active[p] else 0.0
                 for q in range(2):
-                    mat[p, q] = 0.0
-                    if not (active[p] and active[q]):
-                        continue
-                    px, py = _plane_xy(resp[q], 0, backup_z[p])
-                    vx, vy = _plane_xy(resp[q], 4, backup_z[p])
-                    a = px * nx[p] + py * ny[p]
-                    b = vx * nx[p] + vy * ny[p]
-                    mat[p, q] = (1.0 if p == q else 0.0) - 0.5 * (stiffness * a + damping * b)
-            for _attempt in range(3):     # active set: a plane whose force comes out negative lets go
-                if active[0] and active[1]:
-                    det = mat[0, 0] * mat[1, 1] - mat[0, 1] * mat[1, 0]
-                    normal[0] = (rhs[0] * mat[1, 1] - mat[0, 1] * rhs[1]) / det
-                    normal[1] = (mat[0, 0] * rhs[1] - mat[1, 0] * rhs[0]) / det
-                else:
-                    for p in range(2):
-                        normal[p] = rhs[p] / mat[p, p] if active[p] else 0.0
-                released = False
+                    comp[p, q] = 0.0
+                    if active[p] and active[q]:
+                        px, py = _plane_xy(resp[q], 0, backup_z[p])
+                        comp[p, q] = px * nx[p] + py * ny[p]
+            # Newton on N − N̄(g⁺(N)) = 0, g⁺ = g_free + comp·N, from N = 0: N̄ falls as N grows, so the root is
+            # unique and (for one plane, N̄ convex in N) approached from below
+            for _iteration in range(60):
                 for p in range(2):
-                    if active[p] and not normal[p] > 0.0:
-                        active[p] = False
-                        normal[p] = 0.0
-                        released = True
-                if not released:
+                    force[p] = 0.0
+                    slope[p] = 0.0
+                    if active[p]:
+                        end = gap_free[p] + comp[p, 0] * normal[0] + comp[p, 1] * normal[1]
+                        force[p], slope[p] = hertz_held_force(gap0[p], end, hertz, rate_factor, substep)
+                r0_ = normal[0] - force[0]
+                r1_ = normal[1] - force[1]
+                j00 = 1.0 - slope[0] * comp[0, 0]
+                j01 = -slope[0] * comp[0, 1]
+                j10 = -slope[1] * comp[1, 0]
+                j11 = 1.0 - slope[1] * comp[1, 1]
+                det = j00 * j11 - j01 * j10
+                step0 = (r0_ * j11 - j01 * r1_) / det
+                step1 = (j00 * r1_ - j10 * r0_) / det
+                new0 = max(0.0, normal[0] - step0)
+                new1 = max(0.0, normal[1] - step1)
+                change = abs(new0 - normal[0]) + abs(new1 - normal[1])
+                normal[0] = new0
+                normal[1] = new1
+                if not change > 1e-13 * (new0 + new1):
                     break
             for p in range(2):
                 if normal[p] > 0.0:
-                    held[p] += 0.5 * normal[p]
+                    flags |= 1 << p
                     for i in range(n):
-                        pred[i] += 0.5 * normal[p] * resp[p, i]
+                        pred[i] += normal[p] * resp[p, i]
             # ---- friction: the force that stops the tangential slip, limited to μ times the held normal force
             for p in range(2):
-                if not (active[p] and held[p] > 0.0) or friction == 0.0:
+                if not normal[p] > 0.0 or friction == 0.0:
                     continue
                 tx = -ny[p]
                 ty = nx[p]
@@ -341,28 +365,28 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
                     resp[p, i] = tx * ex[p, i] + ty * ey[p, i]
                 mvx, mvy = _plane_xy(resp[p], 4, z)
                 tangential = -slip / (mvx * tx + mvy * ty)
-                limit = friction * held[p]
+                limit = friction * normal[p]
                 tangential = min(max(tangential, -limit), limit)
                 for i in range(n):
                     pred[i] += tangential * resp[p, i]
-        # ---- axial, the same law along z
-        zpos = state[12]
-        if abs(zpos) > axial_clearance:
-            sign = 1.0 if zpos > 0.0 else -1.0
-            start = max(0.0, stiffness * (abs(zpos) - axial_clearance) + damping * sign * state[13])
-            for i in range(n):
-                pred[i] -= 0.5 * sign * start * gam[i, 9]
-        zpos = pred[12]
-        if abs(zpos) > axial_clearance:
-            flags |= 4
-            sign = 1.0 if zpos > 0.0 else -1.0
-            a = -gam[12, 9]          # gap and gap rate per unit force pushing back (−sign·F_z)
-            b = -gam[13, 9]
-            force = (stiffness * (abs(zpos) - axial_clearance) + damping * sign * pred[13]) / (
-                1.0 - 0.5 * (stiffness * a + damping * b))
-            if force > 0.0:
+        # ---- axial, the same law along z (one unknown)
+        if abs(pred[12]) > axial_clearance or abs(state[12]) > axial_clearance:
+            sign = 1.0 if (pred[12] if pred[12] != 0.0 else state[12]) > 0.0 else -1.0
+            start = sign * state[12] - axial_clearance
+            free_gap = sign * pred[12] - axial_clearance
+            comp_z = -gam[12, 9]     # end gap per unit force pushing back (−sign·F_z)
+            push = 0.0
+            for _iteration in range(60):
+                held, rate = hertz_held_force(start, free_gap + comp_z * push, hertz, rate_factor, substep)
+                new = max(0.0, push - (push - held) / (1.0 - rate * comp_z))
+                change = abs(new - push)
+                push = new
+                if not change > 1e-13 * new:
+                    break
+            if push > 0.0:
+                flags |= 4
                 for i in range(n):
-                    pred[i] -= 0.5 * sign * force * gam[i, 9]
+                    pred[i] -= sign * push * gam[i, 9]
         for i in range(n):
             state[i] = pred[i]
         for plane in range(2):

@@ -14,11 +14,14 @@ t_k = k·T, T = 1/control_rate_hz:
    Forces that are not part of the linear model are evaluated once per step and held too: gravity and
    unbalance (at the interval's midpoint angle, which makes the hold error O((Ω·T)²)).
 3. Backup bearings (a ball-bearing retainer at each radial bearing plane, a thrust face axially): when
-   the rotor may touch during the step, the step is integrated in sub-steps with an implicit
-   (trapezoidal) spring-damper contact and Coulomb friction (amb_plant.kernels docstring): stable at
-   any stiffness, only the damper and friction remove energy, nothing adds it.  Sub-steps: h = T/n with
-   ω_c·h ≤ CONTACT_PHASE_PER_SUBSTEP, ω_c = √(k_c/m_b) and m_b the rotor's effective mass at a bearing,
-   1/m_b = 1/m + l_b²/I_r.  Friction opposes the slip of the journal
+   the rotor may touch during the step, the step is integrated in sub-steps with an implicit Hertz contact
+   N = K·δ^1.5·(1 + β·δ̇) (Hunt–Crossley damping) and Coulomb friction (amb_plant.kernels docstring):
+   stable at any stiffness, only the damper and friction remove energy, nothing adds it, never tensile.
+   K = ``backup_hertz_constant_n_per_m1_5`` (the retainer pair's, from its geometry: profile comments);
+   β follows from the stated restitution e at the impact speed v (``backup_restitution``,
+   ``backup_restitution_speed_m_per_s``; :func:`hunt_crossley_rate_factor_s_per_m`).  Sub-steps: h = T/n
+   with an impact at v lasting ≥ CONTACT_SUBSTEPS_PER_IMPACT sub-steps on the rotor's effective mass at a
+   bearing m_b, 1/m_b = 1/m + l_b²/I_r (:func:`hertz_impact_duration_s`).  Friction opposes the slip of the journal
    over the retainer's inner race; the race of a ball bearing turns freely and is ASSUMED to run at the
    journal's surface speed (it is light next to the rotor), so the slip is the whirl (the tangential
    velocity of the journal centre) and friction damps the whirl.  Not modelled: the race's spin-up, hence
@@ -58,6 +61,9 @@ from dataclasses import dataclass
 
 import numpy as np
 
+from scipy.optimize import brentq
+from scipy.special import beta as beta_function
+
 from amb_plant import kernels
 from amb_plant.imperfections import BearingForce, NoiseGenerator, imperfections_from_parameters
 from amb_plant.kernels import advance_kernel, contact_kernel, guard_kernel, imperfection_kernel, measure_kernel
@@ -70,14 +76,61 @@ from amb_common.profiles import ProfileError, RigProfile
 from amb_common.rotor_model import AXIAL_Z
 
 TWO_PI = 2.0 * math.pi
-# ω_c·h per contact sub-step: the trapezoidal contact neither gains nor loses energy at any h, but a contact
-# starts and ends inside a sub-step; at 0.05 (≈ 60 sub-steps per contact) that costs < 2 % of the rebound
-# speed (tests: test_contact restitution against the continuous impact).
-CONTACT_PHASE_PER_SUBSTEP = 0.05
+# Sub-steps over one impact at the profile's restitution speed (its Hertz duration; faster impacts are shorter
+# as v^-0.2).  The discrete-gradient contact keeps the energy exactly at any h; this sets the accuracy of the
+# damping and of the depth: measured in test_contact against the closed forms.
+CONTACT_SUBSTEPS_PER_IMPACT = 40
+# t_c·v/δ_max of an undamped Hertz impact: 2∫₀¹ du/√(1 − u^2.5) = 0.8·B(0.4, 0.5) = 2.943 (Johnson, Contact
+# Mechanics, eq 11.24: 2.94)
+HERTZ_DURATION_FACTOR = 0.8 * float(beta_function(0.4, 0.5))
 NO_CELL = -(1 << 62)            # loop_no_grid: no ramp grid cell loaded
 GUARD_REASONS = {kernels.GUARD_NON_FINITE: 'the state is not finite',
                  kernels.GUARD_RADIAL: 'the rotor is beyond the radial air gap at a bearing',
                  kernels.GUARD_AXIAL: 'the rotor is beyond the axial air gap'}
+
+
+def hunt_crossley_rate_factor_s_per_m(restitution: float, speed_m_per_s: float) -> float:
+    """β [s/m] of N = K·δ^1.5·(1 + β·δ̇) (β = 1.5·α of Hunt & Crossley 1975) for which an impact at ``speed_m_per_s``
+    rebounds with ``restitution``.
+
+    m·v·dv/(1 + β·v) = −K·δ^1.5·dδ integrates in closed form; over a whole impact δ goes from 0 back to 0, so the
+    right side vanishes and x = β·v_in solves x − ln(1 + x) = −e·x − ln(1 − e·x), whatever m and K.
+    """
+    if restitution >= 1.0:
+        return 0.0
+
+    def balance(x):
+        return x - math.log1p(x) + restitution * x + math.log1p(-restitution * x)
+    estimate = 1.5 * (1.0 - restitution ** 2) / (1.0 + restitution ** 3)     # the balance's small-x expansion
+    x = brentq(balance, 1e-3 * estimate, (1.0 - 1e-12) / restitution, xtol=1e-15, rtol=1e-15)
+    return x / speed_m_per_s
+
+
+def hertz_impact_depth_m(mass_kg: float, hertz: float, rate_factor: float, speed_m_per_s: float) -> float:
+    """Deepest penetration of an impact of ``mass_kg`` at ``speed_m_per_s`` on N = K·δ^1.5·(1 + β·δ̇):
+    (2/5)·K·δ_max^2.5 = m·(v/β − ln(1 + β·v)/β²) (the integral of hunt_crossley_rate_factor_s_per_m up to v = 0;
+    β = 0: ½·m·v²)."""
+    x = rate_factor * speed_m_per_s
+    if x < 1e-6:
+        work = 0.5 * mass_kg * speed_m_per_s ** 2 * (1.0 - 2.0 * x / 3.0)
+    else:
+        work = mass_kg * speed_m_per_s ** 2 * (x - math.log1p(x)) / (x * x)
+    return (2.5 * work / hertz) ** 0.4
+
+
+def hertz_impact_duration_s(mass_kg: float, hertz: float, speed_m_per_s: float) -> float:
+    """Duration of an undamped Hertz impact: HERTZ_DURATION_FACTOR·δ_max/v."""
+    return HERTZ_DURATION_FACTOR * hertz_impact_depth_m(mass_kg, hertz, 0.0, speed_m_per_s) / speed_m_per_s
+
+
+def hertz_resting_depth_m(hertz: float, load_n: float, pull_n_per_m: float, clearance_m: float) -> float:
+    """δ of K·δ^1.5 = load + k_x·(c + δ): a rotor resting on a retainer, pulled outward by the magnets' k_x."""
+    def balance(depth):
+        return hertz * depth ** 1.5 - load_n - pull_n_per_m * (clearance_m + depth)
+    high = max((load_n + pull_n_per_m * clearance_m) / hertz, 1e-300) ** (2.0 / 3.0)
+    while balance(high) <= 0.0:
+        high *= 2.0
+    return brentq(balance, 0.0, high, xtol=1e-18, rtol=1e-15)
 
 
 def _transposed(disc) -> tuple[np.ndarray, np.ndarray]:
@@ -199,8 +252,11 @@ class PlantSimulator:
         self.failure: PlantEvent | None = None
         l_b = max(profile.bearing_a_m, profile.bearing_b_m)
         bearing_mass = 1.0 / (1.0 / profile.mass_kg + l_b ** 2 / profile.inertia_radial_kgm2)
-        contact_phase = math.sqrt(profile.contact_stiffness_n_per_m / bearing_mass) * self.period_s
-        self.contact_substeps = max(1, math.ceil(contact_phase / CONTACT_PHASE_PER_SUBSTEP))
+        self.contact_rate_factor_s_per_m = hunt_crossley_rate_factor_s_per_m(
+            profile.backup_restitution, profile.backup_restitution_speed_m_per_s)
+        impact_s = hertz_impact_duration_s(bearing_mass, profile.backup_hertz_constant_n_per_m1_5,
+                                           profile.backup_restitution_speed_m_per_s)
+        self.contact_substeps = max(1, math.ceil(CONTACT_SUBSTEPS_PER_IMPACT * self.period_s / impact_s))
         if initial_state == 'resting':
             self._rest_on_backup_bearings()
         elif initial_state != 'centred':
@@ -215,18 +271,20 @@ class PlantSimulator:
         """Static equilibrium on the backup bearings with zero current (gravity + k_x against contact)."""
         p = self.profile
         g_dir = np.asarray(p.gravity_direction)
-        k_c, k_x = p.contact_stiffness_n_per_m, 0.5 * sum(self.truth.position_stiffness_n_per_m)
+        k_x = 0.5 * sum(self.truth.position_stiffness_n_per_m)
         radial = math.hypot(g_dir[0], g_dir[1])
         if radial > 1e-9:
             weight_per_bearing = 0.5 * p.mass_kg * p.gravity_m_s2 * radial
-            depth = (weight_per_bearing + k_x * p.backup_clearance_m) / (k_c - k_x)
+            depth = hertz_resting_depth_m(p.backup_hertz_constant_n_per_m1_5, weight_per_bearing, k_x,
+                                          p.backup_clearance_m)
             offset = (p.backup_clearance_m + depth) / radial
             self.state[0] = g_dir[0] * offset
             self.state[1] = g_dir[1] * offset
         if abs(g_dir[2]) > 1e-9:
             k_xz = p.axial_position_stiffness_n_per_m
             weight = p.mass_kg * p.gravity_m_s2 * abs(g_dir[2])
-            depth = (weight + k_xz * p.axial_backup_clearance_m) / (k_c - k_xz)
+            depth = hertz_resting_depth_m(p.backup_hertz_constant_n_per_m1_5, weight, k_xz,
+                                          p.axial_backup_clearance_m)
             self.state[AXIAL_Z] = math.copysign(p.axial_backup_clearance_m + depth, g_dir[2])
 
     def _setup_imperfections(self) -> None:
@@ -502,8 +560,9 @@ class PlantSimulator:
             flags &= ~kernels.CONTACT_PENDING
             sub = self._substep_discretisations(omega_mid, ramping)
             flags |= contact_kernel(self.state, *sub, self.contact_substeps, self._work, self._z_backup,
-                                    p.backup_clearance_m, p.axial_backup_clearance_m, p.contact_stiffness_n_per_m,
-                                    p.contact_damping_ns_per_m, p.contact_friction, self._depth)
+                                    p.backup_clearance_m, p.axial_backup_clearance_m, self.period_s,
+                                    p.backup_hertz_constant_n_per_m1_5, self.contact_rate_factor_s_per_m,
+                                    p.contact_friction, self._depth)
             np.maximum(self.max_penetration_m, self._depth, out=self.max_penetration_m)
         guard = guard_kernel(self.state, self._z_backup, p.air_gap_m, p.axial_air_gap_m)
         if self._speed_wander is not None:
@@ -605,7 +664,8 @@ class PlantSimulator:
                    self._command_eff, self._work, float(p.current_limit_a), self._gravity_q, self._unbalance_force,
                    self._unbalance_moment, self._z_backup, float(p.backup_clearance_m),
                    float(p.axial_backup_clearance_m), float(self.period_s), self._free, int(self.contact_substeps),
-                   float(p.contact_stiffness_n_per_m), float(p.contact_damping_ns_per_m), float(p.contact_friction),
+                   float(p.backup_hertz_constant_n_per_m1_5), float(self.contact_rate_factor_s_per_m),
+                   float(p.contact_friction),
                    self._depth, self.max_penetration_m, float(p.air_gap_m), float(p.axial_air_gap_m),
                    float(TWO_PI * self.RAMP_GRID_HZ))
         blocks = (self._noise, self._jitter_block, self._broadband_block)
