@@ -76,7 +76,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
      jitter_drive) = drive
     (imperfect, amp, channel, tones, broadband_on, bearing_output, force_current, unbalance_planes,
      correction_shapes, motion, inputs, command_eff, work, current_limit, gravity_q, unbalance_force,
-     unbalance_moment, backup_z, clearance, axial_clearance, period, free, n_sub, hertz, rate_factor, friction,
+     unbalance_moment, backup_z, clearance, axial_clearance, period, free, n_sub, hertz, damping, friction,
      depth, max_penetration, air_gap, axial_air_gap, grid_rad_s) = advance
     noise, jitter_block, broadband_block = blocks
     constant, grid = discs
@@ -214,7 +214,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
         if flags & pk.CONTACT_PENDING:
             flags &= ~pk.CONTACT_PENDING
             flags |= pk.contact_kernel(state, sad0, sbd0, sad1, sbd1, blend, n_sub, work, backup_z, clearance,
-                                       axial_clearance, period, hertz, rate_factor, friction, depth)
+                                       axial_clearance, period, hertz, damping, friction, depth)
             for i in range(3):      # np.maximum: a NaN depth sticks
                 if depth[i] > max_penetration[i] or depth[i] != depth[i]:
                     max_penetration[i] = depth[i]

@@ -106,7 +106,6 @@ _SCALARS: dict[str, tuple[type, bool, str, Any]] = {
     'axial_air_gap_m': (float, True, 'pos', None),
     'backup_hertz_constant_n_per_m1_5': (float, True, 'pos', None),
     'backup_restitution': (float, True, 'pos', None),
-    'backup_restitution_speed_m_per_s': (float, True, 'pos', None),
     'contact_friction': (float, False, 'nonneg', 0.1),
     'gravity_m_s2': (float, False, 'nonneg', 9.81),
     'rated_speed_hz': (float, True, 'pos', None),
@@ -147,8 +146,7 @@ class RigProfile:
     air_gap_m: float                 # radial magnet air gap at the bearing planes (the divergence guard's limit)
     axial_air_gap_m: float
     backup_hertz_constant_n_per_m1_5: float   # K of the retainer's N = K·δ^1.5 (amb_plant.kernels docstring)
-    backup_restitution: float        # coefficient of restitution e of an impact at backup_restitution_speed_m_per_s
-    backup_restitution_speed_m_per_s: float
+    backup_restitution: float        # coefficient of restitution e of an impact on the retainer, at any speed
     contact_friction: float          # Coulomb coefficient of the journal on the retainer (simulator docstring)
     gravity_m_s2: float
     rated_speed_hz: float

@@ -9,22 +9,24 @@ Python.
 Backup-bearing contact (simulator docstring for the model) is integrated by :func:`contact_kernel`, only
 for the steps where the rotor may touch: the step is split into ``n_sub`` sub-steps, each the exact ZOH
 step of the linear model over h = T/n_sub plus a normal force N̄ held over the sub-step.  The law is Hertz
-point contact with Hunt–Crossley damping (Hunt & Crossley 1975, J. Appl. Mech. 42; Harris & Kotzalas vol. 1
-ch. 6 for K), N = K·δ^1.5·(1 + β·δ̇), δ the penetration, β = 1.5·α.  The held force is implicit in the
-sub-step's end gap g⁺:
+point contact (Harris & Kotzalas vol. 1 ch. 6 for K) with the damper of Tsuji, Tanaka & Ishida (1992),
+N = K·δ^1.5 + η·δ^(1/4)·δ̇, δ the penetration: the δ^(1/4) gives one restitution at every impact speed
+(simulator.hertz_damping_ratio) and no force jump at contact.  The held force is implicit in the sub-step's
+end gap g⁺:
 
-    N̄ = max(0, S(g⁰, g⁺)·(1 + β·(g⁺ − g⁰)/h)),   S = (U(g⁺) − U(g⁰))/(g⁺ − g⁰),   U(g) = (2/5)·K·max(g, 0)^2.5
+    N̄ = max(0, S + η·(S/K)^(1/6)·(g⁺ − g⁰)/h),   S = (U(g⁺) − U(g⁰))/(g⁺ − g⁰),   U(g) = (2/5)·K·max(g, 0)^2.5
 
-with g⁺ = g_free + a·N̄ (a the gap per unit normal force through Γ_h; a force at one plane also moves the other
-through the tilt), solved by Newton (the tangent ∂S/∂g⁺ → 0.75·K·g^0.5, half the 1.5·K·g^0.5 of the law,
-as the discrete gradient weighs both ends).  S is the discrete gradient of the Hertz energy: a held force does
-work N̄·(g⁰ − g⁺) exactly, so the spring part stores and returns exactly ΔU (also when the contact starts or
-ends inside a sub-step, U being 0 off contact) and the damper part removes β·S·(g⁺ − g⁰)²/h ≥ 0: no step can
-add energy, at any stiffness or sub-step, and the force is never tensile (the max: Hunt–Crossley lets go when
-the rotor leaves faster than 1/β).  The gaps are taken along the normal of the contact-free end position, so the
-race's curvature within a sub-step only loses energy (|x₀| − c ≥ n·x₀ − c).  Friction is then the force that
-would stop the tangential slip at the end of the sub-step, projected onto the Coulomb limit |F_t| ≤ μ·N̄: it
-opposes the slip and is never larger than what stops it, so it cannot pump energy into the whirl.
+with g⁺ = g_free + a·N̄ (a the gap per unit normal force through Γ_h), solved by Newton inside a bracket (the
+tangent ∂S/∂g⁺ → 0.75·K·g^0.5, half the law's 1.5·K·g^0.5, as the discrete gradient weighs both ends); the two
+radial planes (a force at one also moves the other through the tilt) by Gauss–Seidel sweeps.  S is the
+discrete gradient of the Hertz energy: a held force does work N̄·(g⁰ − g⁺) exactly, so the spring part stores
+and returns exactly ΔU (also when the contact starts or ends inside a sub-step, U being 0 off contact) and the
+damper part removes η·(S/K)^(1/6)·(g⁺ − g⁰)²/h ≥ 0: no step can add energy, at any stiffness or sub-step, and
+the force is never tensile (the max: the damper lets go when the rotor leaves faster than the race recovers).
+The gaps are taken along the normal of the contact-free end position, so the race's curvature within a
+sub-step can only lose energy (|x₀| − c ≥ n·x₀ − c).  Friction is then the force that would stop the
+tangential slip at the end of the sub-step, projected onto the Coulomb limit |F_t| ≤ μ·N̄: it opposes the slip
+and is never larger than what stops it, so it cannot pump energy into the whirl.
 """
 from __future__ import annotations
 
@@ -208,12 +210,12 @@ def advance_kernel(state, ad0, bd0, ad1, bd1, blend, command, current_limit, gra
 
 
 @_JIT
-def hertz_held_force(g0, g1, hertz, rate_factor, substep):
+def hertz_held_force(g0, g1, hertz, damping, substep):
     """(N̄, ∂N̄/∂g1) of the normal force held over a sub-step whose gap goes from g0 to g1 (module docstring).
 
-    N̄ = max(0, S·(1 + β·(g1 − g0)/h)), S = (U(g1) − U(g0))/(g1 − g0) the discrete gradient of the Hertz energy
-    U(g) = (2/5)·K·max(g, 0)^2.5 (S = K·g^1.5 when g0 = g1), β the Hunt–Crossley factor (1.5·α).  Written in
-    √g so that no difference of nearly equal numbers is formed."""
+    N̄ = max(0, S + η·(S/K)^(1/6)·(g1 − g0)/h), S = (U(g1) − U(g0))/(g1 − g0) the discrete gradient of the Hertz
+    energy U(g) = (2/5)·K·max(g, 0)^2.5 (S = K·g^1.5 and (S/K)^(1/6) = g^(1/4) when g0 = g1), η the damping
+    [N s/m^1.25].  Written in √g so that no difference of nearly equal numbers is formed."""
     if g0 <= 0.0 and g1 <= 0.0:
         return 0.0, 0.0
     if g0 > 0.0 and g1 > 0.0:
@@ -230,20 +232,50 @@ def hertz_held_force(g0, g1, hertz, rate_factor, substep):
         span = g0 - g1
         spring = 0.4 * hertz * g0 ** 2.5 / span
         slope = 0.4 * hertz * g0 ** 2.5 / (span * span)
-    damper = 1.0 + rate_factor * (g1 - g0) / substep
-    force = spring * damper
-    if not force > 0.0:             # Hunt–Crossley never pulls: the rotor leaves faster than the race recovers
+    if damping == 0.0:
+        return spring, slope
+    weight = (spring / hertz) ** (1.0 / 6.0)
+    rate = (g1 - g0) / substep
+    force = spring + damping * weight * rate
+    if not force > 0.0:             # the damper never pulls: the rotor leaves faster than the race recovers
         return 0.0, 0.0
-    return force, slope * damper + spring * rate_factor / substep
+    return force, slope + damping * weight * (1.0 / substep + rate * slope / (6.0 * spring))
+
+
+@_JIT
+def _held_normal(g0, g_free, comp, hertz, damping, substep):
+    """The held force N ≥ 0 of one contact with N = N̄(g0, g_free + comp·N) (comp < 0: the gap per unit force).
+
+    N − N̄(…) rises from ≤ 0 at N = 0 to ≥ 0 at N = N̄(g0, g_free), where N̄ does not fall as the gap grows:
+    Newton inside that bracket, bisecting when a step would leave it."""
+    high, slope = hertz_held_force(g0, g_free, hertz, damping, substep)
+    if high == 0.0:
+        return 0.0
+    low = 0.0
+    force = 0.0
+    for _iteration in range(100):
+        held, slope = hertz_held_force(g0, g_free + comp * force, hertz, damping, substep)
+        residual = force - held
+        if residual > 0.0:
+            high = force
+        else:
+            low = force
+        guess = force - residual / (1.0 - slope * comp)
+        if not low < guess < high:
+            guess = 0.5 * (low + high)
+        if not abs(guess - force) > 1e-14 * high:
+            return guess
+        force = guess
+    return force
 
 
 @_JIT
 def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, clearance, axial_clearance,
-                   period, hertz, rate_factor, friction, out_depth):
+                   period, hertz, damping, friction, out_depth):
     """Integrate one step with backup-bearing contact in ``n_sub`` sub-steps (module docstring).
 
     (ads, bds) are the discretisations over T/n_sub, transposed (as _linear_step's), blended like the full step's;
-    ``work`` is the held input of :func:`advance_kernel`; ``hertz`` K [N/m^1.5], ``rate_factor`` β [s/m] of
+    ``work`` is the held input of :func:`advance_kernel`; ``hertz`` K [N/m^1.5], ``damping`` η [N s/m^1.25] of
     :func:`hertz_held_force`.  Returns the contact bits (planes that carried load during the step) and puts the
     largest penetration of each plane (A, B, axial) [m] into ``out_depth``.
     """
@@ -276,8 +308,6 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
     gap_free = np.zeros(2)
     active = np.zeros(2, dtype=np.bool_)
     comp = np.zeros((2, 2))      # comp[p, q]: end gap at plane p per unit normal force at plane q
-    force = np.zeros(2)
-    slope = np.zeros(2)
     flags = 0
     for k in range(3):
         out_depth[k] = 0.0
@@ -322,30 +352,19 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
                     if active[p] and active[q]:
                         px, py = _plane_xy(resp[q], 0, backup_z[p])
                         comp[p, q] = px * nx[p] + py * ny[p]
-            # Newton on N − N̄(g⁺(N)) = 0, g⁺ = g_free + comp·N, from N = 0: N̄ falls as N grows, so the root is
-            # unique and (for one plane, N̄ convex in N) approached from below
-            for _iteration in range(60):
+            # Gauss–Seidel over the planes of the one-plane solves (the other plane's force held): a force at one
+            # plane moves the other less than itself (comp is a compliance: symmetric, positive on the diagonal)
+            for _sweep in range(50):
+                change = 0.0
                 for p in range(2):
-                    force[p] = 0.0
-                    slope[p] = 0.0
-                    if active[p]:
-                        end = gap_free[p] + comp[p, 0] * normal[0] + comp[p, 1] * normal[1]
-                        force[p], slope[p] = hertz_held_force(gap0[p], end, hertz, rate_factor, substep)
-                r0_ = normal[0] - force[0]
-                r1_ = normal[1] - force[1]
-                j00 = 1.0 - slope[0] * comp[0, 0]
-                j01 = -slope[0] * comp[0, 1]
-                j10 = -slope[1] * comp[1, 0]
-                j11 = 1.0 - slope[1] * comp[1, 1]
-                det = j00 * j11 - j01 * j10
-                step0 = (r0_ * j11 - j01 * r1_) / det
-                step1 = (j00 * r1_ - j10 * r0_) / det
-                new0 = max(0.0, normal[0] - step0)
-                new1 = max(0.0, normal[1] - step1)
-                change = abs(new0 - normal[0]) + abs(new1 - normal[1])
-                normal[0] = new0
-                normal[1] = new1
-                if not change > 1e-13 * (new0 + new1):
+                    if not active[p]:
+                        continue
+                    q = 1 - p
+                    force = _held_normal(gap0[p], gap_free[p] + comp[p, q] * normal[q], comp[p, p], hertz, damping,
+                                         substep)
+                    change = max(change, abs(force - normal[p]))
+                    normal[p] = force
+                if not change > 1e-13 * (normal[0] + normal[1]):
                     break
             for p in range(2):
                 if normal[p] > 0.0:
@@ -374,15 +393,7 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
             sign = 1.0 if (pred[12] if pred[12] != 0.0 else state[12]) > 0.0 else -1.0
             start = sign * state[12] - axial_clearance
             free_gap = sign * pred[12] - axial_clearance
-            comp_z = -gam[12, 9]     # end gap per unit force pushing back (−sign·F_z)
-            push = 0.0
-            for _iteration in range(60):
-                held, rate = hertz_held_force(start, free_gap + comp_z * push, hertz, rate_factor, substep)
-                new = max(0.0, push - (push - held) / (1.0 - rate * comp_z))
-                change = abs(new - push)
-                push = new
-                if not change > 1e-13 * new:
-                    break
+            push = _held_normal(start, free_gap, -gam[12, 9], hertz, damping, substep)   # −sign·F_z pushes back
             if push > 0.0:
                 flags |= 4
                 for i in range(n):

@@ -15,16 +15,16 @@ t_k = k·T, T = 1/control_rate_hz:
    unbalance (at the interval's midpoint angle, which makes the hold error O((Ω·T)²)).
 3. Backup bearings (a ball-bearing retainer at each radial bearing plane, a thrust face axially): when
    the rotor may touch during the step, the step is integrated in sub-steps with an implicit Hertz contact
-   N = K·δ^1.5·(1 + β·δ̇) (Hunt–Crossley damping) and Coulomb friction (amb_plant.kernels docstring):
-   stable at any stiffness, only the damper and friction remove energy, nothing adds it, never tensile.
+   N = K·δ^1.5 + η·δ^(1/4)·δ̇ and Coulomb friction (amb_plant.kernels docstring): stable at any stiffness,
+   only the damper and friction remove energy, nothing adds it, never tensile.
    K = ``backup_hertz_constant_n_per_m1_5`` (the retainer pair's, from its geometry: profile comments);
-   β follows from the stated restitution e at the impact speed v (``backup_restitution``,
-   ``backup_restitution_speed_m_per_s``; :func:`hunt_crossley_rate_factor_s_per_m`).  Sub-steps: h = T/n
-   with an impact at v lasting ≥ CONTACT_SUBSTEPS_PER_IMPACT sub-steps on the rotor's effective mass at a
-   bearing m_b, 1/m_b = 1/m + l_b²/I_r (:func:`hertz_impact_duration_s`).  Friction opposes the slip of the journal
-   over the retainer's inner race; the race of a ball bearing turns freely and is ASSUMED to run at the
-   journal's surface speed (it is light next to the rotor), so the slip is the whirl (the tangential
-   velocity of the journal centre) and friction damps the whirl.  Not modelled: the race's spin-up, hence
+   η = ζ·√(m_b·K) with ζ such that an impact rebounds with the stated restitution ``backup_restitution``
+   at every speed (:func:`hertz_damping_ratio`, Tsuji et al. 1992), m_b the rotor's effective mass at a
+   bearing, 1/m_b = 1/m + l_b²/I_r.  Sub-steps: h = T/n with an impact at CONTACT_DESIGN_SPEED_M_PER_S
+   lasting ≥ CONTACT_SUBSTEPS_PER_IMPACT sub-steps on m_b (:func:`hertz_impact_duration_s`).  Friction
+   opposes the slip of the journal over the retainer's inner race; the race of a ball bearing turns
+   freely and is ASSUMED to run at the journal's surface speed (it is light next to the rotor), so the
+   slip is the whirl (the tangential velocity of the journal centre) and friction damps the whirl.  Not modelled: the race's spin-up, hence
    no friction-driven backward whirl (dry whip) — a retainer whose race seizes is outside this model.
 4. Divergence guard: a non-finite state, or a rotor at a bearing plane farther from the centre than the
    magnet's air gap (``air_gap_m``, ``axial_air_gap_m``: the backup bearing has been crossed, no rig can
@@ -56,11 +56,13 @@ of rotation) A_k·cos(kθ + φ_k − k·π/2).  (For k = 1 this is a centre offs
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass
 
 import numpy as np
 
+from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 from scipy.special import beta as beta_function
 
@@ -76,10 +78,11 @@ from amb_common.profiles import ProfileError, RigProfile
 from amb_common.rotor_model import AXIAL_Z
 
 TWO_PI = 2.0 * math.pi
-# Sub-steps over one impact at the profile's restitution speed (its Hertz duration; faster impacts are shorter
-# as v^-0.2).  The discrete-gradient contact keeps the energy exactly at any h; this sets the accuracy of the
-# damping and of the depth: measured in test_contact against the closed forms.
+# Sub-steps over one impact at CONTACT_DESIGN_SPEED_M_PER_S (its Hertz duration; touchdowns hit at 0.3-0.7 m/s, and
+# the duration goes as v^-0.2).  The discrete-gradient contact keeps the energy exactly at any h; this sets the
+# accuracy of the damping and of the depth: measured in test_contact against the closed forms.
 CONTACT_SUBSTEPS_PER_IMPACT = 40
+CONTACT_DESIGN_SPEED_M_PER_S = 1.0
 # t_c·v/δ_max of an undamped Hertz impact: 2∫₀¹ du/√(1 − u^2.5) = 0.8·B(0.4, 0.5) = 2.943 (Johnson, Contact
 # Mechanics, eq 11.24: 2.94)
 HERTZ_DURATION_FACTOR = 0.8 * float(beta_function(0.4, 0.5))
@@ -89,38 +92,50 @@ GUARD_REASONS = {kernels.GUARD_NON_FINITE: 'the state is not finite',
                  kernels.GUARD_AXIAL: 'the rotor is beyond the axial air gap'}
 
 
-def hunt_crossley_rate_factor_s_per_m(restitution: float, speed_m_per_s: float) -> float:
-    """β [s/m] of N = K·δ^1.5·(1 + β·δ̇) (β = 1.5·α of Hunt & Crossley 1975) for which an impact at ``speed_m_per_s``
-    rebounds with ``restitution``.
+def _impact_in_units_of_the_contact(damping_ratio: float):
+    """m·δ'' = −K·δ^1.5 − η·δ^(1/4)·δ', η = ζ·√(m·K), from δ = 0 at speed v, in the units δ* = (m·v²/K)^(2/5),
+    t* = δ*/v, where it no longer depends on m, K or v: u'' = −u^1.5 − ζ·u^(1/4)·u'.  Until the force vanishes (its
+    damper would pull from then on: the rotor leaves).  Returns (restitution, deepest u)."""
+    def leaves(t, y):
+        return max(y[0], 0.0) ** 1.25 + damping_ratio * y[1]     # the force / u^(1/4)
+    leaves.terminal, leaves.direction = True, -1
 
-    m·v·dv/(1 + β·v) = −K·δ^1.5·dδ integrates in closed form; over a whole impact δ goes from 0 back to 0, so the
-    right side vanishes and x = β·v_in solves x − ln(1 + x) = −e·x − ln(1 − e·x), whatever m and K.
-    """
+    def deepest(t, y):
+        return y[1]
+    sol = solve_ivp(lambda t, y: [y[1], -max(y[0], 0.0) ** 1.5 - damping_ratio * max(y[0], 0.0) ** 0.25 * y[1]],
+                    (0.0, 50.0), [0.0, 1.0], events=(leaves, deepest), rtol=1e-11, atol=1e-14)
+    return -float(sol.y_events[0][0][1]), float(sol.y_events[1][0][0])
+
+
+def hertz_restitution(damping_ratio: float) -> float:
+    """Restitution of an impact on N = K·δ^1.5 + ζ·√(m·K)·δ^(1/4)·δ' (Tsuji, Tanaka & Ishida 1992, Powder Technol.
+    71, eq 10): the δ^(1/4) makes it the same at every impact speed, as the linear spring-dashpot's is."""
+    return 1.0 if damping_ratio == 0.0 else _impact_in_units_of_the_contact(damping_ratio)[0]
+
+
+@functools.lru_cache(maxsize=64)
+def hertz_damping_ratio(restitution: float) -> float:
+    """ζ of :func:`hertz_restitution` for a stated restitution in (0, 1]."""
     if restitution >= 1.0:
         return 0.0
-
-    def balance(x):
-        return x - math.log1p(x) + restitution * x + math.log1p(-restitution * x)
-    estimate = 1.5 * (1.0 - restitution ** 2) / (1.0 + restitution ** 3)     # the balance's small-x expansion
-    x = brentq(balance, 1e-3 * estimate, (1.0 - 1e-12) / restitution, xtol=1e-15, rtol=1e-15)
-    return x / speed_m_per_s
+    high = 0.1
+    while hertz_restitution(high) > restitution:
+        high *= 2.0
+    return brentq(lambda ratio: hertz_restitution(ratio) - restitution, 0.0, high, xtol=1e-12)
 
 
-def hertz_impact_depth_m(mass_kg: float, hertz: float, rate_factor: float, speed_m_per_s: float) -> float:
-    """Deepest penetration of an impact of ``mass_kg`` at ``speed_m_per_s`` on N = K·δ^1.5·(1 + β·δ̇):
-    (2/5)·K·δ_max^2.5 = m·(v/β − ln(1 + β·v)/β²) (the integral of hunt_crossley_rate_factor_s_per_m up to v = 0;
-    β = 0: ½·m·v²)."""
-    x = rate_factor * speed_m_per_s
-    if x < 1e-6:
-        work = 0.5 * mass_kg * speed_m_per_s ** 2 * (1.0 - 2.0 * x / 3.0)
-    else:
-        work = mass_kg * speed_m_per_s ** 2 * (x - math.log1p(x)) / (x * x)
-    return (2.5 * work / hertz) ** 0.4
+def hertz_impact_depth_m(mass_kg: float, hertz: float, speed_m_per_s: float, damping_ratio: float = 0.0) -> float:
+    """Deepest penetration of an impact at ``speed_m_per_s``: ½·m·v² = (2/5)·K·δ_max^2.5 undamped (Johnson, Contact
+    Mechanics, eq 11.23), (m·v²/K)^(2/5)·u_max(ζ) damped (:func:`_impact_in_units_of_the_contact`)."""
+    scale = (mass_kg * speed_m_per_s ** 2 / hertz) ** 0.4
+    if damping_ratio == 0.0:
+        return 1.25 ** 0.4 * scale
+    return scale * _impact_in_units_of_the_contact(damping_ratio)[1]
 
 
 def hertz_impact_duration_s(mass_kg: float, hertz: float, speed_m_per_s: float) -> float:
     """Duration of an undamped Hertz impact: HERTZ_DURATION_FACTOR·δ_max/v."""
-    return HERTZ_DURATION_FACTOR * hertz_impact_depth_m(mass_kg, hertz, 0.0, speed_m_per_s) / speed_m_per_s
+    return HERTZ_DURATION_FACTOR * hertz_impact_depth_m(mass_kg, hertz, speed_m_per_s) / speed_m_per_s
 
 
 def hertz_resting_depth_m(hertz: float, load_n: float, pull_n_per_m: float, clearance_m: float) -> float:
@@ -252,10 +267,10 @@ class PlantSimulator:
         self.failure: PlantEvent | None = None
         l_b = max(profile.bearing_a_m, profile.bearing_b_m)
         bearing_mass = 1.0 / (1.0 / profile.mass_kg + l_b ** 2 / profile.inertia_radial_kgm2)
-        self.contact_rate_factor_s_per_m = hunt_crossley_rate_factor_s_per_m(
-            profile.backup_restitution, profile.backup_restitution_speed_m_per_s)
-        impact_s = hertz_impact_duration_s(bearing_mass, profile.backup_hertz_constant_n_per_m1_5,
-                                           profile.backup_restitution_speed_m_per_s)
+        hertz = profile.backup_hertz_constant_n_per_m1_5
+        # η [N s/m^1.25] of the stated restitution, on the rotor's mass seen at one bearing
+        self.contact_damping = hertz_damping_ratio(profile.backup_restitution) * math.sqrt(bearing_mass * hertz)
+        impact_s = hertz_impact_duration_s(bearing_mass, hertz, CONTACT_DESIGN_SPEED_M_PER_S)
         self.contact_substeps = max(1, math.ceil(CONTACT_SUBSTEPS_PER_IMPACT * self.period_s / impact_s))
         if initial_state == 'resting':
             self._rest_on_backup_bearings()
@@ -561,7 +576,7 @@ class PlantSimulator:
             sub = self._substep_discretisations(omega_mid, ramping)
             flags |= contact_kernel(self.state, *sub, self.contact_substeps, self._work, self._z_backup,
                                     p.backup_clearance_m, p.axial_backup_clearance_m, self.period_s,
-                                    p.backup_hertz_constant_n_per_m1_5, self.contact_rate_factor_s_per_m,
+                                    p.backup_hertz_constant_n_per_m1_5, self.contact_damping,
                                     p.contact_friction, self._depth)
             np.maximum(self.max_penetration_m, self._depth, out=self.max_penetration_m)
         guard = guard_kernel(self.state, self._z_backup, p.air_gap_m, p.axial_air_gap_m)
@@ -664,7 +679,7 @@ class PlantSimulator:
                    self._command_eff, self._work, float(p.current_limit_a), self._gravity_q, self._unbalance_force,
                    self._unbalance_moment, self._z_backup, float(p.backup_clearance_m),
                    float(p.axial_backup_clearance_m), float(self.period_s), self._free, int(self.contact_substeps),
-                   float(p.backup_hertz_constant_n_per_m1_5), float(self.contact_rate_factor_s_per_m),
+                   float(p.backup_hertz_constant_n_per_m1_5), float(self.contact_damping),
                    float(p.contact_friction),
                    self._depth, self.max_penetration_m, float(p.air_gap_m), float(p.axial_air_gap_m),
                    float(TWO_PI * self.RAMP_GRID_HZ))

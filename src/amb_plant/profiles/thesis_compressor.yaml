@@ -42,17 +42,16 @@
     # Analysis, 5th ed., vol. 1 ch. 6-7, with Hamrock-Brewe's fits for the ellipticity and elliptic integrals;
     # steel, E' = 2.28e11 Pa; groove conformity 0.52 at both races): ball load Q = K_n d_n^1.5, K_n = 9.4e9 N/m^1.5
     # (inner and outer contact in series). Stribeck's most-loaded ball, Q = 5 F_r / (Z cos a), with d_n = d_r cos a
-    # gives per bearing F_r = (Z K_n cos^2.5 a / 5) d_r^1.5; the pair carries twice that: K = 2 Z K_n cos^2.5 a / 5
-    # = 5.52e10 N/m^1.5 (tangent 1.5 K^(2/3) F^(1/3): 1e8 at 0.1 kN, 2.2e8 at 1 kN, 3.1e8 at 3 kN, 4.7e8 at 10 kN
-    # [N/m]). The exact zero-clearance load integral (J_r(0.5) = 0.2288 instead of 1/5) would make it 15 % stiffer,
-    # the series compliance of journal, rings and housing softer. The thrust face uses the same law and K (ASSUMED).
-    # Damping: Hunt-Crossley, N = K d^1.5 (1 + 1.5 alpha d'), alpha such that a touchdown at 0.5 m/s (they hit at
-    # 0.3-0.7 m/s) rebounds with the ASSUMED restitution e = 0.88
-    # (amb_plant.simulator.hunt_crossley_rate_factor_s_per_m), the restitution of the linear 3e8 N/m, 2e3 N s/m
-    # contact this replaced. No tensile force (amb_plant.kernels).
+    # gives per bearing F_r = (Z K_n cos^2.5 a / 5) d_r^1.5; the pair carries twice that: N = K d_r^1.5, K = 2 Z K_n
+    # cos^2.5 a / 5 = 5.52e10 N/m^1.5 (tangent 1.5 K^(2/3) F^(1/3): 1e8 at 0.1 kN, 2.2e8 at 1 kN, 3.1e8 at 3 kN,
+    # 4.7e8 at 10 kN [N/m]). The exact zero-clearance load integral (J_r(0.5) = 0.2288 instead of 1/5) would make it
+    # 15 % stiffer, the series compliance of journal, rings and housing softer. The thrust face uses the same law
+    # and K (ASSUMED). Damping: N = K d^1.5 + eta d^(1/4) d' (Tsuji, Tanaka & Ishida 1992), which gives one
+    # restitution at every impact speed; eta follows from the ASSUMED restitution e = 0.88
+    # (amb_plant.simulator.hertz_damping_ratio), that of the linear 3e8 N/m, 2e3 N s/m contact this replaced. Never
+    # tensile (amb_plant.kernels).
     backup_hertz_constant_n_per_m1_5: 5.52e10
     backup_restitution: 0.88
-    backup_restitution_speed_m_per_s: 0.5
     contact_friction: 0.1                 # ASSUMED: steel journal sliding on the inner race (simulator docstring)
     gravity_m_s2: 9.81
     gravity_direction: [0.0, -1.0, 0.0]   # horizontal shaft, y up

@@ -4,6 +4,7 @@ import math
 
 import numpy as np
 import pytest
+from scipy.optimize import brentq
 
 from amb_common.profiles import load_profile
 from amb_common.rotor_model import RotorModel
@@ -143,10 +144,10 @@ def test_dropped_rotor_touches_down_and_rests_on_the_backup_bearing(thesis):
     run_open(plant, 2000)
     events = plant.take_events()
     assert {'A', 'B'} <= {e.channel for e in events if e.kind == 'touchdown'}
-    # static equilibrium: weight + k_x pull against the contact spring
+    # static equilibrium: weight + k_x pull against the Hertz contact, K·δ^1.5 = m·g/2 + k_x·(c + δ)
     p = thesis
-    depth = (0.5 * p.mass_kg * p.gravity_m_s2 + p.position_stiffness_n_per_m * p.backup_clearance_m) / (
-        p.contact_stiffness_n_per_m - p.position_stiffness_n_per_m)
+    depth = brentq(lambda d: p.backup_hertz_constant_n_per_m1_5 * d ** 1.5 - 0.5 * p.mass_kg * p.gravity_m_s2
+                   - p.position_stiffness_n_per_m * (p.backup_clearance_m + d), 0.0, 1e-4, xtol=1e-16)
     assert plant.state[1] == pytest.approx(-(p.backup_clearance_m + depth), rel=2e-2)
     resting = PlantSimulator(p)
     run_open(resting, 500)
