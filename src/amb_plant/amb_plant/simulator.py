@@ -25,7 +25,8 @@ t_k = k·T, T = 1/control_rate_hz:
    opposes the slip of the journal over the retainer's inner race; the race of a ball bearing turns
    freely and is ASSUMED to run at the journal's surface speed (it is light next to the rotor), so the
    slip is the whirl (the tangential velocity of the journal centre) and friction damps the whirl.  Not
-   modelled: the race's spin-up, hence no friction-driven backward whirl (dry whip) — a retainer whose race seizes is outside this model.
+   modelled: the race's spin-up, hence no friction-driven backward whirl (dry whip) — a retainer whose
+   race seizes is outside this model.
 4. Divergence guard: a non-finite state, or a rotor at a bearing plane farther from the centre than the
    magnet's air gap (``air_gap_m``, ``axial_air_gap_m``: the backup bearing has been crossed, no rig can
    be in that state), ends the run: a ``diverged`` event and :class:`PlantDiverged`.
