@@ -57,12 +57,13 @@ def test_a_20_g_unbalance_at_250_hz_is_reported_as_it_happened(tmp_path, ros_env
 
 
 def test_a_diverging_plant_ends_the_run_with_a_failure(tmp_path, ros_env):
-    """200 g on plane A, spun up to 800 Hz: near 490 Hz its 47 kN push the rotor through the retainer to
-    the magnet's poles.  plant_node publishes a diverged event, writes diverged into its summary and exits
+    """500 g on plane A, spun up to 800 Hz: near 550 Hz its 150 kN push the rotor through the retainer to
+    the magnet's poles (the 7009 pair's Hertz contact holds 200 g to 800 Hz, 126 kN, at 94 % of the clearance).
+    plant_node publishes a diverged event, writes diverged into its summary and exits
     5; the outcome is 'diverged' (not a failed node), the runner exits non-zero unless the scenario expects
     it, and the report says why."""
     for expect, code in (({}, 1), ({'divergence': True}, 0)):
-        disturbances = {'masses': [{'plane': 'A', 'mass_kg': 0.2, 'angle_deg': 0.0}],
+        disturbances = {'masses': [{'plane': 'A', 'mass_kg': 0.5, 'angle_deg': 0.0}],
                          'speed': {'times_s': [0.0, 0.05, 0.25], 'speeds_hz': [0.0, 0.0, 800.0]}}
         proc, result, log = run(tmp_path, scenario(f'diverging_{code}', disturbances, 0.3, expect), ros_env)
         assert proc.returncode == code, proc.stdout + proc.stderr

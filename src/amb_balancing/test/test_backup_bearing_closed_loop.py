@@ -1,5 +1,5 @@
 """The backup bearings hold the rotor in closed loop: the three cases of the reliability issue "the rig
-never lies" (amb_plant.simulator / kernels docstrings for the contact).
+never lies" (amb_plant.simulator / kernels docstrings for the Hertz contact), each within 20 % of the clearance.
 
 A PID with a 20-step command delay, a 20 g unbalance at 250 Hz, a rotor dropped at speed.  Each failed on
 the explicit contact this replaced (the rotor left to 1e7 m and beyond, or 0.56 mm into the 0.25 mm
@@ -59,18 +59,15 @@ def default_disturbances(profile, masses=None):
 def test_a_pid_with_a_20_step_command_delay_hammers_the_retainers_but_stays_bounded(thesis):
     """The delayed PID is unstable: it drives ±6 A in step with the rotor's wall-to-wall bounce (about
     0.2 J per traverse) through lift-off, spin-up and 250 Hz.  On the explicit contact the rotor left
-    to 1.8e7 m (1e72 m with friction off).  Bounded now, by the retainers' physics: the penetration is
-    what the 0.88 restitution allows at 0.7 m/s impacts, 20.7 % of the clearance, far inside the air gap,
-    and the guard never trips.  The issue asked 20 %; 25 % is asserted because the honest alternatives do
-    not give a margin: a Hertzian retainer (F = K·δ^1.5, K from the profile's own tangent, 3e8 N/m at
-    3 kN) gives 19.0-19.6 % here (K over the ±15 % spread of its derivation), a margin no larger than the
-    step-size effect (0.3 points) and the impact sequence's (the #11 note)."""
+    to 1.8e7 m (1e72 m with friction off).  Bounded now, by the retainers' physics: the Hertz contact of the
+    7009 pair (K from its geometry) with the 0.88 restitution stops ~0.7 m/s impacts at 18.9 % of the
+    clearance (the linear 3e8 N/m law it replaced: 20.7 %), far inside the air gap, and the guard never trips."""
     plant, xy = run_controlled(thesis, default_disturbances(thesis), 2.0, delay_steps=20)
     radial = np.hypot(xy[..., 0], xy[..., 1])
     c = thesis.backup_clearance_m
     assert np.all(np.isfinite(radial)) and plant.failure is None
     deepest = np.max(plant.max_penetration_m[:2])          # over the contact sub-steps
-    assert np.max(radial) - c <= deepest < 0.25 * c
+    assert np.max(radial) - c <= deepest < 0.2 * c
     touchdowns = sum(e.kind == 'touchdown' for e in plant.take_events())
     assert touchdowns > 50          # it really hammers
 
@@ -79,13 +76,13 @@ def test_a_20_g_unbalance_at_250_hz_whirls_on_the_retainer_within_a_fifth_of_the
     """The graph case of the issue in-process: 20 g on plane A (1.2 kN at 250 Hz, three times what the
     magnets can push back) with the default spin-up.  The old contact (1e7 N/m, explicit) let the rotor
     0.56 mm into the 0.25 mm clearance (0.46 mm in the issue's graph run); on the retainer it whirls in
-    contact within 20 %."""
+    contact within 20 % (5.5 % measured)."""
     masses = [UnbalanceMass('A', 20e-3, math.radians(30.0), thesis.correction_radius_m),
               UnbalanceMass('B', 250e-6, math.radians(200.0), thesis.correction_radius_m)]
     plant, xy = run_controlled(thesis, default_disturbances(thesis, masses), 1.6)
     radial = np.hypot(xy[..., 0], xy[..., 1])
     c = thesis.backup_clearance_m
-    assert np.max(radial) < 1.2 * c
+    assert np.max(radial) < 1.2 * c and np.max(plant.max_penetration_m[:2]) < 0.2 * c and plant.failure is None
     at_speed = radial[int(1.3 * thesis.control_rate_hz):, 0]
     assert np.mean(at_speed > c) > 0.9             # plane A whirls on its retainer at 250 Hz
 
