@@ -243,25 +243,28 @@ def hertz_held_force(g0, g1, hertz, damping, substep):
 
 
 @_JIT
-def _held_normal(g0, g_free, comp, hertz, damping, substep):
+def _held_normal(g0, g_free, comp, hertz, damping, substep, guess):
     """The held force N ≥ 0 of one contact with N = N̄(g0, g_free + comp·N) (comp < 0: the gap per unit force).
 
     N − N̄(…) rises from ≤ 0 at N = 0 to ≥ 0 at N = N̄(g0, g_free), where N̄ does not fall as the gap grows:
-    Newton inside that bracket, bisecting when a step would leave it."""
+    Newton inside that bracket from ``guess`` (the previous sub-step's force), bisecting when a step would leave
+    it."""
     high, slope = hertz_held_force(g0, g_free, hertz, damping, substep)
     if high == 0.0:
         return 0.0
     low = 0.0
-    force = 0.0
+    force = min(max(guess, 0.0), high)
     for _iteration in range(100):
         held, slope = hertz_held_force(g0, g_free + comp * force, hertz, damping, substep)
         residual = force - held
+        if residual == 0.0:
+            return force
         if residual > 0.0:
             high = force
         else:
             low = force
         guess = force - residual / (1.0 - slope * comp)
-        if not low < guess < high:
+        if not low <= guess <= high:
             guess = 0.5 * (low + high)
         if not abs(guess - force) > 1e-14 * high:
             return guess
@@ -332,7 +335,8 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
             x0, y0 = _plane_xy(state, 0, z)
             r0 = math.sqrt(x0 * x0 + y0 * y0)
             active[plane] = r > clearance or r0 > clearance
-            normal[plane] = 0.0
+            if not active[plane]:
+                normal[plane] = 0.0     # an active plane starts from the previous sub-step's force
             if active[plane]:
                 any_active = True
                 if r > 0.0:
@@ -361,10 +365,10 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
                         continue
                     q = 1 - p
                     force = _held_normal(gap0[p], gap_free[p] + comp[p, q] * normal[q], comp[p, p], hertz, damping,
-                                         substep)
+                                         substep, normal[p])
                     change = max(change, abs(force - normal[p]))
                     normal[p] = force
-                if not change > 1e-13 * (normal[0] + normal[1]):
+                if not (active[0] and active[1]) or not change > 1e-13 * (normal[0] + normal[1]):
                     break
             for p in range(2):
                 if normal[p] > 0.0:
@@ -393,7 +397,7 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
             sign = 1.0 if (pred[12] if pred[12] != 0.0 else state[12]) > 0.0 else -1.0
             start = sign * state[12] - axial_clearance
             free_gap = sign * pred[12] - axial_clearance
-            push = _held_normal(start, free_gap, -gam[12, 9], hertz, damping, substep)   # −sign·F_z pushes back
+            push = _held_normal(start, free_gap, -gam[12, 9], hertz, damping, substep, 0.0)   # −sign·F_z pushes back
             if push > 0.0:
                 flags |= 4
                 for i in range(n):

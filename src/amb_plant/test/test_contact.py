@@ -191,7 +191,7 @@ def rotor_energy(plant) -> float:
 def test_a_contact_never_gains_energy_nor_lets_friction_pump_it(thesis, restitution, friction):
     """A rotor sent off-centre with a tangential velocity bounces and slides round the retainers for
     0.2 s (tens of contacts, both planes, tilting).  Undamped and frictionless the energy is kept (the
-    discrete gradient) but for what the race's curvature costs within a sub-step (measured 1.1 % over the 0.2 s);
+    discrete gradient) but for what the race's curvature costs within a sub-step (measured 0.9 % over the 0.2 s);
     damping and friction only remove energy.  No step adds any, to the 1e-6 (measured) at which the true radial depth
     differs from the one along the sub-step's normal.  On the explicit contact
     this replaced (its own 1e7 N/m, c = 0) the energy grew 3e16-fold, 1e74-fold with friction (which pushed
@@ -210,8 +210,10 @@ def test_a_contact_never_gains_energy_nor_lets_friction_pump_it(thesis, restitut
     assert np.max(np.diff(energies)) < 1e-5 * start
     if restitution == 1.0 and friction == 0.0:
         assert np.max(np.abs(energies - start)) < 0.02 * start
+    elif restitution == 1.0:
+        assert energies[-1] < 0.99 * start          # friction alone: 3 % (measured)
     else:
-        assert energies[-1] < 0.9 * start
+        assert energies[-1] < 0.05 * start          # e = 0.88: < 1 % left (measured)
 
 
 def test_the_divergence_guard_stops_a_non_finite_state(thesis):
