@@ -8,18 +8,25 @@ Python.
 
 Backup-bearing contact (simulator docstring for the model) is integrated by :func:`contact_kernel`, only
 for the steps where the rotor may touch: the step is split into ``n_sub`` sub-steps, each the exact ZOH
-step of the linear model over h = T/n_sub plus a contact force held over the sub-step: the mean of the
-force at the sub-step's start and the force at its end, the latter implicit,
+step of the linear model over h = T/n_sub plus a normal force N̄ held over the sub-step.  The law is Hertz
+point contact (Harris & Kotzalas vol. 1 ch. 6 for K) with the damper of Tsuji, Tanaka & Ishida (1992),
+N = K·δ^1.5 + η·δ^(1/4)·δ̇, δ the penetration: the δ^(1/4) gives one restitution at every impact speed
+(simulator.hertz_damping_ratio) and no force jump at contact.  The held force is implicit in the sub-step's
+end gap g⁺:
 
-    N⁺ = max(0, k_c·g⁺ + c_c·ġ⁺),   g⁺ = g⁰ + a·N⁺/2,  ġ⁺ = ġ⁰ + b·N⁺/2   (g gap, a, b the compliances of Γ_h)
+    N̄ = max(0, S + η·(S/K)^(1/6)·(g⁺ − g⁰)/h),   S = (U(g⁺) − U(g⁰))/(g⁺ − g⁰),   U(g) = (2/5)·K·max(g, 0)^2.5
 
-so N⁺ solves a linear equation (both radial planes together: a force at A tilts the rotor at B).  For a
-spring x'' = −ω²x this trapezoidal hold gives the one-step map det = 1 and trace (2 − a/2)/(1 + a/4),
-a = (ω·h)²: stable at every stiffness and step and without numerical energy gain or loss, so the contact
-dissipates exactly what its damper c_c does (tested against the continuous impact's restitution).
-Friction is then the force that would stop the tangential slip at the end of the sub-step, projected onto
-the Coulomb limit |F_t| ≤ μ·N̄ (N̄ the held normal force): it opposes the slip and is never larger than
-what stops it, so it cannot pump energy into the whirl.
+with g⁺ = g_free + a·N̄ (a the gap per unit normal force through Γ_h), solved by Newton inside a bracket (the
+tangent ∂S/∂g⁺ → 0.75·K·g^0.5, half the law's 1.5·K·g^0.5, as the discrete gradient weighs both ends); the two
+radial planes (a force at one also moves the other through the tilt) by Gauss–Seidel sweeps.  S is the
+discrete gradient of the Hertz energy: a held force does work N̄·(g⁰ − g⁺) exactly, so the spring part stores
+and returns exactly ΔU (also when the contact starts or ends inside a sub-step, U being 0 off contact) and the
+damper part removes η·(S/K)^(1/6)·(g⁺ − g⁰)²/h ≥ 0: no step can add energy, at any stiffness or sub-step, and
+the force is never tensile (the max: the damper lets go when the rotor leaves faster than the race recovers).
+The gaps are taken along the normal of the contact-free end position, so the race's curvature within a
+sub-step can only lose energy (|x₀| − c ≥ n·x₀ − c).  Friction is then the force that would stop the
+tangential slip at the end of the sub-step, projected onto the Coulomb limit |F_t| ≤ μ·N̄: it opposes the slip
+and is never larger than what stops it, so it cannot pump energy into the whirl.
 """
 from __future__ import annotations
 
@@ -203,31 +210,82 @@ def advance_kernel(state, ad0, bd0, ad1, bd1, blend, command, current_limit, gra
 
 
 @_JIT
-def _radial_contact(s, plane_z, clearance, stiffness, damping):
-    """(N, n_x, n_y) of the spring-damper law N = max(0, k·g + c·ġ) at one backup plane in state s."""
-    x, y = _plane_xy(s, 0, plane_z)
-    r = math.sqrt(x * x + y * y)
-    if not r > clearance:
-        return 0.0, 0.0, 0.0
-    nx = x / r
-    ny = y / r
-    vx, vy = _plane_xy(s, 4, plane_z)
-    return max(0.0, stiffness * (r - clearance) + damping * (vx * nx + vy * ny)), nx, ny
+def hertz_held_force(g0, g1, hertz, damping, substep):
+    """(N̄, ∂N̄/∂g1) of the normal force held over a sub-step whose gap goes from g0 to g1 (module docstring).
+
+    N̄ = max(0, S + η·(S/K)^(1/6)·(g1 − g0)/h), S = (U(g1) − U(g0))/(g1 − g0) the discrete gradient of the Hertz
+    energy U(g) = (2/5)·K·max(g, 0)^2.5 (S = K·g^1.5 and (S/K)^(1/6) = g^(1/4) when g0 = g1), η the damping
+    [N s/m^1.25].  Written in √g so that no difference of nearly equal numbers is formed."""
+    if g0 <= 0.0 and g1 <= 0.0:
+        return 0.0, 0.0
+    if g0 > 0.0 and g1 > 0.0:
+        a = math.sqrt(g0)
+        b = math.sqrt(g1)
+        ab = a + b
+        spring = 0.4 * hertz * (b ** 4 + b ** 3 * a + b * b * a * a + b * a ** 3 + a ** 4) / ab
+        slope = 0.2 * hertz * (3.0 * b ** 4 + 6.0 * b ** 3 * a + 4.0 * b * b * a * a + 2.0 * b * a ** 3) / (b * ab * ab)
+    elif g1 > 0.0:                  # the contact starts inside the sub-step
+        span = g1 - g0
+        spring = 0.4 * hertz * g1 ** 2.5 / span
+        slope = 0.4 * hertz * g1 ** 1.5 * (1.5 * g1 - 2.5 * g0) / (span * span)
+    else:                           # it ends inside the sub-step
+        span = g0 - g1
+        spring = 0.4 * hertz * g0 ** 2.5 / span
+        slope = 0.4 * hertz * g0 ** 2.5 / (span * span)
+    if damping == 0.0:
+        return spring, slope
+    weight = (spring / hertz) ** (1.0 / 6.0)
+    rate = (g1 - g0) / substep
+    force = spring + damping * weight * rate
+    if not force > 0.0:             # the damper never pulls: the rotor leaves faster than the race recovers
+        return 0.0, 0.0
+    return force, slope + damping * weight * (1.0 / substep + rate * slope / (6.0 * spring))
+
+
+@_JIT
+def _held_normal(g0, g_free, comp, hertz, damping, substep, guess):
+    """The held force N ≥ 0 of one contact with N = N̄(g0, g_free + comp·N) (comp < 0: the gap per unit force).
+
+    N − N̄(…) rises from ≤ 0 at N = 0 to ≥ 0 at N = N̄(g0, g_free), where N̄ does not fall as the gap grows:
+    Newton inside that bracket from ``guess`` (the previous sub-step's force), bisecting when a step would leave
+    it."""
+    high, slope = hertz_held_force(g0, g_free, hertz, damping, substep)
+    if high == 0.0:
+        return 0.0
+    low = 0.0
+    force = min(max(guess, 0.0), high)
+    for _iteration in range(100):
+        held, slope = hertz_held_force(g0, g_free + comp * force, hertz, damping, substep)
+        residual = force - held
+        if residual == 0.0:
+            return force
+        if residual > 0.0:
+            high = force
+        else:
+            low = force
+        guess = force - residual / (1.0 - slope * comp)
+        if not low <= guess <= high:
+            guess = 0.5 * (low + high)
+        if not abs(guess - force) > 1e-14 * high:
+            return guess
+        force = guess
+    return force
 
 
 @_JIT
 def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, clearance, axial_clearance,
-                   stiffness, damping, friction, out_depth):
+                   period, hertz, damping, friction, out_depth):
     """Integrate one step with backup-bearing contact in ``n_sub`` sub-steps (module docstring).
 
     (ads, bds) are the discretisations over T/n_sub, transposed (as _linear_step's), blended like the full step's;
-    ``work`` is the held
-    input of :func:`advance_kernel`.  Returns the contact bits (planes touched during the step) and puts
-    the largest penetration of each plane (A, B, axial) [m] into ``out_depth``.
+    ``work`` is the held input of :func:`advance_kernel`; ``hertz`` K [N/m^1.5], ``damping`` η [N s/m^1.25] of
+    :func:`hertz_held_force`.  Returns the contact bits (planes that carried load during the step) and puts the
+    largest penetration of each plane (A, B, axial) [m] into ``out_depth``.
     """
     n = state.shape[0]
     m = bds0.shape[0]
     keep = 1.0 - blend
+    substep = period / n_sub
     phi = np.empty((n, n))       # Φᵀ: phi[j, i] = Φ[i, j]
     gam = np.empty((n, m))       # Γ (not transposed)
     for j in range(n):
@@ -247,14 +305,12 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
     pred = np.empty(n)
     resp = np.empty((2, n))
     normal = np.zeros(2)
-    held = np.zeros(2)
     nx = np.zeros(2)
     ny = np.zeros(2)
     gap0 = np.zeros(2)
-    rate0 = np.zeros(2)
+    gap_free = np.zeros(2)
     active = np.zeros(2, dtype=np.bool_)
-    mat = np.zeros((2, 2))
-    rhs = np.zeros(2)
+    comp = np.zeros((2, 2))      # comp[p, q]: end gap at plane p per unit normal force at plane q
     flags = 0
     for k in range(3):
         out_depth[k] = 0.0
@@ -269,68 +325,59 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
             x = work[j]
             for i in range(n):
                 pred[i] += gam[i, j] * x
-        # ---- the held contact force is the mean of the forces at the sub-step's start and end
-        for plane in range(2):
-            start, sx, sy = _radial_contact(state, backup_z[plane], clearance, stiffness, damping)
-            held[plane] = 0.5 * start
-            if start > 0.0:
-                for i in range(n):
-                    pred[i] -= 0.5 * start * (sx * ex[plane, i] + sy * ey[plane, i])
+        # ---- radial: the normal of each plane is the direction of its contact-free end position; the gaps at the
+        # sub-step's start and end are measured along it, so the held force does work N̄·(g⁰ − g⁺) exactly
         any_active = False
         for plane in range(2):
             z = backup_z[plane]
             x, y = _plane_xy(pred, 0, z)
             r = math.sqrt(x * x + y * y)
-            active[plane] = r > clearance
-            normal[plane] = 0.0
+            x0, y0 = _plane_xy(state, 0, z)
+            r0 = math.sqrt(x0 * x0 + y0 * y0)
+            active[plane] = r > clearance or r0 > clearance
+            if not active[plane]:
+                normal[plane] = 0.0     # an active plane starts from the previous sub-step's force
             if active[plane]:
                 any_active = True
-                flags |= 1 << plane
-                nx[plane] = x / r
-                ny[plane] = y / r
-                vx, vy = _plane_xy(pred, 4, z)
-                gap0[plane] = r - clearance
-                rate0[plane] = vx * nx[plane] + vy * ny[plane]
+                if r > 0.0:
+                    nx[plane] = x / r
+                    ny[plane] = y / r
+                else:
+                    nx[plane] = x0 / r0
+                    ny[plane] = y0 / r0
+                gap_free[plane] = x * nx[plane] + y * ny[plane] - clearance
+                gap0[plane] = x0 * nx[plane] + y0 * ny[plane] - clearance
                 for i in range(n):   # unit normal force, pushing the rotor back towards the centre
                     resp[plane, i] = -(nx[plane] * ex[plane, i] + ny[plane] * ey[plane, i])
         if any_active:
-            # end force N with weight ½: M·N = k·g⁰ + c·ġ⁰, M = I − ½(k·a + c·b) (a, b: gap and gap-rate
-            # per unit normal force; a force at one plane also moves the other through the tilt)
             for p in range(2):
-                rhs[p] = stiffness * gap0[p] + damping * rate0[p] if active[p] else 0.0
                 for q in range(2):
-                    mat[p, q] = 0.0
-                    if not (active[p] and active[q]):
-                        continue
-                    px, py = _plane_xy(resp[q], 0, backup_z[p])
-                    vx, vy = _plane_xy(resp[q], 4, backup_z[p])
-                    a = px * nx[p] + py * ny[p]
-                    b = vx * nx[p] + vy * ny[p]
-                    mat[p, q] = (1.0 if p == q else 0.0) - 0.5 * (stiffness * a + damping * b)
-            for _attempt in range(3):     # active set: a plane whose force comes out negative lets go
-                if active[0] and active[1]:
-                    det = mat[0, 0] * mat[1, 1] - mat[0, 1] * mat[1, 0]
-                    normal[0] = (rhs[0] * mat[1, 1] - mat[0, 1] * rhs[1]) / det
-                    normal[1] = (mat[0, 0] * rhs[1] - mat[1, 0] * rhs[0]) / det
-                else:
-                    for p in range(2):
-                        normal[p] = rhs[p] / mat[p, p] if active[p] else 0.0
-                released = False
+                    comp[p, q] = 0.0
+                    if active[p] and active[q]:
+                        px, py = _plane_xy(resp[q], 0, backup_z[p])
+                        comp[p, q] = px * nx[p] + py * ny[p]
+            # Gauss–Seidel over the planes of the one-plane solves (the other plane's force held): a force at one
+            # plane moves the other less than itself (comp is a compliance: symmetric, positive on the diagonal)
+            for _sweep in range(50):
+                change = 0.0
                 for p in range(2):
-                    if active[p] and not normal[p] > 0.0:
-                        active[p] = False
-                        normal[p] = 0.0
-                        released = True
-                if not released:
+                    if not active[p]:
+                        continue
+                    q = 1 - p
+                    force = _held_normal(gap0[p], gap_free[p] + comp[p, q] * normal[q], comp[p, p], hertz, damping,
+                                         substep, normal[p])
+                    change = max(change, abs(force - normal[p]))
+                    normal[p] = force
+                if not (active[0] and active[1]) or not change > 1e-13 * (normal[0] + normal[1]):
                     break
             for p in range(2):
                 if normal[p] > 0.0:
-                    held[p] += 0.5 * normal[p]
+                    flags |= 1 << p
                     for i in range(n):
-                        pred[i] += 0.5 * normal[p] * resp[p, i]
+                        pred[i] += normal[p] * resp[p, i]
             # ---- friction: the force that stops the tangential slip, limited to μ times the held normal force
             for p in range(2):
-                if not (active[p] and held[p] > 0.0) or friction == 0.0:
+                if not normal[p] > 0.0 or friction == 0.0:
                     continue
                 tx = -ny[p]
                 ty = nx[p]
@@ -341,28 +388,20 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
                     resp[p, i] = tx * ex[p, i] + ty * ey[p, i]
                 mvx, mvy = _plane_xy(resp[p], 4, z)
                 tangential = -slip / (mvx * tx + mvy * ty)
-                limit = friction * held[p]
+                limit = friction * normal[p]
                 tangential = min(max(tangential, -limit), limit)
                 for i in range(n):
                     pred[i] += tangential * resp[p, i]
-        # ---- axial, the same law along z
-        zpos = state[12]
-        if abs(zpos) > axial_clearance:
-            sign = 1.0 if zpos > 0.0 else -1.0
-            start = max(0.0, stiffness * (abs(zpos) - axial_clearance) + damping * sign * state[13])
-            for i in range(n):
-                pred[i] -= 0.5 * sign * start * gam[i, 9]
-        zpos = pred[12]
-        if abs(zpos) > axial_clearance:
-            flags |= 4
-            sign = 1.0 if zpos > 0.0 else -1.0
-            a = -gam[12, 9]          # gap and gap rate per unit force pushing back (−sign·F_z)
-            b = -gam[13, 9]
-            force = (stiffness * (abs(zpos) - axial_clearance) + damping * sign * pred[13]) / (
-                1.0 - 0.5 * (stiffness * a + damping * b))
-            if force > 0.0:
+        # ---- axial, the same law along z (one unknown)
+        if abs(pred[12]) > axial_clearance or abs(state[12]) > axial_clearance:
+            sign = 1.0 if (pred[12] if pred[12] != 0.0 else state[12]) > 0.0 else -1.0
+            start = sign * state[12] - axial_clearance
+            free_gap = sign * pred[12] - axial_clearance
+            push = _held_normal(start, free_gap, -gam[12, 9], hertz, damping, substep, 0.0)   # −sign·F_z pushes back
+            if push > 0.0:
+                flags |= 4
                 for i in range(n):
-                    pred[i] -= 0.5 * sign * force * gam[i, 9]
+                    pred[i] -= sign * push * gam[i, 9]
         for i in range(n):
             state[i] = pred[i]
         for plane in range(2):
