@@ -210,8 +210,8 @@ class LockStepSpinner:
     the one its sender publishes last and is woken once per step, not once per message.
 
     The wait set is rclpy's internal binding (pinned rclpy 7.1.6); without it this falls back to the
-    executor alone.  ``events=True`` hands everything to rclpy's EventsExecutor instead (measured slower
-    here: docs/PERFORMANCE or bench/bench_lockstep.py).
+    executor alone.  ``events=True`` hands everything to rclpy's EventsExecutor instead (one of the variants
+    bench/bench_lockstep.py measures).
     """
 
     def __init__(self, node: Node, hot_subscriptions, housekeeping_s: float = 0.02, events: bool = False):

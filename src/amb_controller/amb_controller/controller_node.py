@@ -8,6 +8,10 @@ amb_controller.core.ControllerCore and publishes ``amb/current_command`` for ste
 plug-ins get ``speed_estimation.SpeedHold``'s speed: the estimate while locked, the last locked one
 extrapolated at its acceleration (clamped) while not, 0 Hz before the first lock.
 
+Transport: the step topics are taken and the command published as CDR bytes (amb_common.step_cdr), the
+same bytes as rclpy's message objects; ``AMB_GRAPH_VARIANT`` (see amb_plant.plant_node) switches the
+measured alternatives.
+
 Safety: a non-finite displacement, or no new displacement for ``stale_timeout_s`` of wall time once
 samples have been flowing, makes the controller command zero current, latch the fault, log why and
 publish it on ``amb/controller_status``.  ``reset_fault: true`` (a parameter set) clears the latch.

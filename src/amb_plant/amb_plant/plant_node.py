@@ -8,6 +8,13 @@ with ``step == k`` arrives, applies it over [k, k+1) and goes on.  Results are t
 machine speed.  With ``realtime: true`` it instead paces steps by the wall clock and holds the latest
 command (hardware-like; Python cannot keep a 12.5 kHz deadline, overruns are counted and reported).
 
+Transport: the step topics go out as CDR bytes (amb_common.step_cdr; the same bytes rclpy would write, so
+every reader sees the same messages), ``amb/rotor_angle`` and ``amb/displacement`` first (what the controller
+waits for), then ``amb/coil_currents`` / ``amb/true_displacement`` while the controller computes; the command
+is taken as bytes too.  ``AMB_GRAPH_VARIANT`` (environment; bench/bench_lockstep.py ``--variants``) switches
+the measured alternatives: ``''`` rclpy message objects, ``raw`` (default), ``overlap`` (a step's statistics
+and events recorded while the next is computed), ``events`` (rclpy's EventsExecutor), ``wake``.
+
 Flow control: with ``recorder_window_steps: W > 0`` the node does not publish step k until every reader
 on ``progress_topics`` (default the recorder's ``amb/recorder_progress``; the harness adds balancing_node's
 ``amb/balancing_progress``) has acknowledged step k − W (std_msgs/UInt64, the recorder_node protocol), so a
