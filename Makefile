@@ -9,6 +9,9 @@ SCENARIO ?= src/amb_plant/scenarios/default.yaml
 BAG ?= runs/default
 RUN_ARGS ?=
 PYTEST_ARGS ?=
+# pytest-xdist workers for `make test` (auto: one per core); each test file runs whole on one worker, so a
+# module's shared fixture is computed once. TEST_WORKERS=0 runs the suite in this process.
+TEST_WORKERS ?= auto
 
 .PHONY: setup build run test lint bench clean distclean
 
@@ -24,7 +27,7 @@ run: setup  ## run the default scenario and record a bag under runs/
 
 test: setup  ## the lint gate, then pytest over src/*/test and test/ (see pytest.ini)
 	$(ENV) ruff check .
-	$(ENV) python -m pytest $(PYTEST_ARGS)
+	$(ENV) python -m pytest -n $(TEST_WORKERS) --dist loadfile $(PYTEST_ARGS)
 
 lint: setup  ## ruff over the whole tree (rules and reasons in pyproject.toml)
 	$(ENV) ruff check .
