@@ -148,11 +148,18 @@ def _geometry(profile_or_geometry) -> Geometry:
         profile_or_geometry)
 
 
-def zero_current_matrix(geom: Geometry, speed_hz: float, gyroscopic: bool = True) -> np.ndarray:
-    """A(Ω) of the module docstring: Ω²·[U_s, U_c] = A·[η, v] − k_i·T_b·i."""
+def zero_current_matrix(geom: Geometry, speed_hz: float, gyroscopic: bool = True,
+                        position_stiffness_per_bearing=None) -> np.ndarray:
+    """A(Ω) of the module docstring: Ω²·[U_s, U_c] = A·[η, v] − k_i·T_b·i.  With k_x per bearing [A, B]
+    the stiffness terms are Σ k_xb·[1, z_b; z_b, z_b²] (2k_x, k_x·Σz_b, k_x·Σz_b² for equal bearings)."""
     w2 = (TWO_PI * speed_hz) ** 2
     zb = geom.z_bearing
     ip = geom.inertia_polar_kgm2 if gyroscopic else 0.0
+    if position_stiffness_per_bearing is not None:
+        k = np.asarray(position_stiffness_per_bearing, dtype=float)
+        z = np.asarray(zb, dtype=float)
+        return -np.array([[geom.mass_kg * w2 + k.sum(), k @ z],
+                          [k @ z, (geom.inertia_radial_kgm2 - ip) * w2 + k @ (z * z)]], dtype=complex)
     s1 = zb[0] + zb[1]
     s2 = zb[0] ** 2 + zb[1] ** 2
     return -np.array([[geom.mass_kg * w2 + 2.0 * geom.k_x, geom.k_x * s1],

@@ -33,7 +33,8 @@ from amb_controller.plugins import COMPILED_ERROR_PLUGINS, DelayedStart, empty_p
 from amb_plant import kernels as pk
 
 TWO_PI = 2.0 * math.pi
-N_SLOTS = 2                 # error plug-in slots of the kernel (a suppression method and the excitation)
+N_SLOTS = 4                 # error plug-in slots (a suppression method + a forward x/y excitation = 3); empty
+                            # slots are never called, so padding costs nothing per step (bench: runs/ note)
 GRID_BELOW, GRID_CELLS = 1, 4   # ramp grid cells loaded at a time: one below the current, two above
 MAX_CHUNK = 1 << 16         # steps per kernel call at most: Python sees a signal (Ctrl-C) between calls
 
@@ -63,12 +64,14 @@ def _slot_step(slot, delay, error, angle, speed, out):
 
 @numba.njit(cache=True, nogil=True)
 def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, discs, controller, slots, delays,
-                trace, record, decimate, rec_step, rec_disp, rec_true, rec_curr, rec_cmd, rec_angle, rec_revs,
-                rec_speed, buffers, out_int, out_float):
+                n_plugins, trace, record, decimate, rec_step, rec_disp, rec_true, rec_curr, rec_cmd, rec_angle,
+                rec_revs, rec_speed, buffers, out_int, out_float):
     """Run up to ``n_steps`` steps (module docstring); returns the number of steps completed.
 
     ``n_first`` is the index of the first step within the caller's run (for the decimated record);
     ``buffers`` = (displacement, true displacement, currents, true currents, command) of the last step.
+    ``slots``/``delays`` always hold N_SLOTS entries (one compiled signature); the first ``n_plugins`` are the
+    controller's error plug-ins in its order, the rest empty and never called.
     """
     (state, sensor_output, runout_amp, runout_phase, runout_orders, displacement_scale, current_scale, adc_min,
      adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, noisy) = measure
@@ -163,7 +166,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
         else:
             for ch in range(5):
                 error[ch] = setpoint[ch] - displacement[ch]
-            for s in range(len(slots)):
+            for s in range(n_plugins):
                 fed = _slot_step(slots[s], delays[s], error, angle, speed_hz, correction)
                 if fed and slots[s][0] == 5 and trace.shape[0] > 0:
                     channel_x = int(slots[s][1][1])
@@ -265,6 +268,7 @@ def announce_fallback(reason: str) -> None:
 
 
 def _slots(controller):
+    """(slots, delays, n_plugins): the plug-ins' packs padded to N_SLOTS with empty ones (loop_kernel)."""
     slots, delays = [], []
     for plugin in controller.error_plugins:
         if isinstance(plugin, DelayedStart):
@@ -273,10 +277,11 @@ def _slots(controller):
         else:
             delays.append(np.zeros(2, dtype=np.int64))
         slots.append(plugin.compiled_pack())
+    n_plugins = len(slots)
     while len(slots) < N_SLOTS:
         slots.append(empty_pack())
         delays.append(np.zeros(2, dtype=np.int64))
-    return tuple(slots), tuple(delays)
+    return tuple(slots), tuple(delays), n_plugins
 
 
 def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate: int = 1):
@@ -291,7 +296,7 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
     revs = np.zeros(rows, dtype=np.int64)
     speed = np.zeros(rows)
     pid = controller.pid
-    slots, delays = _slots(controller)
+    slots, delays, n_plugins = _slots(controller)
     tracing = [p for p in controller.error_plugins if getattr(p, 'kind', 0) == 5 and getattr(p, 'record', False)]
     trace = np.zeros((n_steps if tracing else 0, 2))
     buffers = tuple(np.zeros(5) for _ in range(5))
@@ -308,9 +313,9 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
                     pid.pending_output, pid.kp, pid._ki_t, pid._kd_gain, pid.derivative_pole, float(pid.limit_a),
                     pid_first)
             got = loop_kernel(min(n_steps - done, MAX_CHUNK), done, measure, drive, advance, blocks, counters,
-                              (plant.loop_discretisations(), grid), ctrl, slots, delays, trace, record, decimate, step,
-                              rec['displacement_m'], rec['true_displacement_m'], rec['currents_a'], rec['command_a'],
-                              angle, revs, speed, buffers, out_int, out_float)
+                              (plant.loop_discretisations(), grid), ctrl, slots, delays, n_plugins, trace, record,
+                              decimate, step, rec['displacement_m'], rec['true_displacement_m'], rec['currents_a'],
+                              rec['command_a'], angle, revs, speed, buffers, out_int, out_float)
             done += got
             plant.loop_commit(counters)
             status = int(out_int[STATUS])

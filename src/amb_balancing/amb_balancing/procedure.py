@@ -139,6 +139,10 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     if calibration != 'nominal':
         ident_profile, zorc_rule = _calibrate_before(rig, profile, speed_hz, method, report)
     cap = rig.capture(speed_hz, method, revolutions, label=f'{method} zero-current @ {speed_hz:g} Hz')
+    stiffness_loop = None
+    if calibration != 'nominal':
+        ident_profile, stiffness_loop = _with_orbit_gain_ratio(profile, cap, report)
+        loop_for = stiffness_loop
     if calibration == 'response':
         measured[speed_hz], loop_for = _measure_response(rig, profile, speed_hz, method, cap, revolutions, report,
                                                          zorc_rule)
@@ -173,7 +177,8 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
         nominal_u.method = f'{method}/{ident}/{compensation}/nominal'
         variants['nominal'] = nominal_u
     if calibration == 'response':     # the stiffness calibration alone, on the same captures
-        stiff_u = bal.identify_with_runout(captures, ident_profile, ident)[0] if compensation != 'none' else \
+        stiff_u = bal.identify_with_runout(captures, ident_profile, ident, loop_for=stiffness_loop)[0] \
+            if compensation != 'none' else \
             bal.identify(cap, ident_profile, ident)
         stiff_u.method = f'{method}/{ident}/{compensation}/stiffness'
         variants['stiffness'] = stiff_u
@@ -209,6 +214,18 @@ def _calibrate_before(rig, profile, speed_hz, method, report):
     return ident_profile, zorc_rule
 
 
+def _with_orbit_gain_ratio(profile, capture, report):
+    """Refit the stiffness calibration with the x/y gain ratio of the zero-current capture's orbit
+    (self_calibration.orbit_gain_ratio) -> (its profile, the loop model of the PID rows: per channel,
+    the y gain taken as 1)."""
+    from amb_balancing import self_calibration as sc
+
+    stiffness = sc.with_orbit_gain_ratio(report['stiffness_object'], profile, sc.orbit_gain_ratio(capture))
+    report['stiffness_object'] = stiffness
+    report['stiffness'] = stiffness.as_dict()
+    return sc.stiffness_profile(profile, stiffness), (lambda f: sc.loop_model(profile, f, stiffness=stiffness))
+
+
 def _measure_response(rig, profile, speed_hz, method, base, revolutions, report, zorc_rule, key='response'):
     """Injection captures at ``speed_hz`` -> (measured rows, loop_for); re-checks the ZORC gain with ĝ."""
     from amb_balancing import self_calibration as sc
@@ -222,13 +239,13 @@ def _measure_response(rig, profile, speed_hz, method, base, revolutions, report,
     ident_profile = sc.stiffness_profile(profile, stiffness)
     rows = bal.measured_zero_current_rows(ident_profile, resp.measured, resp.current_stiffness_per_bearing)
     if zorc_rule is not None:
-        final = sc.zorc_gain(ident_profile, speed_hz, resp.sensor_gain)
+        final = sc.zorc_gain(ident_profile, speed_hz, resp.sensor_gain, stiffness)
         recapture = final['gain'] < zorc_rule['gain'] * (1.0 - 1e-6)
         report['zorc'] = dict(final, loop='stiffness- and response-calibrated (sensor gain ĝ)', recaptured=recapture)
         if recapture:
             rig.zero_current_gain = final['gain']
     gain = resp.sensor_gain
-    return rows, (lambda f: sc.loop_model(ident_profile, f, gain))
+    return rows, (lambda f: sc.loop_model(profile, f, gain, stiffness))
 
 
 @dataclass

@@ -14,6 +14,14 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   declared), which gives k_i and the *sensor-referred* k_x/g; an unloaded channel gives the ratio
   (k_x/g)/k_i (eq 7) and with the loaded channel's k_x/g its k_i.  g itself stays invisible: a static test
   measures positions only through the sensor.
+* The x/y gain ratio of a plane, ρ = g_y/g_x, is what a static test cannot give and eq 7 needs: an
+  unloaded channel's line gives (k_x/g_c)/k_i,c, the loaded one k_x/g_loaded, so its k_i is
+  (k_x/g_loaded)·(g_loaded/g_c)/ratio.  The zero-current capture measures it: with no 1× bearing current
+  the rotor's synchronous orbit is a forward circle (the rotor and K_x = diag(k_xA, k_xB, k_xA, k_xB) are
+  isotropic, the unbalance force rotates, and the 1× sensor runout is a centre offset of the track, a
+  forward circle too), so the measured y phasor is −j·ρ times the x one: ρ_P = |Y_P / X_P|
+  (:func:`orbit_gain_ratio`).  Without it a 4 % x/y gain difference puts 4 % into the x channel's k_i and
+  half of that into the bearing's k_i, which the identification scales U by.
 * ``stiffness`` calibration: the identification with a profile carrying these k_i and k_x/g.  The
   zero-current formula then reads U ∝ (m·Ω²·g + 2·k_x)·q: a sensor-gain error g − 1 passes almost fully
   (m·Ω²/(m·Ω² + 2k_x) ≈ 0.95 of it at 250 Hz on the thesis compressor) into Û.
@@ -31,7 +39,13 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   rig separates E from the sensor's own phase, and the profile's declared values give it (:func:`force_lag`).
   The sensor gain per plane is reported as the least-squares ĝ of M ≈ diag(ĝ)·E·M_model(k_i, k_x/g) and
   used where a parametric loop model is still needed (the PID slow-roll rows of the runout compensation
-  and the ZORC gain).
+  and the ZORC gain).  ĝ is the plane's forward gain (g_x + g_y)/2, so with ρ: g_y = 2ĝρ/(1 + ρ), g_x = g_y/ρ.
+
+The calibrated loop (:func:`loop_model`): the PID slow-roll rows need the PID loop at the slow-roll
+speed, where the runout map −S0 and the unbalance map depend on each channel's loop gain g_c·k_i,c and on
+each bearing's k_x.  The loop model therefore carries k_i per channel, k_x per bearing (g_y·(k_x/g_y))
+and the gain per channel (amb_controller.loop_model.LoopModel), never their means: the means left 3–6 %
+in the identification when the bearings differ by ±10 % (issue #13's campaign).
 
 ZORC gain rule (both calibrations)
 ----------------------------------
@@ -71,12 +85,13 @@ class StiffnessCalibration:
     """k_i per channel and sensor-referred k_x per bearing from mean currents at static offsets (seed 001)."""
 
     current_stiffness_n_per_a: np.ndarray        # xa, xb, ya, yb [N/A]
-    position_stiffness_n_per_m: np.ndarray       # bearing A, B: k_x / sensor gain [N/m]
+    position_stiffness_n_per_m: np.ndarray       # bearing A, B: k_x / g_y (the plane's y sensor gain) [N/m]
     residual_rms_n: np.ndarray                   # per loaded channel: rms of the fitted force balance [N]
     residual_rms_a: np.ndarray                   # per unloaded channel: rms of the eq 7 line fit [A]
     offsets_m: list
     mean_displacement_m: np.ndarray              # points × 4
     mean_current_a: np.ndarray                   # points × 4
+    orbit_gain_ratio: np.ndarray = field(default_factory=lambda: np.ones(2))   # ρ = g_y/g_x per plane
 
     @property
     def current_stiffness_per_bearing(self) -> np.ndarray:
@@ -89,7 +104,8 @@ class StiffnessCalibration:
                 'position_stiffness_n_per_m': dict(zip('AB', self.position_stiffness_n_per_m)),
                 'residual_rms_n': dict(zip(('xa', 'xb', 'ya', 'yb'), self.residual_rms_n)),
                 'residual_rms_a': dict(zip(('xa', 'xb', 'ya', 'yb'), self.residual_rms_a)),
-                'offsets_um': [o * 1e6 for o in self.offsets_m], 'points': len(self.offsets_m)}
+                'offsets_um': [o * 1e6 for o in self.offsets_m], 'points': len(self.offsets_m),
+                'orbit_gain_ratio': dict(zip('AB', self.orbit_gain_ratio))}
 
 
 def static_offsets(profile, fraction: float = OFFSET_FRACTION) -> list[float]:
@@ -105,11 +121,13 @@ def bearing_weights_n(profile) -> np.ndarray:
     return np.array([w * lb / (la + lb), w * la / (la + lb)])
 
 
-def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a) -> StiffnessCalibration:
+def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a,
+                  orbit_gain_ratio=(1.0, 1.0)) -> StiffnessCalibration:
     """Seed 001 eq 6/7/10 per channel on the static means (rows = offset points, columns xa, xb, ya, yb).
 
-    Free parameters: per loaded channel k_i and k_x/g (f_0 = 0 declared: the sensor has no zero offset
-    and the bias currents are symmetric); per unloaded channel k_i (its k_x/g is its bearing's).
+    Free parameters: per loaded channel k_i and k_x/g_c (f_0 = 0 declared: the sensor has no zero offset
+    and the bias currents are symmetric); per unloaded channel k_i (its bearing's k_x, read through its own
+    sensor: ``orbit_gain_ratio`` ρ = g_y/g_x per plane, module docstring; 1: equal gains assumed).
     Raises ValueError (naming the reason) when no channel of a bearing carries weight.
     """
     x = np.asarray(mean_displacement_m, dtype=float)
@@ -122,6 +140,8 @@ def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a) -> St
     res_n = np.full(4, np.nan)
     res_a = np.full(4, np.nan)
     cos_t = np.array([gdir[CHANNEL_AXIS[c]] / gnorm for c in range(4)])
+    rho = np.asarray(orbit_gain_ratio, dtype=float)
+    relative_gain = np.array([1.0 / rho[0], 1.0 / rho[1], 1.0, 1.0])     # g_c / g_y of the channel's plane
     for c in range(4):
         b = CHANNEL_BEARING[c]
         if abs(cos_t[c]) * weights[b] > 1e-3 * max(weights[b], 1e-12):
@@ -129,7 +149,7 @@ def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a) -> St
                                     weights[b] / sid.G_M_S2)
             est = sid.identify(meas, estimate_offset_force=False)
             k_i[c] = est.current_stiffness_n_per_a
-            k_h[b].append(est.displacement_stiffness_n_per_m)
+            k_h[b].append(est.displacement_stiffness_n_per_m * relative_gain[c])      # k_x/g_c -> k_x/g_y
             res_n[c] = est.residual_rms_n
     k_x = np.array([np.mean(k) if k else np.nan for k in k_h])
     if not np.all(np.isfinite(k_x)):
@@ -138,13 +158,27 @@ def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a) -> St
                          'mean currents (seed 001 eq 7 gives only k_x/k_i)')
     for c in range(4):
         if np.isnan(k_i[c]):
-            ratio = sid.ratio_from_horizontal(x[:, c], i[:, c])        # (k_x/g)/k_i, eq 7
-            k_i[c] = k_x[CHANNEL_BEARING[c]] / ratio
+            ratio = sid.ratio_from_horizontal(x[:, c], i[:, c])        # (k_x/g_c)/k_i, eq 7
+            k_i[c] = k_x[CHANNEL_BEARING[c]] / (relative_gain[c] * ratio)
             slope, icpt = np.polyfit(x[:, c], i[:, c], 1)
             res_a[c] = float(np.sqrt(np.mean((i[:, c] - (slope * x[:, c] + icpt)) ** 2)))
     if np.any(k_i <= 0):
         raise ValueError(f'identified k_i {k_i} not positive: check the current and gravity signs')
-    return StiffnessCalibration(k_i, k_x, res_n, res_a, list(offsets_m), x, i)
+    return StiffnessCalibration(k_i, k_x, res_n, res_a, list(offsets_m), x, i, rho.copy())
+
+
+def orbit_gain_ratio(capture: bal.SyncCapture) -> np.ndarray:
+    """ρ_P = g_y/g_x of each plane from a zero-current capture's 1× orbit (module docstring):
+    |Y_P / X_P|, the measured y phasor being −j·ρ times the x one on the forward circle."""
+    if capture.control != 'zero_current':
+        raise ValueError(f'the x/y gain ratio needs a zero-current capture, got a {capture.control!r} one')
+    c = capture.of(1, 'displacement')
+    return np.array([abs(c[2] / c[0]), abs(c[3] / c[1])])
+
+
+def with_orbit_gain_ratio(cal: StiffnessCalibration, profile, ratio) -> StiffnessCalibration:
+    """The same static means refitted with the x/y gain ratio ``ratio`` (:func:`orbit_gain_ratio`)."""
+    return fit_stiffness(profile, cal.offsets_m, cal.mean_displacement_m, cal.mean_current_a, ratio)
 
 
 def calibrate_stiffness(rig, profile, settle_s: float = 0.15, average_s: float = 0.05) -> StiffnessCalibration:
@@ -184,12 +218,14 @@ class ResponseCalibration:
                 'model_um_per_a': [[bal._polar(v * 1e6) for v in row] for row in self.model]}
 
 
-def zero_current_current_response(profile, speed_hz: float, k_i_per_bearing=None) -> np.ndarray:
+def zero_current_current_response(profile, speed_hz: float, k_i_per_bearing=None,
+                                  k_x_per_bearing=None) -> np.ndarray:
     """Model 2×2 map coil-current forward phasors [i_A, i_B] -> sensor forward phasors (sensor gain 1):
-    0 = A·T_s⁻¹·s − T_b·K_i·i (balancing module docstring with U = 0)."""
+    0 = A·T_s⁻¹·s − T_b·K_i·i (balancing module docstring with U = 0); k_x per bearing optional."""
     g = bal.Geometry.from_profile(profile)
     k = np.full(2, g.k_i) if k_i_per_bearing is None else np.asarray(k_i_per_bearing, dtype=float)
-    return g.t_sensor @ np.linalg.solve(bal.zero_current_matrix(g, speed_hz), g.t_bearing @ np.diag(k))
+    a = bal.zero_current_matrix(g, speed_hz, position_stiffness_per_bearing=k_x_per_bearing)
+    return g.t_sensor @ np.linalg.solve(a, g.t_bearing @ np.diag(k))
 
 
 def force_lag(profile, speed_hz: float) -> complex:
@@ -245,7 +281,7 @@ def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: St
     measured = ds @ np.linalg.inv(di)
     k_b = stiffness.current_stiffness_per_bearing
     lag = force_lag(profile, speed_hz)
-    model = lag * zero_current_current_response(stiffness_profile(profile, stiffness), speed_hz, k_b)
+    model = lag * zero_current_current_response(profile, speed_hz, k_b, stiffness.position_stiffness_n_per_m)
     gain = np.array([float(np.real(np.vdot(model[p], measured[p])) / np.vdot(model[p], model[p]).real)
                      for p in range(2)])
     residual = float(np.linalg.norm(measured - np.diag(gain) @ model) / np.linalg.norm(measured))
@@ -254,21 +290,32 @@ def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: St
 
 
 # -------------------------------------------------------------------------------------- ZORC gain
-def loop_model(profile, speed_hz: float, sensor_gain=None):
-    """LoopModel with a sensor gain ĝ per plane: ``profile`` carries the sensor-referred k_x/g of the
-    stiffness calibration, so the loop's plant gets k_x = ĝ·(k_x/g) (the mean of the planes) and its
-    measured signal is ĝ times the sensor displacement."""
+def channel_gains(stiffness: StiffnessCalibration | None, sensor_gain=None) -> np.ndarray:
+    """Sensor gain per radial channel xa, xb, ya, yb: from ĝ per plane (the forward gain) and ρ = g_y/g_x
+    (module docstring); without ĝ the y gain is taken as 1 (a static test cannot see it)."""
+    rho = np.ones(2) if stiffness is None else np.asarray(stiffness.orbit_gain_ratio, dtype=float)
+    forward = np.ones(2) if sensor_gain is None else np.asarray(sensor_gain, dtype=float)
+    g_y = 2.0 * forward * rho / (1.0 + rho) if sensor_gain is not None else np.ones(2)
+    return np.array([g_y[0] / rho[0], g_y[1] / rho[1], g_y[0], g_y[1]])
+
+
+def loop_model(profile, speed_hz: float, sensor_gain=None, stiffness: StiffnessCalibration | None = None):
+    """The calibrated LoopModel (module docstring): k_i per channel and k_x per bearing from ``stiffness``
+    (k_x = g_y·(k_x/g_y)), the gain per channel from ĝ (``sensor_gain``, per plane) and ρ.  Without
+    ``stiffness``, ``profile`` carries the sensor-referred k_x/g and the gains are ĝ per plane."""
     from amb_controller.loop_model import LoopModel
-    if sensor_gain is None:
-        return LoopModel(profile, speed_hz)
-    g = np.asarray(sensor_gain, dtype=float)
-    true_kx = profile.position_stiffness_n_per_m * float(np.mean(g))
-    loop = LoopModel(profile.replace(position_stiffness_n_per_m=true_kx), speed_hz)
-    loop.c_sensor = np.diag([g[0], g[1], g[0], g[1]]) @ loop.c_sensor
-    return loop
+    if stiffness is None:
+        if sensor_gain is None:
+            return LoopModel(profile, speed_hz)
+        g = np.asarray(sensor_gain, dtype=float)
+        return LoopModel(profile, speed_hz, position_stiffness_n_per_m=profile.position_stiffness_n_per_m * g,
+                         sensor_gain=[g[0], g[1], g[0], g[1]])
+    gains = channel_gains(stiffness, sensor_gain)
+    return LoopModel(profile, speed_hz, position_stiffness_n_per_m=gains[2:] * stiffness.position_stiffness_n_per_m,
+                     current_stiffness_n_per_a=stiffness.current_stiffness_n_per_a, sensor_gain=gains)
 
 
-def zorc_gain(profile, speed_hz: float, sensor_gain=None) -> dict:
+def zorc_gain(profile, speed_hz: float, sensor_gain=None, stiffness: StiffnessCalibration | None = None) -> dict:
     """The ZORC gain rule of the module docstring on the calibrated loop: {'gain', 'bound', 'margin'}."""
     from amb_common.node_parameters import SUPPRESSION_PARAMETER_DEFAULTS
     from amb_controller.loop_model import FilterSpec
@@ -276,7 +323,7 @@ def zorc_gain(profile, speed_hz: float, sensor_gain=None) -> dict:
 
     nominal = float(SUPPRESSION_PARAMETER_DEFAULTS['suppression.zorc.gain'])
     spec = FilterSpec('zorc', nominal, speed_hz, profile.control_rate_hz, 0)
-    bound = exact_gain_bound(loop_model(profile, speed_hz, sensor_gain), spec)
+    bound = exact_gain_bound(loop_model(profile, speed_hz, sensor_gain, stiffness), spec)
     if bound <= 0.0:
         raise bal.BalancingRefused(f'no ZORC gain is stable at {speed_hz:g} Hz on the calibrated loop',
                                    'unstable_control')

@@ -9,6 +9,7 @@ import pytest
 
 from amb_balancing import compiled_loop
 from amb_balancing.closed_loop import run_closed_loop
+from amb_balancing.rigs import forward_injection
 from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule, UnbalanceMass
 from amb_common.profiles import load_profile
 from amb_controller.core import ControllerCore
@@ -29,6 +30,8 @@ CASES = {
     'lms': {'suppression.method': 'lms', 'suppression.lms.variant': 'eq17'},
     'zorc+excitation': {'suppression.method': 'zorc', 'excitation.channel': 'xb', 'excitation.amplitude_m': 1e-6,
                         'excitation.frequency_hz': [77.0, 301.0], 'excitation.start_s': 0.05},
+    # the response calibration's captures (amb_balancing.self_calibration): ZORC + a forward x/y injection, 3 plug-ins
+    'zorc+forward_injection': {'suppression.method': 'zorc', 'forward_injection': 1},
 }
 
 
@@ -51,6 +54,8 @@ def build(profile, params, seed=5):
     excitation = {k: v for k, v in params.items() if k.startswith('excitation.')}
     if excitation:
         core.error_plugins.extend(build_excitation(profile, excitation, record=True)[0])
+    if params.get('forward_injection'):
+        core.error_plugins.extend(forward_injection(profile, 240.0, params['forward_injection'], 1e-6))
     return plant, core
 
 
@@ -67,6 +72,8 @@ def run_both(profile, params, decimate=1, chunks=(3000,)):
 def test_compiled_loop_is_bit_identical_to_the_per_step_path(profile, case):
     (p_plant, p_core, p_recs), (c_plant, c_core, c_recs) = run_both(profile, CASES[case], chunks=(1700, 1300))
     assert compiled_loop.unsupported(c_core) == ''
+    if 'forward_injection' in CASES[case]:
+        assert len(c_core.error_plugins) == 3
     for p_rec, c_rec in zip(p_recs, c_recs):
         for field in FIELDS:
             assert np.array_equal(getattr(p_rec, field), getattr(c_rec, field)), field
@@ -84,7 +91,7 @@ def test_compiled_loop_is_bit_identical_to_the_per_step_path(profile, case):
         inner_c = getattr(c_plugin, 'plugin', c_plugin)
         for a, b in zip(inner_p.compiled_pack()[1:], inner_c.compiled_pack()[1:]):
             assert np.array_equal(a, b)
-        if hasattr(inner_p, 'recorded'):
+        if hasattr(inner_p, 'recorded') and inner_p.record:
             for a, b in zip(inner_p.recorded(), inner_c.recorded()):
                 assert len(a) > 0 and np.array_equal(a, b)
     # the plug-in really acted (its correction reached the command)

@@ -21,6 +21,11 @@ State s = [x, y, α, β, ẋ, ẏ, α̇, β̇, i_xa, i_xb, i_ya, i_yb, z, ż, i_
 Input w = [i_cmd (5: xa, xb, ya, yb, z), Q_ext (5: Q_x, Q_y, Q_α, Q_β, F_z)] (10).
 Outputs: true sensor-plane displacements [x_sA, x_sB, y_sA, y_sB, z] = C_s·s.
 
+Per-bearing and per-channel stiffness (optional, e.g. a loop model calibrated on the rig): k_x given per
+bearing [A, B] and k_i per channel [xa, xb, ya, yb] replace the scalars by K_x = diag(k_xA, k_xB, k_xA, k_xB)
+and K_i = diag(k_i,xa, ...), i.e. T_bᵀ·K_x·T_b·q + T_bᵀ·K_i·i (the same form as amb_plant.plant_model's
+per-bearing truth); not given, the matrices are the scalar ones above, bit for bit.
+
 Discretisation is exact zero-order hold at the control rate (matrix exponential of the augmented
 system); since G depends on Ω, a discretisation is cached per speed.
 """
@@ -63,9 +68,15 @@ class Discretisation:
 class RotorModel:
     """Continuous and discrete linear model of the rig (see module docstring)."""
 
-    def __init__(self, profile: RigProfile):
+    def __init__(self, profile: RigProfile, position_stiffness_n_per_m=None, current_stiffness_n_per_a=None):
+        """``position_stiffness_n_per_m`` [A, B] and ``current_stiffness_n_per_a`` [xa, xb, ya, yb]: per-bearing
+        and per-channel values instead of the profile's scalars (module docstring); None: the profile's."""
         self.profile = profile
         p = profile
+        self.position_stiffness_per_channel = None if position_stiffness_n_per_m is None else np.array(
+            [position_stiffness_n_per_m[j] for j in (0, 1, 0, 1)], dtype=float)
+        self.current_stiffness_per_channel = None if current_stiffness_n_per_a is None else np.array(
+            current_stiffness_n_per_a, dtype=float).reshape(4)
         self.z_bearing = (-p.bearing_a_m, p.bearing_b_m)
         self.z_sensor = (-p.sensor_a_m, p.sensor_b_m)
         self.z_correction = (-p.correction_plane_a_m, p.correction_plane_b_m)
@@ -101,9 +112,11 @@ class RotorModel:
         a = np.zeros((N_STATES, N_STATES))
         b = np.zeros((N_STATES, N_INPUTS))
         a[RADIAL_Q, RADIAL_V] = np.eye(4)
-        a[RADIAL_V, RADIAL_Q] = m_inv @ (p.position_stiffness_n_per_m * tb.T @ tb)
+        kx, ki = self.position_stiffness_per_channel, self.current_stiffness_per_channel
+        a[RADIAL_V, RADIAL_Q] = m_inv @ (p.position_stiffness_n_per_m * tb.T @ tb if kx is None
+                                         else tb.T @ np.diag(kx) @ tb)
         a[RADIAL_V, RADIAL_V] = -m_inv @ self.gyroscopic_matrix(speed_rad_s)
-        a[RADIAL_V, RADIAL_I] = m_inv @ (p.current_stiffness_n_per_a * tb.T)
+        a[RADIAL_V, RADIAL_I] = m_inv @ (p.current_stiffness_n_per_a * tb.T if ki is None else tb.T @ np.diag(ki))
         a[RADIAL_I, RADIAL_I] = -omega_amp * np.eye(4)
         b[RADIAL_I, 0:4] = omega_amp * np.eye(4)
         b[RADIAL_V, 5:9] = m_inv

@@ -168,17 +168,23 @@ def filter_response(num: np.ndarray, den: np.ndarray, z: np.ndarray) -> np.ndarr
 class LoopModel:
     """The loop of one profile at one speed (module docstring): frequency responses, exact closed loop."""
 
-    def __init__(self, profile: RigProfile, speed_hz: float):
+    def __init__(self, profile: RigProfile, speed_hz: float, position_stiffness_n_per_m=None,
+                 current_stiffness_n_per_a=None, sensor_gain=None):
+        """The profile's loop; optionally with k_x per bearing [A, B], k_i per channel [xa, xb, ya, yb]
+        (amb_common.rotor_model) and a sensor gain per radial channel (the measured signal is g times the
+        sensor displacement), e.g. the values a calibration identified on the rig."""
         self.profile = profile
         self.speed_hz = speed_hz
         self.period_s = profile.control_period_s
-        model = RotorModel(profile)
+        model = RotorModel(profile, position_stiffness_n_per_m, current_stiffness_n_per_a)
         disc = model.discretise(2.0 * math.pi * speed_hz)
         idx = RADIAL_STATES
         self.ad = disc.ad[np.ix_(idx, idx)]
         self.bd = disc.bd[np.ix_(idx, range(4))]
         self.bf = disc.bd[np.ix_(idx, RADIAL_FORCE_INPUTS)]
         self.c_sensor = model.sensor_output[:4][:, idx]
+        if sensor_gain is not None:
+            self.c_sensor = np.asarray(sensor_gain, dtype=float).reshape(4)[:, None] * self.c_sensor
         self.c_current = np.zeros((4, 12))
         self.c_current[:, 8:12] = np.eye(4)
         self.ad_axial = disc.ad[np.ix_(AXIAL_STATES, AXIAL_STATES)]
