@@ -220,7 +220,8 @@ def _with_orbit_gain_ratio(profile, capture, report):
     the y gain taken as 1)."""
     from amb_balancing import self_calibration as sc
 
-    stiffness = sc.with_orbit_gain_ratio(report['stiffness_object'], profile, sc.orbit_gain_ratio(capture))
+    stiffness = sc.refit_stiffness(report['stiffness_object'], profile,
+                                   sc.relative_gains(sc.orbit_gain_ratio(capture)))
     report['stiffness_object'] = stiffness
     report['stiffness'] = stiffness.as_dict()
     return sc.stiffness_profile(profile, stiffness), (lambda f: sc.loop_model(profile, f, stiffness=stiffness))
@@ -236,16 +237,16 @@ def _measure_response(rig, profile, speed_hz, method, base, revolutions, report,
     stiffness = report['stiffness_object']
     resp = sc.calibrate_response(rig, profile, speed_hz, method, stiffness, base, revolutions)
     report[key] = resp.as_dict()
-    ident_profile = sc.stiffness_profile(profile, stiffness)
+    report['stiffness' if key == 'response' else f'stiffness_{key}'] = resp.stiffness.as_dict()
+    ident_profile = sc.stiffness_profile(profile, resp.stiffness)
     rows = bal.measured_zero_current_rows(ident_profile, resp.measured, resp.current_stiffness_per_bearing)
     if zorc_rule is not None:
-        final = sc.zorc_gain(ident_profile, speed_hz, resp.sensor_gain, stiffness)
+        final = sc.zorc_gain(ident_profile, speed_hz, stiffness=resp.stiffness)
         recapture = final['gain'] < zorc_rule['gain'] * (1.0 - 1e-6)
         report['zorc'] = dict(final, loop='stiffness- and response-calibrated (sensor gain ĝ)', recaptured=recapture)
         if recapture:
             rig.zero_current_gain = final['gain']
-    gain = resp.sensor_gain
-    return rows, (lambda f: sc.loop_model(profile, f, gain, stiffness))
+    return rows, (lambda f: sc.loop_model(profile, f, stiffness=resp.stiffness))
 
 
 @dataclass

@@ -14,6 +14,11 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   declared), which gives k_i and the *sensor-referred* k_x/g; an unloaded channel gives the ratio
   (k_x/g)/k_i (eq 7) and with the loaded channel's k_x/g its k_i.  g itself stays invisible: a static test
   measures positions only through the sensor.
+* Sensor gains per channel: the PID holds the *measured* offset o on every channel, so the rotor sits at
+  o/g_c at each sensor, and a bearing's displacement is the rigid rotor's between the sensor planes,
+  x_b = T_b·T_s⁻¹·(o/g) per axis (with g_A ≠ g_B the rotor tilts: bearings and sensors are 40 mm apart on
+  the thesis rigs).  The fit uses these bearing displacements; with gains known only relatively its k_x is
+  in the units of the gains given (k_x/g_y for gains relative to the plane's y sensor).
 * The x/y gain ratio of a plane, ρ = g_y/g_x, is what a static test cannot give and eq 7 needs: an
   unloaded channel's line gives (k_x/g_c)/k_i,c, the loaded one k_x/g_loaded, so its k_i is
   (k_x/g_loaded)·(g_loaded/g_c)/ratio.  The zero-current capture measures it: with no 1× bearing current
@@ -39,13 +44,16 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   rig separates E from the sensor's own phase, and the profile's declared values give it (:func:`force_lag`).
   The sensor gain per plane is reported as the least-squares ĝ of M ≈ diag(ĝ)·E·M_model(k_i, k_x/g) and
   used where a parametric loop model is still needed (the PID slow-roll rows of the runout compensation
-  and the ZORC gain).  ĝ is the plane's forward gain (g_x + g_y)/2, so with ρ: g_y = 2ĝρ/(1 + ρ), g_x = g_y/ρ.
+  and the ZORC gain).  ĝ is the plane's forward gain (g_x + g_y)/2, so with ρ: g_y = 2ĝρ/(1 + ρ), g_x = g_y/ρ;
+  the static means are then refitted with these absolute gains (true k_x, exact bearing displacements) and
+  ĝ fitted again on that model (:data:`GAIN_PASSES` passes; the dependence is weak, two suffice).
 
 The calibrated loop (:func:`loop_model`): the PID slow-roll rows need the PID loop at the slow-roll
 speed, where the runout map −S0 and the unbalance map depend on each channel's loop gain g_c·k_i,c and on
-each bearing's k_x.  The loop model therefore carries k_i per channel, k_x per bearing (g_y·(k_x/g_y))
-and the gain per channel (amb_controller.loop_model.LoopModel), never their means: the means left 3–6 %
-in the identification when the bearings differ by ±10 % (issue #13's campaign).
+each bearing's k_x.  The loop model (amb_controller.loop_model.LoopModel) therefore carries k_i per
+channel, k_x per bearing and the gain per channel of the last stiffness fit (relative gains for
+``stiffness``, absolute ones for ``response``), never their means: the means left 3–6 % in the
+identification when the bearings differ by ±10 % (issue #13's campaign, notes/calib.md).
 
 ZORC gain rule (both calibrations)
 ----------------------------------
@@ -77,6 +85,7 @@ INJECTION_CURRENT_FRACTION = 0.1     # injected 1× current: this fraction of th
 INJECTION_CLEARANCE_FRACTION = 0.05  # and a 1× displacement ≤ this fraction of the clearance (nominal model)
 CHANNEL_AXIS = (0, 0, 1, 1)      # xa, xb, ya, yb -> gravity_direction component x / y
 CHANNEL_BEARING = (0, 1, 0, 1)
+GAIN_PASSES = 2                  # response: ĝ -> absolute gains -> refit the static means -> ĝ again
 
 
 # ----------------------------------------------------------------------------------------- stiffness
@@ -85,13 +94,18 @@ class StiffnessCalibration:
     """k_i per channel and sensor-referred k_x per bearing from mean currents at static offsets (seed 001)."""
 
     current_stiffness_n_per_a: np.ndarray        # xa, xb, ya, yb [N/A]
-    position_stiffness_n_per_m: np.ndarray       # bearing A, B: k_x / g_y (the plane's y sensor gain) [N/m]
+    position_stiffness_n_per_m: np.ndarray       # bearing A, B: k_x in the units of ``sensor_gain`` [N/m]
     residual_rms_n: np.ndarray                   # per loaded channel: rms of the fitted force balance [N]
     residual_rms_a: np.ndarray                   # per unloaded channel: rms of the eq 7 line fit [A]
     offsets_m: list
     mean_displacement_m: np.ndarray              # points × 4
     mean_current_a: np.ndarray                   # points × 4
-    orbit_gain_ratio: np.ndarray = field(default_factory=lambda: np.ones(2))   # ρ = g_y/g_x per plane
+    sensor_gain: np.ndarray = field(default_factory=lambda: np.ones(4))   # the gains the fit assumed, xa..yb
+
+    @property
+    def orbit_gain_ratio(self) -> np.ndarray:
+        """ρ = g_y/g_x per plane of the gains the fit assumed."""
+        return self.sensor_gain[2:] / self.sensor_gain[:2]
 
     @property
     def current_stiffness_per_bearing(self) -> np.ndarray:
@@ -105,7 +119,8 @@ class StiffnessCalibration:
                 'residual_rms_n': dict(zip(('xa', 'xb', 'ya', 'yb'), self.residual_rms_n)),
                 'residual_rms_a': dict(zip(('xa', 'xb', 'ya', 'yb'), self.residual_rms_a)),
                 'offsets_um': [o * 1e6 for o in self.offsets_m], 'points': len(self.offsets_m),
-                'orbit_gain_ratio': dict(zip('AB', self.orbit_gain_ratio))}
+                'orbit_gain_ratio': dict(zip('AB', self.orbit_gain_ratio)),
+                'sensor_gain': dict(zip(('xa', 'xb', 'ya', 'yb'), self.sensor_gain))}
 
 
 def static_offsets(profile, fraction: float = OFFSET_FRACTION) -> list[float]:
@@ -122,16 +137,23 @@ def bearing_weights_n(profile) -> np.ndarray:
 
 
 def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a,
-                  orbit_gain_ratio=(1.0, 1.0)) -> StiffnessCalibration:
+                  sensor_gain=(1.0, 1.0, 1.0, 1.0)) -> StiffnessCalibration:
     """Seed 001 eq 6/7/10 per channel on the static means (rows = offset points, columns xa, xb, ya, yb).
 
-    Free parameters: per loaded channel k_i and k_x/g_c (f_0 = 0 declared: the sensor has no zero offset
-    and the bias currents are symmetric); per unloaded channel k_i (its bearing's k_x, read through its own
-    sensor: ``orbit_gain_ratio`` ρ = g_y/g_x per plane, module docstring; 1: equal gains assumed).
+    Free parameters: per loaded channel k_i and k_x (f_0 = 0 declared: the sensor has no zero offset and the
+    bias currents are symmetric); per unloaded channel k_i (its bearing's k_x).  Declared: the sensor gain
+    of each channel (``sensor_gain``, absolute or relative, module docstring; the bearing displacements are
+    the rigid rotor's through both sensor planes) — 1: equal gains assumed.
     Raises ValueError (naming the reason) when no channel of a bearing carries weight.
     """
-    x = np.asarray(mean_displacement_m, dtype=float)
+    gains = np.asarray(sensor_gain, dtype=float).reshape(4)
     i = np.asarray(mean_current_a, dtype=float)
+    measured = np.asarray(mean_displacement_m, dtype=float)
+    geom = bal.Geometry.from_profile(profile)
+    to_bearing = np.array([[1.0, z] for z in geom.z_bearing]) @ np.linalg.inv(geom.t_sensor)
+    x = np.empty_like(measured[:, :4])
+    for axis in (slice(0, 2), slice(2, 4)):        # x channels (xa, xb), then y (ya, yb)
+        x[:, axis] = (measured[:, axis] / gains[axis]) @ to_bearing.T
     gdir = np.asarray(profile.gravity_direction, dtype=float)
     gnorm = float(np.linalg.norm(gdir)) or 1.0
     weights = bearing_weights_n(profile) if profile.gravity_m_s2 > 0 else np.zeros(2)
@@ -140,8 +162,6 @@ def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a,
     res_n = np.full(4, np.nan)
     res_a = np.full(4, np.nan)
     cos_t = np.array([gdir[CHANNEL_AXIS[c]] / gnorm for c in range(4)])
-    rho = np.asarray(orbit_gain_ratio, dtype=float)
-    relative_gain = np.array([1.0 / rho[0], 1.0 / rho[1], 1.0, 1.0])     # g_c / g_y of the channel's plane
     for c in range(4):
         b = CHANNEL_BEARING[c]
         if abs(cos_t[c]) * weights[b] > 1e-3 * max(weights[b], 1e-12):
@@ -149,7 +169,7 @@ def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a,
                                     weights[b] / sid.G_M_S2)
             est = sid.identify(meas, estimate_offset_force=False)
             k_i[c] = est.current_stiffness_n_per_a
-            k_h[b].append(est.displacement_stiffness_n_per_m * relative_gain[c])      # k_x/g_c -> k_x/g_y
+            k_h[b].append(est.displacement_stiffness_n_per_m)
             res_n[c] = est.residual_rms_n
     k_x = np.array([np.mean(k) if k else np.nan for k in k_h])
     if not np.all(np.isfinite(k_x)):
@@ -158,13 +178,13 @@ def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a,
                          'mean currents (seed 001 eq 7 gives only k_x/k_i)')
     for c in range(4):
         if np.isnan(k_i[c]):
-            ratio = sid.ratio_from_horizontal(x[:, c], i[:, c])        # (k_x/g_c)/k_i, eq 7
-            k_i[c] = k_x[CHANNEL_BEARING[c]] / (relative_gain[c] * ratio)
+            ratio = sid.ratio_from_horizontal(x[:, c], i[:, c])        # k_x/k_i, eq 7
+            k_i[c] = k_x[CHANNEL_BEARING[c]] / ratio
             slope, icpt = np.polyfit(x[:, c], i[:, c], 1)
             res_a[c] = float(np.sqrt(np.mean((i[:, c] - (slope * x[:, c] + icpt)) ** 2)))
     if np.any(k_i <= 0):
         raise ValueError(f'identified k_i {k_i} not positive: check the current and gravity signs')
-    return StiffnessCalibration(k_i, k_x, res_n, res_a, list(offsets_m), x, i, rho.copy())
+    return StiffnessCalibration(k_i, k_x, res_n, res_a, list(offsets_m), measured, i, gains.copy())
 
 
 def orbit_gain_ratio(capture: bal.SyncCapture) -> np.ndarray:
@@ -176,9 +196,9 @@ def orbit_gain_ratio(capture: bal.SyncCapture) -> np.ndarray:
     return np.array([abs(c[2] / c[0]), abs(c[3] / c[1])])
 
 
-def with_orbit_gain_ratio(cal: StiffnessCalibration, profile, ratio) -> StiffnessCalibration:
-    """The same static means refitted with the x/y gain ratio ``ratio`` (:func:`orbit_gain_ratio`)."""
-    return fit_stiffness(profile, cal.offsets_m, cal.mean_displacement_m, cal.mean_current_a, ratio)
+def refit_stiffness(cal: StiffnessCalibration, profile, sensor_gain) -> StiffnessCalibration:
+    """The same static means refitted with the channel gains ``sensor_gain`` (:func:`channel_gains`)."""
+    return fit_stiffness(profile, cal.offsets_m, cal.mean_displacement_m, cal.mean_current_a, sensor_gain)
 
 
 def calibrate_stiffness(rig, profile, settle_s: float = 0.15, average_s: float = 0.05) -> StiffnessCalibration:
@@ -210,6 +230,7 @@ class ResponseCalibration:
     current_stiffness_per_bearing: np.ndarray   # k_i·E(Ω) per bearing: the force per coil-current phasor
     injected_current_a: float
     captures: list = field(default_factory=list)
+    stiffness: StiffnessCalibration | None = None   # the static means refitted with the absolute channel gains
 
     def as_dict(self) -> dict:
         return {'speed_hz': self.speed_hz, 'sensor_gain': dict(zip('AB', self.sensor_gain)),
@@ -279,40 +300,50 @@ def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: St
         raise bal.BalancingRefused(f'the injections at {speed_hz:g} Hz did not move the coil currents '
                                    f'independently (condition {np.linalg.cond(di):.3g})', 'calibration')
     measured = ds @ np.linalg.inv(di)
-    k_b = stiffness.current_stiffness_per_bearing
     lag = force_lag(profile, speed_hz)
-    model = lag * zero_current_current_response(profile, speed_hz, k_b, stiffness.position_stiffness_n_per_m)
-    gain = np.array([float(np.real(np.vdot(model[p], measured[p])) / np.vdot(model[p], model[p]).real)
-                     for p in range(2)])
+    rho = stiffness.orbit_gain_ratio
+    for _ in range(GAIN_PASSES):       # ĝ on the model of the last fit, then the static means with those gains
+        model = lag * zero_current_current_response(profile, speed_hz, stiffness.current_stiffness_per_bearing,
+                                                    stiffness.position_stiffness_n_per_m)
+        gain = np.array([float(np.real(np.vdot(model[p], measured[p])) / np.vdot(model[p], model[p]).real)
+                         for p in range(2)])
+        stiffness = refit_stiffness(stiffness, profile, channel_gains(rho, gain))
     residual = float(np.linalg.norm(measured - np.diag(gain) @ model) / np.linalg.norm(measured))
-    return ResponseCalibration(speed_hz, measured, model, gain, residual, k_b * lag,
-                               float(np.max(np.abs(di))), caps)
+    return ResponseCalibration(speed_hz, measured, model, gain, residual,
+                               stiffness.current_stiffness_per_bearing * lag, float(np.max(np.abs(di))), caps,
+                               stiffness)
 
 
 # -------------------------------------------------------------------------------------- ZORC gain
-def channel_gains(stiffness: StiffnessCalibration | None, sensor_gain=None) -> np.ndarray:
-    """Sensor gain per radial channel xa, xb, ya, yb: from ĝ per plane (the forward gain) and ρ = g_y/g_x
-    (module docstring); without ĝ the y gain is taken as 1 (a static test cannot see it)."""
-    rho = np.ones(2) if stiffness is None else np.asarray(stiffness.orbit_gain_ratio, dtype=float)
-    forward = np.ones(2) if sensor_gain is None else np.asarray(sensor_gain, dtype=float)
-    g_y = 2.0 * forward * rho / (1.0 + rho) if sensor_gain is not None else np.ones(2)
-    return np.array([g_y[0] / rho[0], g_y[1] / rho[1], g_y[0], g_y[1]])
+def relative_gains(rho) -> np.ndarray:
+    """Channel gains xa, xb, ya, yb relative to each plane's y sensor, from ρ = g_y/g_x per plane."""
+    rho = np.asarray(rho, dtype=float)
+    return np.array([1.0 / rho[0], 1.0 / rho[1], 1.0, 1.0])
+
+
+def channel_gains(rho, forward_gain) -> np.ndarray:
+    """Absolute channel gains xa, xb, ya, yb from ρ = g_y/g_x and ĝ = (g_x + g_y)/2 per plane (module
+    docstring): g_y = 2ĝρ/(1 + ρ), g_x = g_y/ρ."""
+    rho, forward = np.asarray(rho, dtype=float), np.asarray(forward_gain, dtype=float)
+    return 2.0 * np.concatenate([forward, forward * rho]) / np.concatenate([1.0 + rho, 1.0 + rho])
 
 
 def loop_model(profile, speed_hz: float, sensor_gain=None, stiffness: StiffnessCalibration | None = None):
-    """The calibrated LoopModel (module docstring): k_i per channel and k_x per bearing from ``stiffness``
-    (k_x = g_y·(k_x/g_y)), the gain per channel from ĝ (``sensor_gain``, per plane) and ρ.  Without
-    ``stiffness``, ``profile`` carries the sensor-referred k_x/g and the gains are ĝ per plane."""
+    """The calibrated LoopModel (module docstring): with ``stiffness`` its k_i per channel, k_x per bearing
+    and the channel gains its fit assumed; without, ``profile`` carries the sensor-referred k_x/g and
+    ``sensor_gain`` (per plane, optional) the gains."""
     from amb_controller.loop_model import LoopModel
-    if stiffness is None:
-        if sensor_gain is None:
-            return LoopModel(profile, speed_hz)
-        g = np.asarray(sensor_gain, dtype=float)
-        return LoopModel(profile, speed_hz, position_stiffness_n_per_m=profile.position_stiffness_n_per_m * g,
-                         sensor_gain=[g[0], g[1], g[0], g[1]])
-    gains = channel_gains(stiffness, sensor_gain)
-    return LoopModel(profile, speed_hz, position_stiffness_n_per_m=gains[2:] * stiffness.position_stiffness_n_per_m,
-                     current_stiffness_n_per_a=stiffness.current_stiffness_n_per_a, sensor_gain=gains)
+    if stiffness is not None:
+        if sensor_gain is not None:
+            raise ValueError('loop_model: the gains come from the stiffness fit; give one of the two')
+        return LoopModel(profile, speed_hz, position_stiffness_n_per_m=stiffness.position_stiffness_n_per_m,
+                         current_stiffness_n_per_a=stiffness.current_stiffness_n_per_a,
+                         sensor_gain=stiffness.sensor_gain)
+    if sensor_gain is None:
+        return LoopModel(profile, speed_hz)
+    g = np.asarray(sensor_gain, dtype=float)
+    return LoopModel(profile, speed_hz, position_stiffness_n_per_m=profile.position_stiffness_n_per_m * g,
+                     sensor_gain=[g[0], g[1], g[0], g[1]])
 
 
 def zorc_gain(profile, speed_hz: float, sensor_gain=None, stiffness: StiffnessCalibration | None = None) -> dict:

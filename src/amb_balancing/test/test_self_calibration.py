@@ -183,3 +183,119 @@ def test_the_measured_response_is_the_rigid_model_with_the_sampled_current_lag()
     assert np.max(np.abs(np.abs(ratio) - 1.0)) < 0.005 and np.max(np.abs(np.degrees(np.angle(ratio)))) < 0.2
     assert resp.residual < 0.02
     np.testing.assert_allclose(resp.sensor_gain, 1.0, atol=0.005)
+
+
+# ------------------------------------------------------- per-bearing, per-channel truth (issue #13's campaign miss)
+def _static_data_with_gains(profile, k_i, k_x, gains, offsets):
+    """Static means as measured through per-channel sensor gains: the PID holds the *measured* offset o, so the
+    rotor sits at o/g_c at each sensor, the bearings where the rigid rotor through both sensor planes puts them,
+    and 0 = k_x·x_b + k_i,c·i + W_b·cos θ per channel."""
+    w = sc.bearing_weights_n(profile)
+    cos_t = [profile.gravity_direction[a] / np.linalg.norm(profile.gravity_direction) for a in sc.CHANNEL_AXIS]
+    geom = bal.Geometry.from_profile(profile)
+    z_b, z_s = np.array(geom.z_bearing), np.array(geom.z_sensor)
+    x = np.array([[o] * 4 for o in offsets])
+    i = np.empty_like(x)
+    for row, o in enumerate(offsets):
+        for axis in ((0, 1), (2, 3)):
+            true = np.array([o / gains[c] for c in axis])
+            slope = (true[1] - true[0]) / (z_s[1] - z_s[0])
+            for c, zb in zip(axis, z_b):
+                x_b = true[0] + slope * (zb - z_s[0])
+                i[row, c] = -(k_x[sc.CHANNEL_BEARING[c]] * x_b + w[sc.CHANNEL_BEARING[c]] * cos_t[c]) / k_i[c]
+    return x, i
+
+
+def test_the_x_channels_k_i_needs_the_channel_gains():
+    """Eq 7 gives an unloaded channel only (k_x/g_x)/k_i, and unequal plane gains tilt the rotor between the
+    sensors: with the channel gains every k_i and k_x is exact; assuming equal gains puts g_x/g_y (and the
+    tilt) into the x channels' k_i."""
+    k_i, k_x = np.array([73.7, 60.3, 73.7, 60.3]), np.array([2.1e5, 2.6e5])
+    gains = np.array([0.96, 1.03, 1.04, 0.98])
+    offsets = sc.static_offsets(PROFILE)
+    data = _static_data_with_gains(PROFILE, k_i, k_x, gains, offsets)
+    cal = sc.fit_stiffness(PROFILE, offsets, *data, sensor_gain=gains)
+    np.testing.assert_allclose(cal.current_stiffness_n_per_a, k_i, rtol=1e-9)
+    np.testing.assert_allclose(cal.position_stiffness_n_per_m, k_x, rtol=1e-9)
+    np.testing.assert_allclose(cal.orbit_gain_ratio, gains[2:] / gains[:2], rtol=1e-12)
+    equal = sc.fit_stiffness(PROFILE, offsets, *data)
+    assert np.max(np.abs(equal.current_stiffness_n_per_a[:2] / k_i[:2] - 1.0)) > 0.05
+    # the absolute gains from ĝ = (g_x + g_y)/2 and ρ; the calibrated loop then carries the per-channel truth
+    np.testing.assert_allclose(sc.channel_gains(gains[2:] / gains[:2], 0.5 * (gains[:2] + gains[2:])), gains,
+                               rtol=1e-12)
+    loop = sc.loop_model(PROFILE, 30.0, stiffness=cal)
+    exact = LoopModel(PROFILE, 30.0, position_stiffness_n_per_m=k_x, current_stiffness_n_per_a=k_i, sensor_gain=gains)
+    np.testing.assert_allclose(loop.ad, exact.ad, rtol=1e-12, atol=1e-15)
+    np.testing.assert_allclose(loop.c_sensor, exact.c_sensor, rtol=1e-12)
+
+
+def test_per_channel_loop_model_defaults_to_the_scalar_one_bit_for_bit():
+    """LoopModel/RotorModel with no per-bearing values are the profile's, unchanged; with them the plant is the
+    simulator's per-bearing truth (amb_plant.plant_model), so the loop is the simulated rig's own."""
+    from amb_balancing.rig_calibration import true_loop
+
+    plain, again = LoopModel(PROFILE, 250.0), LoopModel(PROFILE, 250.0, None, None, None)
+    assert np.array_equal(plain.ad, again.ad) and np.array_equal(plain.c_sensor, again.c_sensor)
+    k_x, k_i, g = [2.1e5, 2.6e5], [73.7, 60.3, 71.0, 62.0], [0.96, 1.03, 1.04, 0.98]
+    ours = LoopModel(PROFILE, 250.0, position_stiffness_n_per_m=k_x, current_stiffness_n_per_a=k_i, sensor_gain=g)
+    rig = true_loop(PROFILE, {'truth.position_stiffness_n_per_m': k_x, 'truth.current_stiffness_n_per_a': k_i,
+                              'truth.sensor_gain': g + [1.0]}, 250.0)
+    f = [30.0, 85.0, 250.0]
+    np.testing.assert_allclose(ours.responses(f)['S0'], rig.responses(f)['S0'], rtol=1e-9, atol=1e-12)
+
+
+def test_orbit_gain_ratio_from_the_zero_current_orbit():
+    """The 1× orbit of a zero-current capture is a forward circle: |Y/X| is g_y/g_x of each plane."""
+    gains = [0.96, 1.03, 1.04, 0.98, 1.0]
+    masses = [UnbalanceMass(p, m, math.radians(a), R) for p, m, a in MASSES]
+    runout = [RunoutHarmonic('A', 1, 0.5e-6, 0.7), RunoutHarmonic('B', 1, 0.5e-6, -2.0)]
+    rig = rigs.InProcessRig(PROFILE, masses, runout, settle_s=0.15,
+                            plant_parameters={'truth.sensor_gain': gains,
+                                              'truth.position_stiffness_n_per_m': [2.1e5, 2.6e5]})
+    rho = sc.orbit_gain_ratio(rig.capture(250.0, 'zorc', 10))
+    np.testing.assert_allclose(rho, [1.04 / 0.96, 0.98 / 1.03], rtol=2e-3)
+    with pytest.raises(ValueError, match='zero-current'):
+        sc.orbit_gain_ratio(rig.capture(30.0, 'pid', 3))
+
+
+def _old_calibrated_loop(profile, speed_hz, sensor_gain=None, stiffness=None):
+    """The calibrated loop before issue #13's fix: the stiffness profile's mean k_i and k_x, ĝ per plane."""
+    ident = sc.stiffness_profile(profile, stiffness) if stiffness is not None else profile
+    loop = LoopModel(ident, speed_hz) if sensor_gain is None else LoopModel(
+        ident.replace(position_stiffness_n_per_m=ident.position_stiffness_n_per_m * float(np.mean(sensor_gain))),
+        speed_hz)
+    if sensor_gain is not None:
+        g = np.asarray(sensor_gain, dtype=float)
+        loop.c_sensor = np.diag([g[0], g[1], g[0], g[1]]) @ loop.c_sensor
+    return loop
+
+
+def test_unequal_bearings_and_channels_the_old_mean_model_misses_and_the_per_channel_one_meets_2_percent(
+        monkeypatch):
+    """k_i +10 % on A and −10 % on B, k_x −8 % / +8 %, sensor gains 0.96/1.03/1.04/0.98, runout and slow-roll
+    compensation: the means of the old calibrated model (and equal x/y gains in eq 7) leave > 2 %; per
+    bearing and per channel, on the very same captures, ≤ 2 % and ≤ 2°."""
+    masses = [UnbalanceMass(p, m, math.radians(a), R) for p, m, a in MASSES]
+    truth = bal.Unbalance.from_masses(masses)
+    pp = {'truth.current_stiffness_n_per_a': ['+10%', '-10%'], 'truth.position_stiffness_n_per_m': ['-8%', '+8%'],
+          'truth.sensor_gain': [0.96, 1.03, 1.04, 0.98, 1.0], 'imperfections.sensor.noise_rms_m': 0.2e-6}
+    runout = [RunoutHarmonic('A', 1, 0.5e-6, 0.7), RunoutHarmonic('B', 1, 0.5e-6, -2.0),
+              RunoutHarmonic('A', 3, 3e-6, 0.3), RunoutHarmonic('B', 3, 3e-6, 1.1)]
+
+    def run():
+        rig = rigs.InProcessRig(PROFILE, masses, runout, seed=3, settle_s=0.15, plant_parameters=pp)
+        res = procedure.balance_without_trial_weights(rig, PROFILE, 250.0, 'zorc', compensation='slow_roll',
+                                                      revolutions=20, calibration='response')
+        return worst(bal.compare(res.identified, truth)), res
+
+    new, res = run()
+    with monkeypatch.context() as m:
+        m.setattr(sc, 'orbit_gain_ratio', lambda capture: np.ones(2))
+        m.setattr(sc, 'loop_model', _old_calibrated_loop)
+        old, _ = run()
+    print(f'old (means, equal x/y gains) {old}, new (per bearing, per channel) {new}')
+    assert old[0] > 0.02
+    assert new[0] <= 0.02 and new[1] <= 2.0
+    k_i = res.calibration_report['stiffness']['current_stiffness_n_per_a']
+    np.testing.assert_allclose(list(k_i.values()), PROFILE.current_stiffness_n_per_a * np.array([1.1, 0.9, 1.1, 0.9]),
+                               rtol=0.015)
