@@ -48,7 +48,7 @@ from amb_controller.core import ControllerCore
 from amb_controller.registry import own_parameters as _own_parameters, plugin_registry as _plugin_registry
 from amb_controller.speed_estimation import SpeedHold
 
-GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw').split(','))   # experiment toggle
+GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw,events').split(','))   # experiment toggle
 ANGLE_CDR, DISPLACEMENT_CDR, COMMAND_CDR = layout_of(RotorAngle), layout_of(Displacement), layout_of(CurrentCommand)
 
 

@@ -67,7 +67,7 @@ EVENT_KINDS = {'touchdown': PlantEvent.TOUCHDOWN, 'liftoff': PlantEvent.LIFTOFF,
                'mass_changed': PlantEvent.MASS_CHANGED, 'diverged': PlantEvent.DIVERGED,
                'adc_clip': PlantEvent.ADC_CLIP, 'adc_clip_end': PlantEvent.ADC_CLIP_END}
 WARNING_EVENTS = ('touchdown', 'saturation', 'adc_clip', 'diverged')
-GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw').split(','))   # experiment toggle
+GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw,events').split(','))   # experiment toggle
 ANGLE_CDR, DISPLACEMENT_CDR = layout_of(RotorAngle), layout_of(Displacement)
 CURRENTS_CDR, COMMAND_CDR = layout_of(CoilCurrents), layout_of(CurrentCommand)
 
