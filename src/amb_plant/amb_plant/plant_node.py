@@ -12,8 +12,10 @@ Transport: the step topics go out as CDR bytes (amb_common.step_cdr; the same by
 every reader sees the same messages), ``amb/rotor_angle`` and ``amb/displacement`` first (what the controller
 waits for), then ``amb/coil_currents`` / ``amb/true_displacement`` while the controller computes; the command
 is taken as bytes too.  ``AMB_GRAPH_VARIANT`` (environment; bench/bench_lockstep.py ``--variants``) switches
-the measured alternatives: ``''`` rclpy message objects, ``raw`` (default), ``overlap`` (a step's statistics
-and events recorded while the next is computed), ``events`` (rclpy's EventsExecutor), ``wake``.
+the measured alternatives: ``''`` rclpy message objects and the rcl wait set, ``raw`` (bytes), ``events``
+(rclpy's EventsExecutor instead of the wait set), the default ``raw,events``; ``overlap`` (a step's statistics
+and events recorded while the next is computed) and ``wake`` (the controller sleeps on amb/displacement only)
+measured no better (bench/bench_lockstep.py ``--variants``).
 
 Flow control: with ``recorder_window_steps: W > 0`` the node does not publish step k until every reader
 on ``progress_topics`` (default the recorder's ``amb/recorder_progress``; the harness adds balancing_node's
