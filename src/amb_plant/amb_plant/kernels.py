@@ -585,3 +585,36 @@ def wander_advance(wander_state, period, jitter_decay, jitter_drive, jitter_draw
     wander_state[WANDER_ANGLE] += period * wander_state[WANDER_MID]
     if jittered:
         wander_state[WANDER_JITTER] = jitter_decay * wander_state[WANDER_JITTER] + jitter_drive * jitter_draw
+
+
+@_JIT
+def _impact_rate(u, v, ratio):
+    """u'' of the impact in the contact's own units (simulator._impact_in_units_of_the_contact)."""
+    depth = max(u, 0.0)
+    return -depth ** 1.5 - ratio * depth ** 0.25 * v
+
+
+@_JIT
+def hertz_impact_kernel(ratio, dt):
+    """(restitution, deepest u) of u'' = −u^1.5 − ζ·u^(1/4)·u', u(0) = 0, u'(0) = 1, until the force
+    u^1.5 + ζ·u^(1/4)·u' vanishes; classical Runge–Kutta with step ``dt``, the events interpolated in their step."""
+    u = 0.0
+    v = 1.0
+    deepest = 0.0
+    for _ in range(int(100.0 / dt)):
+        k1u, k1v = v, _impact_rate(u, v, ratio)
+        k2u, k2v = v + 0.5 * dt * k1v, _impact_rate(u + 0.5 * dt * k1u, v + 0.5 * dt * k1v, ratio)
+        k3u, k3v = v + 0.5 * dt * k2v, _impact_rate(u + 0.5 * dt * k2u, v + 0.5 * dt * k2v, ratio)
+        k4u, k4v = v + dt * k3v, _impact_rate(u + dt * k3u, v + dt * k3v, ratio)
+        u1 = u + dt / 6.0 * (k1u + 2.0 * k2u + 2.0 * k3u + k4u)
+        v1 = v + dt / 6.0 * (k1v + 2.0 * k2v + 2.0 * k3v + k4v)
+        if v > 0.0 >= v1:           # deepest: u' = 0, u'' ≈ constant over the step
+            deepest = u + 0.5 * v * v / (v - v1) * dt
+        leave0 = max(u, 0.0) ** 1.25 + ratio * v     # the force over u^(1/4)
+        leave1 = max(u1, 0.0) ** 1.25 + ratio * v1
+        if v1 < 0.0 and leave1 <= 0.0:
+            share = leave0 / (leave0 - leave1)
+            return -(v + share * (v1 - v)), deepest
+        u = u1
+        v = v1
+    return math.nan, deepest

@@ -63,7 +63,6 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from scipy.integrate import solve_ivp
 from scipy.optimize import brentq
 from scipy.special import beta as beta_function
 
@@ -96,16 +95,9 @@ GUARD_REASONS = {kernels.GUARD_NON_FINITE: 'the state is not finite',
 def _impact_in_units_of_the_contact(damping_ratio: float):
     """m·δ'' = −K·δ^1.5 − η·δ^(1/4)·δ', η = ζ·√(m·K), from δ = 0 at speed v, in the units δ* = (m·v²/K)^(2/5),
     t* = δ*/v, where it no longer depends on m, K or v: u'' = −u^1.5 − ζ·u^(1/4)·u'.  Until the force vanishes (its
-    damper would pull from then on: the rotor leaves).  Returns (restitution, deepest u)."""
-    def leaves(t, y):
-        return max(y[0], 0.0) ** 1.25 + damping_ratio * y[1]     # the force / u^(1/4)
-    leaves.terminal, leaves.direction = True, -1
-
-    def deepest(t, y):
-        return y[1]
-    sol = solve_ivp(lambda t, y: [y[1], -max(y[0], 0.0) ** 1.5 - damping_ratio * max(y[0], 0.0) ** 0.25 * y[1]],
-                    (0.0, 50.0), [0.0, 1.0], events=(leaves, deepest), rtol=1e-11, atol=1e-14)
-    return -float(sol.y_events[0][0][1]), float(sol.y_events[1][0][0])
+    damper would pull from then on: the rotor leaves).  Returns (restitution, deepest u) (kernels.hertz_impact_kernel,
+    within 1e-7 of an adaptive integration at this step)."""
+    return kernels.hertz_impact_kernel(damping_ratio, 2e-4)
 
 
 def hertz_restitution(damping_ratio: float) -> float:
@@ -122,7 +114,7 @@ def hertz_damping_ratio(restitution: float) -> float:
     high = 0.1
     while hertz_restitution(high) > restitution:
         high *= 2.0
-    return brentq(lambda ratio: hertz_restitution(ratio) - restitution, 0.0, high, xtol=1e-12)
+    return brentq(lambda ratio: hertz_restitution(ratio) - restitution, 0.0, high, xtol=1e-10)
 
 
 def hertz_impact_depth_m(mass_kg: float, hertz: float, speed_m_per_s: float, damping_ratio: float = 0.0) -> float:
