@@ -60,10 +60,11 @@ def test_a_pid_with_a_20_step_command_delay_hammers_the_retainers_but_stays_boun
     """The delayed PID is unstable: it drives ±6 A in step with the rotor's wall-to-wall bounce (about
     0.2 J per traverse) through lift-off, spin-up and 250 Hz.  On the explicit contact the rotor left
     to 1.8e7 m (1e72 m with friction off).  Bounded now, by the retainers' physics: the Hertz contact of the
-    7009 pair (K from its geometry) with the 0.88 restitution stops ~0.7 m/s impacts at 19.2 % of the
+    7009 pair (K from its geometry) with the 0.88 restitution stops ~0.7 m/s impacts at 19.5 % of the
     clearance (the linear 3e8 N/m law it replaced: 20.7 %), far inside the air gap, and the guard never trips.
-    The deepest impacts come in the first 0.2 s; 1.5 s covers lift-off, the whole spin-up and 50 revolutions at
-    250 Hz (the 2 s this ran before reach no deeper)."""
+    The hammering is chaotic: rounding-level changes and 0.5-4x the contact sub-steps gave 18.9-19.9 % (the #11
+    note).  The deepest impacts come during lift-off and spin-up (by 0.8 s); 1.5 s covers lift-off, the whole
+    spin-up and 50 revolutions at 250 Hz (the 2 s this ran before reach no deeper)."""
     plant, xy = run_controlled(thesis, default_disturbances(thesis), 1.5, delay_steps=20)
     radial = np.hypot(xy[..., 0], xy[..., 1])
     c = thesis.backup_clearance_m
