@@ -39,7 +39,8 @@ from amb_controller.speed_estimation import METHOD_FLL, estimator_kernel, hold_k
 from amb_plant import kernels as pk
 
 TWO_PI = 2.0 * math.pi
-N_SLOTS = 2                 # error plug-in slots of the kernel (a suppression method and the excitation)
+N_SLOTS = 4                 # error plug-in slots (a suppression method + a forward x/y excitation = 3); empty
+                            # slots are never called, so padding costs nothing per step (notes/calib.md)
 GRID_BELOW, GRID_CELLS = 1, 4   # ramp grid cells loaded at a time: one below the current, two above
 MAX_CHUNK = 1 << 16         # steps per kernel call at most: Python sees a signal (Ctrl-C) between calls
 
@@ -76,11 +77,13 @@ def _slot_step(slot, delay, error, angle, speed, out):
 
 @numba.njit(cache=True, nogil=True)
 def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, discs, controller, slots, delays,
-                command_plugin, sensorless, trace, record, decimate, rec_step, rec_disp, rec_true, rec_curr, rec_cmd,
-                rec_angle, rec_revs, rec_speed, rec_estimator, buffers, out_int, out_float):
+                n_plugins, command_plugin, sensorless, trace, record, decimate, rec_step, rec_disp, rec_true, rec_curr,
+                rec_cmd, rec_angle, rec_revs, rec_speed, rec_estimator, buffers, out_int, out_float):
     """Run up to ``n_steps`` steps (module docstring); returns the number of steps completed.
 
     ``n_first`` is the index of the first step within the caller's run (for the decimated record);
+    ``slots``/``delays`` always hold N_SLOTS entries (one compiled signature); the first ``n_plugins`` are the
+    controller's error plug-ins in its order, the rest empty and never called;
     ``command_plugin`` = (on, state, parameters, coefficients, pending) of the cross-feedback;
     ``sensorless`` = (mode, method, estimator state, parameters, sensor span, acceleration slot, SpeedHold state,
     parameters, published) of a SensorlessController; ``rec_estimator`` = (fed speed, estimate, raw estimate,
@@ -190,7 +193,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
         else:
             for ch in range(5):
                 error[ch] = setpoint[ch] - displacement[ch]
-            for s in range(len(slots)):
+            for s in range(n_plugins):
                 fed_slot = _slot_step(slots[s], delays[s], error, angle, fed, correction)
                 if fed_slot and slots[s][0] == 5 and trace.shape[0] > 0:
                     channel_x = int(slots[s][1][1])
@@ -318,6 +321,7 @@ def announce_fallback(reason: str) -> None:
 
 
 def _slots(controller):
+    """(slots, delays, n_plugins): the plug-ins' packs padded to N_SLOTS with empty ones (loop_kernel)."""
     slots, delays = [], []
     for plugin in controller.error_plugins:
         if isinstance(plugin, DelayedStart):
@@ -326,10 +330,11 @@ def _slots(controller):
         else:
             delays.append(np.zeros(2, dtype=np.int64))
         slots.append(plugin.compiled_pack())
+    n_plugins = len(slots)
     while len(slots) < N_SLOTS:
         slots.append(empty_pack())
         delays.append(np.zeros(2, dtype=np.int64))
-    return tuple(slots), tuple(delays)
+    return tuple(slots), tuple(delays), n_plugins
 
 
 def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate: int = 1):
@@ -347,7 +352,7 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
     revs = np.zeros(rows, dtype=np.int64)
     speed = np.zeros(rows)
     pid = controller.pid
-    slots, delays = _slots(controller)
+    slots, delays, n_plugins = _slots(controller)
     if controller.command_plugins:
         command_plugin = (True,) + controller.command_plugins[0].compiled_pack()
     else:
@@ -376,8 +381,8 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
                     pid.pending_output, pid.kp, pid._ki_t, pid._kd_gain, pid.derivative_pole, float(pid.limit_a),
                     pid_first)
             got = loop_kernel(min(n_steps - done, MAX_CHUNK), done, measure, drive, advance, blocks, counters,
-                              (plant.loop_discretisations(), grid), ctrl, slots, delays, command_plugin, est, trace,
-                              record, decimate, step, rec['displacement_m'], rec['true_displacement_m'],
+                              (plant.loop_discretisations(), grid), ctrl, slots, delays, n_plugins, command_plugin,
+                              est, trace, record, decimate, step, rec['displacement_m'], rec['true_displacement_m'],
                               rec['currents_a'], rec['command_a'], angle, revs, speed, rec_estimator, buffers, out_int,
                               out_float)
             done += got

@@ -14,6 +14,19 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   declared), which gives k_i and the *sensor-referred* k_x/g; an unloaded channel gives the ratio
   (k_x/g)/k_i (eq 7) and with the loaded channel's k_x/g its k_i.  g itself stays invisible: a static test
   measures positions only through the sensor.
+* Sensor gains per channel: the PID holds the *measured* offset o on every channel, so the rotor sits at
+  o/g_c at each sensor, and a bearing's displacement is the rigid rotor's between the sensor planes,
+  x_b = T_b·T_s⁻¹·(o/g) per axis (with g_A ≠ g_B the rotor tilts: bearings and sensors are 40 mm apart on
+  the thesis rigs).  The fit uses these bearing displacements; with gains known only relatively its k_x is
+  in the units of the gains given (k_x/g_y for gains relative to the plane's y sensor).
+* The x/y gain ratio of a plane, ρ = g_y/g_x, is what a static test cannot give and eq 7 needs: an
+  unloaded channel's line gives (k_x/g_c)/k_i,c, the loaded one k_x/g_loaded, so its k_i is
+  (k_x/g_loaded)·(g_loaded/g_c)/ratio.  The zero-current capture measures it: with no 1× bearing current
+  the rotor's synchronous orbit is a forward circle (the rotor and K_x = diag(k_xA, k_xB, k_xA, k_xB) are
+  isotropic, the unbalance force rotates, and the 1× sensor runout is a centre offset of the track, a
+  forward circle too), so the measured y phasor is −j·ρ times the x one: ρ_P = |Y_P / X_P|
+  (:func:`orbit_gain_ratio`).  Without it a 4 % x/y gain difference puts 4 % into the x channel's k_i and
+  half of that into the bearing's k_i, which the identification scales U by.
 * ``stiffness`` calibration: the identification with a profile carrying these k_i and k_x/g.  The
   zero-current formula then reads U ∝ (m·Ω²·g + 2·k_x)·q: a sensor-gain error g − 1 passes almost fully
   (m·Ω²/(m·Ω² + 2k_x) ≈ 0.95 of it at 250 Hz on the thesis compressor) into Û.
@@ -31,7 +44,16 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   rig separates E from the sensor's own phase, and the profile's declared values give it (:func:`force_lag`).
   The sensor gain per plane is reported as the least-squares ĝ of M ≈ diag(ĝ)·E·M_model(k_i, k_x/g) and
   used where a parametric loop model is still needed (the PID slow-roll rows of the runout compensation
-  and the ZORC gain).
+  and the ZORC gain).  ĝ is the plane's forward gain (g_x + g_y)/2, so with ρ: g_y = 2ĝρ/(1 + ρ), g_x = g_y/ρ;
+  the static means are then refitted with these absolute gains (true k_x, exact bearing displacements) and
+  ĝ fitted again on that model (:data:`GAIN_PASSES` passes; the dependence is weak, two suffice).
+
+The calibrated loop (:func:`loop_model`): the PID slow-roll rows need the PID loop at the slow-roll
+speed, where the runout map −S0 and the unbalance map depend on each channel's loop gain g_c·k_i,c and on
+each bearing's k_x.  The loop model (amb_controller.loop_model.LoopModel) therefore carries k_i per
+channel, k_x per bearing and the gain per channel of the last stiffness fit (relative gains for
+``stiffness``, absolute ones for ``response``), never their means: the means left 3–6 % in the
+identification when the bearings differ by ±10 % (issue #13's campaign, notes/calib.md).
 
 ZORC gain rule (both calibrations)
 ----------------------------------
@@ -63,6 +85,7 @@ INJECTION_CURRENT_FRACTION = 0.1     # injected 1× current: this fraction of th
 INJECTION_CLEARANCE_FRACTION = 0.05  # and a 1× displacement ≤ this fraction of the clearance (nominal model)
 CHANNEL_AXIS = (0, 0, 1, 1)      # xa, xb, ya, yb -> gravity_direction component x / y
 CHANNEL_BEARING = (0, 1, 0, 1)
+GAIN_PASSES = 2                  # response: ĝ -> absolute gains -> refit the static means -> ĝ again
 
 
 # ----------------------------------------------------------------------------------------- stiffness
@@ -71,12 +94,18 @@ class StiffnessCalibration:
     """k_i per channel and sensor-referred k_x per bearing from mean currents at static offsets (seed 001)."""
 
     current_stiffness_n_per_a: np.ndarray        # xa, xb, ya, yb [N/A]
-    position_stiffness_n_per_m: np.ndarray       # bearing A, B: k_x / sensor gain [N/m]
+    position_stiffness_n_per_m: np.ndarray       # bearing A, B: k_x in the units of ``sensor_gain`` [N/m]
     residual_rms_n: np.ndarray                   # per loaded channel: rms of the fitted force balance [N]
     residual_rms_a: np.ndarray                   # per unloaded channel: rms of the eq 7 line fit [A]
     offsets_m: list
     mean_displacement_m: np.ndarray              # points × 4
     mean_current_a: np.ndarray                   # points × 4
+    sensor_gain: np.ndarray = field(default_factory=lambda: np.ones(4))   # the gains the fit assumed, xa..yb
+
+    @property
+    def orbit_gain_ratio(self) -> np.ndarray:
+        """ρ = g_y/g_x per plane of the gains the fit assumed."""
+        return self.sensor_gain[2:] / self.sensor_gain[:2]
 
     @property
     def current_stiffness_per_bearing(self) -> np.ndarray:
@@ -89,7 +118,9 @@ class StiffnessCalibration:
                 'position_stiffness_n_per_m': dict(zip('AB', self.position_stiffness_n_per_m)),
                 'residual_rms_n': dict(zip(('xa', 'xb', 'ya', 'yb'), self.residual_rms_n)),
                 'residual_rms_a': dict(zip(('xa', 'xb', 'ya', 'yb'), self.residual_rms_a)),
-                'offsets_um': [o * 1e6 for o in self.offsets_m], 'points': len(self.offsets_m)}
+                'offsets_um': [o * 1e6 for o in self.offsets_m], 'points': len(self.offsets_m),
+                'orbit_gain_ratio': dict(zip('AB', self.orbit_gain_ratio)),
+                'sensor_gain': dict(zip(('xa', 'xb', 'ya', 'yb'), self.sensor_gain))}
 
 
 def static_offsets(profile, fraction: float = OFFSET_FRACTION) -> list[float]:
@@ -105,15 +136,24 @@ def bearing_weights_n(profile) -> np.ndarray:
     return np.array([w * lb / (la + lb), w * la / (la + lb)])
 
 
-def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a) -> StiffnessCalibration:
+def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a,
+                  sensor_gain=(1.0, 1.0, 1.0, 1.0)) -> StiffnessCalibration:
     """Seed 001 eq 6/7/10 per channel on the static means (rows = offset points, columns xa, xb, ya, yb).
 
-    Free parameters: per loaded channel k_i and k_x/g (f_0 = 0 declared: the sensor has no zero offset
-    and the bias currents are symmetric); per unloaded channel k_i (its k_x/g is its bearing's).
+    Free parameters: per loaded channel k_i and k_x (f_0 = 0 declared: the sensor has no zero offset and the
+    bias currents are symmetric); per unloaded channel k_i (its bearing's k_x).  Declared: the sensor gain
+    of each channel (``sensor_gain``, absolute or relative, module docstring; the bearing displacements are
+    the rigid rotor's through both sensor planes) — 1: equal gains assumed.
     Raises ValueError (naming the reason) when no channel of a bearing carries weight.
     """
-    x = np.asarray(mean_displacement_m, dtype=float)
+    gains = np.asarray(sensor_gain, dtype=float).reshape(4)
     i = np.asarray(mean_current_a, dtype=float)
+    measured = np.asarray(mean_displacement_m, dtype=float)
+    geom = bal.Geometry.from_profile(profile)
+    to_bearing = np.array([[1.0, z] for z in geom.z_bearing]) @ np.linalg.inv(geom.t_sensor)
+    x = np.empty_like(measured[:, :4])
+    for axis in (slice(0, 2), slice(2, 4)):        # x channels (xa, xb), then y (ya, yb)
+        x[:, axis] = (measured[:, axis] / gains[axis]) @ to_bearing.T
     gdir = np.asarray(profile.gravity_direction, dtype=float)
     gnorm = float(np.linalg.norm(gdir)) or 1.0
     weights = bearing_weights_n(profile) if profile.gravity_m_s2 > 0 else np.zeros(2)
@@ -138,13 +178,27 @@ def fit_stiffness(profile, offsets_m, mean_displacement_m, mean_current_a) -> St
                          'mean currents (seed 001 eq 7 gives only k_x/k_i)')
     for c in range(4):
         if np.isnan(k_i[c]):
-            ratio = sid.ratio_from_horizontal(x[:, c], i[:, c])        # (k_x/g)/k_i, eq 7
+            ratio = sid.ratio_from_horizontal(x[:, c], i[:, c])        # k_x/k_i, eq 7
             k_i[c] = k_x[CHANNEL_BEARING[c]] / ratio
             slope, icpt = np.polyfit(x[:, c], i[:, c], 1)
             res_a[c] = float(np.sqrt(np.mean((i[:, c] - (slope * x[:, c] + icpt)) ** 2)))
     if np.any(k_i <= 0):
         raise ValueError(f'identified k_i {k_i} not positive: check the current and gravity signs')
-    return StiffnessCalibration(k_i, k_x, res_n, res_a, list(offsets_m), x, i)
+    return StiffnessCalibration(k_i, k_x, res_n, res_a, list(offsets_m), measured, i, gains.copy())
+
+
+def orbit_gain_ratio(capture: bal.SyncCapture) -> np.ndarray:
+    """ρ_P = g_y/g_x of each plane from a zero-current capture's 1× orbit (module docstring):
+    |Y_P / X_P|, the measured y phasor being −j·ρ times the x one on the forward circle."""
+    if capture.control != 'zero_current':
+        raise ValueError(f'the x/y gain ratio needs a zero-current capture, got a {capture.control!r} one')
+    c = capture.of(1, 'displacement')
+    return np.array([abs(c[2] / c[0]), abs(c[3] / c[1])])
+
+
+def refit_stiffness(cal: StiffnessCalibration, profile, sensor_gain) -> StiffnessCalibration:
+    """The same static means refitted with the channel gains ``sensor_gain`` (:func:`channel_gains`)."""
+    return fit_stiffness(profile, cal.offsets_m, cal.mean_displacement_m, cal.mean_current_a, sensor_gain)
 
 
 def calibrate_stiffness(rig, profile, settle_s: float = 0.15, average_s: float = 0.05) -> StiffnessCalibration:
@@ -176,6 +230,7 @@ class ResponseCalibration:
     current_stiffness_per_bearing: np.ndarray   # k_i·E(Ω) per bearing: the force per coil-current phasor
     injected_current_a: float
     captures: list = field(default_factory=list)
+    stiffness: StiffnessCalibration | None = None   # the static means refitted with the absolute channel gains
 
     def as_dict(self) -> dict:
         return {'speed_hz': self.speed_hz, 'sensor_gain': dict(zip('AB', self.sensor_gain)),
@@ -184,12 +239,14 @@ class ResponseCalibration:
                 'model_um_per_a': [[bal._polar(v * 1e6) for v in row] for row in self.model]}
 
 
-def zero_current_current_response(profile, speed_hz: float, k_i_per_bearing=None) -> np.ndarray:
+def zero_current_current_response(profile, speed_hz: float, k_i_per_bearing=None,
+                                  k_x_per_bearing=None) -> np.ndarray:
     """Model 2×2 map coil-current forward phasors [i_A, i_B] -> sensor forward phasors (sensor gain 1):
-    0 = A·T_s⁻¹·s − T_b·K_i·i (balancing module docstring with U = 0)."""
+    0 = A·T_s⁻¹·s − T_b·K_i·i (balancing module docstring with U = 0); k_x per bearing optional."""
     g = bal.Geometry.from_profile(profile)
     k = np.full(2, g.k_i) if k_i_per_bearing is None else np.asarray(k_i_per_bearing, dtype=float)
-    return g.t_sensor @ np.linalg.solve(bal.zero_current_matrix(g, speed_hz), g.t_bearing @ np.diag(k))
+    a = bal.zero_current_matrix(g, speed_hz, position_stiffness_per_bearing=k_x_per_bearing)
+    return g.t_sensor @ np.linalg.solve(a, g.t_bearing @ np.diag(k))
 
 
 def force_lag(profile, speed_hz: float) -> complex:
@@ -243,32 +300,53 @@ def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: St
         raise bal.BalancingRefused(f'the injections at {speed_hz:g} Hz did not move the coil currents '
                                    f'independently (condition {np.linalg.cond(di):.3g})', 'calibration')
     measured = ds @ np.linalg.inv(di)
-    k_b = stiffness.current_stiffness_per_bearing
     lag = force_lag(profile, speed_hz)
-    model = lag * zero_current_current_response(stiffness_profile(profile, stiffness), speed_hz, k_b)
-    gain = np.array([float(np.real(np.vdot(model[p], measured[p])) / np.vdot(model[p], model[p]).real)
-                     for p in range(2)])
+    rho = stiffness.orbit_gain_ratio
+    for _ in range(GAIN_PASSES):       # ĝ on the model of the last fit, then the static means with those gains
+        model = lag * zero_current_current_response(profile, speed_hz, stiffness.current_stiffness_per_bearing,
+                                                    stiffness.position_stiffness_n_per_m)
+        gain = np.array([float(np.real(np.vdot(model[p], measured[p])) / np.vdot(model[p], model[p]).real)
+                         for p in range(2)])
+        stiffness = refit_stiffness(stiffness, profile, channel_gains(rho, gain))
     residual = float(np.linalg.norm(measured - np.diag(gain) @ model) / np.linalg.norm(measured))
-    return ResponseCalibration(speed_hz, measured, model, gain, residual, k_b * lag,
-                               float(np.max(np.abs(di))), caps)
+    return ResponseCalibration(speed_hz, measured, model, gain, residual,
+                               stiffness.current_stiffness_per_bearing * lag, float(np.max(np.abs(di))), caps,
+                               stiffness)
 
 
 # -------------------------------------------------------------------------------------- ZORC gain
-def loop_model(profile, speed_hz: float, sensor_gain=None):
-    """LoopModel with a sensor gain ĝ per plane: ``profile`` carries the sensor-referred k_x/g of the
-    stiffness calibration, so the loop's plant gets k_x = ĝ·(k_x/g) (the mean of the planes) and its
-    measured signal is ĝ times the sensor displacement."""
+def relative_gains(rho) -> np.ndarray:
+    """Channel gains xa, xb, ya, yb relative to each plane's y sensor, from ρ = g_y/g_x per plane."""
+    rho = np.asarray(rho, dtype=float)
+    return np.array([1.0 / rho[0], 1.0 / rho[1], 1.0, 1.0])
+
+
+def channel_gains(rho, forward_gain) -> np.ndarray:
+    """Absolute channel gains xa, xb, ya, yb from ρ = g_y/g_x and ĝ = (g_x + g_y)/2 per plane (module
+    docstring): g_y = 2ĝρ/(1 + ρ), g_x = g_y/ρ."""
+    rho, forward = np.asarray(rho, dtype=float), np.asarray(forward_gain, dtype=float)
+    return 2.0 * np.concatenate([forward, forward * rho]) / np.concatenate([1.0 + rho, 1.0 + rho])
+
+
+def loop_model(profile, speed_hz: float, sensor_gain=None, stiffness: StiffnessCalibration | None = None):
+    """The calibrated LoopModel (module docstring): with ``stiffness`` its k_i per channel, k_x per bearing
+    and the channel gains its fit assumed; without, ``profile`` carries the sensor-referred k_x/g and
+    ``sensor_gain`` (per plane, optional) the gains."""
     from amb_controller.loop_model import LoopModel
+    if stiffness is not None:
+        if sensor_gain is not None:
+            raise ValueError('loop_model: the gains come from the stiffness fit; give one of the two')
+        return LoopModel(profile, speed_hz, position_stiffness_n_per_m=stiffness.position_stiffness_n_per_m,
+                         current_stiffness_n_per_a=stiffness.current_stiffness_n_per_a,
+                         sensor_gain=stiffness.sensor_gain)
     if sensor_gain is None:
         return LoopModel(profile, speed_hz)
     g = np.asarray(sensor_gain, dtype=float)
-    true_kx = profile.position_stiffness_n_per_m * float(np.mean(g))
-    loop = LoopModel(profile.replace(position_stiffness_n_per_m=true_kx), speed_hz)
-    loop.c_sensor = np.diag([g[0], g[1], g[0], g[1]]) @ loop.c_sensor
-    return loop
+    return LoopModel(profile, speed_hz, position_stiffness_n_per_m=profile.position_stiffness_n_per_m * g,
+                     sensor_gain=[g[0], g[1], g[0], g[1]])
 
 
-def zorc_gain(profile, speed_hz: float, sensor_gain=None) -> dict:
+def zorc_gain(profile, speed_hz: float, sensor_gain=None, stiffness: StiffnessCalibration | None = None) -> dict:
     """The ZORC gain rule of the module docstring on the calibrated loop: {'gain', 'bound', 'margin'}."""
     from amb_common.node_parameters import SUPPRESSION_PARAMETER_DEFAULTS
     from amb_controller.loop_model import FilterSpec
@@ -276,7 +354,7 @@ def zorc_gain(profile, speed_hz: float, sensor_gain=None) -> dict:
 
     nominal = float(SUPPRESSION_PARAMETER_DEFAULTS['suppression.zorc.gain'])
     spec = FilterSpec('zorc', nominal, speed_hz, profile.control_rate_hz, 0)
-    bound = exact_gain_bound(loop_model(profile, speed_hz, sensor_gain), spec)
+    bound = exact_gain_bound(loop_model(profile, speed_hz, sensor_gain, stiffness), spec)
     if bound <= 0.0:
         raise bal.BalancingRefused(f'no ZORC gain is stable at {speed_hz:g} Hz on the calibrated loop',
                                    'unstable_control')

@@ -11,6 +11,7 @@ import pytest
 
 from amb_balancing import compiled_loop
 from amb_balancing.closed_loop import run_closed_loop
+from amb_balancing.rigs import forward_injection
 from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule, UnbalanceMass
 from amb_common.profiles import load_profile
 from amb_controller.core import ControllerCore
@@ -32,6 +33,8 @@ CASES = {
     'lms': {'suppression.method': 'lms', 'suppression.lms.variant': 'eq17'},
     'zorc+excitation': {'suppression.method': 'zorc', 'excitation.channel': 'xb', 'excitation.amplitude_m': 1e-6,
                         'excitation.frequency_hz': [77.0, 301.0], 'excitation.start_s': 0.05},
+    # the response calibration's captures (amb_balancing.self_calibration): ZORC + a forward x/y injection, 3 plug-ins
+    'zorc+forward_injection': {'suppression.method': 'zorc', 'forward_injection': 1},
     'cross_feedback': {'cross_feedback': True},
     'zorc+cross_feedback': {'suppression.method': 'zorc', 'cross_feedback': True},
 }
@@ -56,6 +59,8 @@ def build(profile, params, seed=5):
     excitation = {k: v for k, v in params.items() if k.startswith('excitation.')}
     if excitation:
         core.error_plugins.extend(build_excitation(profile, excitation, record=True)[0])
+    if params.get('forward_injection'):
+        core.error_plugins.extend(forward_injection(profile, 240.0, params['forward_injection'], 1e-6))
     if params.get('cross_feedback'):
         core.command_plugins.append(build_cross_feedback(profile))
     return plant, core
@@ -74,6 +79,8 @@ def run_both(profile, params, decimate=1, chunks=(3000,)):
 def test_compiled_loop_is_bit_identical_to_the_per_step_path(profile, case):
     (p_plant, p_core, p_recs), (c_plant, c_core, c_recs) = run_both(profile, CASES[case], chunks=(1700, 1300))
     assert compiled_loop.unsupported(c_core) == ''
+    if 'forward_injection' in CASES[case]:
+        assert len(c_core.error_plugins) == 3
     for p_rec, c_rec in zip(p_recs, c_recs):
         for field in FIELDS:
             assert np.array_equal(getattr(p_rec, field), getattr(c_rec, field)), field
@@ -91,7 +98,7 @@ def test_compiled_loop_is_bit_identical_to_the_per_step_path(profile, case):
         inner_c = getattr(c_plugin, 'plugin', c_plugin)
         for a, b in zip(inner_p.compiled_pack()[1:], inner_c.compiled_pack()[1:]):
             assert np.array_equal(a, b)
-        if hasattr(inner_p, 'recorded'):
+        if hasattr(inner_p, 'recorded') and inner_p.record:
             for a, b in zip(inner_p.recorded(), inner_c.recorded()):
                 assert len(a) > 0 and np.array_equal(a, b)
     assert len(p_core.command_plugins) == len(c_core.command_plugins) == int('cross_feedback' in case)
@@ -253,10 +260,12 @@ def _same(a, b, where=''):
         assert a == b, where
 
 
-def test_speed_ramp_report_is_the_per_step_report(monkeypatch):
+@pytest.mark.parametrize('jump', [None, (0.4, 102.0)])
+def test_speed_ramp_report_is_the_per_step_report(monkeypatch, jump):
     """speed_ramp in-process (molecular_pump with its rig-like imperfections, sensorless, cross-feedback, the
-    switch-off experiment) on the compiled loop gives the per-step path's report, every field and record to the
-    bit; chunks of 3001 steps, so that chunk ends cut the decimated record and the full-rate tail."""
+    switch-off experiment; a ramp and a speed jump) on the compiled loop gives the per-step path's report, every
+    field and record to the bit; chunks of 3001 steps, so that chunk ends cut the decimated record and the
+    full-rate tail."""
     from pathlib import Path
     from amb_balancing import speed_ramp as sr
     from amb_plant.truth import checked_plant_parameters, plant_overrides
@@ -266,9 +275,13 @@ def test_speed_ramp_report_is_the_per_step_report(monkeypatch):
     monkeypatch.setattr(sr, 'RUN_CHUNK', 3001)
     reports = [sr.speed_ramp('molecular_pump', 100.0, 101.0, 2.0, hold_s=0.2, window_s=0.25, lead_s=0.3,
                              speed_source='estimator', estimator_params={'initial_speed_hz': 99.5}, decimate=7,
-                             plant_parameters=imperfections, log=None, compiled=compiled) for compiled in (False, True)]
+                             plant_parameters=imperfections, log=None, jump=jump, compiled=compiled)
+               for compiled in (False, True)]
     for report in reports:
         del report['wall_s'], report['steps_per_s']
     _same(reports[0], reports[1])
     rec = reports[1]['_record']
-    assert rec['locked'].any() and reports[1]['steps'] == 10000 and rec['tail_displacement_m'].shape == (2500, 5)
+    assert rec['locked'].any() and rec['tail_displacement_m'].shape == (2500, 5)
+    assert reports[1]['steps'] == (10000 if jump is None else 6000)
+    if jump is not None:
+        assert reports[1]['reacquisition']['not_locked_s'] > 0.0      # the jump unlocked the estimator

@@ -8,6 +8,13 @@ with ``step == k`` arrives, applies it over [k, k+1) and goes on.  Results are t
 machine speed.  With ``realtime: true`` it instead paces steps by the wall clock and holds the latest
 command (hardware-like; Python cannot keep a 12.5 kHz deadline, overruns are counted and reported).
 
+Transport: the step topics go out as CDR bytes (amb_common.step_cdr; the same bytes rclpy would write, so
+every reader sees the same messages), ``amb/rotor_angle`` and ``amb/displacement`` first (what the controller
+waits for), then ``amb/coil_currents`` / ``amb/true_displacement`` while the controller computes; the command
+is taken as bytes too.  ``AMB_GRAPH_VARIANT`` (environment; bench/bench_lockstep.py ``--variants``) switches
+the measured alternatives: ``''`` rclpy message objects, ``raw`` (default), ``overlap`` (a step's statistics
+and events recorded while the next is computed), ``events`` (rclpy's EventsExecutor), ``wake``.
+
 Flow control: with ``recorder_window_steps: W > 0`` the node does not publish step k until every reader
 on ``progress_topics`` (default the recorder's ``amb/recorder_progress``; the harness adds balancing_node's
 ``amb/balancing_progress``) has acknowledged step k − W (std_msgs/UInt64, the recorder_node protocol), so a
@@ -23,6 +30,7 @@ from __future__ import annotations
 
 import json
 import math
+import os
 import time
 
 import numpy as np
@@ -30,7 +38,8 @@ import numpy as np
 from amb_common import ros_common
 from amb_common.harness import ClaimTaken, DomainClaim
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS, message_values, set_message_values
-from amb_common.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp
+from amb_common.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp, step_stamp_ns
+from amb_common.step_cdr import layout_of
 
 from rclpy.node import Node
 from rcl_interfaces.msg import SetParametersResult
@@ -58,6 +67,9 @@ EVENT_KINDS = {'touchdown': PlantEvent.TOUCHDOWN, 'liftoff': PlantEvent.LIFTOFF,
                'mass_changed': PlantEvent.MASS_CHANGED, 'diverged': PlantEvent.DIVERGED,
                'adc_clip': PlantEvent.ADC_CLIP, 'adc_clip_end': PlantEvent.ADC_CLIP_END}
 WARNING_EVENTS = ('touchdown', 'saturation', 'adc_clip', 'diverged')
+GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw').split(','))   # experiment toggle
+ANGLE_CDR, DISPLACEMENT_CDR = layout_of(RotorAngle), layout_of(Displacement)
+CURRENTS_CDR, COMMAND_CDR = layout_of(CoilCurrents), layout_of(CurrentCommand)
 
 
 class PlantNode(Node):
@@ -90,7 +102,10 @@ class PlantNode(Node):
                          if params['publish_truth'] else None)
         self.pub_events = self.create_publisher(PlantEvent, 'amb/plant_events', EVENT_QOS)
         self.pub_clock = self.create_publisher(Clock, '/clock', 10)
-        command_sub = self.create_subscription(CurrentCommand, 'amb/current_command', self._on_command, STEP_QOS)
+        self.raw = 'raw' in GRAPH_VARIANT
+        command_sub = (self.create_subscription(CurrentCommand, 'amb/current_command', self._on_command_cdr, STEP_QOS,
+                                                raw=True) if self.raw else
+                       self.create_subscription(CurrentCommand, 'amb/current_command', self._on_command, STEP_QOS))
         self.command_sub = command_sub
         self.step_publishers = {'amb/rotor_angle': self.pub_angle, 'amb/displacement': self.pub_disp,
                                 'amb/coil_currents': self.pub_curr}
@@ -119,21 +134,33 @@ class PlantNode(Node):
         self.pending_speed_command = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
-        self.spinner = LockStepSpinner(self, [command_sub, *progress_subs])
+        self.spinner = LockStepSpinner(self, [command_sub, *progress_subs], events='events' in GRAPH_VARIANT)
         self._messages = (RotorAngle(), Displacement(), Displacement(), CoilCurrents())
         self.clock_decimation = int(params['clock_decimation'])
+        self._unrecorded = None         # overlap: (measurement, command) of the step advanced, not yet recorded
 
     # ----------------------------------------------------------------------------- callbacks
     def _on_command(self, msg: CurrentCommand) -> None:
-        if msg.step < self.realtime_step:
+        self._command(msg.step, message_values(msg, CURRENT_FIELDS))
+
+    def _on_command_cdr(self, raw: bytes) -> None:
+        try:
+            values = COMMAND_CDR.decode(raw)
+        except ValueError as error:
+            self.get_logger().error(f'amb/current_command: dropped a message that is not a CurrentCommand: {error}')
+            return
+        self._command(values[0], np.array(values[1:6]))
+
+    def _command(self, step: int, currents: np.ndarray) -> None:
+        if step < self.realtime_step:
             self.late_commands += 1     # arrived after its step's deadline (real-time mode)
-        if self.command_step == self.awaited_step != msg.step:
+        if self.command_step == self.awaited_step != step:
             # lock-step: the awaited step's command is in and must not be overwritten by a later one taken in
             # the same spin (a controller's stale fault for the next step, when the plant was slow): the
             # controller answers that step again once it has been published
             return
-        self.command_step = msg.step
-        self.command = message_values(msg, CURRENT_FIELDS)
+        self.command_step = step
+        self.command = currents
 
     def _on_progress(self, topic: str, msg: UInt64) -> None:
         value = -1 if msg.data == RECORDER_READY else int(msg.data)    # READY: "nothing taken yet"
@@ -213,6 +240,9 @@ class PlantNode(Node):
 
     # ------------------------------------------------------------------------------ publishing
     def _publish(self, meas) -> None:
+        if self.raw:
+            self._publish_cdr(meas)
+            return
         # one message object per topic, refilled every step: construction costs more than the fields
         angle, disp, true, curr = self._messages
         stamp(angle.header, meas.step, self.period_ns, self.profile.control_rate_hz)
@@ -236,6 +266,27 @@ class PlantNode(Node):
         if self.clock_decimation > 0 and meas.step % self.clock_decimation == 0:
             clock = Clock()
             clock.clock = angle.header.stamp
+            self.pub_clock.publish(clock)
+
+    def _publish_cdr(self, meas) -> None:
+        """The step's messages as CDR bytes (amb_common.step_cdr): rclpy's message conversion is the dearer part
+        of a publish.  amb/displacement goes last: the controller sleeps on it alone and finds the angle in."""
+        k = meas.step
+        ns = step_stamp_ns(k, self.period_ns, self.profile.control_rate_hz)
+        self.pub_angle.publish(ANGLE_CDR.encode(ns, (k, meas.angle_rad, meas.revolutions, meas.speed_hz)))
+        if 'wake' in GRAPH_VARIANT:
+            self.pub_curr.publish(CURRENTS_CDR.encode(ns, (k, *meas.currents_a.tolist())))
+            if self.pub_true is not None:
+                self.pub_true.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.true_displacement_m.tolist())))
+            self.pub_disp.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.displacement_m.tolist())))
+        else:
+            self.pub_disp.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.displacement_m.tolist())))
+            self.pub_curr.publish(CURRENTS_CDR.encode(ns, (k, *meas.currents_a.tolist())))
+            if self.pub_true is not None:
+                self.pub_true.publish(DISPLACEMENT_CDR.encode(ns, (k, *meas.true_displacement_m.tolist())))
+        if self.clock_decimation > 0 and k % self.clock_decimation == 0:
+            clock = Clock()
+            clock.clock.sec, clock.clock.nanosec = divmod(ns, 1_000_000_000)
             self.pub_clock.publish(clock)
 
     def _publish_events(self) -> None:
@@ -333,7 +384,8 @@ class PlantNode(Node):
         if self.params['realtime']:
             return self._run_realtime()
         timeout = float(self.params['command_timeout_s'])
-        start = time.monotonic()
+        start, cpu_start = time.monotonic(), time.process_time()
+        overlap = 'overlap' in GRAPH_VARIANT
         for k in range(self.n_steps):
             if self.recorder_window > 0 and k - self.recorder_window > self.recorder_progress:
                 if not self._spin_until(lambda k=k: self._readers_acked(k - self.recorder_window), timeout,
@@ -342,10 +394,15 @@ class PlantNode(Node):
             meas = self.plant.measure()
             self.awaited_step = k
             self._publish(meas)
+            if overlap:
+                self._record_previous()
             if not self._spin_until(lambda k=k: self.command_step == k, timeout, f'the current command of step {k}'):
                 return self._finish(interrupted=True)
-            self._record(meas, self.command)
-            if not self._advance(self.command):
+            if overlap:
+                self._unrecorded = (meas, self.command)
+            else:
+                self._record(meas, self.command)
+            if not self._advance(self.command, publish_events=not overlap):
                 return self._finish(interrupted=False)
             if self.pending_speed_command is not None and self.plant.step_index >= self.pending_speed_command[2]:
                 target, rate, at = self.pending_speed_command
@@ -355,6 +412,7 @@ class PlantNode(Node):
                 self.get_logger().info(f'step {self.plant.step_index}: speed command {target:g} Hz '
                                        f'at {rate:g} Hz/s{late}')
         self.wall_time_s = time.monotonic() - start
+        self.cpu_time_s = time.process_time() - cpu_start
         if self.recorder_window > 0:
             self._spin_until(lambda: self._readers_acked(self.n_steps - 1), timeout, 'the flow-controlled readers to '
                                                                                      'finish')
@@ -402,7 +460,15 @@ class PlantNode(Node):
         self.spinner.shutdown()
         self.claim.release()
 
-    def _advance(self, command) -> bool:
+    def _record_previous(self) -> None:
+        """The statistics, trace and events of the step last advanced (overlap: done while the controller
+        computes the next step, since they are not on the lock-step path)."""
+        if self._unrecorded is not None:
+            self._record(*self._unrecorded)
+            self._unrecorded = None
+        self._publish_events()
+
+    def _advance(self, command, publish_events: bool = True) -> bool:
         """Step the plant and publish its events; False when the divergence guard ended the run."""
         try:
             self.plant.advance(command)
@@ -413,7 +479,8 @@ class PlantNode(Node):
             return False
         finally:
             self.stats.contact(self.plant.in_contact, self.plant.max_penetration_m)
-        self._publish_events()
+        if publish_events:
+            self._publish_events()
         return True
 
     def _record(self, meas, command) -> None:
@@ -428,11 +495,12 @@ class PlantNode(Node):
             self.trace['speed_hz'].append(meas.speed_hz)
 
     def _finish(self, interrupted: bool) -> int:
-        self._publish_events()
+        self._record_previous()
         summary = self.stats.as_dict()
         summary.update({'profile': self.profile.name, 'interrupted': interrupted,
                         'stop_signal': self.stop.signal_name,
                         'wall_time_s': getattr(self, 'wall_time_s', None),
+                        'cpu_time_s': getattr(self, 'cpu_time_s', None),    # of this process, while stepping
                         'steps_per_s': (summary['steps'] / self.wall_time_s
                                         if getattr(self, 'wall_time_s', None) else None),
                         'realtime': bool(self.params['realtime']),
