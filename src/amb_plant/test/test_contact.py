@@ -144,6 +144,20 @@ def test_a_static_load_indents_the_retainer_by_the_hertz_depth(thesis, gravity_m
     assert radial_at_bearings(resting) - p.backup_clearance_m == pytest.approx([depth, depth], rel=1e-6)
 
 
+def test_a_vertical_rotor_indents_its_thrust_face_by_the_hertz_depth():
+    """The molecular pump hangs on its axis (gravity along −z): dropped onto the thrust face with no axial magnet
+    stiffness it settles at δ = (m·g/K)^(2/3) (the thrust face's law is the retainer's, ASSUMED); resting starts
+    there."""
+    p = load_profile('molecular_pump').replace(axial_position_stiffness_n_per_m=1e-9, position_stiffness_n_per_m=1e-9)
+    depth = (p.mass_kg * p.gravity_m_s2 / p.backup_hertz_constant_n_per_m1_5) ** (2.0 / 3.0)
+    dropped = PlantSimulator(p, initial_state='centred')
+    for _ in range(int(0.5 * p.control_rate_hz)):
+        dropped.advance(np.zeros(5))
+    assert -dropped.state[12] - p.axial_backup_clearance_m == pytest.approx(depth, rel=1e-3)
+    resting = PlantSimulator(p)
+    assert -resting.state[12] - p.axial_backup_clearance_m == pytest.approx(depth, rel=1e-9)
+
+
 def test_the_held_force_is_never_tensile_and_its_slope_is_the_derivative():
     """hertz_held_force over gaps entering, inside and leaving contact, and receding fast."""
     hertz, damping, substep = 5.5e10, 1.5e4, 6.4e-6
