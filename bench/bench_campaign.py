@@ -6,8 +6,10 @@ noise, short captures) runs on a LocalCluster of 1 worker process and then of 2 
 worker first runs one warm-up case (imports, numba's cached kernels), so the figure is the steady rate a
 long campaign sees; the clusters' start-up is printed beside it.  The 2-worker records must equal the
 1-worker ones (the campaign's determinism; a mismatch fails the bench).  Goal: ratio >= 1.8 on 2 cores.
+``--calibration response`` times the self-calibrated cases (static offsets, two ZORC + injection captures:
+three error plug-ins, compiled since amb_balancing.compiled_loop has four slots).
 
-    python bench/bench_campaign.py [--cases 12] [--revolutions 4] [--json out.json]
+    python bench/bench_campaign.py [--cases 12] [--revolutions 4] [--calibration nominal|response] [--json out.json]
 """
 from __future__ import annotations
 
@@ -18,14 +20,14 @@ import sys
 import time
 
 
-def measure(workers: int, cases: int, revolutions: int) -> dict:
+def measure(workers: int, cases: int, revolutions: int, calibration: str = 'nominal') -> dict:
     from distributed import Client, LocalCluster
 
     from amb_balancing import campaign as cp
 
     spec = cp.CampaignSpec('balancing', 'thesis_compressor', cases,
                            tuple(cp.parse_tolerance(t) for t in ('k_i=10%', 'k_x=10%', 'sensor_gain=5%')),
-                           noise_m=1e-6, speed_hz=250.0, seed=11, revolutions=revolutions)
+                           noise_m=1e-6, speed_hz=250.0, seed=11, revolutions=revolutions, calibration=calibration)
     os.environ.update(cp.worker_environment())
     start = time.perf_counter()
     import dask
@@ -36,7 +38,8 @@ def measure(workers: int, cases: int, revolutions: int) -> dict:
     client = Client(cluster, set_as_default=False)
     try:
         warm = cp.draw_cases(cp.CampaignSpec('balancing', 'thesis_compressor', workers, spec.tolerances,
-                                             noise_m=1e-6, seed=99, revolutions=revolutions))
+                                             noise_m=1e-6, seed=99, revolutions=revolutions,
+                                             calibration=calibration))
         names = list(client.scheduler_info()['workers'])
         for future in [client.submit(cp.run_case, spec, case, workers=[name], pure=False)
                        for case, name in zip(warm, names)]:
@@ -56,21 +59,23 @@ def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
     ap.add_argument('--cases', type=int, default=12)
     ap.add_argument('--revolutions', type=int, default=4)
+    ap.add_argument('--calibration', choices=('nominal', 'stiffness', 'response'), default='nominal')
     ap.add_argument('--json', default=None)
     args = ap.parse_args(argv)
-    runs = [measure(n, args.cases, args.revolutions) for n in (1, 2)]
+    runs = [measure(n, args.cases, args.revolutions, args.calibration) for n in (1, 2)]
     one, two = runs
     ratio = two['cases_per_min'] / one['cases_per_min']
     same = one['records'] == two['records']
-    print(f'campaign throughput, balancing on thesis_compressor, {args.cases} cases of {args.revolutions}-revolution '
-          f'captures ({os.cpu_count()} cores):')
+    print(f'campaign throughput, balancing on thesis_compressor ({args.calibration}), {args.cases} cases of '
+          f'{args.revolutions}-revolution captures ({os.cpu_count()} cores):')
     for r in runs:
         print(f"  {r['workers']} worker(s): {r['cases_per_min']:6.1f} cases/min ({r['run_s']:.1f} s; start-up and "
               f"warm-up {r['start_and_warm_up_s']:.1f} s; {r['failed']} failed)")
     print(f'  ratio 2/1 workers: {ratio:.2f} (goal >= 1.8)   identical records: {same}')
     if args.json:
         with open(args.json, 'w', encoding='utf-8') as fh:
-            json.dump({'cases': args.cases, 'revolutions': args.revolutions, 'cores': os.cpu_count(),
+            json.dump({'cases': args.cases, 'revolutions': args.revolutions, 'calibration': args.calibration,
+                       'cores': os.cpu_count(),
                        'cases_per_min_1_worker': one['cases_per_min'], 'cases_per_min_2_workers': two['cases_per_min'],
                        'ratio': ratio, 'goal_ratio': 1.8, 'identical_records': same,
                        'runs': [{k: v for k, v in r.items() if k != 'records'} for r in runs]}, fh, indent=1)
