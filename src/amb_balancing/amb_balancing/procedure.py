@@ -243,7 +243,8 @@ def _measure_response(rig, profile, speed_hz, method, base, revolutions, report,
     if zorc_rule is not None:
         final = sc.zorc_gain(ident_profile, speed_hz, stiffness=resp.stiffness)
         recapture = final['gain'] < zorc_rule['gain'] * (1.0 - 1e-6)
-        report['zorc'] = dict(final, loop='stiffness- and response-calibrated (sensor gain ĝ)', recaptured=recapture)
+        report['zorc'] = dict(final, loop='stiffness- and response-calibrated (k_i, gain per channel, k_x per bearing)',
+                              recaptured=recapture)
         if recapture:
             rig.zero_current_gain = final['gain']
     return rows, (lambda f: sc.loop_model(profile, f, stiffness=resp.stiffness))

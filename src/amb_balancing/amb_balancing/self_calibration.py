@@ -59,7 +59,7 @@ ZORC gain rule (both calibrations)
 ----------------------------------
 The exact repetitive-control bound ε_max (every closed-loop eigenvalue inside the unit circle,
 :func:`amb_controller.suppression_analysis.exact_gain_bound` on :class:`amb_controller.loop_model.LoopModel`)
-is evaluated on the calibrated loop (identified k_i, k_x, and for ``response`` the sensor gain ĝ), and
+is evaluated on the calibrated loop (:func:`loop_model`: k_i, k_x and the channel gains of the last fit), and
     ε = min(ε_nominal, ε_max / GAIN_MARGIN),        GAIN_MARGIN = 2 (6 dB gain margin),
 ε_nominal the profile's ``suppression.zorc.gain`` default.  With ε_max ≤ 0 (no stable gain) the run is
 refused.
