@@ -273,7 +273,9 @@ def _balancing(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
         figures['zorc_gain'] = report['zorc']['gain']
         figures['zorc_margin'] = report['zorc']['margin']
     if 'stiffness' in report:
-        figures['stiffness_residual_rms_n'] = max(report['stiffness']['residual_rms_n'].values())
+        # the weight-loaded channels' force-balance fits only: an unloaded channel has no force residual (nan)
+        loaded = [v for v in report['stiffness']['residual_rms_n'].values() if math.isfinite(v)]
+        figures['stiffness_residual_rms_n'] = max(loaded)
     if 'response' in report:
         figures['response_residual'] = report['response']['residual']
     if rig.touched_down:

@@ -3,6 +3,7 @@
 The campaigns here are tiny (a few cases of short captures): they check the runner, not the figures.
 """
 import json
+import math
 import os
 import shutil
 import signal
@@ -134,6 +135,19 @@ def test_a_balancing_case_reports_its_figures(one_worker):
         assert f['residual_pct'] == pytest.approx(f['error_pct'], rel=1e-9)    # exact correction: |U + C| = |U − Û|
     for name in ('error_pct', 'error_deg', 'residual_pct', 'residual_rounded_pct'):
         assert set(doc['summary'][name]) == {'n', 'p50', 'p95', 'max'}
+
+
+def test_a_self_calibrated_case_reports_only_finite_figures():
+    """Every numeric figure of a stiffness-calibrated case is a number: the force-balance residual is taken
+    over the weight-loaded channels (an unloaded x channel has none), so records compare equal across
+    workers and the JSON is strict."""
+    spec = _spec(cases=1, calibration='stiffness')
+    rec = cp.run_case(spec, cp.draw_cases(spec)[0])
+    assert rec['status'] == 'ok', rec['reason']
+    numbers = {k: v for k, v in rec['figures'].items() if isinstance(v, float)}
+    assert 'stiffness_residual_rms_n' in numbers and 'nominal_error_pct' in numbers
+    assert all(math.isfinite(v) for v in numbers.values()), numbers
+    assert numbers['stiffness_residual_rms_n'] > 0.0
 
 
 @pytest.mark.slow
