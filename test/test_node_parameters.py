@@ -82,10 +82,37 @@ def test_a_parameter_outside_its_range_is_refused_by_rclpy_with_the_range(in_pro
     assert node.get_parameter('stale_timeout_s').value == 0.5
     (result,) = node.set_parameters([Parameter('status_period_steps', value=0)])
     assert not result.successful and 'Min: 1' in result.reason, result.reason
-    (result,) = node.set_parameters([Parameter('setpoint_m', value=[1e-6, 0.0, 0.0, 0.0, 0.0])])
+    (result,) = node.set_parameters([Parameter('speed_source', value='estimator')])
     assert not result.successful and 'read-only' in result.reason, result.reason
     (result,) = node.set_parameters([Parameter('stale_timeout_s', value=0.25)])
     assert result.successful and node.params['stale_timeout_s'] == 0.25
+
+
+def test_a_setpoint_set_while_running_ramps_in_stages_from_its_step(in_process):
+    """setpoint_m at run time (the self-calibration's static offsets): from switch_at_step the setpoint holds
+    target·s/n on stage s = 1..n of 25 steps, n = setpoint_ramp_s·f_s/25, then the target; one beyond
+    half the backup clearance is refused and changes nothing."""
+    from rclpy.parameter import Parameter
+
+    node = _controller(in_process)
+    clearance = node.profile.backup_clearance_m
+    (result,) = node.set_parameters([Parameter('setpoint_m', value=[0.6 * clearance, 0.0, 0.0, 0.0, 0.0])])
+    assert not result.successful and 'backup clearance' in result.reason, result.reason
+    target = np.array([20e-6, -20e-6, 10e-6, 0.0, 0.0])
+    ramp_s = 0.01
+    stages = round(ramp_s * node.profile.control_rate_hz / 25)
+    results = node.set_parameters([Parameter('switch_at_step', value=10), Parameter('setpoint_ramp_s', value=ramp_s),
+                                   Parameter('setpoint_m', value=target.tolist())])
+    assert all(r.successful for r in results)
+    seen = []
+    for k in range(10 + 25 * stages + 30):
+        node.pending_displacement[k], node.pending_angle[k] = np.zeros(5), (0.0, 0.0)
+        node._try_steps()
+        seen.append(node.core.setpoint_m.copy())
+    for k, value in enumerate(seen):
+        stage = 0 if k < 10 else min((k - 10) // 25 + 1, stages)
+        np.testing.assert_allclose(value, target * stage / stages, rtol=1e-12, atol=0.0)
+    np.testing.assert_array_equal(seen[-1], seen[10 + 25 * stages - 1])
 
 
 def test_plant_speed_command_is_validated_before_it_is_scheduled(in_process):

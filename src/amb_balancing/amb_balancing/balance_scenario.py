@@ -21,6 +21,7 @@ node's result file is read back and the same report printed.  ``--compensation s
 from __future__ import annotations
 
 import argparse
+import inspect
 import json
 import math
 import sys
@@ -217,6 +218,7 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     if compensation == 'slow_roll':     # down to the slow roll, its PID capture, and back up
         duration += (2 * abs(args.speed_hz - args.slow_roll_hz) / rate_hz_s + settle_s
                      + (10 + 1) / args.slow_roll_hz + 0.6)
+    duration += graph_calibration_s(args, profile, rate_hz_s, settle_s)
     doc = {'scenario': {
         'name': 'balance_scenario_graph', 'profile': resolve_profile_path(args.profile), 'duration_s': duration,
         'seed': int(args.seed), 'initial_state': 'centred',
@@ -245,6 +247,27 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     res['graph_outcome'] = result.outcome
     res['graph_exit_code'] = result.exit_code
     return res
+
+
+def graph_calibration_s(args, profile, rate_hz_s: float, settle_s: float) -> float:
+    """The simulated time [s] the self-calibration adds to a --graph run (balancing_node's GraphRig): each
+    change is scheduled ``switch_lead_steps`` after the previous milestone.  Stiffness: the motor down to 0 Hz,
+    per static offset a setpoint ramp, its settling and averaging, the setpoint back, the motor back up;
+    response: two injection captures and the possible recapture at the calibrated ZORC gain."""
+    from amb_balancing.balancing_node import BALANCING_PARAMETERS
+    from amb_balancing.rigs import RAMP_S
+    from amb_balancing import self_calibration as sc
+
+    if args.calibration == 'nominal':
+        return 0.0
+    lead = BALANCING_PARAMETERS['switch_lead_steps'].default / profile.control_rate_hz
+    offsets = len(sc.static_offsets(profile))
+    static = inspect.signature(sc.calibrate_stiffness).parameters       # its settling and averaging times
+    per_offset = lead + RAMP_S + static['settle_s'].default + static['average_s'].default
+    total = 2 * (lead + args.speed_hz / rate_hz_s) + offsets * per_offset + lead + RAMP_S
+    if args.calibration == 'response':
+        total += 3 * (lead + settle_s + (args.revolutions + 1) / args.speed_hz)
+    return total + 0.1
 
 
 def report_calibration(res, truth, radius_m: float, out: dict) -> None:
@@ -287,6 +310,22 @@ def report_calibration(res, truth, radius_m: float, out: dict) -> None:
                                                         for p, e in err.items()))
 
 
+def graph_calibration_report(res: dict, truth, radius_m: float, out: dict) -> None:
+    """:func:`report_calibration` on balancing_node's JSON result (its variants as mass and angle)."""
+    from types import SimpleNamespace
+
+    def unbalance(planes: dict, name: str) -> bal.Unbalance:
+        return bal.Unbalance(np.array([planes[p]['mass_mg'] * 1e-6 * radius_m
+                                       * complex(math.cos(math.radians(planes[p]['angle_deg'])),
+                                                 math.sin(math.radians(planes[p]['angle_deg']))) for p in 'AB']),
+                             name)
+    view = SimpleNamespace(calibration=res['calibration'], calibration_report=res['calibration_report'],
+                           identified=bal.Unbalance(np.array([complex(d['re'], d['im'])
+                                                              for d in res['identified_kgm']]), 'graph'),
+                           variants={k: unbalance(v, k) for k, v in res['variants'].items()})
+    report_calibration(view, truth, radius_m, out)
+
+
 def report_correction(out: dict, truth, corr, rounded) -> None:
     """Print the correction (exact and disc-rounded) and, when the truth is known, the residual unbalance."""
     for p, (m, a) in zip('AB', corr.per_plane()):
@@ -319,9 +358,6 @@ def run_graph(args) -> dict:
     from amb_common.profiles import load_profile
 
     check_calibration_argument(args)
-    if args.calibration != 'nominal':     # refused here, before the graph starts (balancing_node would refuse too)
-        raise bal.BalancingRefused(f'--calibration {args.calibration} is not available on --graph yet: the graph rig '
-                                   'cannot hold static offsets or inject (run it in-process)', 'calibration')
     profile = load_profile(args.profile)
     r = profile.correction_radius_m
     masses, runout = _disturbances(args, r)
@@ -344,6 +380,9 @@ def run_graph(args) -> dict:
         print(f'  identified {p}: {_fmt(u, r)}   ({compensation} compensation; graph)')
     if masses:
         out['error'] = bal.compare(ident, truth)
+    if res.get('calibration', 'nominal') != 'nominal':
+        out['calibration'], out['calibration_report'] = res['calibration'], res['calibration_report']
+        graph_calibration_report(res, truth if masses else None, r, out)
     report_correction(out, truth if masses else None, corr, rounded)
     print('  attached on the graph: ' + ', '.join(f"{a['plane']} {a['mass_mg']:.1f} mg∠{a['angle_deg']:.1f}°"
                                                 for a in res.get('attached', [])))

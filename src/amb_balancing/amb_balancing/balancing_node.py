@@ -30,10 +30,15 @@ Runout compensation (``compensation``): ``none`` (thesis eq 4.38, runout neglect
 node commands the plant's motor (its ``speed.command_hz`` parameter) down to ``slow_roll_hz`` for a PID
 capture, then back (the same procedure as in-process ``balance_scenario``).
 
-Identification model (``calibration``, amb_balancing.self_calibration): ``nominal`` runs here.  ``stiffness``
-and ``response`` are refused on the graph and on a bag with the reason (code ``calibration``): the graph rig
-cannot yet hold static setpoint offsets or inject on two channels at once (one ``excitation.channel``);
-``balance_scenario`` runs them in-process.
+Identification model (``calibration``, amb_balancing.self_calibration): ``nominal``, ``stiffness`` or
+``response``, the same procedure as in-process.  For ``stiffness`` the node first commands the plant's motor
+to 0 Hz (``speed.command_hz``, as for the slow roll), sets the static offsets one after the other on the
+controller (``setpoint_m``, ramped over ``setpoint_ramp_s`` = rigs.RAMP_S), averages the measured
+displacement and coil current of each, puts the controller's setpoint back and brings the rotor back to
+speed; the ZORC gain of the calibrated loop is set as ``suppression.zorc.gain``.  ``response`` adds two
+captures with a forward circle injected on plane A, then B (``excitation.mode: forward_circle`` at the
+running speed, behind the zero-current plug-in).  Every controller parameter a run changes is put back at
+its end.  A bag cannot do either: refused with the reason (code ``calibration``).
 
 Bag mode: ``-p bag:=<dir>`` reads a recording (``rigs.BagRig``) made under zero-current control,
 takes the last ``revolutions`` whole revolutions of ``bag_window_s`` ('t0:t1', default the whole bag),
@@ -57,6 +62,7 @@ from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS
 from amb_common.profiles import ProfileError, load_profile
 from amb_common.reporting import jsonable
 from amb_common.ros_common import EVENT_QOS, INT64_MAX, STEP_QOS, DeferredService, ParameterSpec, fail, stamp
+from amb_controller.core import SetpointRamp
 
 from rclpy.executors import SingleThreadedExecutor
 from rclpy.node import Node
@@ -70,7 +76,7 @@ from amb_interfaces.srv import AttachMass, StartBalancing
 
 from amb_balancing import balancing as bal
 from amb_balancing import procedure
-from amb_balancing.rigs import BagRig
+from amb_balancing.rigs import RAMP_S, BagRig, static_mean_steps
 
 METHODS = ('zorc', 'notch')
 COMPENSATIONS = ('none', 'slow_roll', 'two_speed')
@@ -99,8 +105,8 @@ BALANCING_PARAMETERS = {
                                           'capture at slow_roll_hz)'),
     'slow_roll_hz': ParameterSpec(30.0, 'speed of the slow-roll capture [Hz]', (0.0, 1e6)),
     'calibration': ParameterSpec('nominal', f'identification model: {" | ".join(procedure.CALIBRATIONS)} '
-                                            '(amb_balancing.self_calibration; the graph rig refuses the '
-                                            'self-calibrations so far: it cannot hold offsets or inject)'),
+                                            '(amb_balancing.self_calibration: static offsets on the rotor at '
+                                            'rest, then injections at speed; not from a bag)'),
     'rotor_angle_topic': ParameterSpec('amb/rotor_angle', 'where the rotor angle arrives', read_only=True),
     'timeout_s': ParameterSpec(20.0, 'wall time without graph progress (or a service answer) before refusing [s]',
                                (0.0, 1e6)),
@@ -115,6 +121,9 @@ BALANCING_PARAMETERS = {
 }
 
 PROGRESS_TOPIC = 'amb/balancing_progress'     # this node's acknowledgements (ros_common.PROGRESS_READY)
+# what a zero-current switch may change besides suppression.method, saved at the first and put back after
+SAVED_SWITCH_PARAMETERS = ('suppression.zorc.gain', 'excitation.channel', 'excitation.mode', 'excitation.amplitude_m',
+                           'excitation.frequency_hz', 'excitation.start_s')
 
 def check_graph_ready(profile, *, last_step: int, last_angle_step: int, in_contact: bool,
                       speed_hz: float | None, margin: float = 0.2, max_angle_lag_steps: int = 2500,
@@ -140,13 +149,49 @@ def check_graph_ready(profile, *, last_step: int, last_angle_step: int, in_conta
 
 
 class GraphRig:
-    """:class:`procedure.SessionRig` on the ROS graph: captures from the topics, masses through amb/attach_mass."""
+    """:class:`procedure.SessionRig` on the ROS graph: captures from the topics, masses through amb/attach_mass;
+    the self-calibrations' static offsets (``setpoint_m``) and injections (``excitation.*``) through the
+    controller's parameters, with the semantics of :class:`rigs.InProcessRig`."""
+
+    can_inject = True     # capture(..., injection=...) and static_means: the self-calibrations run on it
 
     def __init__(self, node: 'BalancingNode'):
         self.node = node
         self.touched_down = False
         self.captures: list[dict] = []
         self.attached: list[dict] = []
+        self.zero_current_gain: float | None = None     # ZORC gain (None: the controller's own)
+
+    def static_means(self, setpoints_m, settle_s: float = 0.15, average_s: float = 0.05) -> list:
+        """(InProcessRig.static_means.)  The plant's motor is commanded to 0 Hz (``speed.command_hz``), then
+        each setpoint is set on the controller (``setpoint_m``, ramped over ``rigs.RAMP_S`` in the stages of
+        amb_controller.core.SetpointRamp), ``settle_s`` waited and the measured displacement and coil
+        current averaged over ``average_s``; the setpoint goes back to the controller's own at the end (the
+        next capture brings the rotor back to speed)."""
+        node = self.node
+        rate = node.profile.control_rate_hz
+        if node.speed_hz is None:
+            raise bal.BalancingRefused('no rotor speed known yet (no rotor angle)', 'no_angle')
+        if node.speed_hz != 0.0:
+            node.bring_to_speed(0.0)
+        start = node.schedule_base
+        n_settle, n_avg = static_mean_steps(node.profile, settle_s, average_s)
+        out = []
+        for point in setpoints_m:
+            at, ramp = node.set_setpoint(point)
+            first = at + ramp.steps + n_settle
+            last = first + n_avg - 1
+            disp, curr = node.record_steps(first, last, f'the static offset {np.asarray(point)[:4] * 1e6} µm')
+            out.append((disp.mean(axis=0), curr.mean(axis=0)))
+            node.schedule_base = max(node.schedule_base, last)
+        node.set_setpoint(None)          # back to the controller's own setpoint
+        if node.touched_between(start, node.schedule_base) or node.in_contact:
+            self.touched_down = True
+            raise bal.BalancingRefused('the rotor touched down during the static offsets', 'touchdown')
+        self.captures.append({'label': 'static offsets (stiffness calibration)', 'first_step': int(start),
+                              'last_step': int(node.schedule_base),
+                              'window_s': [start / rate, (node.schedule_base + 1) / rate]})
+        return out
 
     def ready(self, margin: float = 0.2) -> float:
         """Wait for the graph's samples, then :func:`check_graph_ready`; the running speed [Hz]."""
@@ -168,6 +213,8 @@ class GraphRig:
         """Back to ``speed_hz`` (after a slow roll) and to the controller's previous suppression."""
         node = self.node
         try:
+            if node.saved_setpoint is not None:       # refused during the static offsets
+                node.set_setpoint(None)
             if speed_hz is not None and node.speed_hz is not None and abs(node.speed_hz - speed_hz) > 1e-6 * speed_hz:
                 node.bring_to_speed(speed_hz)
         finally:
@@ -177,8 +224,14 @@ class GraphRig:
         self.attached.append(self.node.attach_mass(plane, mass_kg, angle_rad, radius_m))
 
     def capture(self, speed_hz: float, control: str = 'pid', revolutions: int = 20, label: str = '',
-                min_revolutions: int | None = None, settle_s: float | None = None) -> bal.SyncCapture:
+                min_revolutions: int | None = None, settle_s: float | None = None,
+                injection: dict | None = None) -> bal.SyncCapture:
+        """(BalancingRig.capture; ``injection`` as InProcessRig.capture: the controller's
+        ``excitation.mode: forward_circle`` on that plane at ``speed_hz``, behind the zero-current plug-in.)"""
         node = self.node
+        if injection is not None and control not in ('notch', 'zorc'):
+            raise bal.BalancingRefused(f'the graph rig injects under zero-current control only, not {control!r}',
+                                       'calibration')
         rate = node.profile.control_rate_hz
         current = node.speed_hz
         tol = node.params['speed_tolerance']
@@ -188,7 +241,7 @@ class GraphRig:
             node.bring_to_speed(speed_hz)
         zero_current = control in ('notch', 'zorc')
         if zero_current:
-            switch_step = node.switch_controller(control, speed_hz)
+            switch_step = node.switch_controller(control, speed_hz, self.zero_current_gain, injection)
         else:
             switch_step = node.restore_controller()      # a PID capture (slow roll) after a zero-current one
         if switch_step is None:                            # nothing to switch: settle from a scheduled step
@@ -297,6 +350,8 @@ class BalancingNode(Node):
         self.start_service = None
         self.auto_trigger_step = None
         self.schedule_base = 0
+        self.saved_controller = None              # the controller's parameters a run changed (restore_controller)
+        self.saved_setpoint = None                # its setpoint_m while static offsets are set (set_setpoint)
         self.auto_done = False
         self.runs = 0
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -458,26 +513,86 @@ class BalancingNode(Node):
         self.spin_until(done, what)
         return future.result()
 
-    def switch_controller(self, method: str, speed_hz: float) -> int:
-        """Set the controller's suppression.method; only that parameter is touched (see the note below)."""
+    def _controller_ready(self) -> str:
         name = str(self.params['controller_node'])
         if not self.param_client.services_are_ready():
             self.spin_until(self.param_client.services_are_ready, f'the parameter services of {name}', 5.0)
+        return name
+
+    def _get_controller(self, names):
+        name = self._controller_ready()
+        resp = self._await(self.param_client.get_parameters(names), f'{name}/get_parameters')
+        return [parameter_value_to_python(v) for v in resp.values]
+
+    def switch_controller(self, method: str, speed_hz: float, zorc_gain: float | None = None,
+                          injection: dict | None = None) -> int:
+        """Set the controller's suppression.method (with ``zorc_gain``: suppression.zorc.gain; with
+        ``injection``: the forward-circle excitation of that plane at ``speed_hz``, else none); only these
+        parameters are touched (see the note below) and :meth:`restore_controller` puts them back."""
+        name = self._controller_ready()
         if self.saved_controller is None:
-            names = ['suppression.method', 'suppression.design_speeds_hz']
-            resp = self._await(self.param_client.get_parameters(names), f'{name}/get_parameters')
-            values = [parameter_value_to_python(v) for v in resp.values]
-            self.saved_controller = [Parameter(names[0], value=values[0])]
+            names = ['suppression.method', 'suppression.design_speeds_hz'] + list(SAVED_SWITCH_PARAMETERS)
+            values = self._get_controller(names)
+            self.saved_controller = [Parameter(names[0], value=values[0])] + [
+                Parameter(n, value=v) for n, v in zip(names[2:], values[2:])]
             # Note: suppression.design_speeds_hz is NOT set here: controller_node validates it as a Python
             # list, while a parameter set delivers array('d'), so setting it breaks every later switch.
             design = [float(v) for v in (values[1] or [])]
             if design and not any(abs(speed_hz - f) <= 0.02 * f for f in design):
                 self.get_logger().warning(f'{name}: suppression.design_speeds_hz = {design} does not contain the '
                                           f'running speed {speed_hz:.1f} Hz; the {method} gain was checked there only')
-        at = self._set_controller([Parameter('suppression.method', value=method)])
-        self.get_logger().info(f'{name}: suppression.method = {method} from step {at} '
-                               f'(zero-current control at {speed_hz:g} Hz)')
+        changes = [Parameter('suppression.method', value=method)]
+        if zorc_gain is not None and method == 'zorc':
+            changes.append(Parameter('suppression.zorc.gain', value=float(zorc_gain)))
+        if injection is not None:
+            changes += [Parameter('excitation.channel', value=('xa', 'xb')[int(injection['plane'])]),
+                        Parameter('excitation.mode', value='forward_circle'),
+                        Parameter('excitation.amplitude_m', value=float(injection['amplitude_m'])),
+                        Parameter('excitation.frequency_hz', value=[float(speed_hz)]),
+                        Parameter('excitation.start_s', value=0.0)]
+        else:
+            changes.append(Parameter('excitation.channel', value='none'))
+        at = self._set_controller(changes)
+        self.get_logger().info(f'{name}: ' + ', '.join(f'{p.name} = {p.value}' for p in changes)
+                               + f' from step {at} (zero-current control at {speed_hz:g} Hz)')
         return at
+
+    def set_setpoint(self, setpoint_m) -> tuple[int, SetpointRamp]:
+        """Set the controller's ``setpoint_m`` (None: back to its own, saved at the first call), ramped over
+        rigs.RAMP_S; returns (the step the ramp begins at, the ramp)."""
+        if self.saved_setpoint is None:
+            self.saved_setpoint = [float(v) for v in self._get_controller(['setpoint_m'])[0]]
+            self.current_setpoint = list(self.saved_setpoint)
+        target = self.saved_setpoint if setpoint_m is None else [float(v) for v in setpoint_m]
+        at = self._set_controller([Parameter('setpoint_ramp_s', value=float(RAMP_S)),
+                                   Parameter('setpoint_m', value=target)])
+        ramp = SetpointRamp(self.current_setpoint, target, RAMP_S, self.profile.control_rate_hz)
+        self.current_setpoint = target
+        self.schedule_base = max(self.schedule_base, at + ramp.steps)     # a milestone: the ramp's end
+        if setpoint_m is None:
+            self.saved_setpoint = None
+        self.get_logger().info(f'{self.params["controller_node"]}: setpoint_m = {target} m from step {at} '
+                               f'(ramped over {ramp.steps} steps)')
+        return at, ramp
+
+    def record_steps(self, first: int, last: int, what: str) -> tuple[np.ndarray, np.ndarray]:
+        """The measured displacement [m] and coil currents [A] of steps first..last (rows); refuses
+        (samples_lost) if any did not arrive."""
+        self.record_window = (first, last)
+        try:
+            self.spin_until(lambda: min(self.last_step, self.last_angle_step, self.last_current_step) >= last,
+                            f'{what} up to step {last}')
+        finally:
+            self.record_window = None
+        steps = range(first, last + 1)
+        lost = sum(k not in self.rec_disp or k not in self.rec_curr for k in steps)
+        disp = np.array([self.rec_disp.get(k, [np.nan] * 5) for k in steps], dtype=float)
+        curr = np.array([self.rec_curr.get(k, [np.nan] * 5) for k in steps], dtype=float)
+        self.clear_recording()
+        if lost:
+            raise bal.BalancingRefused(f'{lost} of the {len(steps)} samples of {what} (steps {first}..{last}) never '
+                                       'arrived (the node fell behind the graph)', 'samples_lost')
+        return disp, curr
 
     def bring_to_speed(self, speed_hz: float) -> None:
         """Command the plant's motor to ``speed_hz`` (its ``speed.command_hz``) and wait until it runs there."""
@@ -559,6 +674,7 @@ class BalancingNode(Node):
         p = self.profile
         params = self.params
         self.saved_controller = None
+        self.saved_setpoint = None
         started = self.last_step
         # every scheduled change of the run is counted from here (see _scheduled_step)
         self.schedule_base = self.auto_trigger_step if self.auto_trigger_step is not None else max(started, 0)

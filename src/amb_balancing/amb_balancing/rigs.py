@@ -18,6 +18,12 @@ from amb_balancing.bag_data import aligned, parse_window
 RAMP_S = 0.05      # static_means: the time the setpoint takes from one offset to the next [s]
 
 
+def static_mean_steps(profile, settle_s: float, average_s: float) -> tuple[int, int]:
+    """static_means: (settling steps after the setpoint ramp, averaged steps) of each offset."""
+    rate = profile.control_rate_hz
+    return int(round(settle_s * rate)), max(1, int(round(average_s * rate)))
+
+
 class InProcessRig:
     """The simulated rig run in-process: a fresh steady run per capture.
 
@@ -44,7 +50,7 @@ class InProcessRig:
         """Rotor levitated at rest under PID; per setpoint (5 channels [m], applied in turn) the mean
         measured displacement and coil current over ``average_s`` after ``settle_s`` (self_calibration)."""
         from amb_balancing.closed_loop import run_closed_loop
-        from amb_controller.core import ControllerCore
+        from amb_controller.core import RAMP_STAGE_STEPS, ControllerCore, SetpointRamp
         from amb_common.disturbances import Disturbances, SpeedSchedule
         from amb_plant.simulator import PlantSimulator
 
@@ -53,15 +59,13 @@ class InProcessRig:
                                initial_state='centred', plant_parameters=self.plant_parameters)
         self.n_captures += 1
         core = ControllerCore(p)
-        n_settle, n_avg = int(round(settle_s * p.control_rate_hz)), max(1, int(round(average_s * p.control_rate_hz)))
+        n_settle, n_avg = static_mean_steps(p, settle_s, average_s)
         out = []
-        chunk = 25                    # the setpoint moves in small steps: no derivative kick saturates the coils
-        for point in setpoints_m:
-            start, point = core.setpoint_m.copy(), np.asarray(point, dtype=float)
-            n_ramp = max(1, int(round(RAMP_S * p.control_rate_hz / chunk)))
-            for k in range(1, n_ramp + 1):
-                core.setpoint_m = start + (point - start) * k / n_ramp
-                run_closed_loop(plant, core, chunk, record=False)
+        for point in setpoints_m:       # the setpoint moves in stages: no derivative kick saturates the coils
+            ramp = SetpointRamp(core.setpoint_m, point, RAMP_S, p.control_rate_hz)
+            for k in range(1, ramp.stages + 1):
+                core.setpoint_m = ramp.stage(k)
+                run_closed_loop(plant, core, RAMP_STAGE_STEPS, record=False)
             run_closed_loop(plant, core, n_settle, record=False)
             rec = run_closed_loop(plant, core, n_avg)
             out.append((rec.displacement_m.mean(axis=0), rec.currents_a.mean(axis=0)))
@@ -130,14 +134,12 @@ class InProcessRig:
 
 
 def forward_injection(profile, speed_hz: float, plane: int, amplitude_m: float) -> list:
-    """S0 excitation plug-ins (amb_controller.excitation) on plane ``plane``'s x and y channels at
-    ``speed_hz`` with y lagging x by 90°: the y phasor is −j times the x phasor, a forward circle."""
-    from amb_controller.excitation import SineExcitation
+    """S0 excitation plug-ins (amb_controller.excitation.forward_circle, the controller's
+    ``excitation.mode: forward_circle``) on plane ``plane``'s x and y channels at ``speed_hz`` with y lagging
+    x by 90°: the y phasor is −j times the x phasor, a forward circle."""
+    from amb_controller.excitation import forward_circle
 
-    x = SineExcitation(profile.control_rate_hz, plane, amplitude_m, [speed_hz])
-    y = SineExcitation(profile.control_rate_hz, plane + 2, amplitude_m, [speed_hz])
-    y.phases_rad = np.array([-0.5 * math.pi])
-    return [x, y]
+    return forward_circle(profile.control_rate_hz, plane, amplitude_m, [speed_hz])
 
 
 class BagRig:

@@ -96,7 +96,8 @@ def test_loop_model_s0_matrix_matches_the_hand_built_loop_at_speed(hand_model, n
 def test_excitation_plugin_parameters(thesis):
     assert build_excitation(thesis, {}) == ([], [])
     assert set(EXCITATION_PARAMETER_DEFAULTS) == {'excitation.channel', 'excitation.amplitude_m',
-                                                  'excitation.frequency_hz', 'excitation.start_s'}
+                                                  'excitation.frequency_hz', 'excitation.start_s',
+                                                  'excitation.mode'}
     (plugin,), cmd = build_excitation(thesis, {'excitation.channel': 'yb', 'excitation.amplitude_m': 1e-6,
                                                'excitation.frequency_hz': 125.0, 'excitation.start_s': 0.001},
                                       record=True)
@@ -114,6 +115,31 @@ def test_excitation_plugin_parameters(thesis):
                 {'excitation.channel': 'xa', 'excitation.frequency_hz': 7000.0},
                 {'excitation.channel': 'xa', 'excitation.amplitude_m': 1e-4},       # > 0.2 x clearance
                 {'excitation.channel': 'xa', 'excitation.bogus': 1}):
+        with pytest.raises(ValueError, match='excitation'):
+            build_excitation(thesis, bad)
+
+
+def test_forward_circle_excitation_is_the_self_calibrations_injection(thesis):
+    """excitation.mode forward_circle: the plane's x channel A·sin(ωnT), its y channel A·sin(ωnT − π/2) (a
+    forward circle, y phasor −j times x), and rigs.forward_injection is the same pair of plug-ins."""
+    from amb_balancing.rigs import forward_injection
+
+    params = {'excitation.channel': 'xb', 'excitation.mode': 'forward_circle', 'excitation.amplitude_m': 2e-6,
+              'excitation.frequency_hz': [250.0]}
+    plugins, cmd = build_excitation(thesis, params)
+    assert cmd == [] and [p.channel for p in plugins] == [1, 3]
+    same = forward_injection(thesis, 250.0, 1, 2e-6)
+    w = 2 * np.pi * 250.0 / thesis.control_rate_hz
+    for n in range(60):
+        outs = [p.update(np.zeros(5), 0.0, 0.0) for p in plugins]
+        ref = [p.update(np.zeros(5), 0.0, 0.0) for p in same]
+        total = outs[0] + outs[1]
+        assert total[1] == pytest.approx(2e-6 * np.sin(w * n), abs=1e-15)
+        assert total[3] == pytest.approx(-2e-6 * np.cos(w * n), abs=1e-15)
+        assert total[[0, 2, 4]].tolist() == [0.0, 0.0, 0.0]
+        for a, b in zip(outs, ref):
+            np.testing.assert_array_equal(a, b)
+    for bad in ({**params, 'excitation.channel': 'ya'}, {**params, 'excitation.mode': 'circle'}):
         with pytest.raises(ValueError, match='excitation'):
             build_excitation(thesis, bad)
 

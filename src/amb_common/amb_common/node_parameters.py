@@ -98,8 +98,12 @@ CONTROLLER_PARAMETERS: dict[str, ParameterSpec] = {
                                          (1, INT64_MAX)),
     'speed_source': ParameterSpec('encoder', 'rotor speed from: encoder (amb/rotor_angle) | estimator '
                                              '(amb/speed_estimate of the previous step)', read_only=True),
-    'setpoint_m': ParameterSpec([0.0, 0.0, 0.0, 0.0, 0.0], 'position setpoint xa, xb, ya, yb, z [m]',
-                                read_only=True),
+    'setpoint_m': ParameterSpec([0.0, 0.0, 0.0, 0.0, 0.0], 'position setpoint xa, xb, ya, yb, z [m], each within '
+                                                          '0.5 x its backup clearance; set while running: it '
+                                                          'moves at switch_at_step, over setpoint_ramp_s'),
+    'setpoint_ramp_s': ParameterSpec(0.0, 'a setpoint set while running ramps there over this long, in stages of '
+                                          '25 steps (amb_controller.core.SetpointRamp) [s]; 0: one stage',
+                                     (0.0, 60.0)),
     'reset_fault': ParameterSpec(False, 'set true to clear a latched fault (zero current) and reset the core'),
     'switch_at_step': ParameterSpec(-1, '>= 0: a plug-in change set while running takes effect at this step '
                                         '(-1: at the next step)', (-1, INT64_MAX)),
@@ -154,6 +158,7 @@ EXCITATION_PARAMETER_DEFAULTS: dict[str, Any] = {
     'excitation.amplitude_m': 2.0e-6,
     'excitation.frequency_hz': [100.0],
     'excitation.start_s': 0.0,
+    'excitation.mode': 'channel',                 # channel | forward_circle (x and y of a plane, y 90° behind)
 }
 
 # speed_estimator_node's estimator (amb_controller.speed_estimation: the meaning of each, their checks); the

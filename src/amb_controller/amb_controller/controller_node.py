@@ -21,7 +21,9 @@ Once its plant has gone (no publisher of ``amb/displacement`` for ``master_timeo
 Plug-ins are chosen by parameters (``suppression.method``, ``cross_feedback.enabled``) and may be switched
 while running; the change takes effect at the next step boundary, or — set ``switch_at_step`` in the same
 request — exactly at that step, so a lock-step run stays deterministic whenever the request arrives early
-enough (a late one is applied at once and logged).
+enough (a late one is applied at once and logged).  ``setpoint_m`` set while running moves the same way,
+ramping over ``setpoint_ramp_s`` in the stages of ``core.SetpointRamp`` (the static offsets of the
+self-calibration, amb_balancing.self_calibration).
 """
 from __future__ import annotations
 
@@ -44,12 +46,13 @@ from rcl_interfaces.msg import SetParametersResult
 
 from amb_interfaces.msg import ControllerStatus, CurrentCommand, Displacement, RotorAngle, SpeedEstimate
 
-from amb_controller.core import ControllerCore
+from amb_controller.core import ControllerCore, SetpointRamp
 from amb_controller.registry import own_parameters as _own_parameters, plugin_registry as _plugin_registry
 from amb_controller.speed_estimation import SpeedHold
 
 GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw,events').split(','))   # experiment toggle
 ANGLE_CDR, DISPLACEMENT_CDR, COMMAND_CDR = layout_of(RotorAngle), layout_of(Displacement), layout_of(CurrentCommand)
+SETPOINT_CLEARANCE_FRACTION = 0.5    # setpoint_m: at most this fraction of the backup clearance off centre
 
 
 class ControllerNode(Node):
@@ -65,6 +68,8 @@ class ControllerNode(Node):
             params = ros_common.all_parameters(self)
             self._validate(params)
             self.core = ControllerCore(self.profile, setpoint_m=params['setpoint_m'])
+            self.setpoint_target = self.core.setpoint_m.copy()
+            self.setpoint_ramp = None          # (SetpointRamp, its first step) while a setpoint change ramps
             self._install_plugins(params)
             self.speed_hold = SpeedHold(self.profile)     # the profile's speed_estimator.* limits
             ControllerCore(self.profile).step(np.zeros(5))   # compile the kernels before timing matters
@@ -115,6 +120,10 @@ class ControllerNode(Node):
         setpoint = params['setpoint_m']
         if len(setpoint) != 5 or not all(math.isfinite(v) for v in setpoint):
             raise ProfileError('setpoint_m', f'must be 5 finite values (xa, xb, ya, yb, z), got {list(setpoint)!r}')
+        limits = [self.profile.backup_clearance_m] * 4 + [self.profile.axial_backup_clearance_m]
+        if any(abs(v) > SETPOINT_CLEARANCE_FRACTION * c for v, c in zip(setpoint, limits)):
+            raise ProfileError('setpoint_m', f'{list(setpoint)!r} m: each must be within '
+                                             f'{SETPOINT_CLEARANCE_FRACTION:g} x its backup clearance')
 
     def _install_plugins(self, params) -> None:
         error_plugins, command_plugins = [], []
@@ -151,6 +160,16 @@ class ControllerNode(Node):
             params['reset_fault'] = False
         self.params = params
         self.pending_plugin_params = params
+
+    def _move_setpoint(self, k: int, late: str) -> None:
+        """A new ``setpoint_m`` of the applied request: ramp there from step k (SetpointRamp)."""
+        target = np.asarray(self.pending_plugin_params['setpoint_m'], dtype=float)
+        if np.array_equal(target, self.setpoint_target):
+            return
+        ramp = SetpointRamp(self.core.setpoint_m, target, float(self.pending_plugin_params['setpoint_ramp_s']),
+                            self.profile.control_rate_hz)
+        self.setpoint_ramp, self.setpoint_target = (ramp, k), target
+        self.get_logger().info(f'step {k}: setpoint {target.tolist()} m over steps {k}..{k + ramp.steps - 1}{late}')
 
     # ------------------------------------------------------------------------------ callbacks
     def _on_displacement(self, msg: Displacement) -> None:
@@ -212,9 +231,15 @@ class ControllerNode(Node):
             at = int(self.pending_plugin_params.get('switch_at_step', -1))
             if k >= at:
                 self._install_plugins(self.pending_plugin_params)
-                self.pending_plugin_params = None
                 late = f' ({k - at} steps after the requested step {at})' if 0 <= at < k else ''
+                self._move_setpoint(k, late)
+                self.pending_plugin_params = None
                 self.get_logger().info(f'step {k}: mode now {self.core.mode}{late}')
+        if self.setpoint_ramp is not None:
+            ramp, began = self.setpoint_ramp
+            self.core.setpoint_m = ramp.at(k - began)
+            if k - began + 1 >= ramp.steps:
+                self.setpoint_ramp = None
         displacement = self.pending_displacement.pop(k)
         angle, speed = self.pending_angle.pop(k)
         if self.sensorless:

@@ -42,6 +42,31 @@ class CommandPlugin(Protocol):
     def reset(self) -> None: ...
 
 
+RAMP_STAGE_STEPS = 25     # SetpointRamp: the setpoint moves in stages of this many control steps
+
+
+class SetpointRamp:
+    """A setpoint change from ``start_m`` to ``target_m`` [m, 5 channels] in equal stages: stage k = 1..n
+    (``RAMP_STAGE_STEPS`` steps each, n = round(ramp_s·f_s / RAMP_STAGE_STEPS), at least 1) holds
+    start + (target − start)·k/n, so no derivative kick saturates the coils (the self-calibration's
+    static offsets: amb_balancing.rigs.InProcessRig.static_means and controller_node's ``setpoint_ramp_s``
+    move the setpoint through the same values on the same steps)."""
+
+    def __init__(self, start_m, target_m, ramp_s: float, control_rate_hz: float):
+        self.start_m = np.array(start_m, dtype=float)
+        self.target_m = np.asarray(target_m, dtype=float)
+        self.stages = max(1, int(round(ramp_s * control_rate_hz / RAMP_STAGE_STEPS)))
+        self.steps = self.stages * RAMP_STAGE_STEPS      # after these the setpoint holds stage n
+
+    def stage(self, k: int) -> np.ndarray:
+        """The setpoint of stage ``k`` (1..stages)."""
+        return self.start_m + (self.target_m - self.start_m) * k / self.stages
+
+    def at(self, j: int) -> np.ndarray:
+        """The setpoint ``j`` >= 0 steps after the ramp began."""
+        return self.stage(min(j // RAMP_STAGE_STEPS + 1, self.stages))
+
+
 class ControllerCore:
     """PID plus plug-ins with fault handling; one :meth:`step` per control step."""
 

@@ -33,6 +33,11 @@ Parameters (``EXCITATION_PARAMETER_DEFAULTS``):
 | excitation.amplitude_m | 2.0e-6 | A: peak amplitude of each tone [m] |
 | excitation.frequency_hz | [100.0] | one frequency or a list (multi-sine) [Hz], each 0 < f < f_s/2 |
 | excitation.start_s | 0.0 | the sine starts this long after the plug-in's first step [s] |
+| excitation.mode | channel | channel: that channel alone; forward_circle: plane xa/xb's x and y, y 90° late |
+
+``forward_circle`` injects the forward circle of the self-calibration's response measurement
+(amb_balancing.self_calibration): the y phasor is −j times the x phasor (φ_y = φ_x − π/2), so the
+measured orbit at that plane turns with the rotor; both channels count the same steps.
 
 The injected amplitude is limited to 0.2 × the backup clearance of the channel (sum of the tones) so a
 bad parameter cannot throw the rotor onto its backup bearing; ``sensitivity_sweep`` picks a much smaller
@@ -51,6 +56,7 @@ from amb_common.profiles import RigProfile
 from amb_common.node_parameters import EXCITATION_PARAMETER_DEFAULTS
 
 MAX_FRACTION_OF_CLEARANCE = 0.2
+EXCITATION_MODES = ('channel', 'forward_circle')
 
 
 @numba.njit(cache=True, nogil=True)
@@ -171,5 +177,23 @@ def build_excitation(profile: RigProfile, params: Mapping[str, Any], record: boo
     start = _get(params, 'excitation.start_s')
     if isinstance(start, bool) or not isinstance(start, (int, float)) or not math.isfinite(start) or start < 0:
         raise ValueError(f"parameter 'excitation.start_s': must be a number >= 0, got {start!r}")
+    mode = _get(params, 'excitation.mode')
+    if mode not in EXCITATION_MODES:
+        raise ValueError(f"parameter 'excitation.mode': must be one of {', '.join(EXCITATION_MODES)}, got {mode!r}")
+    if mode == 'forward_circle':
+        if index not in (0, 1):
+            raise ValueError("parameter 'excitation.channel': excitation.mode forward_circle needs the plane's x "
+                             f"channel (xa or xb), got {channel!r}")
+        return forward_circle(fs, index, float(amp), freqs, int(round(start * fs)), record=record), []
     plugin = SineExcitation(fs, index, float(amp), freqs, int(round(start * fs)), record=record)
     return [plugin], []
+
+
+def forward_circle(control_rate_hz: float, plane: int, amplitude_m: float, frequencies_hz, start_steps: int = 0,
+                   record: bool = False) -> list:
+    """Two excitations on plane ``plane`` (0 A, 1 B): its x channel, and its y channel (``plane`` + 2) with
+    every phase 90° later, φ_y = φ_x − π/2 — the y phasor −j times the x one, a forward circle."""
+    x = SineExcitation(control_rate_hz, plane, amplitude_m, frequencies_hz, start_steps, record=record)
+    y = SineExcitation(control_rate_hz, plane + 2, amplitude_m, frequencies_hz, start_steps, record=record)
+    y.phases_rad = np.ascontiguousarray(x.phases_rad - 0.5 * math.pi)
+    return [x, y]
