@@ -350,3 +350,45 @@ def test_a_capture_with_samples_that_never_arrived_is_refused():
     with pytest.raises(bal.BalancingRefused) as refused:
         GraphRig(Node(lost=range(150, 160))).capture(250.0, 'pid', revolutions=5)
     assert refused.value.code == 'samples_lost' and refused.value.reason.startswith('10 of the ')
+
+
+def test_balance_scenario_graph_self_calibration_as_in_process(ros_env, tmp_path):
+    """--graph --calibration response (issue #13 item 1): balancing_node stops the rotor, holds the static
+    offsets through the controller's setpoint_m, injects the forward circles through excitation.mode and
+    identifies within 2 % / 2° of the truth where the nominal model misses by > 3 %, as in-process does.
+
+    Not bit-identical to in-process: InProcessRig runs every capture (and the static offsets) on a fresh
+    plant from the centred state with its own noise seed, the graph one plant throughout.  No runout: the
+    in-process static offsets have none (a rotor at rest sees the runout of its stop angle as a sensor offset,
+    which the mean-current fit does not model; the note of this change)."""
+    from amb_balancing import balance_scenario as bs
+
+    case = ['--method', 'zorc', '--compensation', 'none', '--sweep', '', '--calibration', 'response',
+            '--mismatch', 'k_i=-10%', '--mismatch', 'k_x=+10%', '--mismatch', 'sensor_gain=+5%',
+            '--runout-1x-um', '0', '--runout-harmonics-um', '0']
+    runs = {}
+    for mode, extra in (('in_process', []), ('graph', ['--graph', '--run-dir', str(tmp_path / 'g')])):
+        out = tmp_path / f'{mode}.json'
+        assert bs.main(case + extra + ['--json', str(out)]) == 0, mode
+        runs[mode] = json.loads(out.read_text())
+    graph = runs['graph']
+    assert (graph['graph_result']['graph_outcome'], graph['graph_result']['graph_exit_code']) == ('levitated', 0)
+    assert graph['graph_result']['captures'][0]['label'].startswith('static offsets')
+    nominal_ki = bs.load_profile_for_graph('thesis_compressor').current_stiffness_n_per_a
+    for mode, data in runs.items():
+        assert data['calibration'] == 'response', mode
+        err = [(abs(e['mag_err']), abs(e['deg_err'])) for e in data['error'].values()]
+        nominal = [abs(e['mag_err']) for e in data['error_variants']['nominal'].values()]
+        print(mode, 'response', err, 'nominal', nominal)
+        assert max(m for m, _ in err) <= 0.02 and max(d for _, d in err) <= 2.0, (mode, data['error'])
+        assert min(nominal) >= 0.03, (mode, data['error_variants'])
+        rep = data['calibration_report']
+        for channel, k_i in rep['stiffness']['current_stiffness_n_per_a'].items():     # the truth: k_i −10 %
+            assert k_i == pytest.approx(0.9 * nominal_ki, rel=0.01 if channel[0] == 'y' else 0.03), (mode, channel)
+        for plane in 'AB':
+            assert rep['response']['sensor_gain'][plane] == pytest.approx(1.05, abs=0.015), (mode, rep['response'])
+    # the controller was put back: its own setpoint, PID alone, no excitation
+    ctrl_log = (tmp_path / 'g' / 'run' / 'controller_node.log').read_text()
+    assert re.findall(r'setpoint (\[.*?\]) m over', ctrl_log)[-1] == '[0.0, 0.0, 0.0, 0.0, 0.0]', ctrl_log[-3000:]
+    modes = re.findall(r'mode now (\S+)', ctrl_log)
+    assert 'pid+zorc+excitation+excitation' in modes and modes[-1] == 'pid', modes

@@ -282,8 +282,10 @@ def report_calibration(res, truth, radius_m: float, out: dict) -> None:
     print(f"  calibration stiffness ({st['points']} static offsets {offsets} µm):"
           f" k_i " + ' '.join(f'{c} {v:.2f}' for c, v in ki.items()) + ' N/A; k_x/g '
           + ' '.join(f'{b} {v:.4g}' for b, v in kx.items()) + ' N/m')
-    loaded = [f'{c} {v:.3g} N' for c, v in st['residual_rms_n'].items() if math.isfinite(v)]
-    unloaded = [f'{c} {v * 1e3:.3g} mA' for c, v in st['residual_rms_a'].items() if math.isfinite(v)]
+    def fitted(v):         # NaN: the channel had no fit of that kind (null once through JSON, --graph)
+        return v is not None and math.isfinite(v)
+    loaded = [f'{c} {v:.3g} N' for c, v in st['residual_rms_n'].items() if fitted(v)]
+    unloaded = [f'{c} {v * 1e3:.3g} mA' for c, v in st['residual_rms_a'].items() if fitted(v)]
     print('    residual rms: ' + ', '.join(loaded) + '; ' + ', '.join(unloaded))
     for key in ('response', 'response_second'):
         if key in rep:

@@ -213,8 +213,8 @@ def test_calibration_option_is_checked_and_reported(tmp_path, capsys):
     assert rig.captures == []          # refused before any capture
     assert bs.main(['--method', 'influence', '--calibration', 'response', '--sweep', '']) == 2
     assert 'applies to --method zorc or notch' in capsys.readouterr().err
-    assert bs.main(['--graph', '--calibration', 'stiffness']) == 2
-    assert 'not available on --graph yet' in capsys.readouterr().err
+    assert bs.main(['--graph', '--method', 'influence', '--calibration', 'stiffness']) == 2   # before any node
+    assert 'applies to --method zorc or notch' in capsys.readouterr().err
     out = tmp_path / 'nominal.json'
     assert bs.main(['--method', 'zorc', '--compensation', 'none', '--sweep', '', '--revolutions', '10',
                     '--json', str(out)]) == 0
