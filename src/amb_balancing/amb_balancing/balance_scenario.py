@@ -16,7 +16,9 @@ runs the same procedure on the ROS graph (its ``GraphRig``) or on a recording (`
 the runout, a constant speed) is written to a temporary run directory and run by the graph harness
 (amb_common.harness) with ``balancing_node`` as an extra node (auto-started, ``attach`` true); the
 node's result file is read back and the same report printed.  ``--compensation slow_roll`` works there too
-(balancing_node commands the plant's motor down to the slow-roll speed and back); no sweep in the graph.
+(balancing_node commands the plant's motor down to the slow-roll speed and back), and so does
+``--calibration stiffness|response`` (the motor down to 0 Hz for the static offsets, which the controller's
+``setpoint_m`` holds, and the injections through its ``excitation.mode: forward_circle``); no sweep in the graph.
 """
 from __future__ import annotations
 
