@@ -2,14 +2,15 @@
 """Campaign throughput on Dask: cases per minute at 1 and at 2 workers, side by side from one run.
 
 The same small balancing campaign (thesis_compressor at 250 Hz, k_i/k_x ±10 %, sensor gain ±5 %, 1 µm
-noise, short captures) runs on a LocalCluster of 1 worker process and then of 2 (one thread each).  Each
+noise, the campaign's own 20-revolution captures unless ``--revolutions``) runs on a LocalCluster of 1 worker
+process and then of 2 (one thread each).  Each
 worker first runs one warm-up case (imports, numba's cached kernels), so the figure is the steady rate a
 long campaign sees; the clusters' start-up is printed beside it.  The 2-worker records must equal the
 1-worker ones (the campaign's determinism; a mismatch fails the bench).  Goal: ratio >= 1.8 on 2 cores.
 ``--calibration response`` times the self-calibrated cases (static offsets, two ZORC + injection captures:
 three error plug-ins, compiled since amb_balancing.compiled_loop has four slots).
 
-    python bench/bench_campaign.py [--cases 12] [--revolutions 4] [--calibration nominal|response] [--json out.json]
+    python bench/bench_campaign.py [--cases 24] [--revolutions 20] [--calibration nominal|response] [--json out.json]
 """
 from __future__ import annotations
 
@@ -57,8 +58,9 @@ def measure(workers: int, cases: int, revolutions: int, calibration: str = 'nomi
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--cases', type=int, default=12)
-    ap.add_argument('--revolutions', type=int, default=4)
+    ap.add_argument('--cases', type=int, default=24)
+    # the campaign's default capture: 4-revolution cases (0.1 s) would time Dask's per-task overhead, not a campaign
+    ap.add_argument('--revolutions', type=int, default=20)
     ap.add_argument('--calibration', choices=('nominal', 'stiffness', 'response'), default='nominal')
     ap.add_argument('--json', default=None)
     args = ap.parse_args(argv)
