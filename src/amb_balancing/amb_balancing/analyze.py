@@ -404,13 +404,16 @@ def plots(results: Sequence[dict[str, Any]], labels: Sequence[str], outdir: str 
         w = 0.8 / len(results)
         for j, k in enumerate(orders):
             ax = axes[0, j]
+            shown = []
             for n, (r, lab) in enumerate(zip(results, labels)):
                 amps = [r['signals'][g][ch]['harmonics'][str(k)]['amplitude']
                         if r['signals'][g][ch]['has_signal'] else np.nan for ch in CHANNELS]
                 ax.bar(np.arange(5) + n * w, amps, w, label=lab or None)
+                shown.extend(a for a in amps if np.isfinite(a) and a > 0.0)
             ax.set_xticks(np.arange(5) + 0.4 - w / 2, CHANNELS)
             ax.set_title(f'{k}X')
-            if ax.has_data() and np.any(np.isfinite(amps)):
+            # a log axis only where the bars span a range (equal bars give it no height: matplotlib warns)
+            if shown and max(shown) > 2.0 * min(shown):
                 ax.set_yscale('log')
         axes[0, 0].set_ylabel(f'{g} amplitude [{results[0]["signals"][g]["unit"]}]')
         if legend:
