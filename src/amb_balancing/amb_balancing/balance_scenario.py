@@ -256,13 +256,12 @@ def graph_calibration_s(args, profile, rate_hz_s: float, settle_s: float) -> flo
     change is scheduled ``switch_lead_steps`` after the previous milestone.  Stiffness: the motor down to 0 Hz,
     per static offset a setpoint ramp, its settling and averaging, the setpoint back, the motor back up;
     response: two injection captures and the possible recapture at the calibrated ZORC gain."""
-    from amb_balancing.balancing_node import BALANCING_PARAMETERS
-    from amb_balancing.rigs import RAMP_S
+    from amb_balancing.rigs import RAMP_S, SWITCH_LEAD_STEPS
     from amb_balancing import self_calibration as sc
 
     if args.calibration == 'nominal':
         return 0.0
-    lead = BALANCING_PARAMETERS['switch_lead_steps'].default / profile.control_rate_hz
+    lead = SWITCH_LEAD_STEPS / profile.control_rate_hz
     offsets = len(sc.static_offsets(profile))
     static = inspect.signature(sc.calibrate_stiffness).parameters       # its settling and averaging times
     per_offset = lead + RAMP_S + static['settle_s'].default + static['average_s'].default

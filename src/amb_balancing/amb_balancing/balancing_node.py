@@ -76,7 +76,7 @@ from amb_interfaces.srv import AttachMass, StartBalancing
 
 from amb_balancing import balancing as bal
 from amb_balancing import procedure
-from amb_balancing.rigs import RAMP_S, BagRig, static_mean_steps
+from amb_balancing.rigs import RAMP_S, SWITCH_LEAD_STEPS, BagRig, static_mean_steps
 
 METHODS = ('zorc', 'notch')
 COMPENSATIONS = ('none', 'slow_roll', 'two_speed')
@@ -99,8 +99,9 @@ BALANCING_PARAMETERS = {
     'speed_rate_hz_s': ParameterSpec(500.0, 'ramp rate of those speed commands [Hz/s]', (0.0, 1e6)),
     # scheduled ahead (switch_at_step / speed.command_at_step) so that the changes land on a known step
     # whatever the service latency: the lock-step run is deterministic
-    'switch_lead_steps': ParameterSpec(2500, 'controller switches and speed commands are scheduled this many '
-                                             'steps after the previous milestone', (0, INT64_MAX)),
+    'switch_lead_steps': ParameterSpec(SWITCH_LEAD_STEPS, 'controller switches and speed commands are scheduled '
+                                                          'this many steps after the previous milestone',
+                                       (0, INT64_MAX)),
     'compensation': ParameterSpec('none', f'runout compensation: {" | ".join(COMPENSATIONS)} (slow_roll: a PID '
                                           'capture at slow_roll_hz)'),
     'slow_roll_hz': ParameterSpec(30.0, 'speed of the slow-roll capture [Hz]', (0.0, 1e6)),

@@ -16,6 +16,9 @@ from amb_balancing.bag_data import aligned, parse_window
 
 
 RAMP_S = 0.05      # static_means: the time the setpoint takes from one offset to the next [s]
+# the graph rig (balancing_node's switch_lead_steps default): each change it makes is scheduled this many steps
+# after the previous milestone, so that it lands on a known step whatever the service latency
+SWITCH_LEAD_STEPS = 2500
 
 
 def static_mean_steps(profile, settle_s: float, average_s: float) -> tuple[int, int]:
