@@ -39,6 +39,8 @@ from amb_balancing.procedure import (CALIBRATIONS, DEFAULT_SWEEP_HZ, balance_inf
                                      sweep_reduction)
 from amb_balancing.rigs import InProcessRig
 
+GRAPH_REVOLUTIONS = 20     # --graph and the influence method without --revolutions: balancing_node's default
+
 def parse_mass(text: str) -> tuple[float, float]:
     """:func:`procedure.parse_mass` for argparse (its message on a bad mass)."""
     try:
@@ -157,7 +159,7 @@ def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:
     else:
         trial = bal.TrialMass('A', args.trial_mg * 1e-6, 0.0), bal.TrialMass('B', args.trial_mg * 1e-6, 0.0)
         ic = balance_influence(rig, profile, args.speed_hz, *trial, two_speed=args.two_speed,
-                               second_speed_hz=args.second_speed_hz, revolutions=args.revolutions,
+                               second_speed_hz=args.second_speed_hz, revolutions=args.revolutions or GRAPH_REVOLUTIONS,
                                control=args.ic_control)
         corr = ic.correction
         rounded = bal.round_correction(corr, 36, 10e-6, 'split')
@@ -205,7 +207,8 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     start_s, settle_s = 0.1, 0.15
     compensation = graph_compensation(args)
     rate_hz_s = 500.0
-    params.update({'method': args.method, 'revolutions': int(args.revolutions), 'settle_s': settle_s,
+    revolutions = int(args.revolutions or GRAPH_REVOLUTIONS)
+    params.update({'method': args.method, 'revolutions': revolutions, 'settle_s': settle_s,
                    'attach': True, 'auto_start_s': start_s, 'result_file': result_file, 'timeout_s': 60.0,
                    'exit_after_run': False, 'compensation': compensation, 'slow_roll_hz': float(args.slow_roll_hz),
                    'calibration': args.calibration,
@@ -213,7 +216,7 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     # the switch to zero-current control goes through the controller's parameter service while the plant
     # keeps stepping, so it lands some wall-clock-dependent number of steps late (~700 seen, more on a
     # loaded machine): leave half a second of simulated time for it
-    duration = start_s + settle_s + (args.revolutions + 1) / args.speed_hz + 0.6
+    duration = start_s + settle_s + (revolutions + 1) / args.speed_hz + 0.6
     if compensation == 'slow_roll':     # down to the slow roll, its PID capture, and back up
         duration += (2 * abs(args.speed_hz - args.slow_roll_hz) / rate_hz_s + settle_s
                      + (10 + 1) / args.slow_roll_hz + 0.6)
@@ -251,6 +254,14 @@ def report_calibration(res, truth, radius_m: float, out: dict) -> None:
     """Print the self-calibration's fits with their residuals, the ZORC gain rule and, beside the calibrated
     identification, the nominal (and stiffness-only) one from the same captures; errors into ``out``."""
     rep = res.calibration_report
+    lengths = rep.get('capture_lengths', [])
+    if lengths:
+        print('  capture lengths (1× standard error / magnitude, target '
+              f"{100 * lengths[0]['target']:.2g} %, amb_balancing.capture_rule): "
+              + ', '.join(f"{e['label']} {e['revolutions']} rev {100 * e['relative_stderr']:.2g} %"
+                          for e in lengths))
+    for warning in rep.get('warnings', []):
+        print(f'balance_scenario: warning: {warning}', file=sys.stderr)
     if res.calibration == 'nominal':
         return
     st = rep['stiffness']
@@ -369,7 +380,10 @@ def build_parser() -> argparse.ArgumentParser:
     ap.add_argument('--ic-control', choices=('pid', 'zorc', 'notch'), default='pid',
                     help='influence method: control during the vibration measurements')
     ap.add_argument('--trial-mg', type=cli.positive_float, default=500.0)
-    ap.add_argument('--revolutions', type=cli.positive_int, default=20)
+    ap.add_argument('--revolutions', type=cli.positive_int, default=None,
+                    help='revolutions per capture (default: zero-current methods in-process extend each capture '
+                         'until its 1× standard error meets amb_balancing.capture_rule\'s target; the influence '
+                         f'method and --graph {GRAPH_REVOLUTIONS})')
     ap.add_argument('--runout-1x-um', type=cli.non_negative_float, default=0.5)
     ap.add_argument('--runout-harmonics-um', type=cli.non_negative_float, default=3.0)
     ap.add_argument('--sweep', type=sweep_argument, default=','.join(f'{f:g}' for f in DEFAULT_SWEEP_HZ),

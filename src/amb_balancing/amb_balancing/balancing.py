@@ -205,6 +205,8 @@ class SyncCapture:
     orders: tuple[int, ...] = FIT_ORDERS
     true_displacement_phasors: np.ndarray | None = None   # simulation only, for diagnostics
     label: str = ''
+    displacement_stderr: np.ndarray | None = None   # (n_orders, 4) standard error of Re and Im of each phasor [m]
+    current_stderr: np.ndarray | None = None        # (n_orders, 4) the same for the currents [A]
 
     def of(self, k: int = 1, what: str = 'displacement') -> np.ndarray:
         table = {'displacement': self.displacement_phasors, 'current': self.current_phasors,
@@ -277,7 +279,7 @@ def capture_from_arrays(displacement_m, currents_a, theta_rad, *, control: str =
     if speed_hz is None:
         speed_hz = float(np.median(np.diff(th))) / TWO_PI  # per sample; caller should pass the speed
     return SyncCapture(float(speed_hz), n_rev, sl.stop - sl.start, control, fd.phasor, fc.phasor,
-                       tuple(orders), ft, label)
+                       tuple(orders), ft, label, fd.stderr, fc.stderr)
 
 
 def capture_from_record(record, *, start: int = 0, control: str = 'zero_current', min_revolutions: int = 10,

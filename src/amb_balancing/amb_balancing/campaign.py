@@ -122,7 +122,7 @@ class CampaignSpec:
     speed_hz: float | None = None
     calibration: str = 'nominal'
     seed: int = 0
-    revolutions: int = 20               # balancing: revolutions per capture
+    revolutions: int | None = None      # balancing: revolutions per capture (None: capture_rule's adaptive length)
     methods: tuple[str, ...] = ()       # suppression: methods (default: the scenario's)
     duration_s: float | None = None     # suppression: simulated time per method (default: the scenario's)
     from_hz: float | None = None        # speed: ramp start (default 0.8 × speed_hz)
@@ -278,6 +278,11 @@ def _balancing(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
         figures['stiffness_residual_rms_n'] = max(loaded)
     if 'response' in report:
         figures['response_residual'] = report['response']['residual']
+    lengths = report.get('capture_lengths')
+    if lengths:             # the adaptive rule (capture_rule): the longest capture and the captures at the maximum
+        figures['capture_revolutions_max'] = max(e['revolutions'] for e in lengths)
+        figures['capture_seconds_total'] = sum(e['revolutions'] / e['speed_hz'] for e in lengths)
+        figures['captures_at_maximum'] = sum(not e['met'] for e in lengths)
     if rig.touched_down:
         raise CaseFailed('touchdown during a capture')
 

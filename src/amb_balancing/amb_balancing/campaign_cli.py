@@ -49,7 +49,9 @@ def build_parser() -> cli.ArgumentParser:
     ap.add_argument('--scheduler', default=None, metavar='tcp://HOST:PORT', help='a running Dask scheduler')
     ap.add_argument('--workers', type=cli.positive_int, default=None,
                     help='LocalCluster worker processes (default: one per core)')
-    ap.add_argument('--revolutions', type=cli.positive_int, default=20, help='balancing: revolutions per capture')
+    ap.add_argument('--revolutions', type=cli.positive_int, default=None,
+                    help='balancing: revolutions per capture (default: each capture extended until its 1× '
+                         'standard error meets amb_balancing.capture_rule\'s target)')
     ap.add_argument('--methods', default=None, help="suppression: comma list (default: the scenario's)")
     ap.add_argument('--duration-s', type=cli.positive_float, default=None,
                     help="suppression: simulated time per method (default: the scenario's)")

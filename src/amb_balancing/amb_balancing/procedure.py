@@ -16,6 +16,7 @@ from typing import Protocol, runtime_checkable
 import numpy as np
 
 from amb_balancing import balancing as bal
+from amb_balancing import capture_rule as cr
 
 DEFAULT_SWEEP_HZ = (10.0, 20.0, 40.0, 60.0, 120.0, 150.0, 200.0, 250.0, 300.0)
 CALIBRATIONS = ('nominal', 'stiffness', 'response')
@@ -113,11 +114,12 @@ class ZeroCurrentResult:
 
 def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = 'zorc',
                                   compensation: str = 'slow_roll', slow_roll_hz: float = 30.0,
-                                  second_speed_hz: float = 40.0, revolutions: int = 20,
+                                  second_speed_hz: float = 40.0, revolutions: int | None = None,
                                   slow_roll_revolutions: int = 10, ident: str = 'zero_current',
                                   holes: int = 36, mass_step_kg: float = 10e-6, round_mode: str = 'split',
                                   margin: float = 0.2, second_control: str = 'notch',
-                                  calibration: str = 'nominal') -> ZeroCurrentResult:
+                                  calibration: str = 'nominal',
+                                  capture_length: cr.CaptureLength | None = None) -> ZeroCurrentResult:
     """Zero-current identification (thesis §4.3, Fig 4.12) and the correction masses.
 
     compensation 'slow_roll' adds a PID capture at ``slow_roll_hz``; 'two_speed' a zero-current capture at
@@ -131,39 +133,51 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     synchronous injection and identifies with it.  Both choose the ZORC gain on the calibrated loop; the
     result's ``calibration_report`` holds each fit with its residual, and ``variants`` the nominal (and for
     'response' the stiffness-only) identification from the same captures.
+
+    Capture lengths: ``revolutions`` (and ``slow_roll_revolutions`` for the slow roll) fix them; with
+    ``revolutions`` None (the default) every capture is extended until its 1× phasors meet the relative
+    standard error of :mod:`amb_balancing.capture_rule` (``capture_length``: another target, pilot or
+    maximum), and ``calibration_report['capture_lengths']`` / ``['warnings']`` say what each capture took.
     """
     check_calibration(calibration)
     bal.check_speed(profile, speed_hz, margin)
+    length = capture_length if capture_length is not None else cr.CaptureLength(revolutions)
+    log: list = []
     report: dict = {}
     ident_profile, measured, loop_for = profile, {}, None
     if calibration != 'nominal':
         ident_profile, zorc_rule = _calibrate_before(rig, profile, speed_hz, method, report)
-    cap = rig.capture(speed_hz, method, revolutions, label=f'{method} zero-current @ {speed_hz:g} Hz')
+    base_error = _zero_current_error(profile, speed_hz, calibration)
+    cap = cr.capture(rig, length, speed_hz, method, f'{method} zero-current @ {speed_hz:g} Hz', base_error, log)
     stiffness_loop = None
     if calibration != 'nominal':
         ident_profile, stiffness_loop = _with_orbit_gain_ratio(profile, cap, report)
         loop_for = stiffness_loop
     if calibration == 'response':
-        measured[speed_hz], loop_for = _measure_response(rig, profile, speed_hz, method, cap, revolutions, report,
+        measured[speed_hz], loop_for = _measure_response(rig, profile, speed_hz, method, cap, length, log, report,
                                                          zorc_rule)
         if report['zorc'].get('recaptured'):
-            cap = rig.capture(speed_hz, method, revolutions, label=f'{method} zero-current @ {speed_hz:g} Hz '
-                              '(calibrated gain)')
+            cap = cr.capture(rig, length, speed_hz, method, f'{method} zero-current @ {speed_hz:g} Hz '
+                             '(calibrated gain)', base_error, log)
     raw = bal.identify(cap, ident_profile, ident, measured_rows=measured.get(speed_hz))
     variants = {m: bal.identify(cap, profile, m) for m in ('zero_current', 'zero_current_thesis', 'general')}
     slow = None
     runout = None
     captures = [cap]
     if compensation == 'slow_roll':
-        slow = rig.capture(slow_roll_hz, 'pid', slow_roll_revolutions, label=f'slow roll @ {slow_roll_hz:g} Hz')
+        runout_map = bal.pid_loop_response(profile, slow_roll_hz,
+                                           loop=loop_for(slow_roll_hz) if loop_for else None).runout_to_sensor
+        slow = cr.capture(rig, length, slow_roll_hz, 'pid', f'slow roll @ {slow_roll_hz:g} Hz',
+                          _runout_error(cap, runout_map), log, pilot=slow_roll_revolutions,
+                          fixed=slow_roll_revolutions)
         captures = [slow, cap]
     elif compensation == 'two_speed':
         bal.check_speed(profile, second_speed_hz, margin)
-        cap2 = rig.capture(second_speed_hz, second_control, revolutions,
-                           label=f'{second_control} @ {second_speed_hz:g} Hz')
+        cap2 = cr.capture(rig, length, second_speed_hz, second_control, f'{second_control} @ {second_speed_hz:g} Hz',
+                          _zero_current_error(profile, second_speed_hz, calibration, reference=cap), log)
         if calibration == 'response':
             measured[second_speed_hz], _ = _measure_response(rig, profile, second_speed_hz, second_control, cap2,
-                                                             revolutions, report, None, key='response_second')
+                                                             length, log, report, None, key='response_second')
         captures = [cap2, cap]
     elif compensation != 'none':
         raise ValueError(f"compensation must be 'slow_roll', 'two_speed' or 'none', got {compensation!r}")
@@ -186,8 +200,41 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     corr = bal.correction_from_unbalance(ident_u, profile)
     rounded = bal.round_correction(corr, holes, mass_step_kg, round_mode)
     report.pop('stiffness_object', None)
+    if length.adaptive:
+        report['capture_lengths'] = log
+        report['warnings'] = [e['warning'] for e in log if 'warning' in e]
     return ZeroCurrentResult(method, speed_hz, cap, raw, ident_u, runout, corr, rounded, compensation, slow,
                              variants, calibration, report)
+
+
+def _zero_current_error(profile, speed_hz, calibration, reference=None):
+    """r (capture_rule) of a zero-current capture: its 1× displacement against its own magnitude (or
+    ``reference``'s: the runout a second speed gives corrects the main capture, the runout map there is −I);
+    with the response calibration also its 1× current against the injection's designed current (rms per
+    channel: the injected plane's two channels carry it), as the reference of the differences ΔI."""
+    current = None
+    if calibration == 'response':
+        from amb_balancing import self_calibration as sc
+        current = sc.injection_current_a(profile, speed_hz) / math.sqrt(2.0)
+
+    def error_of(cap):
+        ref = None if reference is None else _rms(reference.of(1)[:4])
+        r = cr.relative_stderr(cap, 'displacement', magnitude=ref)
+        return r if current is None else max(r, cr.relative_stderr(cap, 'current', magnitude=current))
+    return error_of
+
+
+def _runout_error(zero_current, runout_map):
+    """r (capture_rule) of a slow-roll capture: its 1× standard error through the runout map H_r
+    (δR = H_r⁻¹·δS; for noise alike on both planes the rms gain is ‖H_r⁻¹‖_F/√2) against the zero-current
+    phasor that R corrects."""
+    gain = float(np.linalg.norm(np.linalg.inv(np.asarray(runout_map)))) / math.sqrt(2.0)
+    magnitude = _rms(zero_current.of(1)[:4]) / gain
+    return lambda cap: cr.relative_stderr(cap, 'displacement', magnitude=magnitude)
+
+
+def _rms(v) -> float:
+    return float(np.sqrt(np.mean(np.abs(np.asarray(v)) ** 2)))
 
 
 def _calibrate_before(rig, profile, speed_hz, method, report):
@@ -227,7 +274,7 @@ def _with_orbit_gain_ratio(profile, capture, report):
     return sc.stiffness_profile(profile, stiffness), (lambda f: sc.loop_model(profile, f, stiffness=stiffness))
 
 
-def _measure_response(rig, profile, speed_hz, method, base, revolutions, report, zorc_rule, key='response'):
+def _measure_response(rig, profile, speed_hz, method, base, length, log, report, zorc_rule, key='response'):
     """Injection captures at ``speed_hz`` -> (measured rows, loop_for); re-checks the ZORC gain with ĝ."""
     from amb_balancing import self_calibration as sc
 
@@ -235,7 +282,7 @@ def _measure_response(rig, profile, speed_hz, method, base, revolutions, report,
         raise CalibrationUnavailable(f'{type(rig).__name__} cannot inject: no response calibration on it',
                                      'calibration')
     stiffness = report['stiffness_object']
-    resp = sc.calibrate_response(rig, profile, speed_hz, method, stiffness, base, revolutions)
+    resp = sc.calibrate_response(rig, profile, speed_hz, method, stiffness, base, length.revolutions, log, length)
     report[key] = resp.as_dict()
     report['stiffness' if key == 'response' else f'stiffness_{key}'] = resp.stiffness.as_dict()
     ident_profile = sc.stiffness_profile(profile, resp.stiffness)

@@ -272,26 +272,43 @@ def force_lag(profile, speed_hz: float) -> complex:
     return complex(sampling / (1.0 + s * tau))
 
 
+def injection_current_a(profile, speed_hz: float) -> float:
+    """The injection's designed 1× coil current [A, peak]: ≤ 10 % of the current limit and a 1× rotor
+    displacement ≤ 5 % of the clearance (nominal model), as sensitivity.safe_amplitude."""
+    current = INJECTION_CURRENT_FRACTION * profile.current_limit_a
+    disp_per_a = float(np.max(np.abs(zero_current_current_response(profile, speed_hz))))
+    return min(current, INJECTION_CLEARANCE_FRACTION * profile.backup_clearance_m / disp_per_a)
+
+
 def injection_amplitude_m(profile, speed_hz: float) -> float:
-    """Peak d [m] of the injection: the 1× current |G_c|·d ≤ 10 % of the current limit and the rotor's
-    1× displacement it causes ≤ 5 % of the clearance (nominal model), as sensitivity.safe_amplitude."""
+    """Peak d [m] of the injection: :func:`injection_current_a` over the PID's gain |G_c| at 1×."""
     from amb_controller.loop_model import LoopModel, filter_response
     loop = LoopModel(profile, speed_hz)
     gc = abs(filter_response(*loop.pid, loop.z_of([speed_hz]))[0])
-    current = INJECTION_CURRENT_FRACTION * profile.current_limit_a
-    disp_per_a = float(np.max(np.abs(zero_current_current_response(profile, speed_hz))))
-    current = min(current, INJECTION_CLEARANCE_FRACTION * profile.backup_clearance_m / disp_per_a)
-    return current / gc
+    return injection_current_a(profile, speed_hz) / gc
 
 
 def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: StiffnessCalibration,
-                       base: bal.SyncCapture, revolutions: int = 20) -> ResponseCalibration:
-    """Two injection captures (forward circular d at plane A, then B) against ``base`` -> M, ĝ."""
+                       base: bal.SyncCapture, revolutions: int | None = 20, log: list | None = None,
+                       length=None) -> ResponseCalibration:
+    """Two injection captures (forward circular d at plane A, then B) against ``base`` -> M, ĝ.
+
+    Their length: ``revolutions``, or with ``revolutions`` None the adaptive rule of
+    :mod:`amb_balancing.capture_rule` (``length``: its CaptureLength, default the declared one) on ΔS and
+    ΔI, each entry appended to ``log``."""
+    from amb_balancing import capture_rule as cr
+
+    if length is None:
+        length = cr.CaptureLength(revolutions)
     amp = injection_amplitude_m(profile, speed_hz)
+
+    def error_of(cap):     # the differences' own standard error (the reference's: capture_rule docstring)
+        return max(cr.relative_stderr(cap, 'displacement', base), cr.relative_stderr(cap, 'current', base))
+
     ds, di, caps = [], [], []
     for plane in (0, 1):
-        cap = rig.capture(speed_hz, method, revolutions, label=f'{method} injection {"AB"[plane]} @ {speed_hz:g} Hz',
-                          injection={'plane': plane, 'amplitude_m': amp})
+        cap = cr.capture(rig, length, speed_hz, method, f'{method} injection {"AB"[plane]} @ {speed_hz:g} Hz',
+                         error_of, log, injection={'plane': plane, 'amplitude_m': amp})
         caps.append(cap)
         ds.append(cap.displacement_forward - base.displacement_forward)
         di.append(cap.current_forward - base.current_forward)
