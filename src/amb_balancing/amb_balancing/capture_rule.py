@@ -18,32 +18,39 @@ N samples: σ·sqrt(2/N)).  A capture's relative standard error is
 v the phasor vector the identification takes from it:
 
 * the zero-current capture: its own 1× displacement (the synchronous response s; the orbit's x/y gain
-  ratio |Y/X| comes from it too) and, when the response calibration follows, its 1× current against the
-  injection's designed 1× current (the capture is the reference of the injection differences ΔI);
-* an injection capture: its displacement and current differences against the zero-current capture
-  (ΔS, ΔI: the columns of M), each against its own standard error (the reference's is the rule above);
+  ratio ρ = |Y/X| comes from it too);
+* an injection capture: its displacement difference against the zero-current capture (ΔS, a column of
+  M), against its own standard error (the reference's is the rule above);
 * the slow-roll (PID) capture: the runout it estimates, R = H_r⁻¹·(S − G·U), corrects the zero-current
   phasor, so its error counts against that: |v| = |s|/g with g = ‖H_r⁻¹‖_F/√2, the rms gain of H_r⁻¹ for
   noise alike on both planes (H_r the loop's runout map; −I, g = 1, for a second zero-current speed).
+
+Displacement only: the sensor noise is white where it is measured, so σ_c = σ·sqrt(2/N) holds (16
+captures of 20 revolutions, 1 µm: scatter 0.03–0.07 µm per component, fit 0.036–0.047 µm).  The coil
+current's residual is the PID's shaping of that noise, mostly above 1× (derivative action), so its
+white-noise σ_c overstates its 1× error about sevenfold (scatter 0.5–0.6 mA, fit 4.3 mA at 250 Hz); its
+true error relative to ΔI (≈ 0.15 % at 20 revolutions) is a few % of the displacement's variance, left out.
 
 The target, and why it gives about 1 % identification error (p95)
 ----------------------------------------------------------------
 Û_P ∝ K_i·M⁻¹·s with M = ΔS·ΔI⁻¹ (self_calibration).  To first order, with the maps nearly diagonal per
 plane, the relative error of Û_P is
-    δs/s + δs/ΔS − δS_inj/ΔS + δΔI/ΔI + ½·δρ/ρ + a·δR/(a·s),
+    δs/s + δs/ΔS − δS_inj/ΔS + ½·δρ/ρ + δR/s,
 each term a complex Gaussian.  A channel phasor with relative standard error r per component becomes a
 forward phasor (X + jY)/2 with r/√2 per component (variance ½·r²).  With every capture at r = t the
 variance per component of Û_P/U_P, in units of t², is
     s and its share of ΔS: 2·½ (their relative phase is arbitrary: |1/s + 1/ΔS|² averages 1/|s|² + 1/|ΔS|²)
-  + the zero-current capture's current in ΔI: ½      + the injection's ΔS: ½     + its ΔI: ½
-  + ρ = |Y/X| (relative error √2·t on the magnitude only, half of it into the bearing's k_i): ¼ per component
-  + the slow roll's runout: ½                                                    = 3.25,
-so σ_U = 1.80·t per component, and the worst of two planes (a Rayleigh magnitude, P(|z| > x) =
-exp(−x²/2σ²)) has p95 σ_U·sqrt(2·ln 40) = 2.72·σ_U = 4.9·t.  :data:`TARGET_RELATIVE_STDERR` t = 0.2 % gives
-a noise part of p95 ≈ 1.0 %, half the issue's 2 % budget; the model's own floor (p95 0.73 % without noise)
-takes the rest.  Check on the measured 20-revolution captures (1 µm, 250 Hz: r = 0.64 % zero-current,
-0.75 % / 1.05 % injection ΔS / ΔI, 0.4 % slow roll): the same count predicts p95 3.8 %; the campaign's noise
-part was sqrt(3.50² − 0.73²) = 3.4 %.
+  + the injection's ΔS: ½
+  + ρ (relative error √2·t on the magnitude only, half of it into the bearing's k_i): ¼ per component
+  + the slow roll's runout: ½                                                    = 2.25,
+so σ_U = 1.5·t per component, and the worst of two planes (a Rayleigh magnitude, P(|z| > x) =
+exp(−x²/2σ²)) has p95 σ_U·sqrt(2·ln 40) = 2.72·σ_U = 4.1·t.  :data:`TARGET_RELATIVE_STDERR` t = 0.2 % gives
+a noise part of p95 ≈ 0.8 %, well inside the issue's 2 % beside the model's own floor (p95 0.73 % without
+noise).  Checks on measured captures (1 µm, 20 revolutions; r = 0.64 % zero-current, 0.75 % injection, 0.55 %
+slow roll at 250 Hz): the count predicts rms |δU|/|U| 1.26 % per plane without runout, 8 seeds gave 1.35 %;
+at 150 Hz (r ≈ 0.5 %) 0.94 % predicted, 0.83 % measured; the campaign's noise part at 20 revolutions,
+sqrt(3.50² − 0.73²) = 3.4 % p95, against 2.6 % predicted: the count is within a factor 1.3, so t = 0.2 %
+leaves a noise part of 0.8–1.1 % p95.
 
 The length
 ----------
@@ -64,7 +71,7 @@ from typing import Callable
 
 import numpy as np
 
-TARGET_RELATIVE_STDERR = 0.002   # r of every capture (module docstring: p95 ≈ 4.9·r ≈ 1 % identification error)
+TARGET_RELATIVE_STDERR = 0.002   # r of every capture (module docstring: p95 ≈ 4.1·r ≈ 0.8 % identification error)
 PILOT_REVOLUTIONS = 20           # the first capture of an adaptive length
 MAX_CAPTURE_S = 10.0             # the longest capture [s of rotation]
 LENGTH_MARGIN = 1.1              # the next length: n·(r/t)² times this (r itself is estimated)
@@ -151,7 +158,7 @@ def capture(rig, length: CaptureLength, speed_hz: float, control: str, label: st
         entry['warning'] = (f'{label}: 1× standard error {100 * r:.3g} % of its magnitude after {cap.revolutions} '
                             f'revolutions (the maximum, {length.max_s:g} s), above the target '
                             f'{100 * length.target:.3g} %: the noise part of the identification error may exceed '
-                            f'~1 % (p95)')
+                            f'~{4.1 * 100 * length.target:.2g} % (p95)')
     if log is not None:
         log.append(entry)
     return cap

@@ -147,7 +147,7 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     ident_profile, measured, loop_for = profile, {}, None
     if calibration != 'nominal':
         ident_profile, zorc_rule = _calibrate_before(rig, profile, speed_hz, method, report)
-    base_error = _zero_current_error(profile, speed_hz, calibration)
+    base_error = _zero_current_error()
     cap = cr.capture(rig, length, speed_hz, method, f'{method} zero-current @ {speed_hz:g} Hz', base_error, log)
     stiffness_loop = None
     if calibration != 'nominal':
@@ -174,7 +174,7 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     elif compensation == 'two_speed':
         bal.check_speed(profile, second_speed_hz, margin)
         cap2 = cr.capture(rig, length, second_speed_hz, second_control, f'{second_control} @ {second_speed_hz:g} Hz',
-                          _zero_current_error(profile, second_speed_hz, calibration, reference=cap), log)
+                          _zero_current_error(reference=cap), log)
         if calibration == 'response':
             measured[second_speed_hz], _ = _measure_response(rig, profile, second_speed_hz, second_control, cap2,
                                                              length, log, report, None, key='response_second')
@@ -207,21 +207,11 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
                              variants, calibration, report)
 
 
-def _zero_current_error(profile, speed_hz, calibration, reference=None):
-    """r (capture_rule) of a zero-current capture: its 1× displacement against its own magnitude (or
-    ``reference``'s: the runout a second speed gives corrects the main capture, the runout map there is −I);
-    with the response calibration also its 1× current against the injection's designed current (rms per
-    channel: the injected plane's two channels carry it), as the reference of the differences ΔI."""
-    current = None
-    if calibration == 'response':
-        from amb_balancing import self_calibration as sc
-        current = sc.injection_current_a(profile, speed_hz) / math.sqrt(2.0)
-
-    def error_of(cap):
-        ref = None if reference is None else _rms(reference.of(1)[:4])
-        r = cr.relative_stderr(cap, 'displacement', magnitude=ref)
-        return r if current is None else max(r, cr.relative_stderr(cap, 'current', magnitude=current))
-    return error_of
+def _zero_current_error(reference=None):
+    """r (capture_rule) of a zero-current capture: its 1× displacement against its own magnitude, or
+    ``reference``'s (the runout a second speed gives corrects the main capture; the runout map there is −I)."""
+    magnitude = None if reference is None else _rms(reference.of(1)[:4])
+    return lambda cap: cr.relative_stderr(cap, 'displacement', magnitude=magnitude)
 
 
 def _runout_error(zero_current, runout_map):

@@ -294,16 +294,16 @@ def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: St
     """Two injection captures (forward circular d at plane A, then B) against ``base`` -> M, ĝ.
 
     Their length: ``revolutions``, or with ``revolutions`` None the adaptive rule of
-    :mod:`amb_balancing.capture_rule` (``length``: its CaptureLength, default the declared one) on ΔS and
-    ΔI, each entry appended to ``log``."""
+    :mod:`amb_balancing.capture_rule` (``length``: its CaptureLength, default the declared one) on ΔS, each
+    entry appended to ``log``."""
     from amb_balancing import capture_rule as cr
 
     if length is None:
         length = cr.CaptureLength(revolutions)
     amp = injection_amplitude_m(profile, speed_hz)
 
-    def error_of(cap):     # the differences' own standard error (the reference's: capture_rule docstring)
-        return max(cr.relative_stderr(cap, 'displacement', base), cr.relative_stderr(cap, 'current', base))
+    def error_of(cap):     # ΔS against its own standard error (the reference's and the currents': capture_rule)
+        return cr.relative_stderr(cap, 'displacement', base)
 
     ds, di, caps = [], [], []
     for plane in (0, 1):

@@ -104,7 +104,8 @@ def test_given_revolutions_are_honoured():
 
 # ------------------------------------------------------------------------------- on simulated rigs
 MASSES = (('A', 596e-6, -140.0), ('B', 559e-6, -125.0))
-# not the campaign's draws: unequal bearings and channels, runout; two noise levels, two speeds
+# not the campaign's draws: unequal bearings and channels; 250 Hz with 1.5 µm noise, runout and the slow roll,
+# 150 Hz with 2.5 µm and no runout
 TRUTH = {'truth.current_stiffness_n_per_a': ['+7%', '-4%'], 'truth.position_stiffness_n_per_m': ['-6%', '+3%'],
          'truth.sensor_gain': [1.03, 0.97, 1.01, 1.04, 1.0]}
 CASES = [(250.0, 1.5e-6, 'slow_roll', 11), (150.0, 2.5e-6, 'none', 12)]
@@ -121,24 +122,28 @@ def test_a_noisier_rig_gets_longer_captures_and_meets_2_percent_where_20_revolut
     masses = [UnbalanceMass(p, m, math.radians(a), r) for p, m, a in MASSES]
     truth = bal.Unbalance.from_masses(masses)
     runout = [RunoutHarmonic('A', 1, 0.5e-6, 0.7), RunoutHarmonic('B', 1, 0.5e-6, -2.0),
-              RunoutHarmonic('A', 3, 3e-6, 0.3), RunoutHarmonic('B', 3, 3e-6, 1.1)]
-    results = {}
-    for label, revolutions, sigma in (('fixed', 20, noise), ('adaptive', None, noise),
-                                      ('adaptive, half the noise', None, noise / 2)):
-        rig = rigs.InProcessRig(profile, masses, runout, seed=seed, settle_s=0.15,
+              RunoutHarmonic('A', 3, 3e-6, 0.3), RunoutHarmonic('B', 3, 3e-6, 1.1)] if comp == 'slow_roll' else []
+    def run(revolutions, sigma, run_seed):
+        rig = rigs.InProcessRig(profile, masses, runout, seed=run_seed, settle_s=0.15,
                                 plant_parameters={**TRUTH, 'imperfections.sensor.noise_rms_m': sigma})
         res = procedure.balance_without_trial_weights(rig, profile, speed, 'zorc', compensation=comp,
                                                       revolutions=revolutions, calibration='response')
-        results[label] = (_worst(bal.compare(res.identified, truth)), res.calibration_report)
-        print(label, results[label][0], [(e['label'], e['revolutions'], round(100 * e['relative_stderr'], 3))
-                                         for e in res.calibration_report.get('capture_lengths', [])])
-    (fixed, fixed_rep), (adaptive, rep), (_, quiet_rep) = results.values()
-    assert 'capture_lengths' not in fixed_rep                     # given revolutions: the rule is off
-    assert fixed[0] > 0.02                                         # 20 revolutions miss 2 % here
-    assert adaptive[0] <= 0.02 and adaptive[1] <= 2.0              # the rule meets it
+        rep = res.calibration_report
+        err = _worst(bal.compare(res.identified, truth))
+        print(revolutions, sigma, run_seed, err, [(e['label'], e['revolutions'], round(100 * e['relative_stderr'], 3))
+                                                  for e in rep.get('capture_lengths', [])])
+        return err, rep
+
+    # 20 revolutions on three seeds of this rig: the noise's error is a draw, so the worst of three must miss
+    fixed = [run(20, noise, seed + k) for k in range(3)]
+    assert all('capture_lengths' not in rep for _, rep in fixed)     # given revolutions: the rule is off
+    assert max(err[0] for err, _ in fixed) > 0.02
+    adaptive, rep = run(None, noise, seed)
+    assert adaptive[0] <= 0.02 and adaptive[1] <= 2.0                # the rule meets 2 % / 2°
     assert all(e['met'] and e['relative_stderr'] <= cr.TARGET_RELATIVE_STDERR for e in rep['capture_lengths'])
     assert rep['warnings'] == []
-    # the noise sets the length: twice the noise, about four times the revolutions (r ∝ σ/sqrt(N))
+    # the noise sets the length: half the noise, about a quarter of the revolutions (r ∝ σ/sqrt(N))
+    _, quiet_rep = run(None, noise / 2, seed)
     for loud, quiet in zip(rep['capture_lengths'], quiet_rep['capture_lengths']):
         assert loud['label'] == quiet['label']
         if quiet['revolutions'] > 2 * cr.PILOT_REVOLUTIONS:
