@@ -11,7 +11,7 @@ compiled in the same run: steps per second of the stepping (speed_ramp.run, the 
 wall time of the whole speed_ramp call (with its analysis: discrete stability, gyroscopic peaks).
 
 Campaign throughput: the wall time of one balance_scenario in-process case (ZORC zero-current procedure, no
-sweep) on each path, in the same run.
+sweep, 20 revolutions per capture) on each path, in the same run.
 
     python bench/bench_inprocess.py [--per-step-steps 20000] [--compiled-steps 1000000] [--ramp-s 4] [--json out.json]
 
@@ -80,7 +80,9 @@ def campaign_case_s(compiled: bool) -> float:
     try:
         start = time.perf_counter()
         with contextlib.redirect_stdout(io.StringIO()):
-            code = balance_scenario.main(['--profile', 'thesis_rig', '--method', 'zorc', '--sweep', '', '--seed', '3'])
+            # 20 revolutions per capture, fixed: the figure compares the two paths on the same work
+            code = balance_scenario.main(['--profile', 'thesis_rig', '--method', 'zorc', '--sweep', '', '--seed', '3',
+                                          '--revolutions', '20'])
         if code not in (0, None):
             raise RuntimeError(f'balance_scenario exited {code}')
         return time.perf_counter() - start

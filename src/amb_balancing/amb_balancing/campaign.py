@@ -11,7 +11,10 @@ in-process loop speeds every campaign up:
   |arg(Û/U)|, ``residual_pct`` = max over planes of the residual |U + C|/|U|·100 after the exact
   correction (``residual_rounded_pct`` with the disc-rounded one).  A self-calibrated run adds the nominal
   (and for ``response`` the stiffness-only) identification of the same captures (``nominal_error_pct``, ...),
-  the ZORC gain its rule chose with the margin, and each calibration fit's residual.
+  the ZORC gain its rule chose with the margin, and each calibration fit's residual.  Capture lengths:
+  ``revolutions``, or by default :mod:`capture_rule`'s adaptive length, whose figures are
+  ``capture_revolutions_max`` (the longest capture), ``capture_seconds_total`` (of rotation, all captures
+  kept) and ``captures_at_maximum`` (captures that reached the declared maximum short of the target).
 * ``suppression``: compare_suppression's in-process runs of the profile's 250 Hz scenario (its masses,
   runout and method gains) at ``speed_hz``.  Figures: ``attenuation_<method>_<h>x_db`` (PID dB − method
   dB of i_xB's harmonic h) and ``spectral_radius_<method>`` of the simulated plant's closed loop with the

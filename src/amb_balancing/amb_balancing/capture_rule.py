@@ -146,7 +146,8 @@ def capture(rig, length: CaptureLength, speed_hz: float, control: str, label: st
         cap = rig.capture(speed_hz, control, n, label=label, **kwargs)
         attempts += 1
         r = float(error_of(cap))
-        if not r > length.target or n >= n_max:      # met (or no standard error: nan), or the maximum
+        exhausted = cap.revolutions < n          # the rig gave fewer than asked (a recording's end): no more
+        if not r > length.target or n >= n_max or exhausted:      # met (or no standard error: nan), or no more
             break
         n = min(n_max, max(n + 1, next_revolutions(cap.revolutions, r, length.target)))
     met = bool(r <= length.target)
@@ -154,6 +155,10 @@ def capture(rig, length: CaptureLength, speed_hz: float, control: str, label: st
              'relative_stderr': r, 'target': length.target, 'met': met, 'attempts': attempts}
     if math.isnan(r):
         entry['warning'] = f'{label}: the capture carries no standard error: its length is not checked'
+    elif not met and exhausted:
+        entry['warning'] = (f'{label}: 1× standard error {100 * r:.3g} % of its magnitude with the {cap.revolutions} '
+                            f'revolutions the rig has, above the target {100 * length.target:.3g} %: the noise part '
+                            f'of the identification error may exceed ~{4.1 * 100 * length.target:.2g} % (p95)')
     elif not met:
         entry['warning'] = (f'{label}: 1× standard error {100 * r:.3g} % of its magnitude after {cap.revolutions} '
                             f'revolutions (the maximum, {length.max_s:g} s), above the target '

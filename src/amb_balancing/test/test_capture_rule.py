@@ -91,6 +91,22 @@ def test_the_maximum_is_declared_and_warned_about():
     assert not log[0]['met'] and 'the maximum, 3 s' in log[0]['warning']
 
 
+def test_a_rig_with_no_more_revolutions_stops_with_a_warning():
+    """A recording (BagRig) gives what it has: asking for more ends the extension instead of looping."""
+    class Recording(SyntheticRig):
+        asked: list = []
+
+        def capture(self, speed_hz, control='pid', revolutions=20, label='', min_revolutions=None, settle_s=None):
+            self.asked.append(revolutions)
+            return super().capture(speed_hz, control, min(revolutions, 30), label)
+
+    rig = Recording(1e-6, 50.0)
+    log = []
+    cap = cr.capture(rig, cr.CaptureLength(target=0.004), 100.0, 'zorc', 'zc', cr.relative_stderr, log)
+    assert cap.revolutions == 30 and rig.asked[0] == 20 and rig.asked[1] > 30 and len(rig.asked) == 2
+    assert not log[0]['met'] and 'the 30 revolutions the rig has' in log[0]['warning']
+
+
 def test_given_revolutions_are_honoured():
     rig = SyntheticRig(5e-6, 50.0)
     log = []
