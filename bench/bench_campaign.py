@@ -2,7 +2,8 @@
 """Campaign throughput on Dask: cases per minute at 1 and at 2 workers, side by side from one run.
 
 The same small balancing campaign (thesis_compressor at 250 Hz, k_i/k_x ±10 %, sensor gain ±5 %, 1 µm
-noise, the campaign's own 20-revolution captures unless ``--revolutions``) runs on a LocalCluster of 1 worker
+noise, 20-revolution captures unless ``--revolutions``: fixed, the campaign's adaptive default would time
+longer cases) runs on a LocalCluster of 1 worker
 process and then of 2 (one thread each).  Each
 worker first runs one warm-up case (imports, numba's cached kernels), so the figure is the steady rate a
 long campaign sees; the clusters' start-up is printed beside it.  The 2-worker records must equal the
