@@ -164,3 +164,41 @@ def test_a_noisier_rig_gets_longer_captures_and_meets_2_percent_where_20_revolut
         assert loud['label'] == quiet['label']
         if quiet['revolutions'] > 2 * cr.PILOT_REVOLUTIONS:
             assert 3.0 <= loud['revolutions'] / quiet['revolutions'] <= 5.3, (loud, quiet)
+
+
+def test_the_procedure_extends_captures_through_the_protocol_only():
+    """Any BalancingRig: the rule asks capture(speed, control, revolutions, label) only, the pilot first, then
+    one longer capture; the slow roll's error is counted through the runout map against the zero-current 1×."""
+    profile = load_profile('thesis_compressor')
+    r = profile.correction_radius_m
+    masses = [UnbalanceMass(p, m, math.radians(a), r) for p, m, a in MASSES]
+    inner = rigs.InProcessRig(profile, masses, [RunoutHarmonic('A', 1, 0.5e-6, 0.7)], seed=21,
+                              plant_parameters={'imperfections.sensor.noise_rms_m': 1e-6})
+    calls = []
+
+    class ProtocolOnly:
+        touched_down = property(lambda self: inner.touched_down)
+        captures = property(lambda self: inner.captures)
+
+        def capture(self, speed_hz, control='pid', revolutions=20, label='', min_revolutions=None, settle_s=None):
+            calls.append((speed_hz, control, revolutions))
+            return inner.capture(speed_hz, control, revolutions, label, min_revolutions, settle_s)
+
+        def attach(self, plane, mass_kg, angle_rad, radius_m=0.0):
+            inner.attach(plane, mass_kg, angle_rad, radius_m)
+
+    rig = ProtocolOnly()
+    assert isinstance(rig, procedure.BalancingRig)
+    res = procedure.balance_without_trial_weights(rig, profile, 250.0, 'zorc', 'slow_roll')
+    lengths = res.calibration_report['capture_lengths']
+    assert [c[:2] for c in calls] == [(250.0, 'zorc')] * 2 + [(30.0, 'pid')] * 2
+    assert calls[0][2] == cr.PILOT_REVOLUTIONS and calls[2][2] == 10            # the pilots (the slow roll's own)
+    assert [e['revolutions'] for e in lengths] == [calls[1][2], calls[3][2]]
+    assert all(e['met'] for e in lengths) and res.capture.revolutions == calls[1][2]
+    # the slow roll's r: its standard error through H_r⁻¹ (rms gain ‖H_r⁻¹‖_F/√2) against the zero-current 1×
+    slow = res.slow_roll
+    h = bal.pid_loop_response(profile, 30.0).runout_to_sensor
+    gain = np.linalg.norm(np.linalg.inv(h)) / math.sqrt(2.0)
+    zc = math.sqrt(np.mean(np.abs(res.capture.of(1)[:4]) ** 2))
+    se = math.sqrt(np.mean(slow.displacement_stderr[0, :4] ** 2))
+    assert lengths[1]['relative_stderr'] == pytest.approx(se * gain / zc, rel=1e-9)
