@@ -11,7 +11,10 @@ in-process loop speeds every campaign up:
   |arg(Û/U)|, ``residual_pct`` = max over planes of the residual |U + C|/|U|·100 after the exact
   correction (``residual_rounded_pct`` with the disc-rounded one).  A self-calibrated run adds the nominal
   (and for ``response`` the stiffness-only) identification of the same captures (``nominal_error_pct``, ...),
-  the ZORC gain its rule chose with the margin, and each calibration fit's residual.
+  the ZORC gain its rule chose with the margin, and each calibration fit's residual.  Capture lengths:
+  ``revolutions``, or by default :mod:`capture_rule`'s adaptive length, whose figures are
+  ``capture_revolutions_max`` (the longest capture), ``capture_seconds_total`` (of rotation, all captures
+  kept) and ``captures_at_maximum`` (captures that reached the declared maximum short of the target).
 * ``suppression``: compare_suppression's in-process runs of the profile's 250 Hz scenario (its masses,
   runout and method gains) at ``speed_hz``.  Figures: ``attenuation_<method>_<h>x_db`` (PID dB − method
   dB of i_xB's harmonic h) and ``spectral_radius_<method>`` of the simulated plant's closed loop with the
@@ -122,7 +125,7 @@ class CampaignSpec:
     speed_hz: float | None = None
     calibration: str = 'nominal'
     seed: int = 0
-    revolutions: int = 20               # balancing: revolutions per capture
+    revolutions: int | None = None      # balancing: revolutions per capture (None: capture_rule's adaptive length)
     methods: tuple[str, ...] = ()       # suppression: methods (default: the scenario's)
     duration_s: float | None = None     # suppression: simulated time per method (default: the scenario's)
     from_hz: float | None = None        # speed: ramp start (default 0.8 × speed_hz)
@@ -278,6 +281,11 @@ def _balancing(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
         figures['stiffness_residual_rms_n'] = max(loaded)
     if 'response' in report:
         figures['response_residual'] = report['response']['residual']
+    lengths = report.get('capture_lengths')
+    if lengths:             # the adaptive rule (capture_rule): the longest capture and the captures at the maximum
+        figures['capture_revolutions_max'] = max(e['revolutions'] for e in lengths)
+        figures['capture_seconds_total'] = sum(e['revolutions'] / e['speed_hz'] for e in lengths)
+        figures['captures_at_maximum'] = sum(not e['met'] for e in lengths)
     if rig.touched_down:
         raise CaseFailed('touchdown during a capture')
 
