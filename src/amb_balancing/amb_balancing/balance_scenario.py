@@ -270,7 +270,7 @@ def graph_calibration_s(args, profile, rate_hz_s: float, settle_s: float) -> flo
     per_offset = lead + RAMP_S + static['settle_s'].default + static['average_s'].default
     total = 2 * (lead + args.speed_hz / rate_hz_s) + offsets * per_offset + lead + RAMP_S
     if args.calibration == 'response':
-        total += 3 * (lead + settle_s + (args.revolutions + 1) / args.speed_hz)
+        total += 3 * (lead + settle_s + (int(args.revolutions or GRAPH_REVOLUTIONS) + 1) / args.speed_hz)
     return total + 0.1
 
 
