@@ -396,6 +396,45 @@ def test_a_stop_signal_while_a_finished_node_exits_does_not_kill_it(ros_env):
         proc.stdout.close()
 
 
+HANGS_IN_TEARDOWN = """
+import sys, time
+from amb_common import ros_common
+from rclpy.node import Node
+
+class HangsInTeardown(Node):
+    def __init__(self, stop):
+        super().__init__('hangs_in_teardown')
+    def run(self):
+        return 0
+    def close(self):
+        print('closed', flush=True)
+
+ros_common.TEARDOWN_TIMEOUT_S = 1.0
+ros_common.shutdown = lambda node: time.sleep(600)     # a middleware teardown that never returns
+sys.exit(ros_common.run_node(HangsInTeardown))
+"""
+
+
+@pytest.mark.ros
+def test_a_node_whose_teardown_hangs_still_exits_after_the_stated_timeout(ros_env):
+    """Once a node has closed its results, a hanging middleware teardown (where stop signals are ignored and no
+    Python code runs) is ended by SIGALRM after ros_common.TEARDOWN_TIMEOUT_S: no orphan that never exits.
+    Without the watchdog this process sleeps its 600 s."""
+    import sys
+    proc = subprocess.Popen([sys.executable, '-c', HANGS_IN_TEARDOWN], env=ros_env, stdout=subprocess.PIPE,
+                            text=True)
+    try:
+        assert proc.stdout.readline().strip() == 'closed'
+        started = time.monotonic()
+        assert proc.wait(timeout=30) == -signal.SIGALRM
+        assert time.monotonic() - started < 30
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait()
+        proc.stdout.close()
+
+
 @pytest.mark.ros
 def test_nodes_started_by_hand_exit_once_their_plant_has_gone(tmp_path, ros_proc, ros_exe, proc_log):
     from conftest import profile_params

@@ -5,6 +5,7 @@ Only the node modules import this (it needs rclpy); the numerical cores never do
 from __future__ import annotations
 
 import array
+import math
 import os
 import signal
 import sys
@@ -397,13 +398,29 @@ class TimeMasterWatch:
         return ''
 
 
+TEARDOWN_TIMEOUT_S = 20      # run_node: the middleware's teardown after the node's files are closed, at most
+
+
+def arm_teardown_watchdog(timeout_s: float) -> None:
+    """SIGALRM in ``timeout_s`` with its default action (the kernel ends the process), from the main thread.
+
+    Armed once the node's results are written: a middleware teardown that hangs (Fast DDS joins its threads in
+    C++ static destructors, after Python has finalised, where no Python code runs) must not leave an orphan that
+    never exits (seen once under load: a node of a SIGKILLed run_scenario still alive after 60 s).  Its exit is
+    then death by SIGALRM, which the harness reports as a node failure."""
+    if threading.current_thread() is threading.main_thread():
+        signal.signal(signal.SIGALRM, signal.SIG_DFL)
+        signal.alarm(max(1, int(math.ceil(timeout_s))))
+
+
 def run_node(node_class, args=None) -> int:
     """``main()`` of every node shell: init without rclpy's signal handlers, build, run, close, shut down.
 
     ``node_class(stop)`` builds the node; its ``run()`` returns the exit code; an optional ``close()``
     releases what ``run()`` used (spinners, files) before the node is destroyed.  Our own SIGINT/SIGTERM
     handler (:class:`StopFlag`) lets the loops drain and write their results; a context shut down from
-    outside ends the run like a signal.
+    outside ends the run like a signal.  Once ``close()`` has returned, the rest of the process' life is
+    bounded by :data:`TEARDOWN_TIMEOUT_S` (:func:`arm_teardown_watchdog`).
     """
     stop = init_ros(args)
     node = None
@@ -418,9 +435,12 @@ def run_node(node_class, args=None) -> int:
             close = getattr(node, 'close', None)
             if close is not None:
                 close()
+            arm_teardown_watchdog(TEARDOWN_TIMEOUT_S)
             shutdown(node)
-        elif rclpy.ok():
-            rclpy.shutdown()
+        else:
+            arm_teardown_watchdog(TEARDOWN_TIMEOUT_S)
+            if rclpy.ok():
+                rclpy.shutdown()
 
 
 def shutdown(node: Node) -> None:
@@ -434,4 +454,5 @@ __all__ = ['STEP_QOS', 'EVENT_QOS', 'INT64_MAX', 'StopFlag', 'LockStepSpinner', 
            'MASTER_TIMEOUT_PARAMETER', 'PROGRESS_READY', 'PROGRESS_QOS', 'descriptor',
            'init_ros', 'all_parameters', 'declare_defaults', 'declare_parameters', 'plain_value', 'with_changes',
            'profile_from_node', 'run_node', 'stamp', 'step_stamp_ns', 'exact_period_ns', 'fail', 'shutdown',
+           'TEARDOWN_TIMEOUT_S', 'arm_teardown_watchdog',
            'ProfileError']
