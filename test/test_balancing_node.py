@@ -353,19 +353,21 @@ def test_a_capture_with_samples_that_never_arrived_is_refused():
 
 
 def test_balance_scenario_graph_self_calibration_as_in_process(ros_env, tmp_path):
-    """--graph --calibration response (issue #13 item 1): balancing_node stops the rotor, holds the static
-    offsets through the controller's setpoint_m, injects the forward circles through excitation.mode and
-    identifies within 2 % / 2° of the truth where the nominal model misses by > 3 %, as in-process does.
+    """--calibration response (issue #13 item 1) with the default 3 µm 3×/5×/7× sensor runout and the capture
+    rule's lengths (the default): balancing_node slows the rotor to the slow-roll speed, holds the static
+    offsets through the controller's setpoint_m and averages them over whole revolutions, injects the forward
+    circles through excitation.mode and identifies within 2 % / 2° of the truth where the nominal model misses
+    by > 3 %, as in-process does.  (Held at rest, the runout at the stop angle put +4.2 % into plane A's k_i
+    and +3.3 % into Û_A here: notes/gcal.md.)  The graph ends when the node's run is done (end_at_step).
 
     Not bit-identical to in-process: InProcessRig runs every capture (and the static offsets) on a fresh
-    plant from the centred state with its own noise seed, the graph one plant throughout.  No runout: the
-    in-process static offsets have none (a rotor at rest sees the runout of its stop angle as a sensor offset,
-    which the mean-current fit does not model; the note of this change)."""
+    plant from the centred state with its own noise seed, the graph one plant throughout.  No 1× runout: it
+    needs the slow-roll compensation, which test_balance_scenario_graph_mode covers."""
     from amb_balancing import balance_scenario as bs
 
     case = ['--method', 'zorc', '--compensation', 'none', '--sweep', '', '--calibration', 'response',
             '--mismatch', 'k_i=-10%', '--mismatch', 'k_x=+10%', '--mismatch', 'sensor_gain=+5%',
-            '--runout-1x-um', '0', '--runout-harmonics-um', '0']
+            '--runout-1x-um', '0']
     runs = {}
     for mode, extra in (('in_process', []), ('graph', ['--graph', '--run-dir', str(tmp_path / 'g')])):
         out = tmp_path / f'{mode}.json'
@@ -373,6 +375,13 @@ def test_balance_scenario_graph_self_calibration_as_in_process(ros_env, tmp_path
         runs[mode] = json.loads(out.read_text())
     graph = runs['graph']
     assert (graph['graph_result']['graph_outcome'], graph['graph_result']['graph_exit_code']) == ('levitated', 0)
+    scenario = yaml.safe_load((tmp_path / 'g' / 'scenario.yaml').read_text())['scenario']
+    assert sorted(h['order'] for h in scenario['disturbances']['runout']) == [3, 3, 5, 5, 7, 7]
+    assert sorted(h['order'] for h in runs['in_process']['runout']) == [3, 3, 5, 5, 7, 7]
+    for mode, data in runs.items():        # the capture rule chose every zero-current length, in both rigs
+        lengths = data['calibration_report']['capture_lengths']
+        assert len(lengths) >= 3 and all(e['met'] for e in lengths), (mode, lengths)
+        print(mode, 'capture lengths', [(e['label'], e['revolutions']) for e in lengths])
     assert graph['graph_result']['captures'][0]['label'].startswith('static offsets')
     nominal_ki = bs.load_profile_for_graph('thesis_compressor').current_stiffness_n_per_a
     for mode, data in runs.items():

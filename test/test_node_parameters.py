@@ -138,7 +138,7 @@ def test_plant_speed_command_is_validated_before_it_is_scheduled(in_process):
     ('controller_node', 'amb_controller', {'status_period_steps': 0}, 'status_period_steps'),
     ('plant_node', 'amb_plant', {'clock_decimation': -3}, 'clock_decimation'),
     ('plant_node', 'amb_plant', {'realtime': 'yes'}, 'realtime'),
-    ('balancing_node', 'amb_balancing', {'revolutions': 0}, 'revolutions'),
+    ('balancing_node', 'amb_balancing', {'revolutions': -1}, 'revolutions'),
     ('balancing_node', 'amb_balancing', {'method': 'magic'}, 'method'),
     ('recorder_node', 'amb_balancing', {'progress_every': 0}, 'progress_every'),
     ('speed_estimator_node', 'amb_controller', {'speed_estimator.k_e': -1.0}, 'speed_estimator.k_e'),

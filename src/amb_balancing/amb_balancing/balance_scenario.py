@@ -17,8 +17,11 @@ the runout, a constant speed) is written to a temporary run directory and run by
 (amb_common.harness) with ``balancing_node`` as an extra node (auto-started, ``attach`` true); the
 node's result file is read back and the same report printed.  ``--compensation slow_roll`` works there too
 (balancing_node commands the plant's motor down to the slow-roll speed and back), and so does
-``--calibration stiffness|response`` (the motor down to 0 Hz for the static offsets, which the controller's
-``setpoint_m`` holds, and the injections through its ``excitation.mode: forward_circle``); no sweep in the graph.
+``--calibration stiffness|response`` (the motor down to the slow-roll speed for the static offsets, which the
+controller's ``setpoint_m`` holds, averaged over whole revolutions, and the injections through its
+``excitation.mode: forward_circle``); no sweep in the graph.  The capture lengths follow
+amb_balancing.capture_rule as in-process unless ``--revolutions`` fixes them; the scenario's duration then only
+bounds them and balancing_node ends the graph when its run is done (:func:`graph_duration_s`).
 """
 from __future__ import annotations
 
@@ -42,7 +45,10 @@ from amb_balancing.procedure import (CALIBRATIONS, DEFAULT_SWEEP_HZ, balance_inf
                                      sweep_reduction)
 from amb_balancing.rigs import InProcessRig
 
-GRAPH_REVOLUTIONS = 20     # --graph and the influence method without --revolutions: balancing_node's default
+INFLUENCE_REVOLUTIONS = 20     # the influence method without --revolutions
+# --graph: the harness' wall-time limit per simulated second of the scenario (the slowest graph seen, on 2 loaded
+# cores, ran 66 700 steps = 5.3 s simulated in 4 min: 45 s per simulated s)
+GRAPH_WALL_S_PER_SIMULATED_S = 90.0
 
 def parse_mass(text: str) -> tuple[float, float]:
     """:func:`procedure.parse_mass` for argparse (its message on a bad mass)."""
@@ -162,7 +168,8 @@ def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:
     else:
         trial = bal.TrialMass('A', args.trial_mg * 1e-6, 0.0), bal.TrialMass('B', args.trial_mg * 1e-6, 0.0)
         ic = balance_influence(rig, profile, args.speed_hz, *trial, two_speed=args.two_speed,
-                               second_speed_hz=args.second_speed_hz, revolutions=args.revolutions or GRAPH_REVOLUTIONS,
+                               second_speed_hz=args.second_speed_hz,
+                               revolutions=args.revolutions or INFLUENCE_REVOLUTIONS,
                                control=args.ic_control)
         corr = ic.correction
         rounded = bal.round_correction(corr, 36, 10e-6, 'split')
@@ -210,20 +217,12 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     start_s, settle_s = 0.1, 0.15
     compensation = graph_compensation(args)
     rate_hz_s = 500.0
-    revolutions = int(args.revolutions or GRAPH_REVOLUTIONS)
-    params.update({'method': args.method, 'revolutions': revolutions, 'settle_s': settle_s,
+    params.update({'method': args.method, 'revolutions': int(args.revolutions or 0), 'settle_s': settle_s,
                    'attach': True, 'auto_start_s': start_s, 'result_file': result_file, 'timeout_s': 60.0,
-                   'exit_after_run': False, 'compensation': compensation, 'slow_roll_hz': float(args.slow_roll_hz),
-                   'calibration': args.calibration,
+                   'exit_after_run': True, 'end_graph_after_run': True, 'compensation': compensation,
+                   'slow_roll_hz': float(args.slow_roll_hz), 'calibration': args.calibration,
                    'speed_rate_hz_s': rate_hz_s})
-    # the switch to zero-current control goes through the controller's parameter service while the plant
-    # keeps stepping, so it lands some wall-clock-dependent number of steps late (~700 seen, more on a
-    # loaded machine): leave half a second of simulated time for it
-    duration = start_s + settle_s + (revolutions + 1) / args.speed_hz + 0.6
-    if compensation == 'slow_roll':     # down to the slow roll, its PID capture, and back up
-        duration += (2 * abs(args.speed_hz - args.slow_roll_hz) / rate_hz_s + settle_s
-                     + (10 + 1) / args.slow_roll_hz + 0.6)
-    duration += graph_calibration_s(args, profile, rate_hz_s, settle_s)
+    duration = graph_duration_s(args, profile, start_s, settle_s, rate_hz_s)
     doc = {'scenario': {
         'name': 'balance_scenario_graph', 'profile': resolve_profile_path(args.profile), 'duration_s': duration,
         'seed': int(args.seed), 'initial_state': 'centred',
@@ -240,7 +239,8 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     with open(path, 'w', encoding='utf-8') as fh:
         yaml.safe_dump(doc, fh)
     print(f'  graph: {path} (run directory {run_dir})')
-    result = harness.run(scenario_from_mapping(doc, source=path), os.path.join(run_dir, 'run'), timeout_s=600.0)
+    result = harness.run(scenario_from_mapping(doc, source=path), os.path.join(run_dir, 'run'),
+                         timeout_s=max(600.0, GRAPH_WALL_S_PER_SIMULATED_S * duration))
     if result.interrupted:
         result.check()
     if not os.path.exists(result_file):
@@ -254,24 +254,42 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     return res
 
 
-def graph_calibration_s(args, profile, rate_hz_s: float, settle_s: float) -> float:
-    """The simulated time [s] the self-calibration adds to a --graph run (balancing_node's GraphRig): each
-    change is scheduled ``switch_lead_steps`` after the previous milestone.  Stiffness: the motor down to 0 Hz,
-    per static offset a setpoint ramp, its settling and averaging, the setpoint back, the motor back up;
-    response: two injection captures and the possible recapture at the calibrated ZORC gain."""
-    from amb_balancing.rigs import RAMP_S, SWITCH_LEAD_STEPS
+def graph_duration_s(args, profile, start_s: float, settle_s: float, rate_hz_s: float) -> float:
+    """The scenario's simulated time [s] for a --graph run: room for every capture balancing_node's GraphRig
+    schedules, each change ``switch_lead_steps`` after the previous milestone.  With fixed ``--revolutions``
+    that is the run itself; with the capture rule (the default) an upper bound — per capture its pilot and two
+    longer captures at capture_rule.MAX_CAPTURE_S — and the node ends the graph when its run is done
+    (``end_graph_after_run``: the plant's ``end_at_step``), so the bound costs no wall time.  The switch to
+    zero-current control goes through the controller's parameter service while the plant keeps stepping, so
+    it may land late (~700 steps seen, more on a loaded machine): half a second of slack per capture."""
+    from amb_balancing import capture_rule as cr
     from amb_balancing import self_calibration as sc
+    from amb_balancing.rigs import RAMP_S, SWITCH_LEAD_STEPS, static_mean_steps
 
-    if args.calibration == 'nominal':
-        return 0.0
     lead = SWITCH_LEAD_STEPS / profile.control_rate_hz
-    offsets = len(sc.static_offsets(profile))
-    static = inspect.signature(sc.calibrate_stiffness).parameters       # its settling and averaging times
-    per_offset = lead + RAMP_S + static['settle_s'].default + static['average_s'].default
-    total = 2 * (lead + args.speed_hz / rate_hz_s) + offsets * per_offset + lead + RAMP_S
-    if args.calibration == 'response':
-        total += 3 * (lead + settle_s + (args.revolutions + 1) / args.speed_hz)
-    return total + 0.1
+    length = cr.CaptureLength(args.revolutions)
+
+    def capture_s(speed_hz: float, pilot: int | None = None, fixed: int | None = None) -> float:
+        if not length.adaptive:
+            return lead + settle_s + ((fixed or length.revolutions) + 1) / speed_hz + 0.5
+        first = lead + settle_s + ((pilot or length.pilot) + 1) / speed_hz
+        return first + 2 * (lead + settle_s + (length.max_revolutions(speed_hz, pilot) + 1) / speed_hz) + 0.5
+
+    roll = float(args.slow_roll_hz)
+    total = start_s + capture_s(args.speed_hz)
+    if graph_compensation(args) == 'slow_roll':     # down to the slow roll, its PID capture, and back up
+        total += 2 * (lead + abs(args.speed_hz - roll) / rate_hz_s) + capture_s(roll, 10, 10)
+    if args.calibration != 'nominal':
+        # the motor down to the slow-roll speed and back; per static offset a setpoint ramp, its settling
+        # and the whole revolutions averaged; the setpoint back
+        static = inspect.signature(sc.calibrate_stiffness).parameters       # its settling and averaging times
+        n_settle, n_avg = static_mean_steps(profile, static['settle_s'].default, static['average_s'].default, roll)
+        per_offset = lead + RAMP_S + (n_settle + n_avg) / profile.control_rate_hz
+        total += (2 * (lead + abs(args.speed_hz - roll) / rate_hz_s) + len(sc.static_offsets(profile)) * per_offset
+                  + lead + RAMP_S)
+    if args.calibration == 'response':     # two injection captures and the possible recapture at the new gain
+        total += 3 * capture_s(args.speed_hz)
+    return total + lead + 0.1
 
 
 def report_calibration(res, truth, radius_m: float, out: dict) -> None:
@@ -423,9 +441,10 @@ def build_parser() -> argparse.ArgumentParser:
                     help='influence method: control during the vibration measurements')
     ap.add_argument('--trial-mg', type=cli.positive_float, default=500.0)
     ap.add_argument('--revolutions', type=cli.positive_int, default=None,
-                    help='revolutions per capture (default: zero-current methods in-process extend each capture '
-                         'until its 1× standard error meets amb_balancing.capture_rule\'s target; the influence '
-                         f'method and --graph {GRAPH_REVOLUTIONS})')
+                    help='revolutions per capture (default: the zero-current methods, in-process and --graph, '
+                         'extend each capture until its 1× standard error meets amb_balancing.capture_rule\'s '
+                         'target; the influence '
+                         f'method {INFLUENCE_REVOLUTIONS})')
     ap.add_argument('--runout-1x-um', type=cli.non_negative_float, default=0.5)
     ap.add_argument('--runout-harmonics-um', type=cli.non_negative_float, default=3.0)
     ap.add_argument('--sweep', type=sweep_argument, default=','.join(f'{f:g}' for f in DEFAULT_SWEEP_HZ),

@@ -10,7 +10,9 @@ finished; or once automatically at the simulated time ``auto_start_s``) it
 2. switches the controller (``<controller_node>/set_parameters``) to zero-current control,
    ``suppression.method`` = ``method`` (zorc | notch), with ``suppression.design_speeds_hz`` = [speed];
 3. waits ``settle_s`` of simulated time (counted in ``amb/displacement`` steps), captures a whole number of
-   revolutions (``revolutions``) of ``amb/displacement``, ``amb/coil_currents`` and ``amb/rotor_angle``;
+   revolutions of ``amb/displacement``, ``amb/coil_currents`` and ``amb/rotor_angle``: ``revolutions``, or
+   with ``revolutions`` 0 (the default) as many as amb_balancing.capture_rule asks for (a pilot, then one
+   capture long enough for the declared 1× standard error), as in-process;
 4. identifies the unbalance and the correction masses with the shared procedure
    ``procedure.balance_without_trial_weights`` (the same code as the in-process path; this node is just
    another *rig*: :class:`GraphRig`, a ``procedure.BalancingRig``), publishes ``amb/balancing_result``
@@ -32,17 +34,19 @@ capture, then back (the same procedure as in-process ``balance_scenario``).
 
 Identification model (``calibration``, amb_balancing.self_calibration): ``nominal``, ``stiffness`` or
 ``response``, the same procedure as in-process.  For ``stiffness`` the node first commands the plant's motor
-to 0 Hz (``speed.command_hz``, as for the slow roll), sets the static offsets one after the other on the
-controller (``setpoint_m``, ramped over ``setpoint_ramp_s`` = rigs.RAMP_S), averages the measured
-displacement and coil current of each, puts the controller's setpoint back and brings the rotor back to
+to ``slow_roll_hz`` (``speed.command_hz``, as for the slow roll), sets the static offsets one after the other
+on the controller (``setpoint_m``, ramped over ``setpoint_ramp_s`` = rigs.RAMP_S), averages the measured
+displacement and coil current of each over whole revolutions (the sensor runout averages out:
+self_calibration.calibrate_stiffness), puts the controller's setpoint back and brings the rotor back to
 speed; the ZORC gain of the calibrated loop is set as ``suppression.zorc.gain``.  ``response`` adds two
 captures with a forward circle injected on plane A, then B (``excitation.mode: forward_circle`` at the
 running speed, behind the zero-current plug-in).  Every controller parameter a run changes is put back at
 its end.  A bag cannot do either: refused with the reason (code ``calibration``).
 
 Bag mode: ``-p bag:=<dir>`` reads a recording (``rigs.BagRig``) made under zero-current control,
-takes the last ``revolutions`` whole revolutions of ``bag_window_s`` ('t0:t1', default the whole bag),
-identifies, publishes / prints / writes the result and exits (exit code 0; 2 on a refusal or a bad bag).
+takes the last ``revolutions`` (0: capture_rule.PILOT_REVOLUTIONS; a recording cannot be extended) whole
+revolutions of ``bag_window_s`` ('t0:t1', default the whole bag), identifies, publishes / prints / writes the
+result and exits (exit code 0; 2 on a refusal or a bad bag).
 
 The rig geometry comes from the profile parameters (``--params-file <profile.yaml>``, read with
 ``ros_common.profile_from_node``) or, if those are not given, from the parameter ``profile`` (a profile
@@ -76,14 +80,15 @@ from amb_interfaces.srv import AttachMass, StartBalancing
 
 from amb_balancing import balancing as bal
 from amb_balancing import procedure
-from amb_balancing.rigs import RAMP_S, SWITCH_LEAD_STEPS, BagRig, static_mean_steps
+from amb_balancing.rigs import RAMP_S, SWITCH_LEAD_STEPS, BagRig, static_mean, static_mean_steps
 
 METHODS = ('zorc', 'notch')
 COMPENSATIONS = ('none', 'slow_roll', 'two_speed')
 BALANCING_PARAMETERS = {
     'method': ParameterSpec('zorc', 'zero-current control plug-in of the controller: zorc | notch'),
     'ident': ParameterSpec('zero_current', f'identification formula: {" | ".join(bal.IDENT_METHODS)}'),
-    'revolutions': ParameterSpec(20, 'whole revolutions captured', (1, 1_000_000)),
+    'revolutions': ParameterSpec(0, 'whole revolutions per capture; 0: each capture as long as its 1× standard '
+                                    'error needs (amb_balancing.capture_rule, as in-process)', (0, 1_000_000)),
     'settle_s': ParameterSpec(0.15, 'simulated time between switching to zero current and the capture [s]',
                               (0.0, 3600.0)),
     'attach': ParameterSpec(False, 'attach the computed correction through amb/attach_mass'),
@@ -91,6 +96,9 @@ BALANCING_PARAMETERS = {
     'auto_start_s': ParameterSpec(-1.0, '>= 0: start once when the simulated time reaches this [s]; -1: never',
                                   (-1.0, 1e6)),
     'exit_after_run': ParameterSpec(False, 'exit after the first run (graph mode)'),
+    'end_graph_after_run': ParameterSpec(False, "with exit_after_run: end the graph too (the plant's end_at_step, "
+                                                'scheduled like every change), for a duration_s that only bounds '
+                                                'the adaptive capture lengths'),
     'margin': ParameterSpec(0.2, 'resonance margin of balancing.check_speed (fraction of the mode)', (0.0, 10.0)),
     'speed_tolerance': ParameterSpec(0.01, 'relative speed change allowed during a capture', (0.0, 1.0)),
     'controller_node': ParameterSpec('controller_node', 'whose suppression.method is switched', read_only=True),
@@ -163,27 +171,30 @@ class GraphRig:
         self.attached: list[dict] = []
         self.zero_current_gain: float | None = None     # ZORC gain (None: the controller's own)
 
-    def static_means(self, setpoints_m, settle_s: float = 0.15, average_s: float = 0.05) -> list:
-        """(InProcessRig.static_means.)  The plant's motor is commanded to 0 Hz (``speed.command_hz``), then
-        each setpoint is set on the controller (``setpoint_m``, ramped over ``rigs.RAMP_S`` in the stages of
-        amb_controller.core.SetpointRamp), ``settle_s`` waited and the measured displacement and coil
-        current averaged over ``average_s``; the setpoint goes back to the controller's own at the end (the
-        next capture brings the rotor back to speed)."""
+    def static_means(self, setpoints_m, settle_s: float = 0.15, average_s: float = 0.05,
+                     roll_hz: float = 0.0) -> list:
+        """(InProcessRig.static_means.)  The plant's motor is commanded to ``roll_hz`` (``speed.command_hz``;
+        0: at rest), then each setpoint is set on the controller (``setpoint_m``, ramped over ``rigs.RAMP_S``
+        in the stages of amb_controller.core.SetpointRamp), ``settle_s`` waited and the measured displacement
+        and coil current averaged by rigs.static_mean (rolling: over whole revolutions of the recorded rotor
+        angle); the setpoint goes back to the controller's own at the end (the next capture brings the rotor
+        back to speed)."""
         node = self.node
         rate = node.profile.control_rate_hz
         if node.speed_hz is None:
             raise bal.BalancingRefused('no rotor speed known yet (no rotor angle)', 'no_angle')
-        if node.speed_hz != 0.0:
-            node.bring_to_speed(0.0)
+        if abs(node.speed_hz - roll_hz) > 1e-6 * max(roll_hz, 1.0):
+            node.bring_to_speed(roll_hz)
         start = node.schedule_base
-        n_settle, n_avg = static_mean_steps(node.profile, settle_s, average_s)
+        n_settle, n_avg = static_mean_steps(node.profile, settle_s, average_s, roll_hz)
         out = []
         for point in setpoints_m:
             at, ramp = node.set_setpoint(point)
             first = at + ramp.steps + n_settle
             last = first + n_avg - 1
-            disp, curr = node.record_steps(first, last, f'the static offset {np.asarray(point)[:4] * 1e6} µm')
-            out.append((disp.mean(axis=0), curr.mean(axis=0)))
+            disp, curr, theta = node.record_steps(first, last, f'the static offset {np.asarray(point)[:4] * 1e6} µm',
+                                                  angle=roll_hz > 0.0)
+            out.append(static_mean(disp, curr, theta, roll_hz, average_s))
             node.schedule_base = max(node.schedule_base, last)
         node.set_setpoint(None)          # back to the controller's own setpoint
         if node.touched_between(start, node.schedule_base) or node.in_contact:
@@ -576,9 +587,9 @@ class BalancingNode(Node):
                                f'(ramped over {ramp.steps} steps)')
         return at, ramp
 
-    def record_steps(self, first: int, last: int, what: str) -> tuple[np.ndarray, np.ndarray]:
-        """The measured displacement [m] and coil currents [A] of steps first..last (rows); refuses
-        (samples_lost) if any did not arrive."""
+    def record_steps(self, first: int, last: int, what: str, angle: bool = False) -> tuple:
+        """The measured displacement [m], coil currents [A] and (``angle``: else None) unwrapped rotor angle
+        [rad] of steps first..last (rows); refuses (samples_lost) if any did not arrive."""
         self.record_window = (first, last)
         try:
             self.spin_until(lambda: min(self.last_step, self.last_angle_step, self.last_current_step) >= last,
@@ -586,14 +597,16 @@ class BalancingNode(Node):
         finally:
             self.record_window = None
         steps = range(first, last + 1)
-        lost = sum(k not in self.rec_disp or k not in self.rec_curr for k in steps)
+        lost = sum(k not in self.rec_disp or k not in self.rec_curr or (angle and k not in self.rec_angle)
+                   for k in steps)
         disp = np.array([self.rec_disp.get(k, [np.nan] * 5) for k in steps], dtype=float)
         curr = np.array([self.rec_curr.get(k, [np.nan] * 5) for k in steps], dtype=float)
+        theta = np.array([self.rec_angle.get(k, (np.nan, np.nan))[0] for k in steps]) if angle else None
         self.clear_recording()
         if lost:
             raise bal.BalancingRefused(f'{lost} of the {len(steps)} samples of {what} (steps {first}..{last}) never '
                                        'arrived (the node fell behind the graph)', 'samples_lost')
-        return disp, curr
+        return disp, curr, theta
 
     def bring_to_speed(self, speed_hz: float) -> None:
         """Command the plant's motor to ``speed_hz`` (its ``speed.command_hz``) and wait until it runs there."""
@@ -616,6 +629,22 @@ class BalancingNode(Node):
                         f'the rotor to reach {speed_hz:g} Hz')
         ramp_steps = int(math.ceil(abs(speed_hz - start_hz) / rate * self.profile.control_rate_hz))
         self.schedule_base = effective + ramp_steps + 1
+
+    def end_graph(self) -> None:
+        """Ask the plant to end the run (its ``end_at_step``) at the next scheduled step."""
+        name = str(self.params['plant_node'])
+        try:
+            if not self.plant_client.services_are_ready():
+                self.spin_until(self.plant_client.services_are_ready, f'the parameter services of {name}', 5.0)
+            at = self._scheduled_step()
+            resp = self._await(self.plant_client.set_parameters([Parameter('end_at_step', value=at)]),
+                               f'{name}/set_parameters')
+            if resp.results[0].successful:
+                self.get_logger().info(f'{name}: the run ends after step {self._effective_step(at)}')
+            else:
+                self.get_logger().error(f'{name} refused end_at_step = {at}: {resp.results[0].reason}')
+        except bal.BalancingRefused as exc:
+            self.get_logger().error(f'could not end the graph: {exc.reason}')
 
     def _scheduled_step(self) -> int:
         """The step of the next scheduled change: ``switch_lead_steps`` after the previous milestone.
@@ -689,7 +718,7 @@ class BalancingNode(Node):
             speed = rig.ready(float(params['margin']))
             res = procedure.balance_without_trial_weights(
                 rig, p, speed, method, compensation=str(params['compensation']),
-                slow_roll_hz=float(params['slow_roll_hz']), revolutions=int(params['revolutions']),
+                slow_roll_hz=float(params['slow_roll_hz']), revolutions=self.capture_revolutions(),
                 ident=str(params['ident']), holes=int(params['holes']), mass_step_kg=float(params['mass_step_kg']),
                 margin=float(params['margin']), calibration=str(params['calibration']))
             out.update(procedure.zero_current_summary(res, rig))
@@ -713,6 +742,14 @@ class BalancingNode(Node):
         self._write(out)
         self.runs += 1
         return out, res
+
+    def capture_revolutions(self) -> int | None:
+        """The procedure's ``revolutions``: the parameter, 0 -> None (capture_rule); a bag, which cannot be
+        extended, takes capture_rule.PILOT_REVOLUTIONS then (the former default)."""
+        from amb_balancing.capture_rule import PILOT_REVOLUTIONS
+
+        n = int(self.params['revolutions'])
+        return n if n > 0 else (PILOT_REVOLUTIONS if self.params['bag'] else None)
 
     def _result_message(self, res: procedure.ZeroCurrentResult, method: str) -> BalancingResult:
         msg = BalancingResult()
@@ -793,6 +830,8 @@ class BalancingNode(Node):
                     if header is not None:
                         self._answer(header, out, res, method)
                 if self.params['exit_after_run']:
+                    if self.params['end_graph_after_run']:
+                        self.end_graph()
                     break
             self.spin_once(0.05)
         if self.request_header is not None:     # a request that came with the stop

@@ -146,7 +146,7 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     report: dict = {}
     ident_profile, measured, loop_for = profile, {}, None
     if calibration != 'nominal':
-        ident_profile, zorc_rule = _calibrate_before(rig, profile, speed_hz, method, report)
+        ident_profile, zorc_rule = _calibrate_before(rig, profile, speed_hz, method, report, slow_roll_hz)
     base_error = _zero_current_error()
     cap = cr.capture(rig, length, speed_hz, method, f'{method} zero-current @ {speed_hz:g} Hz', base_error, log)
     stiffness_loop = None
@@ -227,15 +227,16 @@ def _rms(v) -> float:
     return float(np.sqrt(np.mean(np.abs(np.asarray(v)) ** 2)))
 
 
-def _calibrate_before(rig, profile, speed_hz, method, report):
-    """Stiffness calibration on the rig and the ZORC gain of the calibrated loop (self_calibration)."""
+def _calibrate_before(rig, profile, speed_hz, method, report, roll_hz):
+    """Stiffness calibration on the rig (its static means turning at ``roll_hz``, the slow-roll speed) and
+    the ZORC gain of the calibrated loop (self_calibration)."""
     from amb_balancing import self_calibration as sc
 
     if not hasattr(rig, 'static_means'):
         raise CalibrationUnavailable(f'{type(rig).__name__} cannot hold static offsets: no self-calibration on it',
                                      'calibration')
     try:
-        stiffness = sc.calibrate_stiffness(rig, profile)
+        stiffness = sc.calibrate_stiffness(rig, profile, roll_hz)
     except ValueError as exc:
         raise bal.BalancingRefused(f'stiffness calibration: {exc}', 'calibration') from exc
     ident_profile = sc.stiffness_profile(profile, stiffness)

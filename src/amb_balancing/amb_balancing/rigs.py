@@ -21,10 +21,42 @@ RAMP_S = 0.05      # static_means: the time the setpoint takes from one offset t
 SWITCH_LEAD_STEPS = 2500
 
 
-def static_mean_steps(profile, settle_s: float, average_s: float) -> tuple[int, int]:
-    """static_means: (settling steps after the setpoint ramp, averaged steps) of each offset."""
+def static_mean_steps(profile, settle_s: float, average_s: float, roll_hz: float = 0.0) -> tuple[int, int]:
+    """static_means: (settling steps after the setpoint ramp, recorded steps) of each offset.  At rest
+    (``roll_hz`` 0) ``average_s`` of steps; rolling, enough steps for :func:`roll_revolutions` whole
+    revolutions (the capture's rule: revolutions + 0.02, two steps more)."""
     rate = profile.control_rate_hz
+    if roll_hz > 0.0:
+        return int(round(settle_s * rate)), int(math.ceil((roll_revolutions(roll_hz, average_s) + 0.02)
+                                                          / roll_hz * rate)) + 2
     return int(round(settle_s * rate)), max(1, int(round(average_s * rate)))
+
+
+def roll_revolutions(roll_hz: float, average_s: float) -> int:
+    """The whole revolutions a static mean spans while rolling at ``roll_hz``: at least ``average_s``."""
+    return max(1, int(math.ceil(average_s * roll_hz - 1e-9)))
+
+
+def static_mean(displacement_m, currents_a, theta_rad, roll_hz: float, average_s: float) -> tuple:
+    """(mean displacement, mean coil current) per channel of one static offset (rows = samples).
+
+    At rest (``roll_hz`` 0, ``theta_rad`` unused) the mean of all rows.  Rolling: the mean over the last
+    :func:`roll_revolutions` whole revolutions of the unwrapped rotor angle (harmonics.whole_revolutions), on
+    which every synchronous component — the sensor runout of any order and what the loop does with it, the
+    unbalance response — averages to zero (self_calibration.calibrate_stiffness).  Refuses (code
+    too_few_revolutions) if the rows span fewer."""
+    from amb_balancing.harmonics import whole_revolutions
+
+    disp, curr = np.asarray(displacement_m, dtype=float), np.asarray(currents_a, dtype=float)
+    if roll_hz <= 0.0:
+        return disp.mean(axis=0), curr.mean(axis=0)
+    n_rev = roll_revolutions(roll_hz, average_s)
+    theta = np.asarray(theta_rad, dtype=float)
+    sl = whole_revolutions(theta, max_revs=n_rev)
+    if sl.stop - sl.start < 2 or theta[sl.stop - 1] - theta[sl.start] < 2.0 * math.pi * (n_rev - 1):
+        raise bal.BalancingRefused(f'too few revolutions at a static offset: {n_rev} whole revolutions at '
+                                   f'{roll_hz:g} Hz needed', 'too_few_revolutions')
+    return disp[sl].mean(axis=0), curr[sl].mean(axis=0)
 
 
 class InProcessRig:
@@ -49,20 +81,25 @@ class InProcessRig:
         self.events: list = []
         self.zero_current_gain: float | None = None     # ZORC gain (None: the profile's default)
 
-    def static_means(self, setpoints_m, settle_s: float = 0.15, average_s: float = 0.05) -> list:
-        """Rotor levitated at rest under PID; per setpoint (5 channels [m], applied in turn) the mean
-        measured displacement and coil current over ``average_s`` after ``settle_s`` (self_calibration)."""
+    def static_means(self, setpoints_m, settle_s: float = 0.15, average_s: float = 0.05,
+                     roll_hz: float = 0.0) -> list:
+        """Rotor levitated under PID, at rest (``roll_hz`` 0) or turning at ``roll_hz`` with the rig's masses
+        and sensor runout (a rotor at rest reads the runout of its stop angle); per setpoint (5 channels [m],
+        applied in turn) the measured displacement and coil current after ``settle_s``, averaged by
+        :func:`static_mean` (``average_s``; rolling, over whole revolutions) (self_calibration)."""
         from amb_balancing.closed_loop import run_closed_loop
         from amb_controller.core import RAMP_STAGE_STEPS, ControllerCore, SetpointRamp
         from amb_common.disturbances import Disturbances, SpeedSchedule
         from amb_plant.simulator import PlantSimulator
 
         p = self.profile
-        plant = PlantSimulator(p, Disturbances(speed=SpeedSchedule.constant(0.0)), seed=self.seed + self.n_captures,
-                               initial_state='centred', plant_parameters=self.plant_parameters)
+        dist = Disturbances(masses=list(self.masses), runout=list(self.runout),
+                            speed=SpeedSchedule.constant(float(roll_hz)))
+        plant = PlantSimulator(p, dist, seed=self.seed + self.n_captures, initial_state='centred',
+                               plant_parameters=self.plant_parameters)
         self.n_captures += 1
         core = ControllerCore(p)
-        n_settle, n_avg = static_mean_steps(p, settle_s, average_s)
+        n_settle, n_avg = static_mean_steps(p, settle_s, average_s, roll_hz)
         out = []
         for point in setpoints_m:       # the setpoint moves in stages: no derivative kick saturates the coils
             ramp = SetpointRamp(core.setpoint_m, point, RAMP_S, p.control_rate_hz)
@@ -71,7 +108,7 @@ class InProcessRig:
                 run_closed_loop(plant, core, RAMP_STAGE_STEPS, record=False)
             run_closed_loop(plant, core, n_settle, record=False)
             rec = run_closed_loop(plant, core, n_avg)
-            out.append((rec.displacement_m.mean(axis=0), rec.currents_a.mean(axis=0)))
+            out.append(static_mean(rec.displacement_m, rec.currents_a, rec.unwrapped_angle_rad, roll_hz, average_s))
         events = plant.take_events()
         if any(e.kind == 'touchdown' for e in events) or plant.in_contact or core.faulted:
             self.touched_down = True

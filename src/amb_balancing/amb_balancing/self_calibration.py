@@ -201,10 +201,26 @@ def refit_stiffness(cal: StiffnessCalibration, profile, sensor_gain) -> Stiffnes
     return fit_stiffness(profile, cal.offsets_m, cal.mean_displacement_m, cal.mean_current_a, sensor_gain)
 
 
-def calibrate_stiffness(rig, profile, settle_s: float = 0.15, average_s: float = 0.05) -> StiffnessCalibration:
-    """Mean currents at the static offsets on the rig (rotor levitated at rest), then :func:`fit_stiffness`."""
+def calibrate_stiffness(rig, profile, roll_hz: float, settle_s: float = 0.15,
+                        average_s: float = 0.05) -> StiffnessCalibration:
+    """Mean currents at the static offsets on the rig, the rotor levitated and turning slowly at ``roll_hz``
+    (the procedure's slow-roll speed), each mean over whole revolutions (``rig.static_means``), then
+    :func:`fit_stiffness`.
+
+    Why turning: a rotor at rest reads the sensor runout at its stop angle, r(θ_0), as a constant offset on
+    every channel, which eq 10 (f_0 = 0) does not model and which moves each mean displacement and, through
+    the PID, each mean current: with thesis_compressor's 3 µm 3×/5×/7× runout it put +4.2 % into plane A's k_i
+    on the graph (notes/gcal.md).  Over whole revolutions the mean of every synchronous component is zero —
+    the runout of any order, the loop's response to it and the unbalance response alike (the loop is
+    linear about the offset) — so the means are those of the rotor at rest without runout.  The speed: the
+    unbalance force m·r·Ω² rotates and averages out too; what could remain is second order in the 1× motion
+    (the force law's curvature, ~(x₁/air gap)²: < 1e-5 at 30 Hz, where 596 mg at 25 mm give 0.5 N against the
+    38 N weight), and gyroscopic coupling ∝ Ω acts on the 1× tilt only.  The slow-roll speed is one the
+    procedure already runs the rotor at under PID, clear of the rigid-body modes; each mean spans
+    rigs.roll_revolutions(roll_hz, ``average_s``) revolutions (2 at 30 Hz for 0.05 s).  ``roll_hz`` 0 holds the
+    rotor at rest (the former method, biased by the runout)."""
     offsets = static_offsets(profile)
-    means = rig.static_means([np.array([o, o, o, o, 0.0]) for o in offsets], settle_s, average_s)
+    means = rig.static_means([np.array([o, o, o, o, 0.0]) for o in offsets], settle_s, average_s, roll_hz)
     x = np.array([d[:4] for d, _ in means])
     i = np.array([c[:4] for _, c in means])
     return fit_stiffness(profile, offsets, x, i)

@@ -81,6 +81,52 @@ def test_a_rig_that_cannot_hold_offsets_refuses_the_calibration_before_any_captu
     assert bag.captures == []
 
 
+@pytest.mark.parametrize('runout_seed', [0, 1, 2])
+def test_static_means_over_whole_revolutions_at_the_slow_roll_remove_the_runout_bias_of_a_rotor_at_rest(
+        runout_seed):
+    """The rig's sensor runout (balance_scenario's default: 0.5 µm 1×, 3 µm 3×/5×/7×, phases drawn): held at
+    rest the rotor reads r(θ_0) as an offset and k_i moves by > 2 % on some channel (the old method, the
+    failing case); turning at the slow-roll speed with the means over whole revolutions, every channel's k_i
+    is within 1 % of the truth, the old method's accuracy without runout (checked here too)."""
+    pp = {'truth.current_stiffness_n_per_a': '-10%', 'truth.position_stiffness_n_per_m': '+10%',
+          'truth.sensor_gain': 1.05, 'imperfections.sensor.noise_rms_m': 1e-6}
+    truth = 0.9 * PROFILE.current_stiffness_n_per_a
+    masses, runout = procedure.procedure_disturbances('596mg@-140', '559mg@-125', 0.5, 3.0, R, runout_seed)
+
+    def k_i_error(runout_, roll_hz):
+        rig = rigs.InProcessRig(PROFILE, masses, runout_, seed=runout_seed, plant_parameters=pp)
+        cal = sc.calibrate_stiffness(rig, PROFILE, roll_hz)
+        return np.abs(cal.current_stiffness_n_per_a / truth - 1.0)
+
+    at_rest, rolling, no_runout = k_i_error(runout, 0.0), k_i_error(runout, 30.0), k_i_error([], 0.0)
+    print(f'runout seed {runout_seed}: |k_i error| at rest {at_rest}, rolling at 30 Hz {rolling}, '
+          f'at rest without runout {no_runout}')
+    assert np.max(no_runout) <= 0.01
+    assert np.max(at_rest) > 0.02            # the runout at the stop angle biases the old method
+    assert np.max(rolling) <= 0.01
+
+
+def test_a_static_mean_spans_whole_revolutions_of_the_rotor_angle():
+    """rigs.static_mean: a synchronous signal of any order averages to its offset over the whole revolutions,
+    to within what a revolution of 416.7 samples (12.5 kHz / 30 Hz) cannot close: at most one sample's share,
+    Σ|a_k|/N of the N averaged samples; too short a record is refused."""
+    rate, f = 12500.0, 30.0
+    n_rev = rigs.roll_revolutions(f, 0.05)
+    assert n_rev == 2
+    _, n = rigs.static_mean_steps(PROFILE, 0.15, 0.05, f)
+    n += int(0.5 * rate / f)          # half a revolution more: whole revolutions must be picked by the angle
+    theta = 2 * math.pi * f * np.arange(n) / rate + 0.4
+    signal = 1e-5 + sum(a * np.cos(k * theta + ph) for k, a, ph in ((1, 2e-6, 0.3), (3, 3e-6, 1.0), (7, 1e-6, -2.0)))
+    disp = np.column_stack([signal] * 5)
+    mean_d, mean_i = rigs.static_mean(disp, 0.1 * disp, theta, f, 0.05)
+    bound = 6e-6 / (n_rev * rate / f)
+    np.testing.assert_allclose(mean_d, 1e-5, rtol=0, atol=bound)
+    np.testing.assert_allclose(mean_i, 1e-6, rtol=0, atol=0.1 * bound)
+    assert abs(disp.mean(axis=0)[0] - 1e-5) > 10 * bound     # the plain mean of these rows is not the offset
+    with pytest.raises(bal.BalancingRefused, match='too few revolutions'):
+        rigs.static_mean(disp[:n // 3], disp[:n // 3], theta[:n // 3], f, 0.05)
+
+
 # ------------------------------------------------------------------------------- on simulated rigs
 MASSES = (('A', 596e-6, -140.0), ('B', 559e-6, -125.0))
 # the corners of k_i ±10 %, k_x ±10 %, sensor gain ±5 % (thesis_compressor, 250 Hz), two uniform draws,

@@ -86,6 +86,9 @@ PLANT_PARAMETERS: dict[str, ParameterSpec] = {
     'speed.command_rate_hz_s': ParameterSpec(100.0, 'ramp rate of a speed command [Hz/s] (> 0)', (0.0, 1e6)),
     'speed.command_at_step': ParameterSpec(-1, '>= 0: the next speed command starts exactly at this step '
                                                '(deterministic); -1: at the next step', (-1, INT64_MAX)),
+    'end_at_step': ParameterSpec(-1, 'set while running, >= 0: the run ends after this step (or, if it has '
+                                     'passed, after the next one) instead of at duration_s; -1: at duration_s',
+                                 (-1, INT64_MAX)),
     'run_id': RUN_ID_PARAMETER,
 }
 PLANT_DEFAULTS: dict[str, Any] = defaults_of(PLANT_PARAMETERS)

@@ -218,6 +218,10 @@ class PlantNode(Node):
         for p in changes:
             if p.name == 'speed.command_at_step':
                 self.params['speed.command_at_step'] = p.value
+            elif p.name == 'end_at_step' and p.value >= 0:      # a reader's run is done: end early
+                self.params['end_at_step'] = p.value
+                self.n_steps = min(self.n_steps, max(int(p.value), self.plant.step_index) + 1)
+                self.get_logger().info(f'end_at_step {p.value}: the run ends after step {self.n_steps - 1}')
         command = self._speed_command(changes)
         if command is None:
             return
@@ -389,6 +393,8 @@ class PlantNode(Node):
         start, cpu_start = time.monotonic(), time.process_time()
         overlap = 'overlap' in GRAPH_VARIANT
         for k in range(self.n_steps):
+            if k >= self.n_steps:             # end_at_step set while running
+                break
             if self.recorder_window > 0 and k - self.recorder_window > self.recorder_progress:
                 if not self._spin_until(lambda k=k: self._readers_acked(k - self.recorder_window), timeout,
                                         f'{", ".join(self.acks)} to acknowledge step {k - self.recorder_window}'):
@@ -428,6 +434,8 @@ class PlantNode(Node):
         overruns = misses = 0
         start = None
         for k in range(self.n_steps):
+            if k >= self.n_steps:             # end_at_step set while running
+                break
             if self.stop:
                 self.overruns, self.deadline_misses = overruns, misses
                 return self._finish(interrupted=True)
