@@ -376,6 +376,13 @@ def test_balance_scenario_graph_self_calibration_as_in_process(ros_env, tmp_path
     graph = runs['graph']
     assert (graph['graph_result']['graph_outcome'], graph['graph_result']['graph_exit_code']) == ('levitated', 0)
     scenario = yaml.safe_load((tmp_path / 'g' / 'scenario.yaml').read_text())['scenario']
+    # the duration only bounds the adaptive captures: the node ended the graph when its run was done
+    run_dir = tmp_path / 'g' / 'run'
+    ended = int(re.findall(r'the run ends after step (\d+)', (run_dir / 'balancing_node.log').read_text())[-1])
+    steps = json.loads((run_dir / 'plant_summary.json').read_text())['steps']
+    print(f'graph: {steps} steps of a {scenario["duration_s"]:.1f} s bound')
+    rate = bs.load_profile_for_graph('thesis_compressor').control_rate_hz
+    assert steps == ended + 1 < 0.2 * scenario['duration_s'] * rate
     assert sorted(h['order'] for h in scenario['disturbances']['runout']) == [3, 3, 5, 5, 7, 7]
     assert sorted(h['order'] for h in runs['in_process']['runout']) == [3, 3, 5, 5, 7, 7]
     for mode, data in runs.items():        # the capture rule chose every zero-current length, in both rigs

@@ -134,6 +134,23 @@ def test_plant_speed_command_is_validated_before_it_is_scheduled(in_process):
     assert node.describe_parameter('duration_s').read_only
 
 
+def test_plant_end_at_step_shortens_the_run_never_lengthens_it(in_process):
+    """end_at_step (balancing_node's end_graph_after_run): the run ends after that step, or after the next one
+    if it has passed; a later step than the duration's last changes nothing; -1 leaves it alone."""
+    from rclpy.parameter import Parameter
+    from amb_plant.plant_node import PlantNode
+
+    node = in_process(PlantNode)
+    full = node.n_steps
+    assert full > 100 and node.params['end_at_step'] == -1
+    assert node.set_parameters([Parameter('end_at_step', value=-1)])[0].successful and node.n_steps == full
+    assert node.set_parameters([Parameter('end_at_step', value=full + 50)])[0].successful and node.n_steps == full
+    node.plant.step_index = 80           # already past a requested end: the run ends after the current step
+    assert node.set_parameters([Parameter('end_at_step', value=70)])[0].successful and node.n_steps == 81
+    assert node.set_parameters([Parameter('end_at_step', value=90)])[0].successful and node.n_steps == 81
+    assert node.set_parameters([Parameter('end_at_step', value=-2)])[0].successful is False
+
+
 @pytest.mark.parametrize('executable, package, changes, named', [
     ('controller_node', 'amb_controller', {'status_period_steps': 0}, 'status_period_steps'),
     ('plant_node', 'amb_plant', {'clock_decimation': -3}, 'clock_decimation'),

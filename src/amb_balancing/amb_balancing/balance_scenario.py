@@ -414,7 +414,7 @@ def run_graph(args) -> dict:
         out['error'] = bal.compare(ident, truth)
     if res.get('calibration', 'nominal') != 'nominal':
         out['calibration'], out['calibration_report'] = res['calibration'], res['calibration_report']
-        graph_calibration_report(res, truth if masses else None, r, out)
+    graph_calibration_report(res, truth if masses else None, r, out)     # nominal: the capture lengths only
     report_correction(out, truth if masses else None, corr, rounded)
     print('  attached on the graph: ' + ', '.join(f"{a['plane']} {a['mass_mg']:.1f} mg∠{a['angle_deg']:.1f}°"
                                                 for a in res.get('attached', [])))

@@ -128,7 +128,8 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     (:func:`balancing.identify_with_runout`).
 
     ``calibration`` (amb_balancing.self_calibration): 'nominal' identifies with the profile's model;
-    'stiffness' first identifies k_i and k_x on the rig (mean currents at static offsets) and uses a profile
+    'stiffness' first identifies k_i and k_x on the rig (mean currents at static offsets, the rotor turning at
+    ``slow_roll_hz``, each mean over whole revolutions: self_calibration.calibrate_stiffness) and uses a profile
     carrying them; 'response' also measures the zero-current response at each zero-current speed by
     synchronous injection and identifies with it.  Both choose the ZORC gain on the calibrated loop; the
     result's ``calibration_report`` holds each fit with its residual, and ``variants`` the nominal (and for

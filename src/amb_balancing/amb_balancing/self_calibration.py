@@ -27,6 +27,8 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   forward circle too), so the measured y phasor is −j·ρ times the x one: ρ_P = |Y_P / X_P|
   (:func:`orbit_gain_ratio`).  Without it a 4 % x/y gain difference puts 4 % into the x channel's k_i and
   half of that into the bearing's k_i, which the identification scales U by.
+* The static means are taken with the rotor turning slowly (the slow-roll speed), over whole revolutions
+  (:func:`calibrate_stiffness`): at rest the sensor runout of the stop angle would be an unmodelled offset.
 * ``stiffness`` calibration: the identification with a profile carrying these k_i and k_x/g.  The
   zero-current formula then reads U ∝ (m·Ω²·g + 2·k_x)·q: a sensor-gain error g − 1 passes almost fully
   (m·Ω²/(m·Ω² + 2k_x) ≈ 0.95 of it at 250 Hz on the thesis compressor) into Û.
