@@ -159,6 +159,7 @@ class InProcessRig:
         n_settle = int(round(settle * p.control_rate_hz))
         n_capture = int(math.ceil((revolutions + 0.02) / speed_hz * p.control_rate_hz)) + 2
         rec = run_closed_loop(plant, core, n_settle + n_capture)
+        rec, n_capture = _until_whole_revolutions(plant, core, rec, n_settle, n_capture, revolutions, speed_hz)
         events = plant.take_events()
         self.events.extend(events)
         touched = any(e.kind == 'touchdown' for e in events) or plant.in_contact or core.faulted
@@ -171,6 +172,34 @@ class InProcessRig:
         self.captures.append({'label': cap.label, 'first_step': first, 'last_step': last,
                               'window_s': [first / p.control_rate_hz, (last + 1) / p.control_rate_hz]})
         return cap
+
+
+MAX_EXTENSION = 0.1     # _until_whole_revolutions: a capture runs at most 10 % longer than the nominal speed needs
+
+
+def _until_whole_revolutions(plant, core, rec, n_settle: int, n_capture: int, revolutions: int, speed_hz: float):
+    """(record, capture steps) with at least ``revolutions`` whole revolutions after ``n_settle``: a rotor whose
+    speed wanders below the commanded one (drive jitter) needs more steps than the commanded speed gives (a
+    thesis_rig capture of 1015 revolutions came out 1014).  Runs on in steps of the shortfall, at most
+    MAX_EXTENSION of the capture more; the capture then refuses as before.  Nothing changes for a capture that
+    already has its revolutions."""
+    import dataclasses
+
+    from amb_balancing.closed_loop import run_closed_loop
+
+    rate = plant.profile.control_rate_hz
+    limit = n_capture + int(math.ceil(MAX_EXTENSION * n_capture))
+    while n_capture < limit:
+        theta = rec.unwrapped_angle_rad
+        short = revolutions - (theta[-1] - theta[n_settle]) / (2.0 * math.pi)
+        if short <= 0.0:
+            break
+        more = min(limit - n_capture, int(math.ceil((short + 0.02) / speed_hz * rate)) + 2)
+        tail = run_closed_loop(plant, core, more)
+        rec = dataclasses.replace(rec, **{f.name: np.concatenate([getattr(rec, f.name), getattr(tail, f.name)])
+                                          for f in dataclasses.fields(rec) if getattr(rec, f.name) is not None})
+        n_capture += more
+    return rec, n_capture
 
 
 def forward_injection(profile, speed_hz: float, plane: int, amplitude_m: float) -> list:

@@ -110,3 +110,24 @@ def test_a_touchdown_refuses_through_the_protocol():
     with pytest.raises(bal.BalancingRefused) as exc:
         procedure.balance_without_trial_weights(heavy, PROFILE, 250.0, 'zorc', 'none')
     assert heavy.touched_down and exc.value.code == 'touchdown', exc.value.reason
+
+
+def test_a_capture_on_a_rotor_whose_speed_wanders_still_gets_its_whole_revolutions():
+    """A drive whose speed wanders below the commanded one (0.5 % rms, 0.2 s correlation) turns fewer revolutions
+    than the commanded speed gives in the capture's steps: seeds 4 and 5 came out 499 of 500 and were refused
+    (a thesis_rig campaign lost 22 of 120 cases so, at 0.02 % rms over ~1000-revolution captures).  The rig runs
+    on until the revolutions are there; a capture that had them is unchanged (seed 0: the nominal length)."""
+    from amb_balancing.rigs import InProcessRig
+
+    p = load_profile('thesis_compressor')
+    params = {'imperfections.speed.jitter_fraction_rms': 5e-3, 'imperfections.speed.jitter_correlation_s': 0.2}
+    nominal_last = None
+    for seed in (0, 4, 5):
+        rig = InProcessRig(p, seed=seed, plant_parameters=params)
+        cap = rig.capture(250.0, 'zorc', revolutions=500)
+        assert cap.revolutions == 500
+        last = rig.captures[-1]['last_step']
+        if seed == 0:
+            nominal_last = last
+        else:
+            assert last > nominal_last          # these two needed more steps than the commanded speed gives
