@@ -105,10 +105,14 @@ def line_read(angles, values, st, target_angle, offsets, n_offsets, newest_allow
         first = cursor + offsets[r] + first_tap
         if first < oldest or first + taps - 1 > newest_allowed:
             return False
+        # the taps' slots: one modulo per read, not one per tap and channel (an integer division costs more than
+        # the whole sum); the sums are unchanged
+        start = first % capacity
+        wrap = capacity - start       # taps i >= wrap lie at the start of the ring
         for c in range(values.shape[1]):
             acc = 0.0
             for i in range(taps):
-                acc += weights[i] * values[(first + i) % capacity, c]
+                acc += weights[i] * values[start + i if i < wrap else start + i - capacity, c]
             out[r, c] = acc
     return True
 
