@@ -91,7 +91,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
     command) of the last step.
     """
     (state, sensor_output, runout_amp, runout_phase, runout_orders, displacement_scale, current_scale, adc_min,
-     adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, noisy) = measure
+     adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch, noisy) = measure
     (times, angles, omegas, slopes, segment, wander_params, wander_state, wandering, jittered, jitter_decay,
      jitter_drive) = drive
     (imperfect, amp, channel, tones, broadband_on, bearing_output, force_current, unbalance_planes,
@@ -167,7 +167,8 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
             row = zero_noise
         clipped = pk.measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_orders, now[0], row,
                                     displacement_scale, current_scale, adc_min, adc_max, displacement, true,
-                                    currents, true_currents, shaped, sensor, filt_a, filt_bcd, filt_state)
+                                    currents, true_currents, shaped, sensor, filt_a, filt_bcd, filt_state,
+                                    filt_scratch)
         revolutions = math.floor(now[0] / TWO_PI)
         angle = now[0] - revolutions * TWO_PI
         speed_hz = now[1] / TWO_PI

@@ -53,24 +53,27 @@ GUARD_OK, GUARD_NON_FINITE, GUARD_RADIAL, GUARD_AXIAL = 0, 1, 2, 3
 @_JIT
 def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order, angle, noise,
                    displacement_scale, current_scale, adc_min, adc_max, out_displacement, out_true,
-                   out_current, out_true_current, shaped, sensor, filt_a, filt_bcd, filt_state):
+                   out_current, out_true_current, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch):
     """Fill the ADC readings for the current state (see simulator.measure).
 
     ``shaped`` False: the ideal sensor.  True: the sensor signal (displacement − runout) passes the
     anti-alias filter (state space A = ``filt_a``, [B, C, D] = ``filt_bcd``, one filter per channel,
     states ``filt_state[i]``; an empty filt_a means no filter), then the true gain ``sensor[0]`` and
-    offset ``sensor[1]`` apply, then the noise adds.
+    offset ``sensor[1]`` apply, then the noise adds.  ``filt_scratch`` (as long as the filter's order) is scratch
+    space for the filter's new state (no allocation per call).
 
     Returns a bitmask of the ADC channels at the end of their range: bits 0-4 displacement, 5-9 current.
     """
     clipped = 0
     n_states = state.shape[0]
-    new = np.empty(filt_a.shape[0])
-    for i in range(5):
+    new = filt_scratch
+    for i in range(5):      # the five sums first: independent chains of additions that run side by side
         acc = 0.0
         for j in range(n_states):
             acc += sensor_output[i, j] * state[j]
         out_true[i] = acc
+    for i in range(5):
+        acc = out_true[i]
         if not shaped:
             seen = acc + noise[i]
             if i < 4:
@@ -429,10 +432,16 @@ def guard_kernel(state, backup_z, air_gap, axial_air_gap):
 @_JIT
 def amplifier_step(i0, command, period, omega_a, inductance, resistance, supply):
     """Coil current after one step of the voltage-limited current loop, exactly (amb_plant.imperfections)."""
+    return _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply, math.exp(-omega_a * period))
+
+
+@_JIT
+def _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply, decay):
+    """:func:`amplifier_step` with ``decay`` = exp(−ω_a·T) given (the same for every channel and step)."""
     lw = inductance * omega_a
     demand = lw * (command - i0) + resistance * i0
     if abs(demand) <= supply:
-        return command + (i0 - command) * math.exp(-omega_a * period)
+        return command + (i0 - command) * decay
     v = supply if demand > 0.0 else -supply
     i_switch = (lw * command - v) / (lw - resistance)
     if resistance > 0.0:
@@ -486,13 +495,19 @@ def imperfection_kernel(state, command, amp, channel, tones, t_mid, broadband, b
             flags |= 1 << (3 + ch)
         if inductance > 0.0:
             i0 = state[coil[ch]]
-            i_end = amplifier_step(i0, c, period, omega_a, inductance, amp[4], amp[5])
+            i_end = _amplifier_step(i0, c, period, omega_a, inductance, amp[4], amp[5], decay)
             c = (i_end - i0 * decay) / (1.0 - decay)
         out_command[ch] = c
     force_input = inputs[0]
     if force_input < 0:
         return flags
     n = state.shape[0]
+    for ch in range(5):     # the bearing displacements first (independent sums side by side), parked in work
+        if channel[2, ch] > 0.0:
+            x = 0.0
+            for j in range(n):
+                x += bearing_output[ch, j] * state[j]
+            work[force_input + ch] = x
     for ch in range(5):
         f = broadband[ch]
         for k in range(tones.shape[0]):
@@ -500,9 +515,7 @@ def imperfection_kernel(state, command, amp, channel, tones, t_mid, broadband, b
                 f += tones[k, 1] * math.sin(2.0 * math.pi * tones[k, 0] * t_mid + tones[k, 2])
         g = channel[2, ch]
         if g > 0.0:
-            x = 0.0
-            for j in range(n):
-                x += bearing_output[ch, j] * state[j]
+            x = work[force_input + ch]
             i_f = state[force_current[ch]]
             i0 = channel[3, ch]
             f += (channel[4, ch] * ((i0 + i_f) ** 2 / (g - x) ** 2 - (i0 - i_f) ** 2 / (g + x) ** 2)

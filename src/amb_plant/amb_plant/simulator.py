@@ -306,6 +306,7 @@ class PlantSimulator:
         else:
             self._filt = (np.zeros((0, 0)), np.zeros(1))
         self._filt_state = np.zeros((5, self._filt[0].shape[0]))
+        self._filt_scratch = np.zeros(self._filt[0].shape[0])
         self._sensor_shaped = bool(filt is not None or np.any(truth.sensor_gain != 1.0)
                                    or np.any(truth.sensor_offset_m != 0.0))
         self._sensor = np.array([truth.sensor_gain, truth.sensor_offset_m], dtype=float)
@@ -432,7 +433,8 @@ class PlantSimulator:
         clipped = measure_kernel(self.state, self.model.sensor_output, self._runout_amp, self._runout_phase,
                                  self._runout_orders, angle, self._next_noise(), self._displacement_scale,
                                  self._current_scale, self._adc_min, self._adc_max, displacement, true, currents,
-                                 true_currents, self._sensor_shaped, self._sensor, *self._filt, self._filt_state)
+                                 true_currents, self._sensor_shaped, self._sensor, *self._filt, self._filt_state,
+                                 self._filt_scratch)
         if clipped != self._adc_clipped:
             self._record_adc_transitions(clipped, displacement, currents)
         revolutions = math.floor(angle / TWO_PI)
@@ -663,7 +665,7 @@ class PlantSimulator:
         measure = (self.state, self.model.sensor_output, self._runout_amp, self._runout_phase, self._runout_orders,
                    float(self._displacement_scale), float(self._current_scale), int(self._adc_min),
                    int(self._adc_max), self._sensor_shaped, self._sensor, self._filt[0], self._filt[1],
-                   self._filt_state, self._noisy)
+                   self._filt_state, self._filt_scratch, self._noisy)
         drive = self.schedule_arrays() + (self._wander_params, self._wander, self._speed_wander is not None,
                                           self._jittered, float(self._jitter_decay), float(self._jitter_drive))
         advance = (self._imperfect_advance, self._amp, self._channel, self._tones,
