@@ -125,23 +125,57 @@ class SensorNoise:
 
 
 @numba.njit(cache=True, nogil=True)
+def _pink_section(a, b, drive, state, out):
+    """out += the AR(1) section y[n] = a·y[n−1] + b·drive[n, c] (per channel c) from y[−1] = state[c]; state ← the
+    last y.  The roundings of scipy.signal.lfilter([b], [1, −a], zi=a·y[−1]): y = a·y⁻ + b·x."""
+    rows, channels = drive.shape
+    for c in range(channels):
+        z = a * state[c]
+        y = 0.0
+        for n in range(rows):
+            y = z + b * drive[n, c]
+            out[n, c] += y
+            z = a * y
+        if rows > 0:
+            state[c] = y
+
+
+@numba.njit(cache=True, nogil=True)
 def pink_sum(poles, gains, drive, state):
     """Σ_k of the AR(1) sections y_k[n] = a_k·y_k[n−1] + b_k·drive[k, n] (per channel), from y_k[−1] = state[k];
-    state ← the last y_k.  The roundings of scipy.signal.lfilter([b], [1, −a], zi=a·y[−1]): y = a·y⁻ + b·x."""
+    state ← the last y_k (:func:`_pink_section`, k in order)."""
     n_sections, rows, channels = drive.shape
     out = np.zeros((rows, channels))
     for k in range(n_sections):
-        a = poles[k]
-        b = gains[k]
+        _pink_section(poles[k], gains[k], drive[k], state[k], out)
+    return out
+
+
+@numba.njit(cache=True, nogil=True)
+def noise_block(rng, pink_rng, rows, white_rms, pink_rms, poles, gains, state):
+    """``rng.standard_normal((rows, 5))·white_rms`` plus (``poles`` not empty) ``pink_sum(poles, gains,
+    pink_rng.standard_normal((len(poles), rows, 5)), state)·pink_rms``: the same draws from the same generators in
+    the same order (numba's Generator is NumPy's algorithm on the same bit generator, which it advances), the same
+    roundings, without the (sections, rows, 5) drive array; numba draws normals ~2.5x faster than NumPy's fill here
+    (notes/fast.md), and the 1/f part's 11 sections draw 55 normals a step."""
+    channels = white_rms.shape[0]
+    out = np.empty((rows, channels))
+    for n in range(rows):
         for c in range(channels):
-            z = a * state[k, c]
-            y = 0.0
-            for n in range(rows):
-                y = z + b * drive[k, n, c]
-                out[n, c] += y
-                z = a * y
-            if rows > 0:
-                state[k, c] = y
+            out[n, c] = rng.standard_normal() * white_rms[c]
+    n_sections = poles.shape[0]
+    if n_sections == 0:
+        return out
+    pink = np.zeros((rows, channels))
+    drive = np.empty((rows, channels))
+    for k in range(n_sections):
+        for n in range(rows):
+            for c in range(channels):
+                drive[n, c] = pink_rng.standard_normal()
+        _pink_section(poles[k], gains[k], drive, state[k], pink)
+    for n in range(rows):
+        for c in range(channels):
+            out[n, c] = out[n, c] + pink[n, c] * pink_rms[c]
     return out
 
 
@@ -162,14 +196,15 @@ class NoiseGenerator:
             # start in the stationary distribution, so the rms holds from the first step
             self._pink_state = (pink_rng.standard_normal((self._poles.size, 5))
                                 * (self._b / np.sqrt(1.0 - self._poles ** 2))[:, None])
+        else:
+            self._poles, self._b, self._pink_state = np.zeros(0), np.zeros(0), np.zeros((0, 5))
+        self._white_rms = np.ascontiguousarray(noise.white_rms_m, dtype=float)
+        self._pink_rms = np.ascontiguousarray(noise.pink_rms_m, dtype=float)
 
     def block(self, rows: int) -> np.ndarray:
-        out = self.rng.standard_normal((rows, 5)) * self.noise.white_rms_m
-        if self.noise.has_pink:
-            drive = self.pink_rng.standard_normal((self._poles.size, rows, 5))
-            pink = pink_sum(self._poles, self._b, drive, self._pink_state)
-            out = out + pink * self.noise.pink_rms_m
-        return out
+        """The next ``rows`` steps of noise [m] (rows, 5) (:func:`noise_block`)."""
+        return noise_block(self.rng, self.pink_rng, rows, self._white_rms, self._pink_rms, self._poles, self._b,
+                           self._pink_state)
 
 
 @dataclass(frozen=True)

@@ -185,3 +185,26 @@ def test_pink_sum_has_the_roundings_of_lfilter_across_blocks():
             expected += y
         assert np.array_equal(pink_sum(poles, gains, drive, state), expected)
         assert np.array_equal(state, state_ref)
+
+
+def test_noise_blocks_are_numpys_draws_bit_for_bit():
+    """imperfections.noise_block (numba's Generator) gives the numbers of the NumPy formula it replaced, white
+    ``rng.standard_normal((rows, 5))·rms`` plus 1/f ``pink_sum(…, pink_rng.standard_normal((sections, rows, 5)), …)
+    ·rms``, block after block (the 1/f state carried), and leaves both generators where NumPy leaves them."""
+    from amb_plant.imperfections import pink_sum
+    noise = SensorNoise(np.array([1e-6, 2e-6, 3e-6, 4e-6, 5e-6]), np.array([1e-7, 0.0, 2e-7, 3e-7, 4e-7]),
+                        (1.0, FS / 2), FS)
+    gen = NoiseGenerator(noise, np.random.default_rng(11), np.random.default_rng([11, 1]))
+    rng, pink_rng = np.random.default_rng(11), np.random.default_rng([11, 1])
+    poles, gains = noise.pink_sections()
+    state = (pink_rng.standard_normal((poles.size, 5)) * (gains / np.sqrt(1.0 - poles ** 2))[:, None])
+    for rows in (4096, 1, 20000):          # 420k normals: the ziggurat's rare paths (wedges, tail) included
+        expected = rng.standard_normal((rows, 5)) * noise.white_rms_m
+        expected = expected + pink_sum(poles, gains, pink_rng.standard_normal((poles.size, rows, 5)),
+                                       state) * noise.pink_rms_m
+        assert np.array_equal(gen.block(rows), expected)
+        assert gen.rng.bit_generator.state == rng.bit_generator.state
+        assert gen.pink_rng.bit_generator.state == pink_rng.bit_generator.state
+    white_only = NoiseGenerator(SensorNoise(np.full(5, 1e-6), np.zeros(5), (1.0, FS / 2), FS),
+                                np.random.default_rng(4), np.random.default_rng(5))
+    assert np.array_equal(white_only.block(300), np.random.default_rng(4).standard_normal((300, 5)) * 1e-6)
