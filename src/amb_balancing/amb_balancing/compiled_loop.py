@@ -64,15 +64,24 @@ _announced: set[str] = set()
 
 
 @numba.njit(cache=True, nogil=True)
-def _slot_step(slot, delay, error, angle, speed, out):
+def _slot_step(slot, delay, error, angle, speed, correction, trace, out_int):
+    """One error plug-in slot: its correction (zero while its DelayedStart waits) added to ``error``; an
+    excitation's (kind 5) trace row when ``trace`` is not empty."""
     if delay[0] < delay[1]:
         delay[0] += 1
         for ch in range(5):
-            out[ch] = 0.0
-        return False
-    kind, fp, ip, st, v1, v2, v3, v4, m1, m2 = slot
-    error_plugin_kernel(kind, fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out)
-    return True
+            correction[ch] = 0.0
+    else:
+        kind, fp, ip, st, v1, v2, v3, v4, m1, m2 = slot
+        error_plugin_kernel(kind, fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, correction)
+        if kind == 5 and trace.shape[0] > 0:
+            channel_x = int(fp[1])
+            row_t = out_int[TRACE_COUNT]
+            trace[row_t, 0] = correction[channel_x]
+            trace[row_t, 1] = error[channel_x] + correction[channel_x]
+            out_int[TRACE_COUNT] = row_t + 1
+    for ch in range(5):
+        error[ch] = error[ch] + correction[ch]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -194,16 +203,15 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
         else:
             for ch in range(5):
                 error[ch] = setpoint[ch] - displacement[ch]
-            for s in range(n_plugins):
-                fed_slot = _slot_step(slots[s], delays[s], error, angle, fed, correction)
-                if fed_slot and slots[s][0] == 5 and trace.shape[0] > 0:
-                    channel_x = int(slots[s][1][1])
-                    row_t = out_int[TRACE_COUNT]
-                    trace[row_t, 0] = correction[channel_x]
-                    trace[row_t, 1] = error[channel_x] + correction[channel_x]
-                    out_int[TRACE_COUNT] = row_t + 1
-                for ch in range(5):
-                    error[ch] = error[ch] + correction[ch]
+            # the slots by constant index (N_SLOTS of them): a tuple indexed by a variable is copied whole first
+            if n_plugins > 0:
+                _slot_step(slots[0], delays[0], error, angle, fed, correction, trace, out_int)
+            if n_plugins > 1:
+                _slot_step(slots[1], delays[1], error, angle, fed, correction, trace, out_int)
+            if n_plugins > 2:
+                _slot_step(slots[2], delays[2], error, angle, fed, correction, trace, out_int)
+            if n_plugins > 3:
+                _slot_step(slots[3], delays[3], error, angle, fed, correction, trace, out_int)
             if pid_first[0] != 0:
                 for ch in range(5):
                     previous_error[ch] = error[ch]
