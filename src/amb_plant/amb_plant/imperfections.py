@@ -129,14 +129,10 @@ def _pink_section(a, b, drive, state, out):
     """out += the AR(1) section y[n] = a·y[n−1] + b·drive[n, c] (per channel c) from y[−1] = state[c]; state ← the
     last y.  The roundings of scipy.signal.lfilter([b], [1, −a], zi=a·y[−1]): y = a·y⁻ + b·x."""
     rows, channels = drive.shape
-    for c in range(channels):
-        z = a * state[c]
-        y = 0.0
-        for n in range(rows):
-            y = z + b * drive[n, c]
+    for n in range(rows):           # the channels' recursions side by side (independent chains)
+        for c in range(channels):
+            y = a * state[c] + b * drive[n, c]
             out[n, c] += y
-            z = a * y
-        if rows > 0:
             state[c] = y
 
 
