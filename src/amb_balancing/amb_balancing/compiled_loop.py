@@ -203,15 +203,18 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
         else:
             for ch in range(5):
                 error[ch] = setpoint[ch] - displacement[ch]
-            # the slots by constant index (N_SLOTS of them): a tuple indexed by a variable is copied whole first
-            if n_plugins > 0:
-                _slot_step(slots[0], delays[0], error, angle, fed, correction, trace, out_int)
-            if n_plugins > 1:
-                _slot_step(slots[1], delays[1], error, angle, fed, correction, trace, out_int)
-            if n_plugins > 2:
-                _slot_step(slots[2], delays[2], error, angle, fed, correction, trace, out_int)
-            if n_plugins > 3:
-                _slot_step(slots[3], delays[3], error, angle, fed, correction, trace, out_int)
+            for s in range(n_plugins):
+                # each slot by a constant index (a tuple indexed by a variable is copied whole first), through one
+                # call site (one inlined copy of the plug-in kernels, not N_SLOTS)
+                if s == 0:
+                    slot, delay = slots[0], delays[0]
+                elif s == 1:
+                    slot, delay = slots[1], delays[1]
+                elif s == 2:
+                    slot, delay = slots[2], delays[2]
+                else:
+                    slot, delay = slots[3], delays[3]
+                _slot_step(slot, delay, error, angle, fed, correction, trace, out_int)
             if pid_first[0] != 0:
                 for ch in range(5):
                     previous_error[ch] = error[ch]
