@@ -75,7 +75,11 @@ COMPILED_ERROR_PLUGINS = (ZeroPhaseOddRepetitive, ConventionalRepetitive, Genera
 
 @numba.njit(cache=True, nogil=True)
 def error_plugin_kernel(kind, fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
-    """One step of the error plug-in of ``kind`` (1 ZORC, 2 CRC, 3 notch, 4 LMS, 5 excitation; 0: none)."""
+    """One step of the error plug-in of ``kind`` (1 ZORC, 2 CRC, 3 notch, 4 LMS, 5 excitation; 0: none).
+
+    numba's on-disk cache of this function holds the kernels it calls (repetitive, notch, …) as they were when it
+    compiled, and is invalidated only by a change to this file: a change to a called kernel must come with an edit
+    here (or a ``make clean``), or the cached copy keeps running the old kernel."""
     if kind == 1:
         zorc_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out)
     elif kind == 2:
