@@ -64,15 +64,24 @@ _announced: set[str] = set()
 
 
 @numba.njit(cache=True, nogil=True)
-def _slot_step(slot, delay, error, angle, speed, out):
+def _slot_step(slot, delay, error, angle, speed, correction, trace, out_int):
+    """One error plug-in slot: its correction (zero while its DelayedStart waits) added to ``error``; an
+    excitation's (kind 5) trace row when ``trace`` is not empty."""
     if delay[0] < delay[1]:
         delay[0] += 1
         for ch in range(5):
-            out[ch] = 0.0
-        return False
-    kind, fp, ip, st, v1, v2, v3, v4, m1, m2 = slot
-    error_plugin_kernel(kind, fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out)
-    return True
+            correction[ch] = 0.0
+    else:
+        kind, fp, ip, st, v1, v2, v3, v4, m1, m2 = slot
+        error_plugin_kernel(kind, fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, correction)
+        if kind == 5 and trace.shape[0] > 0:
+            channel_x = int(fp[1])
+            row_t = out_int[TRACE_COUNT]
+            trace[row_t, 0] = correction[channel_x]
+            trace[row_t, 1] = error[channel_x] + correction[channel_x]
+            out_int[TRACE_COUNT] = row_t + 1
+    for ch in range(5):
+        error[ch] = error[ch] + correction[ch]
 
 
 @numba.njit(cache=True, nogil=True)
@@ -91,7 +100,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
     command) of the last step.
     """
     (state, sensor_output, runout_amp, runout_phase, runout_orders, displacement_scale, current_scale, adc_min,
-     adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, noisy) = measure
+     adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch, noisy) = measure
     (times, angles, omegas, slopes, segment, wander_params, wander_state, wandering, jittered, jitter_decay,
      jitter_drive) = drive
     (imperfect, amp, channel, tones, broadband_on, bearing_output, force_current, unbalance_planes,
@@ -167,7 +176,8 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
             row = zero_noise
         clipped = pk.measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_orders, now[0], row,
                                     displacement_scale, current_scale, adc_min, adc_max, displacement, true,
-                                    currents, true_currents, shaped, sensor, filt_a, filt_bcd, filt_state)
+                                    currents, true_currents, shaped, sensor, filt_a, filt_bcd, filt_state,
+                                    filt_scratch)
         revolutions = math.floor(now[0] / TWO_PI)
         angle = now[0] - revolutions * TWO_PI
         speed_hz = now[1] / TWO_PI
@@ -194,15 +204,17 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
             for ch in range(5):
                 error[ch] = setpoint[ch] - displacement[ch]
             for s in range(n_plugins):
-                fed_slot = _slot_step(slots[s], delays[s], error, angle, fed, correction)
-                if fed_slot and slots[s][0] == 5 and trace.shape[0] > 0:
-                    channel_x = int(slots[s][1][1])
-                    row_t = out_int[TRACE_COUNT]
-                    trace[row_t, 0] = correction[channel_x]
-                    trace[row_t, 1] = error[channel_x] + correction[channel_x]
-                    out_int[TRACE_COUNT] = row_t + 1
-                for ch in range(5):
-                    error[ch] = error[ch] + correction[ch]
+                # each slot by a constant index (a tuple indexed by a variable is copied whole first), through one
+                # call site (one inlined copy of the plug-in kernels, not N_SLOTS)
+                if s == 0:
+                    slot, delay = slots[0], delays[0]
+                elif s == 1:
+                    slot, delay = slots[1], delays[1]
+                elif s == 2:
+                    slot, delay = slots[2], delays[2]
+                else:
+                    slot, delay = slots[3], delays[3]
+                _slot_step(slot, delay, error, angle, fed, correction, trace, out_int)
             if pid_first[0] != 0:
                 for ch in range(5):
                     previous_error[ch] = error[ch]
