@@ -1,17 +1,16 @@
 #!/usr/bin/env python3
 """Campaign throughput on Dask: cases per minute at 1 and at 2 workers, side by side from one run.
 
-The same small balancing campaign (thesis_compressor at 250 Hz, k_i/k_x ±10 %, sensor gain ±5 %, 1 µm
-noise, 20-revolution captures unless ``--revolutions``: fixed, the campaign's adaptive default would time
-longer cases) runs on a LocalCluster of 1 worker
-process and then of 2 (one thread each).  Each
-worker first runs one warm-up case (imports, numba's cached kernels), so the figure is the steady rate a
-long campaign sees; the clusters' start-up is printed beside it.  The 2-worker records must equal the
-1-worker ones (the campaign's determinism; a mismatch fails the bench).  Goal: ratio >= 1.8 on 2 cores.
+The same small balancing campaign (thesis_compressor at 250 Hz, k_i/k_x ±10 %, sensor gain ±5 %, 1 µm noise, the
+campaign's own capture lengths: amb_balancing.capture_rule, unless ``--revolutions N`` fixes them) runs on a
+LocalCluster of 1 worker process and then of 2 (one thread each). Each worker first runs one warm-up case (imports,
+numba's cached kernels), so the figure is the steady rate a long campaign sees; the clusters' start-up is printed
+beside it. The 2-worker records must equal the 1-worker ones (the campaign's determinism; a mismatch fails the
+bench). Goal: ratio >= 1.8 on 2 cores.
 ``--calibration response`` times the self-calibrated cases (static offsets, two ZORC + injection captures:
 three error plug-ins, compiled since amb_balancing.compiled_loop has four slots).
 
-    python bench/bench_campaign.py [--cases 24] [--revolutions 20] [--calibration nominal|response] [--json out.json]
+    python bench/bench_campaign.py [--cases 16] [--revolutions 0] [--calibration nominal|response] [--json out.json]
 """
 from __future__ import annotations
 
@@ -22,7 +21,7 @@ import sys
 import time
 
 
-def measure(workers: int, cases: int, revolutions: int, calibration: str = 'nominal') -> dict:
+def measure(workers: int, cases: int, revolutions: int | None, calibration: str = 'nominal') -> dict:
     from distributed import Client, LocalCluster
 
     from amb_balancing import campaign as cp
@@ -59,18 +58,20 @@ def measure(workers: int, cases: int, revolutions: int, calibration: str = 'nomi
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    ap.add_argument('--cases', type=int, default=24)
-    # the campaign's default capture: 4-revolution cases (0.1 s) would time Dask's per-task overhead, not a campaign
-    ap.add_argument('--revolutions', type=int, default=20)
+    ap.add_argument('--cases', type=int, default=16)
+    # the campaign's default capture: short fixed cases (0.1 s) would time Dask's per-task overhead, not a campaign
+    ap.add_argument('--revolutions', type=int, default=0,
+                    help="fixed revolutions per capture (0: the campaign's default, the capture rule)")
     ap.add_argument('--calibration', choices=('nominal', 'stiffness', 'response'), default='nominal')
     ap.add_argument('--json', default=None)
     args = ap.parse_args(argv)
-    runs = [measure(n, args.cases, args.revolutions, args.calibration) for n in (1, 2)]
+    runs = [measure(n, args.cases, args.revolutions or None, args.calibration) for n in (1, 2)]
     one, two = runs
     ratio = two['cases_per_min'] / one['cases_per_min']
     same = one['records'] == two['records']
     print(f'campaign throughput, balancing on thesis_compressor ({args.calibration}), {args.cases} cases of '
-          f'{args.revolutions}-revolution captures ({os.cpu_count()} cores):')
+          + (f'{args.revolutions}-revolution captures' if args.revolutions else 'capture-rule captures')
+          + f' ({os.cpu_count()} cores):')
     for r in runs:
         print(f"  {r['workers']} worker(s): {r['cases_per_min']:6.1f} cases/min ({r['run_s']:.1f} s; start-up and "
               f"warm-up {r['start_and_warm_up_s']:.1f} s; {r['failed']} failed)")
