@@ -500,3 +500,45 @@ def test_the_recorder_flags_a_bag_that_does_not_start_at_step_0_or_has_a_gap(tmp
     meta = yaml.safe_load((bag / 'metadata.yaml').read_text())['rosbag2_bagfile_information']['custom_data']
     assert meta['amb.complete'] == 'false' and json.loads(meta['amb.step_gaps']) == {'amb/displacement': 2}
     assert 'STEP GAP on amb/displacement: starts at step 3' in proc_log(recorder)
+
+
+SIGNAL_STORM = """
+import sys, time
+from amb_common.ros_common import StopFlag
+stop = StopFlag()
+stop.install()
+print('ready', flush=True)
+while not stop:
+    time.sleep(0.0001)
+deadline = time.monotonic() + 3.0       # keep taking signals, then leave
+while time.monotonic() < deadline:
+    pass
+print('stopped on', stop.signal_name, flush=True)
+"""
+
+
+def test_a_storm_of_stop_signals_never_deadlocks_the_stop_flag():
+    """The harness and the kernel (pdeathsig) may send a node several SIGTERMs at once.  StopFlag's handler used
+    threading.Event.set(), whose lock a nested handler (a signal arriving inside the first handler) then waited
+    for forever: a recorder found alive 80 min after its test.  Ten processes each take a storm of SIGTERMs and
+    must all finish."""
+    import sys
+    procs = [subprocess.Popen([sys.executable, '-c', SIGNAL_STORM], stdout=subprocess.PIPE, text=True)
+             for _ in range(10)]
+    try:
+        for proc in procs:
+            assert proc.stdout.readline().strip() == 'ready'
+        end = time.monotonic() + 2.0
+        while time.monotonic() < end:
+            for proc in procs:
+                if proc.poll() is None:
+                    os.kill(proc.pid, signal.SIGTERM)
+        for proc in procs:
+            assert proc.wait(timeout=30) == 0
+            assert proc.stdout.read().strip() == 'stopped on SIGTERM'
+    finally:
+        for proc in procs:
+            if proc.poll() is None:
+                proc.kill()
+                proc.wait()
+            proc.stdout.close()

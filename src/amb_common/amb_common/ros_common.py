@@ -45,19 +45,28 @@ PROGRESS_QOS = QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=1, reliability=
 
 
 class StopFlag:
-    """Set by SIGINT/SIGTERM; the node loops poll it and shut down cleanly."""
+    """Set by SIGINT/SIGTERM; the node loops poll it and shut down cleanly.
+
+    The handler only assigns attributes: it takes no lock.  A threading.Event here deadlocked a recorder for
+    good: a second SIGTERM arrived while the first handler was inside Event.set(), and the nested handler
+    waited for the Event's lock that its own thread held (found alive 80 min after its test, py-spy showing
+    the nested StopFlag._handler frames)."""
 
     def __init__(self):
-        self.event = threading.Event()
-        self.signal_name = ''
+        self.requested = False
+        self.signum = 0
+
+    @property
+    def signal_name(self) -> str:
+        return signal.Signals(self.signum).name if self.signum else ''
 
     def install(self) -> None:
         for sig in (signal.SIGINT, signal.SIGTERM):
             signal.signal(sig, self._handler)
 
     def _handler(self, signum, _frame) -> None:
-        self.signal_name = signal.Signals(signum).name
-        self.event.set()
+        self.signum = signum
+        self.requested = True
 
     def ignore_from_now(self) -> None:
         """The run is over: a stop signal from now on (a harness stopping a node that has ended by itself)
@@ -70,7 +79,7 @@ class StopFlag:
                 signal.signal(sig, signal.SIG_IGN)
 
     def __bool__(self) -> bool:
-        return self.event.is_set()
+        return self.requested
 
 
 def init_ros(args=None) -> StopFlag:
