@@ -80,7 +80,7 @@ from amb_interfaces.srv import AttachMass, StartBalancing
 
 from amb_balancing import balancing as bal
 from amb_balancing import procedure
-from amb_balancing.rigs import RAMP_S, SWITCH_LEAD_STEPS, BagRig, static_mean, static_mean_steps
+from amb_balancing.rigs import RAMP_S, SWITCH_LEAD_STEPS, BagRig, capture_steps, static_mean, static_mean_steps
 
 METHODS = ('zorc', 'notch')
 COMPENSATIONS = ('none', 'slow_roll', 'two_speed')
@@ -260,7 +260,7 @@ class GraphRig:
             switch_step = node._effective_step(node._scheduled_step())
         settle = float(node.params['settle_s'] if settle_s is None else settle_s)
         n_settle = int(round(settle * rate))
-        n_capture = int(math.ceil((revolutions + 0.02) / speed_hz * rate)) + 2
+        n_capture = capture_steps(revolutions, speed_hz, rate)
         first = switch_step + n_settle + 1
         last = first + n_capture - 1
         node.get_logger().info(f'{label or control}: settling {settle:g} s, then capturing steps {first}..{last} '

@@ -21,14 +21,19 @@ RAMP_S = 0.05      # static_means: the time the setpoint takes from one offset t
 SWITCH_LEAD_STEPS = 2500
 
 
+def capture_steps(revolutions: float, speed_hz: float, rate_hz: float) -> int:
+    """Steps that hold ``revolutions`` whole revolutions at ``speed_hz``: 0.02 revolution and two steps more, so
+    that rounding of the angle never loses the last one."""
+    return int(math.ceil((revolutions + 0.02) / speed_hz * rate_hz)) + 2
+
+
 def static_mean_steps(profile, settle_s: float, average_s: float, roll_hz: float = 0.0) -> tuple[int, int]:
     """static_means: (settling steps after the setpoint ramp, recorded steps) of each offset.  At rest
     (``roll_hz`` 0) ``average_s`` of steps; rolling, enough steps for :func:`roll_revolutions` whole
     revolutions (the capture's rule: revolutions + 0.02, two steps more)."""
     rate = profile.control_rate_hz
     if roll_hz > 0.0:
-        return int(round(settle_s * rate)), int(math.ceil((roll_revolutions(roll_hz, average_s) + 0.02)
-                                                          / roll_hz * rate)) + 2
+        return int(round(settle_s * rate)), capture_steps(roll_revolutions(roll_hz, average_s), roll_hz, rate)
     return int(round(settle_s * rate)), max(1, int(round(average_s * rate)))
 
 
@@ -157,7 +162,7 @@ class InProcessRig:
         if not zero_current:
             settle = min(settle, 0.2)
         n_settle = int(round(settle * p.control_rate_hz))
-        n_capture = int(math.ceil((revolutions + 0.02) / speed_hz * p.control_rate_hz)) + 2
+        n_capture = capture_steps(revolutions, speed_hz, p.control_rate_hz)
         rec = run_closed_loop(plant, core, n_settle + n_capture)
         rec, n_capture = _until_whole_revolutions(plant, core, rec, n_settle, n_capture, revolutions, speed_hz)
         events = plant.take_events()
@@ -194,7 +199,7 @@ def _until_whole_revolutions(plant, core, rec, n_settle: int, n_capture: int, re
         short = revolutions - (theta[-1] - theta[n_settle]) / (2.0 * math.pi)
         if short <= 0.0:
             break
-        more = min(limit - n_capture, int(math.ceil((short + 0.02) / speed_hz * rate)) + 2)
+        more = min(limit - n_capture, capture_steps(short, speed_hz, rate))
         tail = run_closed_loop(plant, core, more)
         rec = dataclasses.replace(rec, **{f.name: np.concatenate([getattr(rec, f.name), getattr(tail, f.name)])
                                           for f in dataclasses.fields(rec) if getattr(rec, f.name) is not None})
