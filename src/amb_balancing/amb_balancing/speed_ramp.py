@@ -64,7 +64,8 @@ from amb_plant.simulator import PlantSimulator
 from amb_plant.truth import checked_plant_parameters
 from amb_controller.core import ControllerCore
 from amb_controller.cross_feedback import build_cross_feedback, discrete_stability, gyroscopic_peaks
-from amb_controller.speed_estimation import SpeedEstimator, SpeedHold, tilt_from_displacement, tilt_runout
+from amb_controller.speed_estimation import (SpeedEstimator, SpeedHold, array_slot, tilt_from_displacement,
+                                             tilt_runout)
 
 SEED_TILT_RAD = 2e-5
 SEED_TILT_PHASE_RAD = math.pi / 3
@@ -117,15 +118,6 @@ def make_scenario(profile, from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
     return Disturbances(runout=runout, speed=speed)
 
 
-def _published(index, kind=float):
-    def get(self):
-        return kind(self.published[index])
-
-    def put(self, value):
-        self.published[index] = float(value)
-    return property(get, put)
-
-
 class SensorlessController:
     """Controller core + speed estimator; the plug-ins get the speed of the previous sample.
 
@@ -149,10 +141,10 @@ class SensorlessController:
         self.hold = SpeedHold(core.profile)
         self.published = np.array([math.nan, 0.0, 0.0, 0.0])
 
-    previous_estimate_hz = _published(0)
-    previous_accel_hz_s = _published(1)
-    previous_locked = _published(2, bool)
-    speed_fed_hz = _published(3)
+    previous_estimate_hz = array_slot(0, array='published')
+    previous_accel_hz_s = array_slot(1, array='published')
+    previous_locked = array_slot(2, bool, 'published')
+    speed_fed_hz = array_slot(3, array='published')
 
     def step(self, displacement_m, angle_rad, encoder_speed_hz):
         if self.speed_source == 'encoder':

@@ -354,12 +354,14 @@ def estimator_kernel(method, st, p, span, d):
     return fll_kernel(st, p, alpha, beta)
 
 
-def _state_property(index, kind=float):
+def array_slot(index, kind=float, array='_st'):
+    """A property reading and writing slot ``index`` of the object's float array ``array`` (the compiled kernels'
+    state vectors) as ``kind``."""
     def get(self):
-        return kind(self._st[index])
+        return kind(getattr(self, array)[index])
 
     def put(self, value):
-        self._st[index] = float(value)
+        getattr(self, array)[index] = float(value)
     return property(get, put)
 
 
@@ -422,12 +424,12 @@ class SpeedEstimator:
         estimator_kernel(self.method_code, np.zeros_like(self._st), self._p, self._span, np.zeros(5))
         self.reset()
 
-    omega = _state_property(_OMEGA)            # Ω̃ [rad/s]  (same slot in both kernels)
-    omega_hat = _state_property(_OMEGA_HAT)    # Ω̂ [rad/s]
-    p_y = _state_property(_P_Y)
-    p_r = _state_property(_P_R)
-    locked = _state_property(_LOCKED, bool)
-    step = _state_property(_STEP, int)
+    omega = array_slot(_OMEGA)            # Ω̃ [rad/s]  (same slot in both kernels)
+    omega_hat = array_slot(_OMEGA_HAT)    # Ω̂ [rad/s]
+    p_y = array_slot(_P_Y)
+    p_r = array_slot(_P_R)
+    locked = array_slot(_LOCKED, bool)
+    step = array_slot(_STEP, int)
 
     @property
     def accel(self) -> float:
@@ -542,9 +544,9 @@ class SpeedHold:
         self._st = np.zeros(3)
         self.reset()
 
-    last_speed_hz = _state_property(_H_SPEED)
-    last_accel_hz_s = _state_property(_H_ACCEL)
-    steps_since = _state_property(_H_STEPS, int)
+    last_speed_hz = array_slot(_H_SPEED)
+    last_accel_hz_s = array_slot(_H_ACCEL)
+    steps_since = array_slot(_H_STEPS, int)
 
     def reset(self) -> None:
         self._st[:] = (math.nan, 0.0, 0.0)
