@@ -217,7 +217,9 @@ CONTROLLER_PLUGIN_FAMILIES = (SUPPRESSION_PARAMETER_DEFAULTS, CROSS_FEEDBACK_PAR
 # checked by amb_plant (truth.checked_plant_parameters), which reads these same tables
 TRUTH_SCALAR_KEYS = ('mass_kg', 'inertia_radial_kgm2', 'inertia_polar_kgm2', 'amplifier_bandwidth_hz',
                      'axial_position_stiffness_n_per_m', 'axial_current_stiffness_n_per_a')
-TRUTH_PER_BEARING_KEYS = ('position_stiffness_n_per_m', 'current_stiffness_n_per_a')
+TRUTH_PER_BEARING_KEYS = ('position_stiffness_n_per_m', 'current_stiffness_n_per_a', 'bias_current_a')
+# the axial magnet's bias current (not a profile field: it sets the axial k_x and k_i together)
+TRUTH_MAGNET_SCALAR_KEYS = ('axial_bias_current_a',)
 TRUTH_PER_CHANNEL_KEYS = ('sensor_gain', 'sensor_offset_m')
 IMPERFECTION_KEYS = (
     'sensor.noise_rms_m', 'sensor.pink_noise_rms_m', 'sensor.pink_band_hz', 'sensor.lowpass_order',
@@ -230,7 +232,7 @@ IMPERFECTION_KEYS = (
 MODAL_PLANES = ('bearing_a', 'bearing_b', 'sensor_a', 'sensor_b', 'correction_a', 'correction_b')
 MODAL_KEYS = ('frequencies_hz', 'damping_ratios', *MODAL_PLANES)
 PLANT_FAMILY_KEYS: dict[str, tuple[str, ...]] = {
-    'truth.': TRUTH_SCALAR_KEYS + TRUTH_PER_BEARING_KEYS + TRUTH_PER_CHANNEL_KEYS,
+    'truth.': TRUTH_SCALAR_KEYS + TRUTH_PER_BEARING_KEYS + TRUTH_PER_CHANNEL_KEYS + TRUTH_MAGNET_SCALAR_KEYS,
     'imperfections.': IMPERFECTION_KEYS,
     'modes.': MODAL_KEYS,
 }

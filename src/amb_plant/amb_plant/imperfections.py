@@ -268,6 +268,19 @@ class BearingForce:
         g, i0, k = self.air_gap_m, self.bias_current_a, self.force_constant
         return k * ((i0 + i_a) ** 2 / (g - x_m) ** 2 - (i0 - i_a) ** 2 / (g + x_m) ** 2)
 
+    def stiffness_at(self, x_m: float = 0.0, i_a: float = 0.0) -> tuple[float, float]:
+        """(∂F/∂x, ∂F/∂i) at (x, i): 2k·[(i0+i)²/(g0−x)³ + (i0−i)²/(g0+x)³] and
+        2k·[(i0+i)/(g0−x)² + (i0−i)/(g0+x)²]; at the centre 4k·i0²/g0³ = k_x and 4k·i0/g0² = k_i (thesis eq 2.3)."""
+        g, i0, k = self.air_gap_m, self.bias_current_a, self.force_constant
+        k_x = 2.0 * k * ((i0 + i_a) ** 2 / (g - x_m) ** 3 + (i0 - i_a) ** 2 / (g + x_m) ** 3)
+        k_i = 2.0 * k * ((i0 + i_a) / (g - x_m) ** 2 + (i0 - i_a) / (g + x_m) ** 2)
+        return k_x, k_i
+
+    def with_bias(self, bias_current_a: float) -> 'BearingForce':
+        """The same magnet (gap, force constant k = μ0·N²·A/4) run at another bias current: k_i ∝ i0, k_x ∝ i0²,
+        so k_x = k_i·i0/g0 holds at every bias (what a calibration that moves the bias moves)."""
+        return BearingForce(self.air_gap_m, float(bias_current_a), self.force_constant)
+
 
 # ---------------------------------------------------------------------------------- drive speed
 @dataclass(frozen=True)

@@ -5,7 +5,7 @@ Without plant truth, eddy-current lag, flexible modes or extra forces this IS
 the state and input of rotor_model are extended, keeping their first 15 states and 10 inputs where
 they are (the kernels index them):
 
-* per-bearing stiffness (plant truth): F_b = K_x·x_b + K_i·i_f with K_x = diag(k_xA, k_xB, k_xA, k_xB),
+* per-channel stiffness (plant truth): F_b = K_x·x_b + K_i·i_f with K_x = diag(k_x,xa, k_x,xb, k_x,ya, k_x,yb),
   K_i = diag(k_i,xa, k_i,xb, k_i,ya, k_i,yb) (channel order), instead of the scalar k_x, k_i of eq 2.3;
 * eddy-current lag (amb_plant.imperfections): 5 states i_f, τ_e·di_f/dt = i − i_f, and the bearing force
   uses i_f (the shunt still measures the coil current i);
@@ -107,8 +107,7 @@ class PlantModel:
         b[:N_STATES, :N_INPUTS] = b0
         tb = self.rotor.bearing_transform
         m_inv = np.linalg.inv(self.rotor.mass_matrix)
-        kx_a, kx_b = self.truth.position_stiffness_n_per_m
-        kx = np.diag([kx_a, kx_b, kx_a, kx_b])
+        kx = np.diag(self.truth.position_stiffness_n_per_m)
         ki = np.diag(self.truth.current_stiffness_n_per_a)
         # bearing displacement x_b = T_b q + Φ_b η ; force F_b = K_x x_b + K_i i_f (+ F_extra)
         xb = np.zeros((4, n))

@@ -279,7 +279,7 @@ class PlantSimulator:
         """Static equilibrium on the backup bearings with zero current (gravity + k_x against contact)."""
         p = self.profile
         g_dir = np.asarray(p.gravity_direction)
-        k_x = 0.5 * sum(self.truth.position_stiffness_n_per_m)
+        k_x = 0.5 * sum(self.truth.bearing_position_stiffness_n_per_m)
         radial = math.hypot(g_dir[0], g_dir[1])
         if radial > 1e-9:
             weight_per_bearing = 0.5 * p.mass_kg * p.gravity_m_s2 * radial
@@ -315,8 +315,7 @@ class PlantSimulator:
                if amp is not None and amp.voltage_limited else (0.0, 0.0, 0.0))
         self._amp = np.array([p.current_limit_a, self.period_s, 2.0 * math.pi * p.amplifier_bandwidth_hz, *lrv])
         self._command_eff = np.zeros(5)
-        kx_a, kx_b = truth.position_stiffness_n_per_m
-        kx = [kx_a, kx_b, kx_a, kx_b, p.axial_position_stiffness_n_per_m]
+        kx = [*truth.position_stiffness_n_per_m, p.axial_position_stiffness_n_per_m]
         ki = [*truth.current_stiffness_n_per_a, p.axial_current_stiffness_n_per_a]
         # the nonlinear force of each channel is matched to the plant's true k_x, k_i there (imperfections)
         gaps = [imp.radial_force.air_gap_m if imp.radial_force else 0.0] * 4

@@ -10,14 +10,25 @@ string ``"-10%"``:
 
     mass_kg, inertia_radial_kgm2, inertia_polar_kgm2, amplifier_bandwidth_hz,
     axial_position_stiffness_n_per_m, axial_current_stiffness_n_per_a     one value each
-    position_stiffness_n_per_m                                             one value, or [bearing A, bearing B]
-    current_stiffness_n_per_a                                              one value, [A, B], or per channel
-                                                                           [xa, xb, ya, yb] (the x and y magnets
-                                                                           of a horizontal rotor run at different
-                                                                           bias: gravity loads the y pair)
+    position_stiffness_n_per_m                                             one value, [bearing A, bearing B],
+    current_stiffness_n_per_a                                              or per channel [xa, xb, ya, yb] (the
+                                                                           x and y magnets of a horizontal rotor
+                                                                           run at different bias: gravity loads
+                                                                           the y pair)
+    bias_current_a                                                         the magnets' bias current i0: one
+                                                                           value, [A, B] or [xa, xb, ya, yb]
+    axial_bias_current_a                                                   the same for the axial magnet pair
     sensor_gain                                                            one value or 5 (xa, xb, ya, yb, z):
                                                                            multiplies the nominal reading
     sensor_offset_m                                                        one value or 5: added to the reading
+
+The magnet (thesis eq 2.3): a differential pair of force constant k = μ0·N²·A/4 at air gap g0 and bias i0 has
+k_i = 4k·i0/g0² and k_x = 4k·i0²/g0³, so k_x = k_i·i0/g0.  The nominal magnet is the one whose k_x, k_i are the
+profile's at its ``air_gap_m`` (i0 = g0·k_x/k_i, amb_plant.imperfections.BearingForce.matched).  A true
+``bias_current_a`` runs that same magnet (same k, same g0) at another bias, so k_i moves ∝ i0 and k_x ∝ i0² together, as
+in a real magnet; it is refused beside an explicit ``current_stiffness_n_per_a`` or ``position_stiffness_n_per_m`` of
+the same bearing family (two explanations of one magnet).  The explicit stiffness keys stay for model-error studies
+(campaign tolerances vary k_x and k_i independently, as a tolerance analysis does).
 
 A profile may name such a file as ``truth_file`` (relative to the profile directory): the rig's own
 truth, e.g. ``thesis_rig``'s calibrated values; only the plant opens it (:func:`plant_parameters_of`).
@@ -54,7 +65,7 @@ class PlantTruth:
     """The plant's true parameters (SI); ``profile`` is the nominal one with the scalar truths applied."""
 
     profile: RigProfile
-    position_stiffness_n_per_m: tuple[float, float]     # bearing A, B
+    position_stiffness_n_per_m: tuple[float, float, float, float]    # xa, xb, ya, yb
     current_stiffness_n_per_a: tuple[float, float, float, float]     # xa, xb, ya, yb
     sensor_gain: np.ndarray                             # 5, multiplies the nominal reading
     sensor_offset_m: np.ndarray                         # 5
@@ -62,9 +73,14 @@ class PlantTruth:
 
     @property
     def per_bearing(self) -> bool:
-        return (self.position_stiffness_n_per_m[0] != self.position_stiffness_n_per_m[1]
-                or self.position_stiffness_n_per_m[0] != self.profile.position_stiffness_n_per_m
+        return (any(k != self.profile.position_stiffness_n_per_m for k in self.position_stiffness_n_per_m)
                 or any(k != self.profile.current_stiffness_n_per_a for k in self.current_stiffness_n_per_a))
+
+    @property
+    def bearing_position_stiffness_n_per_m(self) -> tuple[float, float]:
+        """k_x of bearing A and B (the mean of their x and y magnets)."""
+        kx = self.position_stiffness_n_per_m
+        return 0.5 * (kx[0] + kx[2]), 0.5 * (kx[1] + kx[3])
 
 
 def _value(name: str, raw: Any, nominal: float, positive: bool = True) -> float:
@@ -80,6 +96,22 @@ def _value(name: str, raw: Any, nominal: float, positive: bool = True) -> float:
     if not math.isfinite(value) or (positive and value <= 0.0):
         raise ProfileError(name, f'must give a finite value{" > 0" if positive else ""}, got {value!r}')
     return value
+
+
+def _channels(name: str, raw: Any, nominal: float) -> list[float]:
+    """One value, [A, B] or [xa, xb, ya, yb] → per radial channel xa, xb, ya, yb."""
+    size = len(raw) if isinstance(raw, (list, tuple)) and len(raw) == 4 else 2
+    values = _vector(name, raw, nominal, size, True)
+    return values if size == 4 else [values[0], values[1], values[0], values[1]]
+
+
+def nominal_magnets(nominal: RigProfile):
+    """(radial, axial) BearingForce of the nominal profile: k_x, k_i at its air gaps (module docstring)."""
+    from amb_plant.imperfections import BearingForce
+    return (BearingForce.matched(nominal.air_gap_m, nominal.position_stiffness_n_per_m,
+                                 nominal.current_stiffness_n_per_a),
+            BearingForce.matched(nominal.axial_air_gap_m, nominal.axial_position_stiffness_n_per_m,
+                                 nominal.axial_current_stiffness_n_per_a))
 
 
 def _vector(name: str, raw: Any, nominal: float, size: int, positive: bool) -> list[float]:
@@ -101,23 +133,37 @@ def plant_truth(nominal: RigProfile, params: Mapping[str, Any]) -> PlantTruth:
     """Apply the ``truth.*`` parameters to the nominal profile (validated; see module docstring)."""
     raw = truth_parameters(params)
     scalars = {key: _value(PREFIX + key, raw[key], getattr(nominal, key)) for key in SCALAR_KEYS if key in raw}
+    radial_magnet, axial_magnet = nominal_magnets(nominal)
+    if 'axial_bias_current_a' in raw:
+        for key in ('axial_position_stiffness_n_per_m', 'axial_current_stiffness_n_per_a'):
+            if key in raw:
+                raise ProfileError(PREFIX + 'axial_bias_current_a', f'sets the axial k_x and k_i together (the '
+                                   f'magnet); give it without {PREFIX + key}')
+        bias = _value(PREFIX + 'axial_bias_current_a', raw['axial_bias_current_a'], axial_magnet.bias_current_a)
+        k_x, k_i = axial_magnet.with_bias(bias).stiffness_at()
+        scalars.update(axial_position_stiffness_n_per_m=k_x, axial_current_stiffness_n_per_a=k_i)
     try:
         profile = nominal.replace(**scalars) if scalars else nominal
     except ProfileError as error:
         raise ProfileError(PREFIX + error.parameter, str(error).split(': ', 1)[1]) from None
-    kx = _vector(PREFIX + 'position_stiffness_n_per_m', raw.get('position_stiffness_n_per_m',
-                 nominal.position_stiffness_n_per_m), nominal.position_stiffness_n_per_m, 2, True)
-    raw_ki = raw.get('current_stiffness_n_per_a', nominal.current_stiffness_n_per_a)
-    ki_size = len(raw_ki) if isinstance(raw_ki, (list, tuple)) and len(raw_ki) == 4 else 2
-    ki = _vector(PREFIX + 'current_stiffness_n_per_a', raw_ki, nominal.current_stiffness_n_per_a, ki_size, True)
-    if ki_size == 2:
-        ki = [ki[0], ki[1], ki[0], ki[1]]
+    if 'bias_current_a' in raw:
+        for key in ('position_stiffness_n_per_m', 'current_stiffness_n_per_a'):
+            if key in raw:
+                raise ProfileError(PREFIX + 'bias_current_a', f'sets k_x and k_i together (the magnet); give it '
+                                   f'without {PREFIX + key}')
+        biases = _channels(PREFIX + 'bias_current_a', raw['bias_current_a'], radial_magnet.bias_current_a)
+        kx, ki = (list(v) for v in zip(*(radial_magnet.with_bias(b).stiffness_at() for b in biases)))
+    else:
+        kx = _channels(PREFIX + 'position_stiffness_n_per_m', raw.get('position_stiffness_n_per_m',
+                       nominal.position_stiffness_n_per_m), nominal.position_stiffness_n_per_m)
+        ki = _channels(PREFIX + 'current_stiffness_n_per_a', raw.get('current_stiffness_n_per_a',
+                       nominal.current_stiffness_n_per_a), nominal.current_stiffness_n_per_a)
     gain = _vector(PREFIX + 'sensor_gain', raw.get('sensor_gain', 1.0), 1.0, 5, True)
     offset = _vector(PREFIX + 'sensor_offset_m', raw.get('sensor_offset_m', 0.0), 0.0, 5, False)
     if any(abs(o) >= nominal.backup_clearance_m for o in offset):
         raise ProfileError(PREFIX + 'sensor_offset_m', f'{offset} reaches the backup clearance '
                            f'{nominal.backup_clearance_m} m')
-    return PlantTruth(profile, (kx[0], kx[1]), tuple(ki), np.array(gain), np.array(offset), bool(raw))
+    return PlantTruth(profile, tuple(kx), tuple(ki), np.array(gain), np.array(offset), bool(raw))
 
 
 # ------------------------------------------------------------------------- the shared CLI option

@@ -203,7 +203,7 @@ def test_truth_relative_values_and_bad_keys(ideal):
     per_channel = plant_truth(ideal, {'truth.current_stiffness_n_per_a': [60.0, 61.0, 62.0, 63.0]})
     assert per_channel.current_stiffness_n_per_a == (60.0, 61.0, 62.0, 63.0)
     assert PlantModel(per_channel).continuous_matrices(0.0)[0][5, 10] == pytest.approx(62.0 / ideal.mass_kg)
-    assert truth.position_stiffness_n_per_m == pytest.approx((2.38e5, 1.1 * 2.38e5))
+    assert truth.position_stiffness_n_per_m == pytest.approx((2.38e5, 1.1 * 2.38e5, 2.38e5, 1.1 * 2.38e5))
     assert truth.profile.mass_kg == 4.0
     for bad, name in (({'truth.mass_kg': -1.0}, 'truth.mass_kg'), ({'truth.k_x': 1.0}, 'truth.k_x'),
                       ({'truth.sensor_gain': [1.0, 1.0]}, 'truth.sensor_gain'),
