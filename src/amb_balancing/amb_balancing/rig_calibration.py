@@ -1,46 +1,51 @@
 """Calibrating the simulated rig against measurements (ROS-free core of ``calibrate_rig``).
 
-Honest system identification: a declared list of free parameters is fitted to a declared list of
-measurements, and nothing else; the residual of every measurement is reported.  Predictions made
-afterwards (CRC/ZORC levels, balancing) are never fed in.
+Honest system identification: a declared list of free parameters, each a physical quantity with a declared range,
+is fitted to a declared list of measurements, and nothing else; the residual of every measurement, each fitted value
+with its 1σ from the fit's Jacobian and the correlation matrix are reported.  A parameter the declared data cannot
+identify (more free parameters than measurements, or a Jacobian whose columns are dependent) is refused with that
+reason.  Predictions made afterwards (the validation table, amb_balancing.validation) are never fed in.
 
-Free parameters (``FREE``): plant-truth values the thesis does not give,
+Free parameters (``FREE_FAMILIES``, each per channel ``<family>.<ch>`` or the whole family by its name):
 
-* ``current_stiffness.<ch>`` (ch = xa, xb, ya, yb, z; the default): the true k_i of each channel's magnet
-  pair relative to Table 2.2's 67 N/A (the thesis gives one value for the whole bearing; the x and y pairs
-  of a horizontal rotor run at different bias currents, the y pair carrying the weight).  It sets the
-  loop gain of the channel and so its S0 peak, and leaves the sensor reading (hence the zero-current
-  balancing) alone.
-* ``sensor_gain.<ch>`` (the alternative): the true probe gain of each channel relative to the nominal
-  20 V/mm (§5.1 quotes only the standard sensitivity).  It sets the S0 peak the same way, but it also
-  scales every displacement the zero-current balancing reads.
-* ``disturbance.*``: the rig's own unbalance and sensor-track runout of the 250 Hz test (mass scale and
-  runout amplitudes of orders 3, 5, 7; :func:`fit_disturbances`), which set the PID-only harmonics.
-
-* ``amplifier_bandwidth``: the true small-signal bandwidth of the current loop (one value; the profile's
-  2 kHz is ASSUMED, the thesis prints only G_w(s)).  Its phase lag moves the S0 peaks in frequency where
-  a gain change alone cannot: the thesis puts them at 70–100 Hz.
+* ``command_delay`` [s], 0–1 ms: the loop latency of each channel, i.e. the controller's computation and PWM-update
+  delay plus what the amplifier adds beyond its first-order bandwidth (plant
+  ``imperfections.amplifier.command_delay_s``).  The thesis gives no latency; a DSP loop at 12.5 kHz has at least
+  one period (80 µs).  It moves the S0 peaks by phase lag, as the rig's 70–100 Hz peaks and the ~0° S0 phase at
+  250 Hz (Table 4.1) need, where a gain change alone cannot.
+* ``bias_current`` [A], 0.5–1.5 × nominal: the bias of each magnet pair (plant ``truth.bias_current_a``,
+  ``truth.axial_bias_current_a``); k_i and k_x move together as in a real magnet (amb_plant.truth).
+* ``sensor_gain`` [1], 0.5–1.5: the probe gain of each channel relative to the nominal 20 V/mm (§5.1).
+* ``amplifier_bandwidth`` [Hz], 300–5000 Hz: the current loop's small-signal bandwidth (one value; the thesis
+  prints only G_w(s)).
+* ``disturbance``: the rig's unbalance and sensor-track runout of the 250 Hz test (mass scale and runout
+  amplitudes of orders 3, 5, 7; :func:`fit_disturbances`), which set the PID-only harmonics.
+* any other plant key (``truth.*``, ``imperfections.*``) as ``KEY[index]`` with a range declared
+  ``--range KEY=LO:HI`` (refused without one).
 
 Measurements (thesis = seed 000):
 
 * ``s0_peak.<ch>``: the output-sensitivity peaks of §5.3 (text under Table 5.3): radial 8.0, 10.1, 11.0,
-  10.8 dB, axial 13.3 dB.  The thesis does not say which radial channel has which value; they are taken
-  in its table's order xa, xb, ya, yb (ASSUMED).  Or measured S0 curves of one's own rig: the peaks of a
-  ``sensitivity_sweep --json`` file.
-* ``s0_peak_band``: where the radial peaks are, "70 Hz ~ 100 Hz" (§4.3, on Fig 5.8a–d): the mean radial
-  peak frequency is fitted to the band's centre, 85 Hz.
-* ``pid_ixb.<h>x``: i_xB at 1×/3×/5×/7× with PID only at 250 Hz (Fig 3.10a): 2.8, −12.5, −15.8, −14.7 dB.
+  10.8 dB, axial 13.3 dB, printed to 0.1 dB (σ = 0.1/√12 dB, the rounding).  The thesis does not say which
+  radial channel has which value; they are taken in its table's order xa, xb, ya, yb (ASSUMED).  Or measured S0
+  curves of one's own rig: the peaks of a ``sensitivity_sweep --json`` file.
+* ``pid_ixb.<h>x``: i_xB at 1×/3×/5×/7× with PID only at 250 Hz (Fig 3.10a): 2.8, −12.5, −15.8, −14.7 dB on the
+  thesis' scale (amb_balancing.thesis_chain: 1000 samples at 12.5 kHz, 20·log10(2·amplitude / 1 A)).
 
-The S0 model of the calibration is the TRUE plant's small-signal loop: the plant's discretisation
-(amb_plant.plant_model.PlantModel: eddy lag, bending mode, true stiffness), the sensor chain (anti-alias
-filter, true gain) and the nominal PID, S0 = (I + M·P·G_c)⁻¹ with M = diag(gain·H_f).  With the ideal
-plant it is exactly amb_controller.loop_model's S0 (tested), and ``sensitivity_sweep --in-process``
-measures it on the simulated rig.
+S0 (thesis eq 3.6 and §5.3) is the transfer function from the position reference to the position error,
+S = (I + M·P·D·G_c)⁻¹ per channel: a sine added to the reference (or, the same thing, to the error the PID reads)
+and the error read back, which is what §5 measures and ``sensitivity_sweep`` does.  The model is the TRUE plant's
+small-signal loop: the plant's discretisation (amb_plant.plant_model.PlantModel: eddy lag, bending mode, true
+stiffness), the sensor chain M = diag(gain·H_f) (anti-alias filter, true gain), the command delay D (amb_plant.
+imperfections.command_delay_weights) and the nominal PID.  With the ideal plant it is exactly
+amb_controller.loop_model's S0 (tested), and ``sensitivity_sweep --in-process`` measures it on the simulated rig.
 """
 from __future__ import annotations
 
+import dataclasses
 import math
-from dataclasses import dataclass
+import re
+from dataclasses import dataclass, field
 from typing import Any, Mapping
 
 import numpy as np
@@ -52,51 +57,120 @@ from amb_common.profiles import ProfileError, RigProfile
 from amb_controller.loop_model import FilterSpec, LoopModel, filter_response
 from amb_controller.suppression_analysis import exact_gain_bound
 from amb_controller.pid import pid_coefficients
+from amb_plant.imperfections import command_delay_weights
 from amb_plant.simulator import PlantSimulator
 from amb_plant.truth import plant_parameters_of
+from amb_balancing.thesis_chain import amplitude_of_thesis_db
 
-__all__ = ['plant_parameters_of', 'true_s0', 'true_s0_peaks', 'true_loop', 'stability_bounds',
-           'fit_channel_scales', 'fit_s0', 'scaled_parameters', 'peaks_from_sweep_json', 'pid_harmonics',
-           'fit_disturbances', 'load_compare_document', 'config_path']
+__all__ = ['plant_parameters_of', 'true_s0', 'true_s0_peaks', 'true_loop', 'stability_bounds', 'S0Model',
+           'FreeParameter', 'declared_parameters', 'fit_s0_peaks', 'ParameterFit', 'peaks_from_sweep_json',
+           'pid_harmonics', 'fit_disturbances', 'load_compare_document', 'config_path']
 
 THESIS_S0_PEAKS_DB = {'xa': 8.0, 'xb': 10.1, 'ya': 11.0, 'yb': 10.8, 'z': 13.3}
 THESIS_PID_IXB_DB = {1: 2.8, 3: -12.5, 5: -15.8, 7: -14.7}
-# ±50 % of nominal: a bias current (k_i ∝ i0) or a probe sensitivity can be that far from the data sheet's;
-# it also keeps the fit on one branch (a loop gain of 2.5-3× gives the same peaks again, at ~400 Hz).
-SCALE_BOUNDS = (0.5, 1.5)
-MAX_PASSES = 6
+
+
+def command_delays(plant: PlantSimulator) -> list[tuple[int, float]]:
+    """(d, α) per channel of the plant's command delay (amb_plant.imperfections.command_delay_weights)."""
+    amp = plant.imperfections.amplifier
+    delays = np.asarray(getattr(amp, 'command_delay_s', np.zeros(5)), dtype=float)
+    return [command_delay_weights(float(t), plant.period_s, plant.profile.amplifier_bandwidth_hz) for t in delays]
+
+
+def delay_response(z: np.ndarray, d: int, alpha: float) -> np.ndarray:
+    """D(z) = z^−d·((1 − α) + α·z⁻¹): the equivalent command of a delay (d, α) (amb_plant.imperfections)."""
+    return z ** (-d) * ((1.0 - alpha) + alpha / z)
+
+
+class S0Model:
+    """The simulated plant's linear loop under the nominal PID (module docstring), built once per parameter set."""
+
+    def __init__(self, profile: RigProfile, plant_parameters: Mapping[str, Any] | None, speed_hz: float = 0.0):
+        plant = PlantSimulator(profile, plant_parameters=plant_parameters, initial_state='centred')
+        model = plant.model
+        disc = model.discretise(2.0 * math.pi * speed_hz)
+        self.a, self.b, self.c = disc.ad, disc.bd[:, :5], model.sensor_output
+        self.period_s = profile.control_period_s
+        self.fs = profile.control_rate_hz
+        self.radial_pid = pid_coefficients(profile.radial_pid, profile.control_rate_hz)
+        self.axial_pid = pid_coefficients(profile.axial_pid, profile.control_rate_hz)
+        self.gain = plant.truth.sensor_gain
+        filt = plant.imperfections.sensor_filter
+        self.filter = None if filt is None else scipy.signal.butter(filt.order, filt.corner_hz, fs=self.fs)
+        self.delays = command_delays(plant)
+
+    def response(self, freqs_hz) -> np.ndarray:
+        """S0_ii (n × 5 complex) at ``freqs_hz``."""
+        freqs = np.atleast_1d(np.asarray(freqs_hz, dtype=float))
+        z = np.exp(2j * math.pi * freqs * self.period_s)
+        gc = np.empty((z.size, 5), complex)
+        gc[:, :4] = filter_response(*self.radial_pid, z)[:, None]
+        gc[:, 4] = filter_response(*self.axial_pid, z)
+        for ch, (d, alpha) in enumerate(self.delays):
+            if d or alpha:
+                gc[:, ch] *= delay_response(z, d, alpha)
+        chain = np.ones((z.size, 5), complex) * self.gain[None, :]
+        if self.filter is not None:
+            chain *= scipy.signal.freqz(*self.filter, worN=freqs, fs=self.fs)[1][:, None]
+        eye = np.eye(self.a.shape[0])
+        out = np.empty((z.size, 5), complex)
+        for k, zz in enumerate(z):
+            p = self.c @ np.linalg.solve(zz * eye - self.a, self.b)
+            loop = chain[k][:, None] * p * gc[k][None, :]
+            out[k] = np.diagonal(np.linalg.inv(np.eye(5) + loop))
+        return out
+
+    def peaks(self, f_max_hz: float = 2000.0, n_points: int = 300) -> dict[str, tuple[float, float]]:
+        """{channel: (peak dB, peak Hz)}: a log grid, then a bounded 1-D maximisation around each grid maximum (so
+        the peak is a smooth function of the parameters, as the fit's Jacobian needs)."""
+        f = np.geomspace(5.0, f_max_hz, n_points)
+        mag = np.abs(self.response(f))
+        out = {}
+        for ch, name in enumerate(CHANNELS):
+            k = int(np.argmax(mag[:, ch]))
+            lo, hi = f[max(k - 1, 0)], f[min(k + 1, f.size - 1)]
+            best = scipy.optimize.minimize_scalar(lambda x, ch=ch: -abs(self.response([x])[0, ch]), bounds=(lo, hi),
+                                                  method='bounded', options={'xatol': 1e-4 * lo})
+            out[name] = (float(20.0 * np.log10(-best.fun)), float(best.x))
+        return out
 
 
 def true_s0(profile: RigProfile, plant_parameters: Mapping[str, Any] | None, freqs_hz,
             speed_hz: float = 0.0) -> np.ndarray:
     """S0_ii (n × 5 complex) of the simulated plant's linear loop (module docstring) under the nominal PID."""
-    plant = PlantSimulator(profile, plant_parameters=plant_parameters, initial_state='centred')
-    model = plant.model
-    disc = model.discretise(2.0 * math.pi * speed_hz)
-    a, b = disc.ad, disc.bd[:, :5]
-    c = model.sensor_output
-    freqs = np.asarray(freqs_hz, dtype=float)
-    z = np.exp(2j * math.pi * freqs * profile.control_period_s)
-    gc = np.empty((z.size, 5), complex)
-    gc[:, :4] = filter_response(*pid_coefficients(profile.radial_pid, profile.control_rate_hz), z)[:, None]
-    gc[:, 4] = filter_response(*pid_coefficients(profile.axial_pid, profile.control_rate_hz), z)
-    chain = np.ones((z.size, 5), complex) * plant.truth.sensor_gain[None, :]
-    filt = plant.imperfections.sensor_filter
-    if filt is not None:
-        num, den = scipy.signal.butter(filt.order, filt.corner_hz, fs=profile.control_rate_hz)
-        chain *= scipy.signal.freqz(num, den, worN=freqs, fs=profile.control_rate_hz)[1][:, None]
-    eye = np.eye(a.shape[0])
-    out = np.empty((z.size, 5), complex)
-    for k, zz in enumerate(z):
-        p = c @ np.linalg.solve(zz * eye - a, b)
-        loop = chain[k][:, None] * p * gc[k][None, :]
-        out[k] = np.diagonal(np.linalg.inv(np.eye(5) + loop))
-    return out
+    return S0Model(profile, plant_parameters, speed_hz).response(freqs_hz)
+
+
+def delayed_inputs(ad: np.ndarray, bd: np.ndarray, delays: list[tuple[int, float]]):
+    """The plant x+ = A·x + B·u_eff with u_eff,ch = (1 − α)·c_{k−d} + α·c_{k−d−1} (:func:`delay_response`) as one
+    LTI system in the commands c: the state gains, per channel, a register of c_{k−1} … c_{k−D}.
+    Returns (A', B', n_extra)."""
+    n, m = bd.shape
+    depth = max(d for d, _ in delays) + 1
+    if all(d == 0 and alpha == 0.0 for d, alpha in delays):
+        return ad, bd, 0
+    big_a = np.zeros((n + m * depth, n + m * depth))
+    big_b = np.zeros((n + m * depth, m))
+    big_a[:n, :n] = ad
+    for ch, (d, alpha) in enumerate(delays):
+        reg = n + ch * depth                       # reg + j − 1 holds c_{k−j}
+        for lag, weight in ((d, 1.0 - alpha), (d + 1, alpha)):
+            if weight == 0.0:
+                continue
+            if lag == 0:
+                big_b[:n, ch] += weight * bd[:, ch]
+            else:
+                big_a[:n, reg + lag - 1] += weight * bd[:, ch]
+        big_b[reg, ch] = 1.0
+        for j in range(1, depth):
+            big_a[reg + j, reg + j - 1] = 1.0
+    return big_a, big_b, m * depth
 
 
 def true_loop(profile: RigProfile, plant_parameters, speed_hz: float) -> LoopModel:
     """The nominal PID's LoopModel with its plant replaced by the simulated plant's radial part (eddy lag,
-    bending mode, true stiffness, anti-alias filter states, true gain), for the exact closed-loop bounds."""
+    bending mode, true stiffness, command delay, anti-alias filter states, true gain), for the exact closed-loop
+    bounds."""
     loop = LoopModel(profile, speed_hz)
     plant = PlantSimulator(profile, plant_parameters=plant_parameters, initial_state='centred')
     model = plant.model
@@ -108,6 +182,8 @@ def true_loop(profile: RigProfile, plant_parameters, speed_hz: float) -> LoopMod
     ad = disc.ad[np.ix_(idx, idx)]
     bd = disc.bd[np.ix_(idx, range(4))]
     c = model.sensor_output[:4][:, idx]
+    ad, bd, extra = delayed_inputs(ad, bd, command_delays(plant)[:4])
+    c = np.hstack([c, np.zeros((4, extra))])
     gain = plant.truth.sensor_gain[:4]
     filt = plant.imperfections.sensor_filter
     if filt is not None:
@@ -145,160 +221,219 @@ def stability_bounds(profile: RigProfile, plant_parameters, speed_hz: float,
 
 
 def true_s0_peaks(profile: RigProfile, plant_parameters, f_max_hz: float = 2000.0,
-                  n_points: int = 600) -> dict[str, tuple[float, float]]:
-    """{channel: (peak dB, peak Hz)} of :func:`true_s0` on a log grid refined around each peak."""
-    f = np.geomspace(5.0, f_max_hz, n_points)
-    mag = np.abs(true_s0(profile, plant_parameters, f))
-    out = {}
-    for ch, name in enumerate(CHANNELS):
-        k = int(np.argmax(mag[:, ch]))
-        fine = np.linspace(f[max(k - 1, 0)], f[min(k + 1, f.size - 1)], 41)
-        m = np.abs(true_s0(profile, plant_parameters, fine)[:, ch])
-        j = int(np.argmax(m))
-        out[name] = (float(20.0 * np.log10(m[j])), float(fine[j]))
+                  n_points: int = 300) -> dict[str, tuple[float, float]]:
+    """{channel: (peak dB, peak Hz)} of :func:`true_s0` (:meth:`S0Model.peaks`)."""
+    return S0Model(profile, plant_parameters).peaks(f_max_hz, n_points)
+
+
+# ------------------------------------------------------------------ declared free parameters
+THESIS_PEAK_BAND_HZ = (70.0, 100.0)
+S0_RESOLUTION_DB = 0.1 / math.sqrt(12.0)       # the thesis prints S0 peaks to 0.1 dB: σ of the rounding
+
+
+@dataclass(frozen=True)
+class FreeParameter:
+    """One declared free parameter: a plant key (an element of it when ``index`` is set), its unit, range and
+    the physical quantity it is."""
+
+    name: str
+    key: str
+    index: int | None
+    unit: str
+    bounds: tuple[float, float]
+    start: float
+    what: str
+    size: int = 5                # elements of the plant key's vector (when ``index`` is set)
+    fill: float = 0.0            # their value where the plant parameters do not give the key
+
+    def plant_value(self, current: Any, value: float) -> Any:
+        """The plant key's new value: ``value`` at ``index`` of the current vector (or ``fill`` × size)."""
+        if self.index is None:
+            return float(value)
+        if current is None:
+            current = [self.fill] * self.size
+        values = [float(v) for v in (current if isinstance(current, (list, tuple)) else [current] * self.size)]
+        values[self.index] = float(value)
+        return values
+
+
+def _family(profile: RigProfile, family: str) -> list[FreeParameter]:
+    """The declared free parameters of ``family`` (module docstring), one per channel where per channel."""
+    from amb_plant.truth import nominal_magnets
+    radial, axial = nominal_magnets(profile)
+    if family == 'command_delay':
+        return [FreeParameter(f'command_delay.{ch}', 'imperfections.amplifier.command_delay_s', k, 's',
+                              (0.0, 1e-3), 1e-4, 'loop latency (computation, PWM update, amplifier dead time)',
+                              5, 0.0)
+                for k, ch in enumerate(CHANNELS)]
+    if family == 'bias_current':
+        out = [FreeParameter(f'bias_current.{ch}', 'truth.bias_current_a', k, 'A',
+                             (0.5 * radial.bias_current_a, 1.5 * radial.bias_current_a), radial.bias_current_a,
+                             'magnet bias current (k_i ∝ i0, k_x ∝ i0²)', 4, radial.bias_current_a)
+               for k, ch in enumerate(RADIAL_CHANNELS)]
+        out.append(FreeParameter('bias_current.z', 'truth.axial_bias_current_a', None, 'A',
+                                 (0.5 * axial.bias_current_a, 1.5 * axial.bias_current_a), axial.bias_current_a,
+                                 'axial magnet bias current'))
+        return out
+    if family == 'sensor_gain':
+        return [FreeParameter(f'sensor_gain.{ch}', 'truth.sensor_gain', k, '1', (0.5, 1.5), 1.0,
+                              'probe gain / nominal 20 V/mm', 5, 1.0) for k, ch in enumerate(CHANNELS)]
+    if family == 'amplifier_bandwidth':
+        return [FreeParameter('amplifier_bandwidth', 'truth.amplifier_bandwidth_hz', None, 'Hz', (300.0, 5000.0),
+                              profile.amplifier_bandwidth_hz, 'current-loop small-signal bandwidth')]
+    raise ProfileError('--free', f'unknown free parameter {family!r} (declared: {FREE_FAMILIES + ("disturbance",)})')
+
+
+FREE_FAMILIES = ('command_delay', 'bias_current', 'sensor_gain', 'amplifier_bandwidth')
+_INDEXED = re.compile(r'^(?P<key>(truth|imperfections)\.[a-z0-9_.]+?)(\[(?P<index>\d)\])?$')
+
+
+def declared_parameters(profile: RigProfile, names, ranges: Mapping[str, tuple[float, float]] | None = None
+                        ) -> list[FreeParameter]:
+    """The FreeParameters of ``names``: a family (all its channels), ``family.<ch>``, or a plant key ``KEY`` /
+    ``KEY[i]`` whose range ``ranges[name]`` must be declared.  ``ranges`` also narrows a family's declared range."""
+    ranges = dict(ranges or {})
+    out: list[FreeParameter] = []
+    for name in names:
+        family, _, channel = name.partition('.')
+        if family in FREE_FAMILIES:
+            members = _family(profile, family)
+            if channel:
+                members = [m for m in members if m.name == name]
+                if not members:
+                    raise ProfileError('--free', f'{name!r}: {family} has no channel {channel!r}')
+            out.extend(members)
+            continue
+        match = _INDEXED.match(name)
+        if not match:
+            raise ProfileError('--free', f'unknown free parameter {name!r} (declared: {FREE_FAMILIES}, '
+                               'disturbance, or a truth.*/imperfections.* key with --range)')
+        if name not in ranges:
+            raise ProfileError('--free', f'{name!r} has no declared range: give --range {name}=LO:HI')
+        lo, hi = ranges[name]
+        index = match.group('index')
+        out.append(FreeParameter(name, match.group('key'), None if index is None else int(index), '?', (lo, hi),
+                                 0.5 * (lo + hi), 'user-declared'))
+    for parameter in list(out):
+        if parameter.name in ranges and parameter.what != 'user-declared':
+            lo, hi = ranges[parameter.name]
+            out[out.index(parameter)] = dataclasses.replace(parameter, bounds=(lo, hi),
+                                                            start=min(max(parameter.start, lo), hi))
+    for parameter in out:
+        lo, hi = parameter.bounds
+        if not (math.isfinite(lo) and math.isfinite(hi) and lo < hi):
+            raise ProfileError('--range', f'{parameter.name}: range must be LO < HI, got {lo}:{hi}')
+    names_seen = [p.name for p in out]
+    if len(set(names_seen)) != len(names_seen):
+        raise ProfileError('--free', f'a parameter is declared twice: {names_seen}')
     return out
 
 
-SCALED = ('current_stiffness', 'sensor_gain')
-# the truth keys a per-channel fit owns (either kind replaces all of them: one explanation of the peaks)
-SCALED_KEYS = ('current_stiffness_n_per_a', 'axial_current_stiffness_n_per_a', 'sensor_gain')
-
-
-def scaled_parameters(profile: RigProfile, kind: str, scale: Mapping[str, float]) -> dict[str, Any]:
-    """Plant-truth parameters for per-channel scale factors of ``kind`` (``SCALED``) on the nominal values."""
-    s = [float(scale.get(ch, 1.0)) for ch in CHANNELS]
-    if kind == 'current_stiffness':
-        k_i = profile.current_stiffness_n_per_a
-        return {'truth.current_stiffness_n_per_a': [k_i * v for v in s[:4]],
-                'truth.axial_current_stiffness_n_per_a': profile.axial_current_stiffness_n_per_a * s[4]}
-    if kind == 'sensor_gain':
-        return {'truth.sensor_gain': s}
-    raise ProfileError('--free', f'unknown per-channel parameter {kind!r} (declared: {SCALED})')
+def parameters_with(base: Mapping[str, Any], free: list[FreeParameter], values) -> dict[str, Any]:
+    """Plant parameters: ``base`` with each free parameter set to its value."""
+    out = dict(base)
+    for parameter, value in zip(free, values):
+        out[parameter.key] = parameter.plant_value(out.get(parameter.key), value)
+    return out
 
 
 @dataclass
-class ScaleFit:
-    kind: str
-    scale: dict[str, float]
+class ParameterFit:
+    """A least-squares fit of declared free parameters to declared measurements (module docstring)."""
+
+    free: list[FreeParameter]
+    values: np.ndarray
+    sigma: np.ndarray                     # 1σ from the Jacobian at the solution and the measurement σ
+    correlation: np.ndarray
+    measurement_names: list[str]
+    targets: np.ndarray
+    model: np.ndarray
+    measurement_sigma: np.ndarray
     parameters: dict[str, Any]
-    achieved_db: dict[str, float]
-    target_db: dict[str, float]
-    peak_hz: dict[str, float]
+    extra: dict[str, Any] = field(default_factory=dict)
 
     @property
-    def residual_db(self) -> dict[str, float]:
-        return {ch: self.achieved_db[ch] - self.target_db[ch] for ch in self.target_db}
+    def residual(self) -> np.ndarray:
+        return self.model - self.targets
 
     @property
-    def rms_residual_db(self) -> float:
-        r = np.array(list(self.residual_db.values()))
-        return float(np.sqrt(np.mean(r ** 2)))
+    def rms_residual(self) -> float:
+        return float(np.sqrt(np.mean(self.residual ** 2)))
 
 
-def fit_channel_scales(profile: RigProfile, targets_db: Mapping[str, float], kind: str = 'current_stiffness',
-                       base_parameters=None, tolerance_db: float = 0.02) -> ScaleFit:
-    """Fit the per-channel scale of ``kind`` (free) so that each channel's true S0 peak meets ``targets_db``.
+def identifiability(free: list[FreeParameter], jacobian: np.ndarray, measurement_names: list[str]) -> None:
+    """Refuse (ProfileError) what the declared data cannot identify: more free parameters than measurements, a
+    parameter the measurements do not see, or dependent Jacobian columns (naming the parameter most in the
+    null direction)."""
+    n_meas, n_free = jacobian.shape
+    if n_free > n_meas:
+        raise ProfileError('--free', f'{n_free} free parameters ({", ".join(p.name for p in free)}) cannot be '
+                           f'identified from {n_meas} measurements ({", ".join(measurement_names)})')
+    scaled = jacobian * np.array([p.bounds[1] - p.bounds[0] for p in free])[None, :]
+    norms = np.linalg.norm(scaled, axis=0)
+    for parameter, norm in zip(free, norms):
+        if norm < 1e-9 * max(norms.max(), 1e-300):
+            raise ProfileError('--free', f'{parameter.name} cannot be identified: the declared measurements do '
+                               'not depend on it')
+    _, sv, vt = np.linalg.svd(scaled / norms[None, :])
+    if sv[-1] < 1e-6 * sv[0]:
+        worst = free[int(np.argmax(np.abs(vt[-1])))]
+        raise ProfileError('--free', f'{worst.name} cannot be identified: its effect on the declared measurements '
+                           f'is a combination of the others\' (Jacobian condition {sv[0] / sv[-1]:.1e})')
 
-    Channels are fitted one by one (a channel's S0 peak depends mostly on its own loop gain; the others
-    move it by ~0.1 dB through the rotor's coupling), in passes until every peak is within
-    ``tolerance_db`` (at most MAX_PASSES).  The scale is searched in
-    SCALE_BOUNDS; a target outside what it reaches raises ProfileError naming it.
-    """
+
+def _jacobian(func, x: np.ndarray, free: list[FreeParameter]) -> np.ndarray:
+    """Central differences, step 1e-4 of each parameter's range (inside the range)."""
+    f0 = func(x)
+    out = np.empty((f0.size, x.size))
+    for j, parameter in enumerate(free):
+        lo, hi = parameter.bounds
+        h = 1e-4 * (hi - lo)
+        up, down = min(x[j] + h, hi), max(x[j] - h, lo)
+        xu, xd = x.copy(), x.copy()
+        xu[j], xd[j] = up, down
+        out[:, j] = (func(xu) - func(xd)) / (up - down)
+    return out
+
+
+def fit_s0_peaks(profile: RigProfile, targets_db: Mapping[str, float], free: list[FreeParameter],
+                 base_parameters=None, sigma_db: float = S0_RESOLUTION_DB) -> ParameterFit:
+    """Least squares of the S0 peak heights over the declared free parameters (bounded; module docstring)."""
     base = dict(base_parameters or {})
-    scale = {ch: 1.0 for ch in CHANNELS}
-    scaled_parameters(profile, kind, scale)         # validates kind
+    for ch in targets_db:
+        if ch not in CHANNELS:
+            raise ProfileError(f's0_peak.{ch}', f'unknown channel (known: {CHANNELS})')
+    names = [f's0_peak.{ch}' for ch in targets_db]
+    target = np.array([float(v) for v in targets_db.values()])
 
-    # every per-channel key at its nominal value first: a truth file's earlier fit must not linger
-    neutral = {**scaled_parameters(profile, 'current_stiffness', {}), **scaled_parameters(profile, 'sensor_gain', {})}
+    def model(x):
+        peaks = S0Model(profile, parameters_with(base, free, x)).peaks()
+        return np.array([peaks[ch][0] for ch in targets_db])
 
-    def params_with(values):
-        return {**base, **neutral, **scaled_parameters(profile, kind, values)}
-
-    for _ in range(MAX_PASSES):
-        for ch, target in targets_db.items():
-            if ch not in CHANNELS:
-                raise ProfileError(f's0_peak.{ch}', f'unknown channel (known: {CHANNELS})')
-
-            def miss(log_scale, ch=ch, target=target):
-                trial = dict(scale, **{ch: math.exp(log_scale)})
-                return true_s0_peaks(profile, params_with(trial), n_points=300)[ch][0] - target
-
-            lo, hi = math.log(SCALE_BOUNDS[0]), math.log(SCALE_BOUNDS[1])
-            f_lo, f_hi = miss(lo), miss(hi)
-            if f_lo * f_hi > 0.0:
-                reach = sorted((f_lo + target, f_hi + target))
-                raise ProfileError(f's0_peak.{ch}', f'target {target:.1f} dB cannot be reached with a {kind} scale in '
-                                   f'{SCALE_BOUNDS} (the peak spans {reach[0]:.1f}..{reach[1]:.1f} dB)')
-            scale[ch] = math.exp(scipy.optimize.brentq(miss, lo, hi, xtol=1e-4))
-        peaks = true_s0_peaks(profile, params_with(scale), n_points=300)
-        if all(abs(peaks[ch][0] - target) < tolerance_db for ch, target in targets_db.items()):
-            break
-    peaks = true_s0_peaks(profile, params_with(scale), n_points=300)
-    return ScaleFit(kind, scale, {**neutral, **scaled_parameters(profile, kind, scale)},
-                    {ch: peaks[ch][0] for ch in targets_db},
-                    dict(targets_db), {ch: peaks[ch][1] for ch in targets_db})
-
-
-THESIS_PEAK_BAND_HZ = (70.0, 100.0)
-BANDWIDTH_BOUNDS_HZ = (300.0, 5000.0)
-
-
-@dataclass
-class S0Fit:
-    bandwidth_hz: float | None          # the fitted amplifier bandwidth (None: not free)
-    channels: ScaleFit
-    mean_peak_hz: float
-    band_hz: tuple[float, float]
-
-    @property
-    def parameters(self) -> dict[str, Any]:
-        extra = {} if self.bandwidth_hz is None else {'truth.amplifier_bandwidth_hz': self.bandwidth_hz}
-        return {**self.channels.parameters, **extra}
-
-
-def fit_s0(profile: RigProfile, targets_db: Mapping[str, float], kind: str = 'current_stiffness',
-           band_hz: tuple[float, float] | None = THESIS_PEAK_BAND_HZ, base_parameters=None) -> S0Fit:
-    """The S0 peaks: per-channel ``kind`` for their heights and, with ``band_hz``, the amplifier bandwidth
-    (free) for where they are: the mean radial peak frequency at the band's centre (nested 1-D fits)."""
-    base = dict(base_parameters or {})
-
-    def inner(bandwidth_hz):
-        params = dict(base) if bandwidth_hz is None else {**base, 'truth.amplifier_bandwidth_hz': bandwidth_hz}
-        fit = fit_channel_scales(profile, targets_db, kind, params)
-        radial = [fit.peak_hz[ch] for ch in RADIAL_CHANNELS if ch in fit.peak_hz]
-        return fit, float(np.mean(radial)) if radial else float('nan')
-
-    if band_hz is None:
-        fit, mean_hz = inner(None)
-        return S0Fit(None, fit, mean_hz, (float('nan'), float('nan')))
-    centre = 0.5 * (band_hz[0] + band_hz[1])
-    # where every height target is reachable at all, on a coarse grid; then bisect between grid points
-    grid = np.geomspace(*BANDWIDTH_BOUNDS_HZ, 7)
-    found = []
-    for bw in grid:
-        try:
-            found.append((float(bw), *inner(float(bw))))
-        except ProfileError:
-            continue
-    if not found:
-        raise ProfileError('s0_peak_band', f'no amplifier bandwidth in {BANDWIDTH_BOUNDS_HZ} Hz lets every S0 peak '
-                           'target be reached')
-    means = [m for _, _, m in found]
-    pair = next(((lo, hi) for lo, hi in zip(found[:-1], found[1:]) if (lo[2] - centre) * (hi[2] - centre) <= 0.0),
-                None)
-    if pair is None:
-        raise ProfileError('s0_peak_band', f'a mean radial peak at {centre:g} Hz cannot be reached: with every S0 '
-                           f'height met (amplifier bandwidth {found[0][0]:.0f}..{found[-1][0]:.0f} Hz) the mean '
-                           f'radial peak spans only {min(means):.0f}..{max(means):.0f} Hz')
-    cache = {}
-
-    def miss(log_bw):
-        cache[log_bw] = inner(math.exp(log_bw))
-        return cache[log_bw][1] - centre
-
-    log_bw = scipy.optimize.brentq(miss, math.log(pair[0][0]), math.log(pair[1][0]), xtol=2e-3)
-    fit, mean_hz = cache[log_bw] if log_bw in cache else inner(math.exp(log_bw))
-    return S0Fit(math.exp(log_bw), fit, mean_hz, tuple(band_hz))
+    x0 = np.array([p.start for p in free])
+    identifiability(free, _jacobian(model, x0, free), names)
+    lo = np.array([p.bounds[0] for p in free])
+    hi = np.array([p.bounds[1] for p in free])
+    result = scipy.optimize.least_squares(lambda x: (model(x) - target) / sigma_db, x0, bounds=(lo, hi),
+                                          x_scale=hi - lo, diff_step=1e-4, xtol=1e-10, ftol=1e-10, gtol=1e-10)
+    x = result.x
+    achieved = model(x)
+    jac = _jacobian(model, x, free) / sigma_db
+    identifiability(free, jac, names)
+    cov = np.linalg.pinv(jac.T @ jac)
+    sigma = np.sqrt(np.maximum(np.diag(cov), 0.0))
+    corr = cov / np.outer(sigma, sigma) if np.all(sigma > 0) else np.full_like(cov, np.nan)
+    unreached = [(n, t, a) for n, t, a in zip(names, target, achieved) if abs(a - t) > 10.0 * sigma_db]
+    if unreached and len(free) >= len(names):
+        name, t, a = unreached[0]
+        span = [p.bounds[1] - p.bounds[0] for p in free]
+        at_bound = [p.name for p, v, w in zip(free, x, span) if min(v - p.bounds[0], p.bounds[1] - v) < 1e-6 * w]
+        bound_note = f'; at its bound: {", ".join(at_bound)}' if at_bound else ''
+        raise ProfileError(name, f'target {t:.1f} dB cannot be reached with {", ".join(p.name for p in free)} in '
+                           f'their declared ranges (best {a:.2f} dB{bound_note})')
+    peaks = S0Model(profile, parameters_with(base, free, x)).peaks()
+    return ParameterFit(free, x, sigma, corr, names, target, achieved, np.full(target.size, sigma_db),
+                        parameters_with(base, free, x), {'peak_hz': {ch: peaks[ch][1] for ch in targets_db}})
 
 
 def peaks_from_sweep_json(doc: Mapping[str, Any]) -> dict[str, float]:
@@ -340,9 +475,9 @@ def load_compare_document(path: str | None = None) -> dict[str, Any]:
 
 
 def pid_harmonics(profile: RigProfile, plant_parameters, document: Mapping[str, Any]) -> np.ndarray:
-    """Phasors of the compare channel's current at the compare harmonics, PID only, in-process (the same
-    window as compare_suppression.metrics_from_arrays: whole revolutions of the last ``window_s``)."""
-    from amb_balancing import harmonics as hm
+    """Complex amplitudes of the compare channel's measured current at the compare harmonics of the set speed, PID
+    only, in-process, as the thesis measured them (amb_balancing.thesis_chain: the last 1000 samples)."""
+    from amb_balancing import thesis_chain as chain
     from amb_balancing.closed_loop import run_closed_loop
     from amb_common.scenario import disturbances_from_mapping
     from amb_controller.core import ControllerCore
@@ -353,17 +488,16 @@ def pid_harmonics(profile: RigProfile, plant_parameters, document: Mapping[str, 
                            initial_state=sc.get('initial_state', 'centred'), plant_parameters=plant_parameters)
     n = int(round(float(sc['duration_s']) * profile.control_rate_hz))
     rec = run_closed_loop(plant, ControllerCore(profile), n)
-    t = rec.step * profile.control_period_s
-    theta = rec.unwrapped_angle_rad
-    start = int(np.searchsorted(t, t[-1] - float(cmp.get('window_s', 0.2)), side='left'))
-    win = hm.whole_revolutions(theta, start, theta.size - 1)
-    i = rec.currents_a[win, CHANNELS.index(cmp.get('channel', 'xb'))]
-    return hm.fit_harmonics(i, theta[win], tuple(cmp.get('harmonics', (1, 3, 5, 7)))).phasor
+    set_speed_hz = float(sc['disturbances']['speed']['speeds_hz'][-1])
+    orders = tuple(cmp.get('harmonics', (1, 3, 5, 7)))
+    i = rec.currents_a[:, CHANNELS.index(cmp.get('channel', 'xb'))]
+    return chain.tone_amplitudes(i, profile.control_rate_hz, [h * set_speed_hz for h in orders])
 
 
 def fit_disturbances(profile: RigProfile, plant_parameters, document: Mapping[str, Any],
                      targets_db: Mapping[int, float] = THESIS_PID_IXB_DB, passes: int = 2) -> dict[str, Any]:
-    """Free: the mass scale and the runout amplitude of each order h ≥ 3 (every plane alike).  Superposition
+    """Free: the mass scale and the runout amplitude of each order h ≥ 3 (every plane alike), to the PID harmonics
+    on the thesis' dB scale (amb_balancing.thesis_chain).  Superposition
     (the PID loop is linear away from saturation): a run with the masses only and one with the runout only
     give the phasors a, b at each harmonic; order h's runout is scaled to |target|/|a_h + b_h|, and the mass
     scale s solves |s·a_1 + b_1| = target_1.  Repeated ``passes`` times (the nonlinear force and noise leave
@@ -384,12 +518,12 @@ def fit_disturbances(profile: RigProfile, plant_parameters, document: Mapping[st
         for k, order in enumerate(orders):
             if order == 1 or order not in targets_db:
                 continue
-            scale = float(10.0 ** (targets_db[order] / 20.0) / abs(a[k] + b[k]))
+            scale = float(amplitude_of_thesis_db(targets_db[order]) / abs(a[k] + b[k]))
             for r in runout:
                 if int(r['order']) == order:
                     r['amplitude_m'] = float(r['amplitude_m']) * scale
         k1 = orders.index(1)
-        target = 10.0 ** (targets_db[1] / 20.0)
+        target = amplitude_of_thesis_db(targets_db[1])
         qa, qb = abs(a[k1]) ** 2, 2.0 * (a[k1] * np.conj(b[k1])).real
         qc = abs(b[k1]) ** 2 - target ** 2
         disc = qb * qb - 4.0 * qa * qc

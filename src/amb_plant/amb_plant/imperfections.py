@@ -224,6 +224,26 @@ class SensorFilter:
 
 
 # ----------------------------------------------------------------------------------- amplifier
+def split_delay(delay_s: float, period_s: float) -> tuple[int, float]:
+    """(d, f) of τ = (d + f)·T, d ≥ 0 an integer, 0 ≤ f < 1 (a ratio within 1e-9 of an integer is that integer)."""
+    ratio = delay_s / period_s
+    whole = round(ratio)
+    if abs(ratio - whole) <= 1e-9 * max(1.0, ratio):
+        return int(whole), 0.0
+    d = math.floor(ratio)
+    return int(d), ratio - d
+
+
+def command_delay_weights(delay_s: float, period_s: float, bandwidth_hz: float) -> tuple[int, float]:
+    """(d, α) of a command delay τ = (d + f)·T through the first-order amplifier ω_a = 2π·bandwidth_hz:
+    the constant command equivalent over step k is c_eff = α·c_{k−d−1} + (1 − α)·c_{k−d},
+    α = e^{−ω_a(1−f)T}·(1 − e^{−ω_a f T})/(1 − e^{−ω_a T}) (module docstring)."""
+    d, f = split_delay(delay_s, period_s)
+    w_t = TWO_PI * bandwidth_hz * period_s
+    alpha = math.exp(-w_t * (1.0 - f)) * -math.expm1(-w_t * f) / -math.expm1(-w_t)
+    return d, alpha
+
+
 @dataclass(frozen=True)
 class Amplifier:
     """Voltage-limited current loop (see module docstring); inductance 0 means no voltage limit."""
