@@ -25,6 +25,7 @@ FIELDS = ('step', 'displacement_m', 'true_displacement_m', 'currents_a', 'comman
 FORCES = {'imperfections.forces.frequencies_hz': [123.0], 'imperfections.forces.amplitudes_n': [1.0],
           'imperfections.forces.phases_deg': [0.0], 'imperfections.forces.channels': ['ya'],
           'imperfections.forces.broadband_rms_n': 0.2}
+AMPLIFIER = {'imperfections.amplifier.command_delay_s': [1.3e-4, 8e-5, 2.2e-4, 0.0, 1e-4]}
 CASES = {
     'pid': {},
     'zorc': {'suppression.method': 'zorc', 'suppression.enable_after_s': 0.02},
@@ -37,6 +38,9 @@ CASES = {
     'zorc+forward_injection': {'suppression.method': 'zorc', 'forward_injection': 1},
     'cross_feedback': {'cross_feedback': True},
     'zorc+cross_feedback': {'suppression.method': 'zorc', 'cross_feedback': True},
+    # the amplifier's own dynamics on top of thesis_rig's voltage limit: a command latency, whole and fractional
+    # periods per channel (a FIFO of commands in the plant)
+    'zorc+amplifier': {'suppression.method': 'zorc', 'plant': AMPLIFIER},
 }
 
 
@@ -50,7 +54,8 @@ def build(profile, params, seed=5):
     dist = Disturbances(masses=[UnbalanceMass('A', 3e-4, 0.5, profile.correction_radius_m),
                                 UnbalanceMass('B', 2e-4, 3.5, profile.correction_radius_m)],
                         runout=[RunoutHarmonic('A', 1, 2e-6, 0.7), RunoutHarmonic('B', 3, 1e-6, 1.7)], speed=speed)
-    plant = PlantSimulator(profile, dist, seed=seed, initial_state='resting', plant_parameters=FORCES)
+    plant = PlantSimulator(profile, dist, seed=seed, initial_state='resting',
+                           plant_parameters={**FORCES, **params.get('plant', {})})
     core = ControllerCore(profile)
     suppression = {k: v for k, v in params.items() if k.startswith('suppression.')}
     if suppression:

@@ -15,6 +15,7 @@ in the controllers reads them.  Parameters (flat ROS names; a list is per channe
     imperfections.amplifier.inductance_h: 0       coil inductance L (0 = no voltage limit)
     imperfections.amplifier.supply_voltage_v      DC-link voltage V_s (slew limit (V_s - R|i|)/L)
     imperfections.amplifier.eddy_time_constant_s: 0   first-order lag of the force behind the coil current
+    imperfections.amplifier.command_delay_s: [5]  controller computation + PWM-update delay τ (default 0)
     imperfections.bearing_force.nonlinear: false  radial force of the magnet pairs over the profile's air_gap_m
     imperfections.bearing_force.axial_nonlinear: false   the same for the axial bearing (axial_air_gap_m)
     imperfections.speed.ripple_fraction: 0        drive-speed ripple amplitude / scheduled speed
@@ -46,6 +47,15 @@ Closed forms (each tested in ``test/test_imperfections.py``):
   (a ramp ±V_s·t/L if R = 0); it leaves saturation where the demand equals ±V_s, at
   i_sw = (L·ω_a·i_cmd ∓ V_s)/(L·ω_a − R), and then relaxes with ω_a.  Eddy currents: the force-producing current
   i_f lags the coil current, τ_e·di_f/dt = i − i_f.
+* Command latency τ = (d + f)·T (d an integer, 0 ≤ f < 1, :func:`split_delay`): the command c_k computed from
+  sample k reaches the amplifier at t_k + τ, so over step k, [t_k, t_{k+1}), the amplifier sees c_{k−d−1} for
+  f·T, then c_{k−d} for (1 − f)·T (commands before the run are 0; the plant keeps a FIFO of the last d + 2).
+  The loop is integrated piecewise over the two parts (voltage-limited as above when L > 0) and replaced by the
+  equivalent constant command of the whole step (as for the voltage limit).  Without a voltage limit this is exactly
+  c_eff = α·c_{k−d−1} + (1 − α)·c_{k−d}, α = e^{−ω_a(1−f)T}·(1 − e^{−ω_a·f·T})/(1 − e^{−ω_a·T})
+  (:func:`command_delay_weights`): i_end = c_new + (c_old + (i0 − c_old)·e^{−ω_a f T} − c_new)·e^{−ω_a(1−f)T}
+  equals c_eff + (i0 − c_eff)·e^{−ω_a T}.  At the sample instants the delayed response is the undelayed one
+  shifted by τ exactly.
 * Bearing force of a differential pair (thesis eq 2.3 before linearisation):
   F = k·[(i0 + i)²/(g0 − x)² − (i0 − i)²/(g0 + x)²]; at the centre ∂F/∂x = 4k·i0²/g0³ = k_x and
   ∂F/∂i = 4k·i0/g0² = k_i, hence i0 = g0·k_x/k_i and k = k_i·g0²/(4·i0).
@@ -71,6 +81,7 @@ from amb_common.profiles import ProfileError, RigProfile
 PREFIX = 'imperfections.'
 TWO_PI = 2.0 * math.pi
 KNOWN = set(IMPERFECTION_KEYS)        # the key table: amb_common.node_parameters
+MAX_COMMAND_DELAY_S = 0.1             # a longer computation delay is no current loop (and a long FIFO)
 
 
 # ------------------------------------------------------------------------------ validation helpers
@@ -224,6 +235,26 @@ class SensorFilter:
 
 
 # ----------------------------------------------------------------------------------- amplifier
+def split_delay(delay_s: float, period_s: float) -> tuple[int, float]:
+    """(d, f) of τ = (d + f)·T, d ≥ 0 an integer, 0 ≤ f < 1 (a ratio within 1e-9 of an integer is that integer)."""
+    ratio = delay_s / period_s
+    whole = round(ratio)
+    if abs(ratio - whole) <= 1e-9 * max(1.0, ratio):
+        return int(whole), 0.0
+    d = math.floor(ratio)
+    return int(d), ratio - d
+
+
+def command_delay_weights(delay_s: float, period_s: float, bandwidth_hz: float) -> tuple[int, float]:
+    """(d, α) of a command delay τ = (d + f)·T through the first-order amplifier ω_a = 2π·bandwidth_hz:
+    the constant command equivalent over step k is c_eff = α·c_{k−d−1} + (1 − α)·c_{k−d},
+    α = e^{−ω_a(1−f)T}·(1 − e^{−ω_a f T})/(1 − e^{−ω_a T}) (module docstring)."""
+    d, f = split_delay(delay_s, period_s)
+    w_t = TWO_PI * bandwidth_hz * period_s
+    alpha = math.exp(-w_t * (1.0 - f)) * -math.expm1(-w_t * f) / -math.expm1(-w_t)
+    return d, alpha
+
+
 @dataclass(frozen=True)
 class Amplifier:
     """Voltage-limited current loop (see module docstring); inductance 0 means no voltage limit."""
@@ -233,10 +264,15 @@ class Amplifier:
     resistance_ohm: float
     supply_voltage_v: float
     eddy_time_constant_s: float
+    command_delay_s: np.ndarray = field(default_factory=lambda: np.zeros(5))    # τ per channel xa, xb, ya, yb, z
 
     @property
     def voltage_limited(self) -> bool:
         return self.inductance_h > 0.0
+
+    @property
+    def delayed(self) -> bool:
+        return bool(np.any(self.command_delay_s > 0.0))
 
     def slew_limit_a_s(self, current_a: float = 0.0) -> float:
         """Largest |di/dt| the bridge can drive away from zero at current i: (V_s − R·|i|)/L."""
@@ -373,8 +409,12 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
 
     inductance = _num(name('amplifier.inductance_h'), get('amplifier.inductance_h', 0.0), source, 0.0)
     eddy = _num(name('amplifier.eddy_time_constant_s'), get('amplifier.eddy_time_constant_s', 0.0), source, 0.0)
+    delay = _per_channel(name('amplifier.command_delay_s'), get('amplifier.command_delay_s'), source, 0.0)
+    if np.any(delay > MAX_COMMAND_DELAY_S):
+        raise ProfileError(name('amplifier.command_delay_s'), f'must be at most {MAX_COMMAND_DELAY_S:g} s, got '
+                           f'{get("amplifier.command_delay_s")!r}', source)
     amplifier = None
-    if inductance > 0.0 or eddy > 0.0:
+    if inductance > 0.0 or eddy > 0.0 or np.any(delay > 0.0):
         supply = 0.0
         if inductance > 0.0:
             supply = _num(name('amplifier.supply_voltage_v'), get('amplifier.supply_voltage_v'), source, 0.0,
@@ -383,7 +423,8 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
             if supply <= r_i:
                 raise ProfileError(name('amplifier.supply_voltage_v'),
                                    f'{supply} V cannot hold the current limit ({r_i:g} V across R)', source)
-        amplifier = Amplifier(profile.amplifier_bandwidth_hz, inductance, profile.coil_resistance_ohm, supply, eddy)
+        amplifier = Amplifier(profile.amplifier_bandwidth_hz, inductance, profile.coil_resistance_ohm, supply, eddy,
+                              delay)
 
     # g0 is the profile's air gap (validated there to exceed the backup clearance), i0 = g0·k_x/k_i
     radial_force = axial_force = None

@@ -459,18 +459,22 @@ def _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply
 
 
 @_JIT
-def imperfection_kernel(state, command, amp, channel, tones, t_mid, broadband, bearing_output, force_current,
-                        unbalance_planes, correction_shapes, motion, inputs, out_command, work):
+def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, channel, tones, t_mid, broadband, bearing_output,
+                        force_current, unbalance_planes, correction_shapes, motion, inputs, out_command, work):
     """The plant's imperfections for one step, before :func:`advance_kernel` (amb_plant.imperfections).
 
-    ``amp`` = [current_limit, T, ω_a, L, R, V_s]; ``channel`` rows (per channel xa, xb, ya, yb, z):
+    ``amp`` = [current_limit, T, ω_a, L, R, V_s, delayed (0/1)]; ``delay`` rows (per channel) of the command
+    latency τ = (d + f)·T: d, α (imperfections.command_delay_weights), f·T, T − f·T, e^{−ω_a·f·T},
+    e^{−ω_a·(T − f·T)}; ``fifo`` (depth ≥ d + 2, 5) the last commands, the newest at row ``fifo_pos[0]``
+    (advanced here when delayed); ``channel`` rows (per channel xa, xb, ya, yb, z):
     k_x, k_i, air gap g0 (0: linear force), bias current i0, force constant k; ``tones`` rows
     (frequency, amplitude, phase, channel) of the disturbance forces, ``broadband`` this step's random
     forces; ``motion`` = [θ, Ω, Ω̇] at t_mid; ``inputs`` = [first bearing-plane force input, first modal
     input] (−1: the model has none).  Fills:
 
-    * ``out_command``: the command clipped to ±current_limit, then (L > 0) replaced by the command that
-      makes the linear amplifier end the step where the voltage-limited one does;
+    * ``out_command``: the command clipped to ±current_limit; when delayed, the amplifier sees the command of
+      step k − d − 1 for f·T, then that of k − d; with L > 0 (or a delay) replaced by the constant command that
+      makes the linear amplifier end the step where the voltage-limited (delayed) one does;
     * ``work[inputs[0]:+5]``: forces at the bearing planes held over the step: the nonlinear-force residual
       F(x_b, i_f) − k_x·x_b − k_i·i_f of each channel with g0 > 0, plus the disturbance forces;
     * ``work[inputs[1] + 2n + d]``: the unbalance's force on mode n in direction d (x, y):
@@ -482,9 +486,12 @@ def imperfection_kernel(state, command, amp, channel, tones, t_mid, broadband, b
     period = amp[1]
     omega_a = amp[2]
     inductance = amp[3]
+    delayed = amp[6] != 0.0
     flags = 0
     decay = math.exp(-omega_a * period)
     coil = (8, 9, 10, 11, 14)
+    depth = fifo.shape[0]
+    head = fifo_pos[0]
     for ch in range(5):
         c = command[ch]
         if c > current_limit:
@@ -493,11 +500,28 @@ def imperfection_kernel(state, command, amp, channel, tones, t_mid, broadband, b
         elif c < -current_limit:
             c = -current_limit
             flags |= 1 << (3 + ch)
+        old = c
+        first = 0.0                 # f·T: how long the older command still acts
+        if delayed:
+            fifo[head, ch] = c
+            lag = int(delay[0, ch])
+            c = fifo[(head - lag) % depth, ch]
+            old = fifo[(head - lag - 1) % depth, ch]
+            first = delay[2, ch]
         if inductance > 0.0:
             i0 = state[coil[ch]]
-            i_end = _amplifier_step(i0, c, period, omega_a, inductance, amp[4], amp[5], decay)
+            if first > 0.0:
+                i_mid = _amplifier_step(i0, old, first, omega_a, inductance, amp[4], amp[5], delay[4, ch])
+                i_end = _amplifier_step(i_mid, c, delay[3, ch], omega_a, inductance, amp[4], amp[5], delay[5, ch])
+            else:
+                i_end = _amplifier_step(i0, c, period, omega_a, inductance, amp[4], amp[5], decay)
             c = (i_end - i0 * decay) / (1.0 - decay)
+        elif first > 0.0:
+            alpha = delay[1, ch]
+            c = alpha * old + (1.0 - alpha) * c
         out_command[ch] = c
+    if delayed:
+        fifo_pos[0] = (head + 1) % depth
     force_input = inputs[0]
     if force_input < 0:
         return flags

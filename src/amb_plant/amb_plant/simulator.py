@@ -67,7 +67,8 @@ from scipy.optimize import brentq
 from scipy.special import beta as beta_function
 
 from amb_plant import kernels
-from amb_plant.imperfections import BearingForce, NoiseGenerator, imperfections_from_parameters
+from amb_plant.imperfections import (BearingForce, NoiseGenerator, command_delay_weights, imperfections_from_parameters,
+                                    split_delay)
 from amb_plant.kernels import advance_kernel, contact_kernel, guard_kernel, imperfection_kernel, measure_kernel
 from amb_plant.modal import modes_from_parameters
 from amb_plant.plant_model import PlantModel
@@ -313,7 +314,22 @@ class PlantSimulator:
         amp = imp.amplifier
         lrv = ((amp.inductance_h, amp.resistance_ohm, amp.supply_voltage_v)
                if amp is not None and amp.voltage_limited else (0.0, 0.0, 0.0))
-        self._amp = np.array([p.current_limit_a, self.period_s, 2.0 * math.pi * p.amplifier_bandwidth_hz, *lrv])
+        delayed = amp is not None and amp.delayed
+        omega_a = 2.0 * math.pi * p.amplifier_bandwidth_hz
+        self._amp = np.array([p.current_limit_a, self.period_s, omega_a, *lrv, float(delayed)])
+        # command latency (imperfections docstring): per channel d, α, f·T, T − f·T and the decays over both parts
+        self._delay = np.zeros((6, 5))
+        lags = [0] * 5
+        if delayed:
+            for ch, tau in enumerate(amp.command_delay_s):
+                lag, alpha = command_delay_weights(float(tau), self.period_s, p.amplifier_bandwidth_hz)
+                first = split_delay(float(tau), self.period_s)[1] * self.period_s
+                rest = self.period_s - first
+                self._delay[:, ch] = (lag, alpha, first, rest, math.exp(-omega_a * first), math.exp(-omega_a * rest))
+                lags[ch] = lag
+        # the last max(d) + 2 commands (0 before the run); the newest at row _fifo_pos[0]
+        self._fifo = np.zeros((max(lags) + 2, 5))
+        self._fifo_pos = np.zeros(1, dtype=np.int64)
         self._command_eff = np.zeros(5)
         kx_a, kx_b = truth.position_stiffness_n_per_m
         kx = [kx_a, kx_b, kx_a, kx_b, p.axial_position_stiffness_n_per_m]
@@ -334,7 +350,7 @@ class PlantSimulator:
                                 dtype=np.int64)
         self._correction_shapes = np.ascontiguousarray(model.correction_shapes())
         self._force_current = np.asarray(model.force_current, dtype=np.int64)
-        self._imperfect_advance = bool(model.extended or amp is not None and amp.voltage_limited)
+        self._imperfect_advance = bool(model.extended or amp is not None and (amp.voltage_limited or amp.delayed))
         self._speed_wander = imp.speed if imp.speed.active else None
         # [Δθ at t_k from ripple and jitter [rad], ε_j over the current step, Ω_s·ε at t_mid] (kernels.drive_motion)
         self._wander = np.zeros(3)
@@ -557,9 +573,9 @@ class PlantSimulator:
             motion = self._motion
             motion[0], motion[1], motion[2] = angle_mid, omega_mid, alpha_mid
             command_flags = imperfection_kernel(
-                self.state, command, self._amp, self._channel, self._tones, t_mid, self._broadband_forces(),
-                self.model.bearing_output, self._force_current, self._unbalance_planes, self._correction_shapes,
-                motion, self._inputs, self._command_eff, self._work)
+                self.state, command, self._amp, self._delay, self._fifo, self._fifo_pos, self._channel, self._tones,
+                t_mid, self._broadband_forces(), self.model.bearing_output, self._force_current, self._unbalance_planes,
+                self._correction_shapes, motion, self._inputs, self._command_eff, self._work)
             applied = self._command_eff
         flags = advance_kernel(self.state, ad0, bd0, ad1, bd1, blend, applied, p.current_limit_a,
                                self._gravity_q, self._unbalance_force, self._unbalance_moment,
@@ -668,8 +684,8 @@ class PlantSimulator:
                    self._filt_state, self._filt_scratch, self._noisy)
         drive = self.schedule_arrays() + (self._wander_params, self._wander, self._speed_wander is not None,
                                           self._jittered, float(self._jitter_decay), float(self._jitter_drive))
-        advance = (self._imperfect_advance, self._amp, self._channel, self._tones,
-                   self.imperfections.forces.broadband_rms_n != 0.0, self.model.bearing_output,
+        advance = (self._imperfect_advance, self._amp, self._delay, self._fifo, self._fifo_pos, self._channel,
+                   self._tones, self.imperfections.forces.broadband_rms_n != 0.0, self.model.bearing_output,
                    self._force_current, self._unbalance_planes, self._correction_shapes, self._motion, self._inputs,
                    self._command_eff, self._work, float(p.current_limit_a), self._gravity_q, self._unbalance_force,
                    self._unbalance_moment, self._z_backup, float(p.backup_clearance_m),
