@@ -42,7 +42,7 @@ def test_the_shipped_calibration_meets_the_thesis_s0_peaks(rig):
 
 
 def test_calibrate_rig_refuses_a_target_it_cannot_reach(capsys):
-    assert calibrate_rig.main(['--free', 'current_stiffness', '--s0-target', 'xa=30']) == 2
+    assert calibrate_rig.main(['--free', 'bias_current', '--s0-target', 'xa=30']) == 2
     err = capsys.readouterr().err
     assert "s0_peak.xa" in err and 'cannot be reached' in err and len(err.strip().splitlines()) == 1
     assert calibrate_rig.main(['--free', 'bogus']) == 2
@@ -56,9 +56,16 @@ def test_calibrate_rig_fits_measured_s0_curves_of_a_sweep_json(tmp_path, capsys)
     path = tmp_path / 'sweep.json'
     path.write_text(json.dumps(sweep))
     out = tmp_path / 'fit.json'
-    assert calibrate_rig.main(['--free', 'current_stiffness', '--s0-json', str(path), '--json', str(out)]) == 0
-    fit = json.loads(out.read_text())['measurements']['s0_peak']
-    assert all(abs(fit[ch]['residual_db']) < 0.1 for ch in fit)
+    assert calibrate_rig.main(['--free', 'command_delay', '--s0-json', str(path), '--json', str(out)]) == 0
+    doc = json.loads(out.read_text())
+    fit = doc['measurements']['s0_peak']
+    assert all(abs(fit[ch]['residual_db']) < 0.01 for ch in fit)
+    # each value with its 1σ and range, and the correlation matrix
+    parameters = doc['s0_fit']['parameters']
+    assert set(parameters) == {f'command_delay.{ch}' for ch in ('xa', 'xb', 'ya', 'yb', 'z')}
+    assert all(0.0 < p['sigma'] < 1e-5 and p['range'] == [0.0, 1e-3] for p in parameters.values())
+    corr = np.array(doc['s0_fit']['correlation'])
+    np.testing.assert_allclose(np.diag(corr), 1.0)
     assert 'rms residual' in capsys.readouterr().out
 
 
@@ -93,3 +100,55 @@ def test_crc_and_zorc_gains_keep_their_stated_margin_on_the_rig(rig):
         assert b['rig_bound'] > b['gain'] and b['rig_spectral_radius'] < 1.0, method
     # the design margin is needed: the default CRC gain (0.2, within the nominal bound) is not stable on the rig
     assert rc.stability_bounds(rig, None, 250.0, {'crc': 0.2})['crc']['rig_spectral_radius'] > 1.0
+
+
+def test_the_delay_register_is_the_delay_response():
+    """The command delay as a register of past commands (true_loop's state space) has the frequency response
+    z^−d·((1 − α) + α·z⁻¹) (S0Model's factor) on a first-order plant, at integer and fractional delays."""
+    a, b = np.array([[0.9]]), np.array([[0.5]])
+    for d, alpha in ((0, 0.0), (0, 0.3), (2, 0.7), (4, 0.05)):
+        big_a, big_b, extra = rc.delayed_inputs(a, b, [(d, alpha)])
+        c = np.zeros((1, 1 + extra))
+        c[0, 0] = 1.0
+        for f in (0.01, 0.13, 0.37):
+            z = np.exp(2j * np.pi * f)
+            state_space = (c @ np.linalg.solve(z * np.eye(big_a.shape[0]) - big_a, big_b))[0, 0]
+            plain = 0.5 / (z - 0.9)
+            assert state_space == pytest.approx(plain * rc.delay_response(z, d, alpha), rel=1e-12)
+
+
+def test_the_fit_recovers_known_latencies_with_its_stated_sigma(rig):
+    """Peaks made by the forward model at known per-channel latencies: the least squares finds them, and its 1σ
+    (from the Jacobian and the 0.1 dB print resolution) is the size by which a small change of one peak moves it
+    (linearised: a change of Δ moves it by σ·Δ/σ_meas when the parameters are uncorrelated)."""
+    from amb_plant.truth import plant_parameters_of
+    base = plant_parameters_of(rig, {'truth_file': ''})
+    free = rc.declared_parameters(rig, ['command_delay.xa', 'command_delay.yb'])
+    truth = np.array([180e-6, 330e-6])
+    peaks = rc.S0Model(rig, rc.parameters_with(base, free, truth)).peaks()
+    fit = rc.fit_s0_peaks(rig, {'xa': peaks['xa'][0], 'yb': peaks['yb'][0]}, free, base)
+    np.testing.assert_allclose(fit.values, truth, atol=1e-8)
+    assert abs(fit.correlation[0, 1]) < 0.3
+    bumped = rc.fit_s0_peaks(rig, {'xa': peaks['xa'][0] + 0.02, 'yb': peaks['yb'][0]}, free, base)
+    shift = abs(bumped.values[0] - fit.values[0])
+    assert shift == pytest.approx(fit.sigma[0] * 0.02 / rc.S0_RESOLUTION_DB, rel=0.05)
+
+
+def test_what_the_declared_data_cannot_identify_is_refused(capsys):
+    cases = [
+        (['--free', 'command_delay,sensor_gain'], 'cannot be identified from 5 measurements'),
+        (['--free', 'truth.mass_kg'], "'truth.mass_kg' has no declared range"),
+        (['--free', 'truth.sensor_offset_m[0]', '--range', 'truth.sensor_offset_m[0]=-1e-5:1e-5'],
+         'truth.sensor_offset_m[0] cannot be identified: the declared measurements do not depend on it'),
+        (['--free', 'command_delay', '--range', 'bias_current.xa=1:2'], "'bias_current.xa' is not a declared free"),
+    ]
+    for argv, message in cases:
+        assert calibrate_rig.main(argv) == 2, argv
+        err = capsys.readouterr().err
+        assert message in err and len(err.strip().splitlines()) == 1, err
+
+
+def test_a_validation_row_whose_measurement_file_is_missing_is_refused(tmp_path, capsys):
+    assert calibrate_rig.main(['--validate', '--measurements', str(tmp_path / 'none.yaml')]) == 2
+    err = capsys.readouterr().err
+    assert 'no such measurement file' in err and len(err.strip().splitlines()) == 1
