@@ -192,7 +192,7 @@ def draw_cases(spec: CampaignSpec) -> list[CaseInput]:
 
 
 def _plant_parameters(spec: CampaignSpec, profile, base, drawn: Mapping[str, list]) -> dict[str, Any]:
-    kx = list(base.position_stiffness_n_per_m)
+    kx = list(base.position_stiffness_n_per_m)       # xa, xb, ya, yb
     ki = list(base.current_stiffness_n_per_a)        # xa, xb, ya, yb
     gain = list(base.sensor_gain)
     params: dict[str, Any] = {}
@@ -203,6 +203,7 @@ def _plant_parameters(spec: CampaignSpec, profile, base, drawn: Mapping[str, lis
         if t.key == 'position_stiffness_n_per_m':
             for j, d in zip([t.bearing] if t.bearing is not None else [0, 1], delta):
                 kx[j] *= 1.0 + d
+                kx[j + 2] *= 1.0 + d
         elif t.key == 'current_stiffness_n_per_a':
             for j, d in zip([t.bearing] if t.bearing is not None else [0, 1], delta):
                 ki[j] *= 1.0 + d

@@ -84,7 +84,8 @@ def test_draws_are_uniform_per_bearing_and_channel_and_reach_the_plant():
     want = [k0 * (1 + c.drawn['k_i'][j % 2]) for j in range(4)]        # xa, xb, ya, yb
     np.testing.assert_allclose(c.plant_parameters['truth.current_stiffness_n_per_a'], want, rtol=1e-12)
     np.testing.assert_allclose(c.plant_parameters['truth.position_stiffness_n_per_m'],
-                               [profile.position_stiffness_n_per_m * (1 + d) for d in c.drawn['k_x']], rtol=1e-12)
+                               [profile.position_stiffness_n_per_m * (1 + c.drawn['k_x'][j % 2]) for j in range(4)],
+                               rtol=1e-12)
     np.testing.assert_allclose(c.plant_parameters['truth.sensor_gain'], [1 + d for d in c.drawn['sensor_gain']],
                                rtol=1e-12)
     assert c.plant_parameters['imperfections.sensor.noise_rms_m'] == [1e-6] * 5
