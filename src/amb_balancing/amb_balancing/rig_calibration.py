@@ -37,7 +37,8 @@ S = (I + M·P·D·G_c)⁻¹ per channel: a sine added to the reference (or, the 
 and the error read back, which is what §5 measures and ``sensitivity_sweep`` does.  The model is the TRUE plant's
 small-signal loop: the plant's discretisation (amb_plant.plant_model.PlantModel: eddy lag, bending mode, true
 stiffness), the sensor chain M = diag(gain·H_f) (anti-alias filter, true gain), the command delay D (amb_plant.
-imperfections.command_delay_weights) and the nominal PID.  With the ideal plant it is exactly
+imperfections.command_delay_weights), the back-EMF as a state feedback on the command (:func:`back_emf_feedback`)
+and the nominal PID.  With the ideal plant it is exactly
 amb_controller.loop_model's S0 (tested), and ``sensitivity_sweep --in-process`` measures it on the simulated rig.
 """
 from __future__ import annotations
@@ -77,6 +78,19 @@ def command_delays(plant: PlantSimulator) -> list[tuple[int, float]]:
     return [command_delay_weights(float(t), plant.period_s, plant.profile.amplifier_bandwidth_hz) for t in delays]
 
 
+def back_emf_feedback(plant: PlantSimulator, speed_rad_s: float) -> np.ndarray | None:
+    """K (5 × n) of the back-EMF as a state feedback on the amplifier command, or None without it: the coil sees
+    e = k_i·ẋ_b held over the step (amb_plant.imperfections), which the unsaturated current loop turns into the
+    command c − e/(L·ω_a), so u_eff = c − K·x with K = diag(k_i/(L·ω_a))·C_b·A (ẋ_b = C_b·A·x)."""
+    amp = plant.imperfections.amplifier
+    if amp is None or not getattr(amp, 'back_emf', False):
+        return None
+    a_c, _ = plant.model.continuous_matrices(speed_rad_s)
+    k_i = np.array([*plant.truth.current_stiffness_n_per_a, plant.profile.axial_current_stiffness_n_per_a])
+    omega_a = 2.0 * math.pi * plant.profile.amplifier_bandwidth_hz
+    return (k_i / (amp.inductance_h * omega_a))[:, None] * (plant.model.bearing_output @ a_c)
+
+
 def delay_response(z: np.ndarray, d: int, alpha: float) -> np.ndarray:
     """D(z) = z^−d·((1 − α) + α·z⁻¹): the equivalent command of a delay (d, α) (amb_plant.imperfections)."""
     return z ** (-d) * ((1.0 - alpha) + alpha / z)
@@ -90,6 +104,9 @@ class S0Model:
         model = plant.model
         disc = model.discretise(2.0 * math.pi * speed_hz)
         self.a, self.b, self.c = disc.ad, disc.bd[:, :5], model.sensor_output
+        emf = back_emf_feedback(plant, 2.0 * math.pi * speed_hz)
+        if emf is not None:
+            self.a = self.a - self.b @ emf
         self.period_s = profile.control_period_s
         self.fs = profile.control_rate_hz
         self.radial_pid = pid_coefficients(profile.radial_pid, profile.control_rate_hz)
@@ -182,6 +199,9 @@ def true_loop(profile: RigProfile, plant_parameters, speed_hz: float) -> LoopMod
     ad = disc.ad[np.ix_(idx, idx)]
     bd = disc.bd[np.ix_(idx, range(4))]
     c = model.sensor_output[:4][:, idx]
+    emf = back_emf_feedback(plant, 2.0 * math.pi * speed_hz)
+    if emf is not None:
+        ad = ad - bd @ emf[:4][:, idx]
     ad, bd, extra = delayed_inputs(ad, bd, command_delays(plant)[:4])
     c = np.hstack([c, np.zeros((4, extra))])
     gain = plant.truth.sensor_gain[:4]
