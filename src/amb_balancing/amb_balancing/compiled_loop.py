@@ -103,10 +103,10 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
      adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch, noisy) = measure
     (times, angles, omegas, slopes, segment, wander_params, wander_state, wandering, jittered, jitter_decay,
      jitter_drive) = drive
-    (imperfect, amp, amp_delay, fifo, fifo_pos, channel, tones, broadband_on, bearing_output, force_current,
-     unbalance_planes, correction_shapes, motion, inputs, command_eff, work, current_limit, gravity_q, unbalance_force,
-     unbalance_moment, backup_z, clearance, axial_clearance, period, free, n_sub, hertz, damping, friction,
-     depth, max_penetration, air_gap, axial_air_gap, grid_rad_s) = advance
+    (imperfect, amp, amp_delay, fifo, fifo_pos, bearing_velocity, channel, tones, broadband_on, bearing_output,
+     force_current, unbalance_planes, correction_shapes, motion, inputs, command_eff, work, current_limit, gravity_q,
+     unbalance_force, unbalance_moment, backup_z, clearance, axial_clearance, period, free, n_sub, hertz, damping,
+     friction, depth, max_penetration, air_gap, axial_air_gap, grid_rad_s) = advance
     noise, jitter_block, broadband_block = blocks
     constant, grid = discs
     const_omega, cad, cbd, sub_omega, csad, csbd = constant
@@ -259,9 +259,10 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
                 counters[C_BROADBAND] += 1
             else:
                 force_row = zero_force
-            command_flags = pk.imperfection_kernel(state, command, amp, amp_delay, fifo, fifo_pos, channel, tones,
-                                                   t_mid, force_row, bearing_output, force_current, unbalance_planes,
-                                                   correction_shapes, motion, inputs, command_eff, work)
+            command_flags = pk.imperfection_kernel(state, command, amp, amp_delay, fifo, fifo_pos, bearing_velocity,
+                                                   channel, tones, t_mid, force_row, bearing_output, force_current,
+                                                   unbalance_planes, correction_shapes, motion, inputs, command_eff,
+                                                   work)
             applied = command_eff
         flags = pk.advance_kernel(state, ad0, bd0, ad1, bd1, blend, applied, current_limit, gravity_q,
                                   unbalance_force, unbalance_moment, angle_mid, omega_mid, alpha_mid, backup_z,

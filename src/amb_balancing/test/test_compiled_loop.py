@@ -25,7 +25,8 @@ FIELDS = ('step', 'displacement_m', 'true_displacement_m', 'currents_a', 'comman
 FORCES = {'imperfections.forces.frequencies_hz': [123.0], 'imperfections.forces.amplitudes_n': [1.0],
           'imperfections.forces.phases_deg': [0.0], 'imperfections.forces.channels': ['ya'],
           'imperfections.forces.broadband_rms_n': 0.2}
-AMPLIFIER = {'imperfections.amplifier.command_delay_s': [1.3e-4, 8e-5, 2.2e-4, 0.0, 1e-4]}
+AMPLIFIER = {'imperfections.amplifier.command_delay_s': [1.3e-4, 8e-5, 2.2e-4, 0.0, 1e-4],
+             'imperfections.amplifier.back_emf': True}
 CASES = {
     'pid': {},
     'zorc': {'suppression.method': 'zorc', 'suppression.enable_after_s': 0.02},
@@ -39,7 +40,7 @@ CASES = {
     'cross_feedback': {'cross_feedback': True},
     'zorc+cross_feedback': {'suppression.method': 'zorc', 'cross_feedback': True},
     # the amplifier's own dynamics on top of thesis_rig's voltage limit: a command latency, whole and fractional
-    # periods per channel (a FIFO of commands in the plant)
+    # periods per channel (a FIFO of commands in the plant), the back-EMF of the moving rotor
     'zorc+amplifier': {'suppression.method': 'zorc', 'plant': AMPLIFIER},
 }
 

@@ -16,6 +16,7 @@ in the controllers reads them.  Parameters (flat ROS names; a list is per channe
     imperfections.amplifier.supply_voltage_v      DC-link voltage V_s (slew limit (V_s - R|i|)/L)
     imperfections.amplifier.eddy_time_constant_s: 0   first-order lag of the force behind the coil current
     imperfections.amplifier.command_delay_s: [5]  controller computation + PWM-update delay τ (default 0)
+    imperfections.amplifier.back_emf: false       motional EMF k_i·ẋ_b in the coil voltage (needs inductance_h)
     imperfections.bearing_force.nonlinear: false  radial force of the magnet pairs over the profile's air_gap_m
     imperfections.bearing_force.axial_nonlinear: false   the same for the axial bearing (axial_air_gap_m)
     imperfections.speed.ripple_fraction: 0        drive-speed ripple amplitude / scheduled speed
@@ -56,6 +57,16 @@ Closed forms (each tested in ``test/test_imperfections.py``):
   (:func:`command_delay_weights`): i_end = c_new + (c_old + (i0 − c_old)·e^{−ω_a f T} − c_new)·e^{−ω_a(1−f)T}
   equals c_eff + (i0 − c_eff)·e^{−ω_a T}.  At the sample instants the delayed response is the undelayed one
   shifted by τ exactly.
+* Back-EMF (``amplifier.back_emf``): the rotor moving at ẋ_b in a channel's bearing plane induces
+  e = k_i·ẋ_b in that channel's coil (k_i the plant's true current stiffness).  Sign from energy: the k_i·i part
+  of the bearing force does mechanical work k_i·i·ẋ_b on the rotor per unit time, which the coil must supply as
+  electrical power e·i, so e opposes the drive: L·di/dt = sat(u) − R·i − e, with u = L·ω_a·(i_cmd − i) + R·i
+  as above (the loop has no EMF feed-forward).  Unsaturated, di/dt = ω_a·(i_cmd − e/(L·ω_a) − i): the current
+  error to a sinusoidal ẋ_b is −(k_i/L)/(jω + ω_a)·ẋ_b; saturated the current relaxes to (±V_s − e)/R, so the
+  coil voltage left for the current, ±V_s − e, is smaller and the limit is reached earlier.  e is taken from the
+  state at t_k and held over the step (ẋ_b = C_b·A·s, C_b the bearing-plane rows, exact at t_k), so the sampled
+  current error is −(1 − e^{−ω_aT})·k_i/(L·ω_a)/(e^{jωT} − e^{−ω_aT})·ẋ_b: against the continuous form 0.06 %
+  in magnitude and 4.2° of lag (between ωT/2 and ωT) at 250 Hz with ω_a = 2π·2 kHz, T = 80 µs.
 * Bearing force of a differential pair (thesis eq 2.3 before linearisation):
   F = k·[(i0 + i)²/(g0 − x)² − (i0 − i)²/(g0 + x)²]; at the centre ∂F/∂x = 4k·i0²/g0³ = k_x and
   ∂F/∂i = 4k·i0/g0² = k_i, hence i0 = g0·k_x/k_i and k = k_i·g0²/(4·i0).
@@ -265,6 +276,7 @@ class Amplifier:
     supply_voltage_v: float
     eddy_time_constant_s: float
     command_delay_s: np.ndarray = field(default_factory=lambda: np.zeros(5))    # τ per channel xa, xb, ya, yb, z
+    back_emf: bool = False
 
     @property
     def voltage_limited(self) -> bool:
@@ -413,6 +425,12 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
     if np.any(delay > MAX_COMMAND_DELAY_S):
         raise ProfileError(name('amplifier.command_delay_s'), f'must be at most {MAX_COMMAND_DELAY_S:g} s, got '
                            f'{get("amplifier.command_delay_s")!r}', source)
+    back_emf = get('amplifier.back_emf', False)
+    if not isinstance(back_emf, bool):
+        raise ProfileError(name('amplifier.back_emf'), f'must be true or false, got {back_emf!r}', source)
+    if back_emf and not inductance > 0.0:
+        raise ProfileError(name('amplifier.back_emf'), 'needs imperfections.amplifier.inductance_h > 0 (the EMF '
+                           'acts through the coil voltage)', source)
     amplifier = None
     if inductance > 0.0 or eddy > 0.0 or np.any(delay > 0.0):
         supply = 0.0
@@ -424,7 +442,7 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
                 raise ProfileError(name('amplifier.supply_voltage_v'),
                                    f'{supply} V cannot hold the current limit ({r_i:g} V across R)', source)
         amplifier = Amplifier(profile.amplifier_bandwidth_hz, inductance, profile.coil_resistance_ohm, supply, eddy,
-                              delay)
+                              delay, back_emf)
 
     # g0 is the profile's air gap (validated there to exceed the backup clearance), i0 = g0·k_x/k_i
     radial_force = axial_force = None

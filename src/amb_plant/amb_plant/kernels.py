@@ -432,41 +432,89 @@ def guard_kernel(state, backup_z, air_gap, axial_air_gap):
 @_JIT
 def amplifier_step(i0, command, period, omega_a, inductance, resistance, supply):
     """Coil current after one step of the voltage-limited current loop, exactly (amb_plant.imperfections)."""
-    return _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply, math.exp(-omega_a * period))
+    return _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply, 0.0,
+                           math.exp(-omega_a * period))
 
 
 @_JIT
-def _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply, decay):
-    """:func:`amplifier_step` with ``decay`` = exp(−ω_a·T) given (the same for every channel and step)."""
+def coil_step(i0, command, period, omega_a, inductance, resistance, supply, emf):
+    """:func:`amplifier_step` with a back-EMF ``emf`` [V] held over the step: L·di/dt = sat(u) − R·i − e."""
+    return _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply, emf,
+                           math.exp(-omega_a * period))
+
+
+@_JIT
+def _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply, emf, decay):
+    """:func:`coil_step` with ``decay`` = exp(−ω_a·period) given (the same for every channel and step).
+
+    L·di/dt = sat(u) − R·i − e, u = L·ω_a·(c − i) + R·i decreasing in i: the bridge is saturated at +V_s below
+    i_sw+ = (L·ω_a·c − V_s)/(L·ω_a − R), at −V_s above i_sw−, linear between, where the current relaxes with ω_a to
+    c − e/(L·ω_a); saturated at v it relaxes with R/L to (v − e)/R (ramps at (v − e)/L if R = 0).  The right-hand
+    side is continuous and does not increase with i, so i moves monotonically and crosses each switch point at
+    most once: at most three exact exponential segments, each left where its demand reaches ±V_s."""
     lw = inductance * omega_a
+    target = command - emf / lw     # the linear loop's end point (= command without EMF)
     demand = lw * (command - i0) + resistance * i0
-    if abs(demand) <= supply:
-        return command + (i0 - command) * decay
-    v = supply if demand > 0.0 else -supply
-    i_switch = (lw * command - v) / (lw - resistance)
-    if resistance > 0.0:
-        rate = resistance / inductance
-        i_inf = v / resistance
-        ratio = (i_switch - i_inf) / (i0 - i_inf)
-        t_switch = -math.log(ratio) / rate if ratio > 0.0 else math.inf
-        if t_switch >= period:
-            return i_inf + (i0 - i_inf) * math.exp(-rate * period)
-    else:
-        t_switch = (i_switch - i0) * inductance / v
-        if t_switch >= period:
-            return i0 + v / inductance * period
-    return command + (i_switch - command) * math.exp(-omega_a * (period - t_switch))
+    region = 0
+    if demand > supply:
+        region = 1
+    elif demand < -supply:
+        region = -1
+    i = i0
+    left = period
+    for _segment in range(3):
+        if region == 0:
+            fall = decay if left == period else math.exp(-omega_a * left)
+            end = target + (i - target) * fall
+            if emf == 0.0:          # its demand ends at R·c, inside ±V_s (validated): it never saturates
+                return end
+            end_demand = lw * (command - end) + resistance * end
+            if abs(end_demand) <= supply:
+                return end
+            # the demand crosses ±V_s on the way to the linear end point: saturated from there on
+            region = 1 if end_demand > 0.0 else -1
+            v = supply if region > 0 else -supply
+            i_switch = (lw * command - v) / (lw - resistance)
+            ratio = (i - target) / (i_switch - target)
+            t_in = math.log(ratio) / omega_a if ratio > 1.0 else 0.0
+            i = i_switch
+            left = left - t_in
+            continue
+        v = supply if region > 0 else -supply
+        drive = v - emf
+        i_switch = (lw * command - v) / (lw - resistance)
+        # it leaves saturation only if it moves towards its switch point (up at +V_s, down at −V_s); without EMF
+        # always (i_∞ = ±V_s/R lies beyond any commanded current)
+        if resistance > 0.0:
+            rate = resistance / inductance
+            i_inf = drive / resistance
+            ratio = (i_switch - i_inf) / (i - i_inf)
+            leaves = i_inf > i_switch if region > 0 else i_inf < i_switch
+            t_switch = -math.log(ratio) / rate if leaves and ratio > 0.0 else math.inf
+            if t_switch >= left:
+                return i_inf + (i - i_inf) * math.exp(-rate * left)
+        else:
+            leaves = drive > 0.0 if region > 0 else drive < 0.0
+            t_switch = (i_switch - i) * inductance / drive if leaves else math.inf
+            if t_switch >= left:
+                return i + drive / inductance * left
+        i = i_switch
+        left = left - t_switch
+        region = 0
+    return i
 
 
 @_JIT
-def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, channel, tones, t_mid, broadband, bearing_output,
-                        force_current, unbalance_planes, correction_shapes, motion, inputs, out_command, work):
+def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, bearing_velocity, channel, tones, t_mid, broadband,
+                        bearing_output, force_current, unbalance_planes, correction_shapes, motion, inputs, out_command,
+                        work):
     """The plant's imperfections for one step, before :func:`advance_kernel` (amb_plant.imperfections).
 
-    ``amp`` = [current_limit, T, ω_a, L, R, V_s, delayed (0/1)]; ``delay`` rows (per channel) of the command
-    latency τ = (d + f)·T: d, α (imperfections.command_delay_weights), f·T, T − f·T, e^{−ω_a·f·T},
+    ``amp`` = [current_limit, T, ω_a, L, R, V_s, delayed (0/1), back-EMF (0/1)]; ``delay`` rows (per channel) of
+    the command latency τ = (d + f)·T: d, α (imperfections.command_delay_weights), f·T, T − f·T, e^{−ω_a·f·T},
     e^{−ω_a·(T − f·T)}; ``fifo`` (depth ≥ d + 2, 5) the last commands, the newest at row ``fifo_pos[0]``
-    (advanced here when delayed); ``channel`` rows (per channel xa, xb, ya, yb, z):
+    (advanced here when delayed); ``bearing_velocity`` (5, n) gives ẋ_b = C_b·A·s, the back-EMF k_i·ẋ_b of each
+    channel is held over the step; ``channel`` rows (per channel xa, xb, ya, yb, z):
     k_x, k_i, air gap g0 (0: linear force), bias current i0, force constant k; ``tones`` rows
     (frequency, amplitude, phase, channel) of the disturbance forces, ``broadband`` this step's random
     forces; ``motion`` = [θ, Ω, Ω̇] at t_mid; ``inputs`` = [first bearing-plane force input, first modal
@@ -474,7 +522,7 @@ def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, channel, ton
 
     * ``out_command``: the command clipped to ±current_limit; when delayed, the amplifier sees the command of
       step k − d − 1 for f·T, then that of k − d; with L > 0 (or a delay) replaced by the constant command that
-      makes the linear amplifier end the step where the voltage-limited (delayed) one does;
+      makes the linear amplifier end the step where the voltage-limited (delayed, EMF-loaded) one does;
     * ``work[inputs[0]:+5]``: forces at the bearing planes held over the step: the nonlinear-force residual
       F(x_b, i_f) − k_x·x_b − k_i·i_f of each channel with g0 > 0, plus the disturbance forces;
     * ``work[inputs[1] + 2n + d]``: the unbalance's force on mode n in direction d (x, y):
@@ -487,6 +535,8 @@ def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, channel, ton
     omega_a = amp[2]
     inductance = amp[3]
     delayed = amp[6] != 0.0
+    emf_on = amp[7] != 0.0
+    n = state.shape[0]
     flags = 0
     decay = math.exp(-omega_a * period)
     coil = (8, 9, 10, 11, 14)
@@ -510,11 +560,17 @@ def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, channel, ton
             first = delay[2, ch]
         if inductance > 0.0:
             i0 = state[coil[ch]]
+            emf = 0.0
+            if emf_on:
+                for j in range(n):
+                    emf += bearing_velocity[ch, j] * state[j]
+                emf *= channel[1, ch]
             if first > 0.0:
-                i_mid = _amplifier_step(i0, old, first, omega_a, inductance, amp[4], amp[5], delay[4, ch])
-                i_end = _amplifier_step(i_mid, c, delay[3, ch], omega_a, inductance, amp[4], amp[5], delay[5, ch])
+                i_mid = _amplifier_step(i0, old, first, omega_a, inductance, amp[4], amp[5], emf, delay[4, ch])
+                i_end = _amplifier_step(i_mid, c, delay[3, ch], omega_a, inductance, amp[4], amp[5], emf,
+                                        delay[5, ch])
             else:
-                i_end = _amplifier_step(i0, c, period, omega_a, inductance, amp[4], amp[5], decay)
+                i_end = _amplifier_step(i0, c, period, omega_a, inductance, amp[4], amp[5], emf, decay)
             c = (i_end - i0 * decay) / (1.0 - decay)
         elif first > 0.0:
             alpha = delay[1, ch]
@@ -525,7 +581,6 @@ def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, channel, ton
     force_input = inputs[0]
     if force_input < 0:
         return flags
-    n = state.shape[0]
     for ch in range(5):     # the bearing displacements first (independent sums side by side), parked in work
         if channel[2, ch] > 0.0:
             x = 0.0

@@ -316,7 +316,11 @@ class PlantSimulator:
                if amp is not None and amp.voltage_limited else (0.0, 0.0, 0.0))
         delayed = amp is not None and amp.delayed
         omega_a = 2.0 * math.pi * p.amplifier_bandwidth_hz
-        self._amp = np.array([p.current_limit_a, self.period_s, omega_a, *lrv, float(delayed)])
+        emf = amp is not None and amp.back_emf
+        self._amp = np.array([p.current_limit_a, self.period_s, omega_a, *lrv, float(delayed), float(emf)])
+        # ẋ_b = C_b·A·s: the bearing-plane rows pick positions only, whose derivatives A takes from the velocity
+        # states alone (C_b·B = 0), at any speed (the gyroscopic terms sit in the velocity rows)
+        self._bearing_velocity = np.ascontiguousarray(model.bearing_output @ model.continuous_matrices(0.0)[0])
         # command latency (imperfections docstring): per channel d, α, f·T, T − f·T and the decays over both parts
         self._delay = np.zeros((6, 5))
         lags = [0] * 5
@@ -573,9 +577,10 @@ class PlantSimulator:
             motion = self._motion
             motion[0], motion[1], motion[2] = angle_mid, omega_mid, alpha_mid
             command_flags = imperfection_kernel(
-                self.state, command, self._amp, self._delay, self._fifo, self._fifo_pos, self._channel, self._tones,
-                t_mid, self._broadband_forces(), self.model.bearing_output, self._force_current, self._unbalance_planes,
-                self._correction_shapes, motion, self._inputs, self._command_eff, self._work)
+                self.state, command, self._amp, self._delay, self._fifo, self._fifo_pos, self._bearing_velocity,
+                self._channel, self._tones, t_mid, self._broadband_forces(), self.model.bearing_output,
+                self._force_current, self._unbalance_planes, self._correction_shapes, motion, self._inputs,
+                self._command_eff, self._work)
             applied = self._command_eff
         flags = advance_kernel(self.state, ad0, bd0, ad1, bd1, blend, applied, p.current_limit_a,
                                self._gravity_q, self._unbalance_force, self._unbalance_moment,
@@ -684,9 +689,10 @@ class PlantSimulator:
                    self._filt_state, self._filt_scratch, self._noisy)
         drive = self.schedule_arrays() + (self._wander_params, self._wander, self._speed_wander is not None,
                                           self._jittered, float(self._jitter_decay), float(self._jitter_drive))
-        advance = (self._imperfect_advance, self._amp, self._delay, self._fifo, self._fifo_pos, self._channel,
-                   self._tones, self.imperfections.forces.broadband_rms_n != 0.0, self.model.bearing_output,
-                   self._force_current, self._unbalance_planes, self._correction_shapes, self._motion, self._inputs,
+        advance = (self._imperfect_advance, self._amp, self._delay, self._fifo, self._fifo_pos,
+                   self._bearing_velocity, self._channel, self._tones,
+                   self.imperfections.forces.broadband_rms_n != 0.0, self.model.bearing_output, self._force_current,
+                   self._unbalance_planes, self._correction_shapes, self._motion, self._inputs,
                    self._command_eff, self._work, float(p.current_limit_a), self._gravity_q, self._unbalance_force,
                    self._unbalance_moment, self._z_backup, float(p.backup_clearance_m),
                    float(p.axial_backup_clearance_m), float(self.period_s), self._free, int(self.contact_substeps),

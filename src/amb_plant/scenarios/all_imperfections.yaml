@@ -27,7 +27,7 @@ scenario:
       sensor: {noise_rms_m: [3.0e-7, 3.0e-7, 3.0e-7, 3.0e-7, 3.0e-7], pink_noise_rms_m: [2.0e-7, 2.0e-7, 2.0e-7, 2.0e-7, 2.0e-7],
                pink_band_hz: [5.0, 2000.0], lowpass_order: 2, lowpass_corner_hz: 4000.0}
       amplifier: {inductance_h: 5.0e-3, supply_voltage_v: 60.0, eddy_time_constant_s: 5.0e-5,
-                  command_delay_s: [1.0e-4, 1.3e-4, 1.0e-4, 1.3e-4, 8.0e-5]}
+                  command_delay_s: [1.0e-4, 1.3e-4, 1.0e-4, 1.3e-4, 8.0e-5], back_emf: true}
       bearing_force: {nonlinear: true, axial_nonlinear: true}
       speed: {ripple_fraction: 0.002, ripple_hz: 17.0, jitter_fraction_rms: 0.001, jitter_correlation_s: 0.05}
       forces: {frequencies_hz: [123.0], amplitudes_n: [1.0], phases_deg: [0.0], channels: [ya], broadband_rms_n: 0.2}

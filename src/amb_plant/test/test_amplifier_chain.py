@@ -188,3 +188,123 @@ def test_no_delay_is_the_default(still):
     one = imperfections_from_parameters(imp(**{'amplifier.command_delay_s': 1e-4}), still)
     np.testing.assert_array_equal(one.amplifier.command_delay_s, np.full(5, 1e-4))
     assert one.amplifier.delayed and not one.amplifier.voltage_limited
+
+
+# ------------------------------------------------------------------------------------------------------ back-EMF
+def coil_reference(i0, command, period, omega_a, inductance, resistance, supply, emf):
+    """L·di/dt = sat(L·ω_a·(c − i) + R·i) − R·i − e over one period, by a fine adaptive integration."""
+    def rate(_t, i):
+        demand = inductance * omega_a * (command - i[0]) + resistance * i[0]
+        return [(min(max(demand, -supply), supply) - resistance * i[0] - emf) / inductance]
+    return solve_ivp(rate, (0.0, period), [i0], method='DOP853', rtol=1e-13, atol=1e-15,
+                     max_step=period / 200).y[0, -1]
+
+
+@pytest.mark.parametrize('resistance', [1.0, 0.0])
+def test_coil_step_with_back_emf_is_the_exact_voltage_limited_loop(resistance):
+    """kernels.coil_step against the ODE, over currents, commands and EMFs that leave the loop linear, saturate it,
+    let it leave saturation, and (an EMF beyond what the bridge can drive) push it into saturation."""
+    from amb_plant.kernels import amplifier_step, coil_step
+    period, omega_a, inductance, supply = 1 / 12500, TWO_PI * 2000.0, 9.4e-3, 50.0
+    rng = np.random.default_rng(2)
+    cases = [(0.0, 0.1, 2.0), (0.0, 5.0, 0.0), (0.0, 5.0, 20.0), (0.0, 5.0, -20.0), (1.0, -4.0, 10.0),
+             (0.5, 0.5, 45.0), (0.5, 0.5, -60.0), (2.0, 2.0, 80.0), (-3.0, 6.0, -30.0)]
+    cases += [tuple(row) for row in np.column_stack([rng.uniform(-5, 5, 40), rng.uniform(-6, 6, 40),
+                                                     rng.uniform(-70, 70, 40)])]
+    for i0, c, emf in cases:
+        got = coil_step(i0, c, period, omega_a, inductance, resistance, supply, emf)
+        ref = coil_reference(i0, c, period, omega_a, inductance, resistance, supply, emf)
+        assert got == pytest.approx(ref, abs=1e-9), (i0, c, emf)
+        if emf == 0.0:
+            assert got == amplifier_step(i0, c, period, omega_a, inductance, resistance, supply)
+
+
+def test_bearing_velocity_is_the_velocity_states_at_the_bearing_planes():
+    """ẋ_b = C_b·A·s: the rigid velocities through the bearing transform, ż, and the modes' η̇ (thesis_rig has one
+    bending mode); C_b·B = 0, so nothing else enters."""
+    plant = PlantSimulator(load_profile('thesis_rig'), initial_state='centred')
+    model = plant.model
+    state = np.random.default_rng(4).standard_normal(model.n_states)
+    expected = model.bearing_output[:, 0:4] @ state[4:8]
+    expected[4] += model.bearing_output[4, 12] * state[13]
+    for mode in range(model.n_modes):
+        for direction in (0, 1):
+            eta = model.modal_position(mode, direction)
+            expected += model.bearing_output[:, eta] * state[eta + 2]
+    assert model.n_modes == 1
+    np.testing.assert_allclose(plant._bearing_velocity @ state, expected, rtol=1e-13, atol=1e-15)
+    for speed in (0.0, 1500.0):
+        assert np.all(model.bearing_output @ model.continuous_matrices(speed)[1] == 0.0)
+
+
+@pytest.fixture(scope='module')
+def floating():
+    """The fine-ADC, gravity-free compressor with the thesis magnet's k_i = 67 N/A but no negative stiffness to speak
+    of: a rotor that a tonal force shakes freely."""
+    return load_profile('thesis_compressor').replace(displacement_counts_per_m=1e12, current_counts_per_a=1e8,
+                                                     adc_bits=32, gravity_m_s2=0.0, current_stiffness_n_per_a=67.0,
+                                                     position_stiffness_n_per_m=1e-3)
+
+
+def test_back_emf_current_error_is_the_first_order_closed_form(floating):
+    """A 250 Hz force shakes the rotor (tens of µm, ~2 V of EMF); with zero command and the loop unsaturated the coil
+    current obeys i_{k+1} = e^{−ω_aT}·i_k − (1 − e^{−ω_aT})·k_i·ẋ_b(t_k)/(L·ω_a) exactly (the EMF held from t_k), and
+    its phasor is −(k_i/L)/(jω + ω_a) of ẋ_b's within what holding e over the step costs (the sampled closed form
+    −(1 − e^{−ω_aT})·k_i/(L·ω_a)/(e^{jωT} − e^{−ω_aT}): 0.06 % and 4.2° at 250 Hz)."""
+    period = floating.control_period_s
+    inductance, supply, f = 9.4e-3, 50.0, 250.0
+    params = imp(**{'amplifier.inductance_h': inductance, 'amplifier.supply_voltage_v': supply,
+                    'amplifier.back_emf': True, 'forces.frequencies_hz': [f], 'forces.amplitudes_n': [100.0],
+                    'forces.phases_deg': [90.0], 'forces.channels': ['xa']})
+    plant = PlantSimulator(floating, initial_state='centred', plant_parameters=params)
+    rotor = plant.model
+    n = 500                                                   # 10 periods
+    currents, velocity = [], []
+    for _ in range(n + 1):
+        s = plant.state
+        velocity.append(rotor.bearing_output[:4, 0:4] @ s[4:8])
+        currents.append(plant.measure().true_currents_a[:4])
+        plant.advance(np.zeros(5))
+    i, v = np.array(currents), np.array(velocity)
+    omega_a = TWO_PI * floating.amplifier_bandwidth_hz
+    decay = math.exp(-omega_a * period)
+    k_i = floating.current_stiffness_n_per_a
+    emf = k_i * v
+    assert 1.5 < np.max(np.abs(emf[:, 0])) < 4.0              # the order the issue quotes: ~2 V at 20 µm, 250 Hz
+    np.testing.assert_allclose(i[1:], decay * i[:-1] - (1 - decay) * emf[:-1] / (inductance * omega_a),
+                               rtol=1e-9, atol=1e-12)
+    # the continuous closed form, on the last 8 whole periods (the start-up transient has decayed with ω_a)
+    t = period * np.arange(n + 1)
+    tail = slice(100, n)
+    w = TWO_PI * f
+    basis = np.exp(-1j * w * t[tail])
+    closed = -(k_i / inductance) / (1j * w + omega_a)
+    held = -(1 - decay) * k_i / (inductance * omega_a) / (np.exp(1j * w * period) - decay)   # e held from t_k
+    for ch in (0, 1):
+        ratio = np.mean(i[tail, ch] * basis) / np.mean(v[tail, ch] * basis)
+        assert abs(ratio / held - 1) < 1e-3
+    # the hold costs 0.06 % of magnitude and 4.2° (between ωT/2 and ωT) at 250 Hz against the continuous loop
+    assert abs(abs(held) / abs(closed) - 1) < 1e-3
+    assert w * period / 2 < np.angle(closed / held) < w * period
+    # without the key the same shaking leaves the coil current at zero
+    quiet = PlantSimulator(floating, initial_state='centred',
+                           plant_parameters={k: v for k, v in params.items() if 'back_emf' not in k})
+    assert np.all(np.array([m.true_currents_a for m in run_measure(quiet, 50)]) == 0.0)
+
+
+def run_measure(plant, n):
+    out = []
+    for _ in range(n):
+        out.append(plant.measure())
+        plant.advance(np.zeros(5))
+    return out
+
+
+@pytest.mark.parametrize('params, message', [
+    ({'amplifier.back_emf': 'yes', 'amplifier.inductance_h': 5e-3, 'amplifier.supply_voltage_v': 50.0}, 'true or'),
+    ({'amplifier.back_emf': True}, 'inductance_h'),
+])
+def test_bad_back_emf_is_refused_by_name(params, message):
+    with pytest.raises(ProfileError, match=message) as err:
+        imperfections_from_parameters(imp(**params), load_profile('thesis_compressor'))
+    assert 'imperfections.amplifier.back_emf' in str(err.value)
