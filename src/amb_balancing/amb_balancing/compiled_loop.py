@@ -100,7 +100,8 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
     command) of the last step.
     """
     (state, sensor_output, runout_amp, runout_phase, runout_orders, displacement_scale, current_scale, adc_min,
-     adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch, noisy) = measure
+     adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch, noisy, current_shaped, current_noisy,
+     current_pole, current_state) = measure
     (times, angles, omegas, slopes, segment, wander_params, wander_state, wandering, jittered, jitter_decay,
      jitter_drive) = drive
     (imperfect, amp, amp_delay, fifo, fifo_pos, bearing_velocity, channel, tones, broadband_on, bearing_output,
@@ -177,7 +178,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
         clipped = pk.measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_orders, now[0], row,
                                     displacement_scale, current_scale, adc_min, adc_max, displacement, true,
                                     currents, true_currents, shaped, sensor, filt_a, filt_bcd, filt_state,
-                                    filt_scratch)
+                                    filt_scratch, current_shaped, current_noisy, current_pole, current_state)
         revolutions = math.floor(now[0] / TWO_PI)
         angle = now[0] - revolutions * TWO_PI
         speed_hz = now[1] / TWO_PI

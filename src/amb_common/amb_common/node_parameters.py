@@ -226,7 +226,8 @@ IMPERFECTION_KEYS = (
     'bearing_force.nonlinear', 'bearing_force.axial_nonlinear',
     'speed.ripple_fraction', 'speed.ripple_hz', 'speed.ripple_phase_deg', 'speed.jitter_fraction_rms',
     'speed.jitter_correlation_s', 'forces.frequencies_hz', 'forces.amplitudes_n', 'forces.phases_deg',
-    'forces.channels', 'forces.broadband_rms_n',
+    'forces.channels', 'forces.broadband_rms_n', 'current_sensor.shunt_ohm', 'current_sensor.gain',
+    'current_sensor.adc_range_v', 'current_sensor.noise_rms_a', 'current_sensor.lowpass_corner_hz',
 )
 MODAL_PLANES = ('bearing_a', 'bearing_b', 'sensor_a', 'sensor_b', 'correction_a', 'correction_b')
 MODAL_KEYS = ('frequencies_hz', 'damping_ratios', *MODAL_PLANES)

@@ -17,6 +17,11 @@ in the controllers reads them.  Parameters (flat ROS names; a list is per channe
     imperfections.amplifier.eddy_time_constant_s: 0   first-order lag of the force behind the coil current
     imperfections.amplifier.command_delay_s: [5]  controller computation + PWM-update delay τ (default 0)
     imperfections.amplifier.back_emf: false       motional EMF k_i·ẋ_b in the coil voltage (needs inductance_h)
+    imperfections.current_sensor.shunt_ohm        the current sensor chain (thesis §5.1, eq 5.2): shunt [Ω],
+    imperfections.current_sensor.gain             amplifier stage gain(s) (a number or a list, multiplied) and the
+    imperfections.current_sensor.adc_range_v      ADC's ±range [V]; together they must give current_counts_per_a
+    imperfections.current_sensor.noise_rms_a: [5] white noise of the current reading [A rms] (default 0)
+    imperfections.current_sensor.lowpass_corner_hz: 0   first-order low-pass of the current reading (0 = none)
     imperfections.bearing_force.nonlinear: false  radial force of the magnet pairs over the profile's air_gap_m
     imperfections.bearing_force.axial_nonlinear: false   the same for the axial bearing (axial_air_gap_m)
     imperfections.speed.ripple_fraction: 0        drive-speed ripple amplitude / scheduled speed
@@ -67,6 +72,13 @@ Closed forms (each tested in ``test/test_imperfections.py``):
   state at t_k and held over the step (ẋ_b = C_b·A·s, C_b the bearing-plane rows, exact at t_k), so the sampled
   current error is −(1 − e^{−ω_aT})·k_i/(L·ω_a)/(e^{jωT} − e^{−ω_aT})·ẋ_b: against the continuous form 0.06 %
   in magnitude and 4.2° of lag (between ωT/2 and ωT) at 250 Hz with ω_a = 2π·2 kHz, T = 80 µs.
+* Current sensor (thesis §5.1): the coil current through a shunt R_sh, amplifier stages G_1·G_2·…, into the
+  ADC of ±U_r on ``adc_bits``: counts per ampere R_sh·ΠG·(2^(bits−1) − 1)/U_r (eq 5.2: 31 mΩ·8.2·10·32767/10 V =
+  8329.4/A, 0.12 mA per count), which must be the profile's current_counts_per_a (the controllers and tools scale
+  the counts with it) within 1e-4 (the thesis prints five digits).  The reading is the coil current, through the
+  optional low-pass y_k = a·y_{k−1} + (1 − a)·x_k, a = e^{−2π·f_c·T} (matched pole, unit DC gain;
+  |H(e^{jωT})| = (1 − a)/|1 − a·e^{−jωT}|), plus white noise of the stated rms from its own seeded stream
+  (``default_rng([seed, 4])``), then quantised and clipped as before.
 * Bearing force of a differential pair (thesis eq 2.3 before linearisation):
   F = k·[(i0 + i)²/(g0 − x)² − (i0 − i)²/(g0 + x)²]; at the centre ∂F/∂x = 4k·i0²/g0³ = k_x and
   ∂F/∂i = 4k·i0/g0² = k_i, hence i0 = g0·k_x/k_i and k = k_i·g0²/(4·i0).
@@ -297,6 +309,43 @@ def equivalent_command(i0: float, i_end: float, period_s: float, omega_a: float)
     return (i_end - i0 * decay) / (1.0 - decay)
 
 
+# ------------------------------------------------------------------------------ current sensor
+@dataclass(frozen=True)
+class CurrentSensor:
+    """The current-measurement chain (module docstring): shunt, gains, ADC range; noise and low-pass."""
+
+    noise_rms_a: np.ndarray
+    lowpass_corner_hz: float
+    sample_rate_hz: float
+    shunt_ohm: float = 0.0             # 0: no chain declared (the profile's current_counts_per_a stands alone)
+    gains: tuple[float, ...] = ()
+    adc_range_v: float = 0.0
+
+    @property
+    def noisy(self) -> bool:
+        return bool(np.any(self.noise_rms_a > 0.0))
+
+    @property
+    def pole(self) -> float:
+        """a of the low-pass (0: none)."""
+        if self.lowpass_corner_hz == 0.0:
+            return 0.0
+        return math.exp(-TWO_PI * self.lowpass_corner_hz / self.sample_rate_hz)
+
+    def magnitude(self, freq_hz) -> np.ndarray:
+        """|H(e^{jωT})| of the low-pass."""
+        a = self.pole
+        return (1.0 - a) / np.abs(1.0 - a * np.exp(-1j * TWO_PI * np.asarray(freq_hz) / self.sample_rate_hz))
+
+
+def chain_counts_per_a(shunt_ohm: float, gains, adc_range_v: float, adc_bits: int) -> float:
+    """ADC counts per ampere of a shunt current sensor (thesis eq 5.2): R_sh·ΠG·(2^(bits−1) − 1)/U_r."""
+    return shunt_ohm * math.prod(gains) * (2 ** (adc_bits - 1) - 1) / adc_range_v
+
+
+CHAIN_TOLERANCE = 1e-4      # relative: the thesis prints counts per ampere to five digits (8329.4)
+
+
 # ------------------------------------------------------------------------------- bearing force
 @dataclass(frozen=True)
 class BearingForce:
@@ -369,6 +418,7 @@ class Imperfections:
     axial_force: BearingForce | None = None
     speed: SpeedWander = field(default_factory=SpeedWander)
     forces: DisturbanceForces = field(default_factory=DisturbanceForces)
+    current_sensor: CurrentSensor | None = None
 
     @property
     def eddy_time_constant_s(self) -> float:
@@ -494,4 +544,39 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
         channels.append(CHANNELS.index(c))
     broadband = _num(name('forces.broadband_rms_n'), get('forces.broadband_rms_n', 0.0), source, 0.0)
     forces = DisturbanceForces(freqs, amps, phases, tuple(channels), broadband)
-    return Imperfections(noise, sensor_filter, amplifier, radial_force, axial_force, speed, forces)
+    return Imperfections(noise, sensor_filter, amplifier, radial_force, axial_force, speed, forces,
+                         _current_sensor(get, name, profile, source))
+
+
+def _current_sensor(get, name, profile: RigProfile, source: str) -> CurrentSensor | None:
+    """The ``current_sensor.*`` keys (module docstring), or None when none is given."""
+    keys = ('shunt_ohm', 'gain', 'adc_range_v', 'noise_rms_a', 'lowpass_corner_hz')
+    if all(get(f'current_sensor.{key}') is None for key in keys):
+        return None
+    fs = profile.control_rate_hz
+    noise = _per_channel(name('current_sensor.noise_rms_a'), get('current_sensor.noise_rms_a'), source, 0.0)
+    corner = _num(name('current_sensor.lowpass_corner_hz'), get('current_sensor.lowpass_corner_hz', 0.0), source, 0.0)
+    if corner >= 0.5 * fs:
+        raise ProfileError(name('current_sensor.lowpass_corner_hz'), f'must be below Nyquist {0.5 * fs:g} Hz, got '
+                           f'{corner}', source)
+    chain = [get(f'current_sensor.{key}') for key in ('shunt_ohm', 'gain', 'adc_range_v')]
+    if all(value is None for value in chain):
+        return CurrentSensor(noise, corner, fs)
+    for key, value in zip(('shunt_ohm', 'gain', 'adc_range_v'), chain):
+        if value is None:
+            raise ProfileError(name(f'current_sensor.{key}'), 'is missing: the chain needs shunt_ohm, gain and '
+                               'adc_range_v together', source)
+    shunt = _num(name('current_sensor.shunt_ohm'), chain[0], source, 0.0, strict=True)
+    raw_gains = chain[1] if isinstance(chain[1], (list, tuple)) else [chain[1]]
+    if not raw_gains:
+        raise ProfileError(name('current_sensor.gain'), 'must be a number or a non-empty list', source)
+    gains = tuple(_num(name('current_sensor.gain'), g, source, 0.0, strict=True) for g in raw_gains)
+    adc_range = _num(name('current_sensor.adc_range_v'), chain[2], source, 0.0, strict=True)
+    counts = chain_counts_per_a(shunt, gains, adc_range, profile.adc_bits)
+    if abs(counts / profile.current_counts_per_a - 1.0) > CHAIN_TOLERANCE:
+        stages = ' x '.join(f'{g:g}' for g in gains)
+        raise ProfileError(name('current_sensor.shunt_ohm'),
+                           f'the chain gives {counts:.6g} counts/A ({shunt:g} ohm x {stages} x '
+                           f'{2 ** (profile.adc_bits - 1) - 1}/{adc_range:g} V) but current_counts_per_a is '
+                           f'{profile.current_counts_per_a:g}', source)
+    return CurrentSensor(noise, corner, fs, shunt, gains, adc_range)

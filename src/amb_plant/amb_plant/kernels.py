@@ -53,7 +53,8 @@ GUARD_OK, GUARD_NON_FINITE, GUARD_RADIAL, GUARD_AXIAL = 0, 1, 2, 3
 @_JIT
 def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order, angle, noise,
                    displacement_scale, current_scale, adc_min, adc_max, out_displacement, out_true,
-                   out_current, out_true_current, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch):
+                   out_current, out_true_current, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch,
+                   current_shaped, current_noisy, current_pole, current_state):
     """Fill the ADC readings for the current state (see simulator.measure).
 
     ``shaped`` False: the ideal sensor.  True: the sensor signal (displacement − runout) passes the
@@ -61,6 +62,10 @@ def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order,
     states ``filt_state[i]``; an empty filt_a means no filter), then the true gain ``sensor[0]`` and
     offset ``sensor[1]`` apply, then the noise adds.  ``filt_scratch`` (as long as the filter's order) is scratch
     space for the filter's new state (no allocation per call).
+
+    ``current_shaped`` True: the current reading passes the current sensor's low-pass (pole ``current_pole``, 0 =
+    none, states ``current_state``) and, with ``current_noisy``, gains the noise ``noise[5 + i]`` (the noise row
+    then has 10 entries: displacement, current) before it is quantised (amb_plant.imperfections.CurrentSensor).
 
     Returns a bitmask of the ADC channels at the end of their range: bits 0-4 displacement, 5-9 current.
     """
@@ -107,6 +112,12 @@ def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order,
     for i in range(5):
         current = state[CURRENT_INDICES[i]]
         out_true_current[i] = current
+        if current_shaped:
+            if current_pole != 0.0:
+                current = current_pole * current_state[i] + (1.0 - current_pole) * current
+                current_state[i] = current
+            if current_noisy:
+                current = current + noise[5 + i]
         raw = np.rint(current * current_scale)
         if raw >= adc_max or raw <= adc_min or raw != raw:
             clipped |= 1 << (5 + i)

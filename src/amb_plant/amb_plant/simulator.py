@@ -222,6 +222,7 @@ class PlantSimulator:
         self._noise_source = NoiseGenerator(imp.noise, self.rng, np.random.default_rng([seed, 1]))
         self._jitter_rng = np.random.default_rng([seed, 2])
         self._force_rng = np.random.default_rng([seed, 3])
+        self._current_rng = np.random.default_rng([seed, 4])
         self.step_index = 0
         self.period_s = profile.control_period_s
         self.state = np.zeros(self.model.n_states)
@@ -367,7 +368,14 @@ class PlantSimulator:
         self._jitter_pos = 0
         self._broadband_block = np.zeros((0, 5))
         self._broadband_pos = 0
-        self._noisy = bool(imp.noise.has_pink or np.any(imp.noise.white_rms_m))
+        sensor = imp.current_sensor
+        self._current_noisy = bool(sensor is not None and sensor.noisy)
+        self._current_pole = float(sensor.pole) if sensor is not None else 0.0
+        self._current_shaped = bool(self._current_noisy or self._current_pole != 0.0)
+        self._current_state = np.zeros(5)
+        self._current_noise_rms = (np.ascontiguousarray(sensor.noise_rms_a, dtype=float) if sensor is not None
+                                   else np.zeros(5))
+        self._noisy = bool(imp.noise.has_pink or np.any(imp.noise.white_rms_m) or self._current_noisy)
         if self._speed_wander is not None and self._speed_wander.jitter_fraction_rms > 0.0:
             w = self._speed_wander
             self._jitter_decay = math.exp(-self.period_s / w.jitter_correlation_s)
@@ -425,8 +433,13 @@ class PlantSimulator:
         return (self._runout_coeff @ np.exp(1j * self._runout_orders * angle_rad)).real
 
     def refill_noise(self) -> None:
-        """The next block of sensor noise rows (when the current one is used up)."""
-        self._noise = self._noise_source.block(self.NOISE_BLOCK)
+        """The next block of sensor noise rows (when the current one is used up): displacement (5) and, with a noisy
+        current sensor, current (5 more, from its own stream)."""
+        block = self._noise_source.block(self.NOISE_BLOCK)
+        if self._current_noisy:
+            current = self._current_rng.standard_normal((self.NOISE_BLOCK, 5)) * self._current_noise_rms
+            block = np.hstack([block, current])
+        self._noise = block
         self._noise_pos = 0
 
     def refill_broadband(self) -> None:
@@ -454,7 +467,8 @@ class PlantSimulator:
                                  self._runout_orders, angle, self._next_noise(), self._displacement_scale,
                                  self._current_scale, self._adc_min, self._adc_max, displacement, true, currents,
                                  true_currents, self._sensor_shaped, self._sensor, *self._filt, self._filt_state,
-                                 self._filt_scratch)
+                                 self._filt_scratch, self._current_shaped, self._current_noisy, self._current_pole,
+                                 self._current_state)
         if clipped != self._adc_clipped:
             self._record_adc_transitions(clipped, displacement, currents)
         revolutions = math.floor(angle / TWO_PI)
@@ -686,7 +700,8 @@ class PlantSimulator:
         measure = (self.state, self.model.sensor_output, self._runout_amp, self._runout_phase, self._runout_orders,
                    float(self._displacement_scale), float(self._current_scale), int(self._adc_min),
                    int(self._adc_max), self._sensor_shaped, self._sensor, self._filt[0], self._filt[1],
-                   self._filt_state, self._filt_scratch, self._noisy)
+                   self._filt_state, self._filt_scratch, self._noisy, self._current_shaped, self._current_noisy,
+                   self._current_pole, self._current_state)
         drive = self.schedule_arrays() + (self._wander_params, self._wander, self._speed_wander is not None,
                                           self._jittered, float(self._jitter_decay), float(self._jitter_drive))
         advance = (self._imperfect_advance, self._amp, self._delay, self._fifo, self._fifo_pos,

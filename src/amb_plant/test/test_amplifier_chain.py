@@ -308,3 +308,85 @@ def test_bad_back_emf_is_refused_by_name(params, message):
     with pytest.raises(ProfileError, match=message) as err:
         imperfections_from_parameters(imp(**params), load_profile('thesis_compressor'))
     assert 'imperfections.amplifier.back_emf' in str(err.value)
+
+
+# ------------------------------------------------------------------------------------------------ current sensor
+THESIS_CHAIN = {'current_sensor.shunt_ohm': 0.031, 'current_sensor.gain': [8.2, 10.0],
+                'current_sensor.adc_range_v': 10.0}
+
+
+def test_the_thesis_chain_gives_its_counts_per_ampere():
+    """31 mΩ × 8.2 × 10 × 32767/10 V = 8329.4 counts/A (eq 5.2), 0.12 mA per count: accepted on thesis_rig; a chain
+    that gives other counts is refused, naming both."""
+    from amb_plant.imperfections import chain_counts_per_a
+    profile = load_profile('thesis_rig')
+    counts = chain_counts_per_a(0.031, (8.2, 10.0), 10.0, 16)
+    assert counts == pytest.approx(8329.4, abs=0.05) and 1e3 / counts == pytest.approx(0.12, abs=0.001)
+    sensor = imperfections_from_parameters(imp(**THESIS_CHAIN), profile).current_sensor
+    assert sensor.gains == (8.2, 10.0) and sensor.shunt_ohm == 0.031 and not sensor.noisy and sensor.pole == 0.0
+    with pytest.raises(ProfileError, match='current_counts_per_a is 8329.4') as err:
+        imperfections_from_parameters(imp(**{**THESIS_CHAIN, 'current_sensor.gain': [8.0, 10.0]}), profile)
+    assert 'imperfections.current_sensor.shunt_ohm' in str(err.value) and '8126' in str(err.value)
+
+
+@pytest.mark.parametrize('params, key, message', [
+    ({'current_sensor.shunt_ohm': 0.031}, 'current_sensor.gain', 'missing'),
+    ({**THESIS_CHAIN, 'current_sensor.shunt_ohm': -0.031}, 'current_sensor.shunt_ohm', '> 0'),
+    ({**THESIS_CHAIN, 'current_sensor.gain': ['x', 10.0]}, 'current_sensor.gain', 'number'),
+    ({**THESIS_CHAIN, 'current_sensor.gain': []}, 'current_sensor.gain', 'non-empty'),
+    ({'current_sensor.noise_rms_a': -1e-3}, 'current_sensor.noise_rms_a', '>= 0'),
+    ({'current_sensor.noise_rms_a': [1e-3, 1e-3]}, 'current_sensor.noise_rms_a', 'list of 5'),
+    ({'current_sensor.lowpass_corner_hz': 7000.0}, 'current_sensor.lowpass_corner_hz', 'Nyquist'),
+])
+def test_bad_current_sensors_are_refused_by_name(params, key, message):
+    with pytest.raises(ProfileError, match=message) as err:
+        imperfections_from_parameters(imp(**params), load_profile('thesis_rig'))
+    assert f"'imperfections.{key}'" in str(err.value)
+
+
+def test_current_noise_has_its_rms_from_its_own_stream(still):
+    """A still rotor with zero current: the current readings are the stated white noise (rms per channel, mean 0,
+    uncorrelated from step to step), deterministic per seed, and the displacement noise stream is untouched."""
+    rms = [2.4e-3, 1e-3, 0.0, 5e-3, 2e-3]
+    base = imp(**{'sensor.noise_rms_m': 3e-7})
+    plants = [PlantSimulator(still, seed=9, initial_state='centred',
+                             plant_parameters={**base, **imp(**{'current_sensor.noise_rms_a': rms})}) for _ in range(2)]
+    plain = PlantSimulator(still, seed=9, initial_state='centred', plant_parameters=base)
+    runs = [run_measure(p, 20000) for p in (*plants, plain)]
+    currents = [np.array([m.currents_a for m in run]) for run in runs]
+    assert np.array_equal(currents[0], currents[1])
+    assert np.all(currents[2] == 0.0)
+    np.testing.assert_allclose(currents[0].std(axis=0)[[0, 1, 3, 4]], np.array(rms)[[0, 1, 3, 4]], rtol=0.02)
+    assert np.all(currents[0][:, 2] == 0.0)
+    assert np.all(np.abs(currents[0].mean(axis=0)) < 4 * np.array(rms) / math.sqrt(20000) + 1e-12)
+    lag1 = np.mean(currents[0][1:, 0] * currents[0][:-1, 0]) / np.var(currents[0][:, 0])
+    assert abs(lag1) < 0.03
+    displacement = [np.array([m.displacement_m for m in run]) for run in runs]
+    assert np.array_equal(displacement[0], displacement[2])     # the white displacement noise: the same draws
+    assert np.all(np.array([m.true_currents_a for m in runs[0]]) == 0.0)
+
+
+def test_current_lowpass_is_the_matched_pole_first_order(still):
+    """A 600 Hz sinusoidal coil current through the linear amplifier: the reading's phasor is H(e^{jωT}) of the true
+    current's, H = (1 − a)/(1 − a·e^{−jωT}), a = e^{−2π·f_c·T}."""
+    from amb_plant.imperfections import CurrentSensor
+    period, f, corner = still.control_period_s, 625.0, 1500.0
+    plant = PlantSimulator(still, initial_state='centred',
+                           plant_parameters=imp(**{'current_sensor.lowpass_corner_hz': corner}))
+    n = 2000                                                   # 100 periods of 625 Hz at 12.5 kHz
+    commands = np.zeros((n, 5))
+    commands[:, 1] = 0.5 * np.sin(TWO_PI * f * period * np.arange(n))
+    meas = []
+    for row in commands:
+        meas.append(plant.measure())
+        plant.advance(row)
+    read = np.array([m.currents_a[1] for m in meas])[1000:]
+    true = np.array([m.true_currents_a[1] for m in meas])[1000:]
+    basis = np.exp(-1j * TWO_PI * f * period * np.arange(1000, n))
+    got = np.mean(read * basis) / np.mean(true * basis)
+    a = math.exp(-TWO_PI * corner * period)
+    expected = (1 - a) / (1 - a * np.exp(-1j * TWO_PI * f * period))
+    assert abs(got / expected - 1) < 1e-6          # the ADC step of the fixture is 1e-8 A
+    sensor = CurrentSensor(np.zeros(5), corner, still.control_rate_hz)
+    assert sensor.magnitude(f) == pytest.approx(abs(expected), rel=1e-12)
+    assert abs(expected) < 0.95                    # the filter really acts at this frequency
