@@ -101,13 +101,13 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
     """
     (state, sensor_output, runout_amp, runout_phase, runout_orders, displacement_scale, current_scale, adc_min,
      adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch, noisy, current_shaped, current_noisy,
-     current_pole, current_state) = measure
+     current_pole, current_state, rippled, ripple) = measure
     (times, angles, omegas, slopes, segment, wander_params, wander_state, wandering, jittered, jitter_decay,
      jitter_drive) = drive
-    (imperfect, amp, amp_delay, fifo, fifo_pos, bearing_velocity, channel, tones, broadband_on, bearing_output,
-     force_current, unbalance_planes, correction_shapes, motion, inputs, command_eff, work, current_limit, gravity_q,
-     unbalance_force, unbalance_moment, backup_z, clearance, axial_clearance, period, free, n_sub, hertz, damping,
-     friction, depth, max_penetration, air_gap, axial_air_gap, grid_rad_s) = advance
+    (imperfect, amp, amp_delay, fifo, fifo_pos, bearing_velocity, amp_ripple, channel, tones, broadband_on,
+     bearing_output, force_current, unbalance_planes, correction_shapes, motion, inputs, command_eff, work,
+     current_limit, gravity_q, unbalance_force, unbalance_moment, backup_z, clearance, axial_clearance, period, free,
+     n_sub, hertz, damping, friction, depth, max_penetration, air_gap, axial_air_gap, grid_rad_s) = advance
     noise, jitter_block, broadband_block = blocks
     constant, grid = discs
     const_omega, cad, cbd, sub_omega, csad, csbd = constant
@@ -178,7 +178,8 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
         clipped = pk.measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_orders, now[0], row,
                                     displacement_scale, current_scale, adc_min, adc_max, displacement, true,
                                     currents, true_currents, shaped, sensor, filt_a, filt_bcd, filt_state,
-                                    filt_scratch, current_shaped, current_noisy, current_pole, current_state)
+                                    filt_scratch, current_shaped, current_noisy, current_pole, current_state, rippled,
+                                    ripple)
         revolutions = math.floor(now[0] / TWO_PI)
         angle = now[0] - revolutions * TWO_PI
         speed_hz = now[1] / TWO_PI
@@ -261,9 +262,9 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
             else:
                 force_row = zero_force
             command_flags = pk.imperfection_kernel(state, command, amp, amp_delay, fifo, fifo_pos, bearing_velocity,
-                                                   channel, tones, t_mid, force_row, bearing_output, force_current,
-                                                   unbalance_planes, correction_shapes, motion, inputs, command_eff,
-                                                   work)
+                                                   amp_ripple, channel, tones, t_mid, force_row, bearing_output,
+                                                   force_current, unbalance_planes, correction_shapes, motion, inputs,
+                                                   command_eff, work)
             applied = command_eff
         flags = pk.advance_kernel(state, ad0, bd0, ad1, bd1, blend, applied, current_limit, gravity_q,
                                   unbalance_force, unbalance_moment, angle_mid, omega_mid, alpha_mid, backup_z,

@@ -26,7 +26,7 @@ FORCES = {'imperfections.forces.frequencies_hz': [123.0], 'imperfections.forces.
           'imperfections.forces.phases_deg': [0.0], 'imperfections.forces.channels': ['ya'],
           'imperfections.forces.broadband_rms_n': 0.2}
 AMPLIFIER = {'imperfections.amplifier.command_delay_s': [1.3e-4, 8e-5, 2.2e-4, 0.0, 1e-4],
-             'imperfections.amplifier.back_emf': True,
+             'imperfections.amplifier.back_emf': True, 'imperfections.amplifier.hysteresis_band_a': 0.15,
              'imperfections.current_sensor.shunt_ohm': 0.031, 'imperfections.current_sensor.gain': [8.2, 10.0],
              'imperfections.current_sensor.adc_range_v': 10.0,
              'imperfections.current_sensor.noise_rms_a': [2.4e-3, 2.4e-3, 1e-3, 2.4e-3, 2e-3],
@@ -44,8 +44,8 @@ CASES = {
     'cross_feedback': {'cross_feedback': True},
     'zorc+cross_feedback': {'suppression.method': 'zorc', 'cross_feedback': True},
     # the amplifier's own dynamics on top of thesis_rig's voltage limit: a command latency, whole and fractional
-    # periods per channel (a FIFO of commands in the plant), the back-EMF of the moving rotor; the current sensor's
-    # chain, noise (its own stream, in the noise block) and low-pass
+    # periods per channel (a FIFO of commands in the plant), the back-EMF of the moving rotor, the hysteresis ripple;
+    # the current sensor's chain, noise (its own stream, in the noise block) and low-pass
     'zorc+amplifier': {'suppression.method': 'zorc', 'plant': AMPLIFIER},
 }
 

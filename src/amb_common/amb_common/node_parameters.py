@@ -222,7 +222,7 @@ TRUTH_PER_CHANNEL_KEYS = ('sensor_gain', 'sensor_offset_m')
 IMPERFECTION_KEYS = (
     'sensor.noise_rms_m', 'sensor.pink_noise_rms_m', 'sensor.pink_band_hz', 'sensor.lowpass_order',
     'sensor.lowpass_corner_hz', 'amplifier.inductance_h', 'amplifier.supply_voltage_v',
-    'amplifier.eddy_time_constant_s', 'amplifier.command_delay_s', 'amplifier.back_emf',
+    'amplifier.eddy_time_constant_s', 'amplifier.command_delay_s', 'amplifier.back_emf', 'amplifier.hysteresis_band_a',
     'bearing_force.nonlinear', 'bearing_force.axial_nonlinear',
     'speed.ripple_fraction', 'speed.ripple_hz', 'speed.ripple_phase_deg', 'speed.jitter_fraction_rms',
     'speed.jitter_correlation_s', 'forces.frequencies_hz', 'forces.amplitudes_n', 'forces.phases_deg',

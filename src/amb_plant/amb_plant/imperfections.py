@@ -17,6 +17,7 @@ in the controllers reads them.  Parameters (flat ROS names; a list is per channe
     imperfections.amplifier.eddy_time_constant_s: 0   first-order lag of the force behind the coil current
     imperfections.amplifier.command_delay_s: [5]  controller computation + PWM-update delay τ (default 0)
     imperfections.amplifier.back_emf: false       motional EMF k_i·ẋ_b in the coil voltage (needs inductance_h)
+    imperfections.amplifier.hysteresis_band_a: 0  hysteresis current controller's band h: its ripple (0 = off)
     imperfections.current_sensor.shunt_ohm        the current sensor chain (thesis §5.1, eq 5.2): shunt [Ω],
     imperfections.current_sensor.gain             amplifier stage gain(s) (a number or a list, multiplied) and the
     imperfections.current_sensor.adc_range_v      ADC's ±range [V]; together they must give current_counts_per_a
@@ -72,6 +73,19 @@ Closed forms (each tested in ``test/test_imperfections.py``):
   state at t_k and held over the step (ẋ_b = C_b·A·s, C_b the bearing-plane rows, exact at t_k), so the sampled
   current error is −(1 − e^{−ω_aT})·k_i/(L·ω_a)/(e^{jωT} − e^{−ω_aT})·ẋ_b: against the continuous form 0.06 %
   in magnitude and 4.2° of lag (between ωT/2 and ωT) at 250 Hz with ω_a = 2π·2 kHz, T = 80 µs.
+* Hysteresis ripple (thesis §5.1: full-bridge hysteresis amplifiers on the 50 V bus; re-derived here, the
+  classical result of hysteresis current control, e.g. Brod & Novotny, IEEE Trans. Ind. Appl. IA-21 (1985)): the
+  bridge applies ±V_s (bipolar) and switches when the coil current leaves ±h/2 around the averaged current the
+  loop above models.  The ripple r = i − ī obeys L·dr/dt = ±V_s − e_tot, e_tot = R·ī + e + L·dī/dt (what the
+  averaged current itself needs), so it rises at (V_s − e_tot)/L for h·L/(V_s − e_tot), falls at (V_s + e_tot)/L
+  for h·L/(V_s + e_tot): a triangle of peak h/2, rms h/(2√3), at f_sw = (V_s² − e_tot²)/(2·h·L·V_s) (17.7 kHz for
+  50 V, 9.4 mH, 0.15 A at e_tot = 0).  Per step e_tot is taken from the averaged current's step (mean current,
+  mean slope (i_end − i0)/T) and the EMF, and the triangle is advanced exactly over T (its phase modulo the
+  period, :func:`amb_plant.kernels.ripple_step`); while |e_tot| ≥ V_s the bridge sits on one rail and the ripple
+  holds.  It starts at 0, rising.  The ripple is ADDED to what the current sensor samples at t_k, before its
+  low-pass, noise and ADC, so it aliases into the measured current spectrum (at |f_sw − n·f_s|) as on the rig;
+  the force uses the averaged current: the ripple's force k_i·h/2 at f_sw moves the rotor by about
+  k_i·h/(2·m_b·(2π·f_sw)²) ≈ 0.2 nm (67 N/A, 0.15 A, m_b ~ 2 kg, 18 kHz), far below the 0.15 µm ADC step.
 * Current sensor (thesis §5.1): the coil current through a shunt R_sh, amplifier stages G_1·G_2·…, into the
   ADC of ±U_r on ``adc_bits``: counts per ampere R_sh·ΠG·(2^(bits−1) − 1)/U_r (eq 5.2: 31 mΩ·8.2·10·32767/10 V =
   8329.4/A, 0.12 mA per count), which must be the profile's current_counts_per_a (the controllers and tools scale
@@ -289,6 +303,7 @@ class Amplifier:
     eddy_time_constant_s: float
     command_delay_s: np.ndarray = field(default_factory=lambda: np.zeros(5))    # τ per channel xa, xb, ya, yb, z
     back_emf: bool = False
+    hysteresis_band_a: float = 0.0
 
     @property
     def voltage_limited(self) -> bool:
@@ -481,6 +496,13 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
     if back_emf and not inductance > 0.0:
         raise ProfileError(name('amplifier.back_emf'), 'needs imperfections.amplifier.inductance_h > 0 (the EMF '
                            'acts through the coil voltage)', source)
+    band = _num(name('amplifier.hysteresis_band_a'), get('amplifier.hysteresis_band_a', 0.0), source, 0.0)
+    if band > 0.0 and not inductance > 0.0:
+        raise ProfileError(name('amplifier.hysteresis_band_a'), 'needs imperfections.amplifier.inductance_h > 0 (the '
+                           'ripple slopes are (V_s -+ e)/L)', source)
+    if band > 0.5 * profile.current_limit_a:
+        raise ProfileError(name('amplifier.hysteresis_band_a'), f'{band} A is implausibly wide for a '
+                           f'{profile.current_limit_a:g} A amplifier', source)
     amplifier = None
     if inductance > 0.0 or eddy > 0.0 or np.any(delay > 0.0):
         supply = 0.0
@@ -492,7 +514,7 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
                 raise ProfileError(name('amplifier.supply_voltage_v'),
                                    f'{supply} V cannot hold the current limit ({r_i:g} V across R)', source)
         amplifier = Amplifier(profile.amplifier_bandwidth_hz, inductance, profile.coil_resistance_ohm, supply, eddy,
-                              delay, back_emf)
+                              delay, back_emf, band)
 
     # g0 is the profile's air gap (validated there to exceed the backup clearance), i0 = g0·k_x/k_i
     radial_force = axial_force = None

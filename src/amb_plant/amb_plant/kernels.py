@@ -54,7 +54,7 @@ GUARD_OK, GUARD_NON_FINITE, GUARD_RADIAL, GUARD_AXIAL = 0, 1, 2, 3
 def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order, angle, noise,
                    displacement_scale, current_scale, adc_min, adc_max, out_displacement, out_true,
                    out_current, out_true_current, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch,
-                   current_shaped, current_noisy, current_pole, current_state):
+                   current_shaped, current_noisy, current_pole, current_state, rippled, ripple):
     """Fill the ADC readings for the current state (see simulator.measure).
 
     ``shaped`` False: the ideal sensor.  True: the sensor signal (displacement − runout) passes the
@@ -66,6 +66,7 @@ def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order,
     ``current_shaped`` True: the current reading passes the current sensor's low-pass (pole ``current_pole``, 0 =
     none, states ``current_state``) and, with ``current_noisy``, gains the noise ``noise[5 + i]`` (the noise row
     then has 10 entries: displacement, current) before it is quantised (amb_plant.imperfections.CurrentSensor).
+    ``rippled``: the hysteresis ripple ``ripple[0, i]`` (:func:`ripple_step`) adds to the coil current first.
 
     Returns a bitmask of the ADC channels at the end of their range: bits 0-4 displacement, 5-9 current.
     """
@@ -112,6 +113,8 @@ def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order,
     for i in range(5):
         current = state[CURRENT_INDICES[i]]
         out_true_current[i] = current
+        if rippled:
+            current = current + ripple[0, i]
         if current_shaped:
             if current_pole != 0.0:
                 current = current_pole * current_state[i] + (1.0 - current_pole) * current
@@ -516,19 +519,43 @@ def _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply
 
 
 @_JIT
-def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, bearing_velocity, channel, tones, t_mid, broadband,
-                        bearing_output, force_current, unbalance_planes, correction_shapes, motion, inputs, out_command,
-                        work):
+def ripple_step(ripple, ch, band, rise, fall, dt):
+    """Advance channel ``ch``'s hysteresis ripple (``ripple[0]`` value, ``ripple[1]`` +1 rising / −1 falling)
+    exactly over ``dt``: a triangle between ∓band/2 rising at ``rise`` and falling at ``fall`` [A/s] (both > 0),
+    period band/rise + band/fall, advanced by its phase modulo the period (amb_plant.imperfections)."""
+    half = 0.5 * band
+    t_rise = band / rise
+    cycle = t_rise + band / fall
+    r = ripple[0, ch]
+    if ripple[1, ch] >= 0.0:
+        tau = (r + half) / rise
+    else:
+        tau = t_rise + (half - r) / fall
+    tau = (tau + dt) % cycle
+    if tau < t_rise:
+        ripple[0, ch] = -half + rise * tau
+        ripple[1, ch] = 1.0
+    else:
+        ripple[0, ch] = half - fall * (tau - t_rise)
+        ripple[1, ch] = -1.0
+
+
+@_JIT
+def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, bearing_velocity, ripple, channel, tones, t_mid,
+                        broadband, bearing_output, force_current, unbalance_planes, correction_shapes, motion, inputs,
+                        out_command, work):
     """The plant's imperfections for one step, before :func:`advance_kernel` (amb_plant.imperfections).
 
-    ``amp`` = [current_limit, T, ω_a, L, R, V_s, delayed (0/1), back-EMF (0/1)]; ``delay`` rows (per channel) of
+    ``amp`` = [current_limit, T, ω_a, L, R, V_s, delayed (0/1), back-EMF (0/1), hysteresis band h (0: none)];
+    ``delay`` rows (per channel) of
     the command latency τ = (d + f)·T: d, α (imperfections.command_delay_weights), f·T, T − f·T, e^{−ω_a·f·T},
     e^{−ω_a·(T − f·T)}; ``fifo`` (depth ≥ d + 2, 5) the last commands, the newest at row ``fifo_pos[0]``
     (advanced here when delayed); ``bearing_velocity`` (5, n) gives ẋ_b = C_b·A·s, the back-EMF k_i·ẋ_b of each
-    channel is held over the step; ``channel`` rows (per channel xa, xb, ya, yb, z):
-    k_x, k_i, air gap g0 (0: linear force), bias current i0, force constant k; ``tones`` rows
-    (frequency, amplitude, phase, channel) of the disturbance forces, ``broadband`` this step's random
-    forces; ``motion`` = [θ, Ω, Ω̇] at t_mid; ``inputs`` = [first bearing-plane force input, first modal
+    channel is held over the step; ``ripple`` (2, 5) the hysteresis ripple (:func:`ripple_step`), advanced over the
+    step from the averaged current's e_tot = R·ī + e + L·(i_end − i0)/T when h > 0; ``channel`` rows (per
+    channel xa, xb, ya, yb, z): k_x, k_i, air gap g0 (0: linear force), bias current i0, force constant k;
+    ``tones`` rows (frequency, amplitude, phase, channel) of the disturbance forces, ``broadband`` this step's
+    random forces; ``motion`` = [θ, Ω, Ω̇] at t_mid; ``inputs`` = [first bearing-plane force input, first modal
     input] (−1: the model has none).  Fills:
 
     * ``out_command``: the command clipped to ±current_limit; when delayed, the amplifier sees the command of
@@ -547,6 +574,7 @@ def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, bearing_velo
     inductance = amp[3]
     delayed = amp[6] != 0.0
     emf_on = amp[7] != 0.0
+    band = amp[8]
     n = state.shape[0]
     flags = 0
     decay = math.exp(-omega_a * period)
@@ -583,6 +611,11 @@ def imperfection_kernel(state, command, amp, delay, fifo, fifo_pos, bearing_velo
             else:
                 i_end = _amplifier_step(i0, c, period, omega_a, inductance, amp[4], amp[5], emf, decay)
             c = (i_end - i0 * decay) / (1.0 - decay)
+            if band > 0.0:
+                e_tot = amp[4] * 0.5 * (i0 + i_end) + emf + inductance * (i_end - i0) / period
+                if abs(e_tot) < amp[5]:     # else the bridge sits on one rail all step: the ripple holds
+                    ripple_step(ripple, ch, band, (amp[5] - e_tot) / inductance, (amp[5] + e_tot) / inductance,
+                                period)
         elif first > 0.0:
             alpha = delay[1, ch]
             c = alpha * old + (1.0 - alpha) * c

@@ -318,7 +318,12 @@ class PlantSimulator:
         delayed = amp is not None and amp.delayed
         omega_a = 2.0 * math.pi * p.amplifier_bandwidth_hz
         emf = amp is not None and amp.back_emf
-        self._amp = np.array([p.current_limit_a, self.period_s, omega_a, *lrv, float(delayed), float(emf)])
+        band = amp.hysteresis_band_a if amp is not None else 0.0
+        self._amp = np.array([p.current_limit_a, self.period_s, omega_a, *lrv, float(delayed), float(emf), band])
+        # the hysteresis ripple per channel: value [A], direction (+1 rising); 0, rising at the start (kernels)
+        self._rippled = band > 0.0
+        self._ripple = np.zeros((2, 5))
+        self._ripple[1] = 1.0
         # ẋ_b = C_b·A·s: the bearing-plane rows pick positions only, whose derivatives A takes from the velocity
         # states alone (C_b·B = 0), at any speed (the gyroscopic terms sit in the velocity rows)
         self._bearing_velocity = np.ascontiguousarray(model.bearing_output @ model.continuous_matrices(0.0)[0])
@@ -468,7 +473,7 @@ class PlantSimulator:
                                  self._current_scale, self._adc_min, self._adc_max, displacement, true, currents,
                                  true_currents, self._sensor_shaped, self._sensor, *self._filt, self._filt_state,
                                  self._filt_scratch, self._current_shaped, self._current_noisy, self._current_pole,
-                                 self._current_state)
+                                 self._current_state, self._rippled, self._ripple)
         if clipped != self._adc_clipped:
             self._record_adc_transitions(clipped, displacement, currents)
         revolutions = math.floor(angle / TWO_PI)
@@ -592,7 +597,7 @@ class PlantSimulator:
             motion[0], motion[1], motion[2] = angle_mid, omega_mid, alpha_mid
             command_flags = imperfection_kernel(
                 self.state, command, self._amp, self._delay, self._fifo, self._fifo_pos, self._bearing_velocity,
-                self._channel, self._tones, t_mid, self._broadband_forces(), self.model.bearing_output,
+                self._ripple, self._channel, self._tones, t_mid, self._broadband_forces(), self.model.bearing_output,
                 self._force_current, self._unbalance_planes, self._correction_shapes, motion, self._inputs,
                 self._command_eff, self._work)
             applied = self._command_eff
@@ -701,11 +706,11 @@ class PlantSimulator:
                    float(self._displacement_scale), float(self._current_scale), int(self._adc_min),
                    int(self._adc_max), self._sensor_shaped, self._sensor, self._filt[0], self._filt[1],
                    self._filt_state, self._filt_scratch, self._noisy, self._current_shaped, self._current_noisy,
-                   self._current_pole, self._current_state)
+                   self._current_pole, self._current_state, self._rippled, self._ripple)
         drive = self.schedule_arrays() + (self._wander_params, self._wander, self._speed_wander is not None,
                                           self._jittered, float(self._jitter_decay), float(self._jitter_drive))
         advance = (self._imperfect_advance, self._amp, self._delay, self._fifo, self._fifo_pos,
-                   self._bearing_velocity, self._channel, self._tones,
+                   self._bearing_velocity, self._ripple, self._channel, self._tones,
                    self.imperfections.forces.broadband_rms_n != 0.0, self.model.bearing_output, self._force_current,
                    self._unbalance_planes, self._correction_shapes, self._motion, self._inputs,
                    self._command_eff, self._work, float(p.current_limit_a), self._gravity_q, self._unbalance_force,

@@ -27,7 +27,8 @@ scenario:
       sensor: {noise_rms_m: [3.0e-7, 3.0e-7, 3.0e-7, 3.0e-7, 3.0e-7], pink_noise_rms_m: [2.0e-7, 2.0e-7, 2.0e-7, 2.0e-7, 2.0e-7],
                pink_band_hz: [5.0, 2000.0], lowpass_order: 2, lowpass_corner_hz: 4000.0}
       amplifier: {inductance_h: 5.0e-3, supply_voltage_v: 60.0, eddy_time_constant_s: 5.0e-5,
-                  command_delay_s: [1.0e-4, 1.3e-4, 1.0e-4, 1.3e-4, 8.0e-5], back_emf: true}
+                  command_delay_s: [1.0e-4, 1.3e-4, 1.0e-4, 1.3e-4, 8.0e-5], back_emf: true,
+                  hysteresis_band_a: 0.15}
       current_sensor: {shunt_ohm: 0.031, gain: [8.2, 10.0], adc_range_v: 10.0,
                        noise_rms_a: [2.4e-3, 2.4e-3, 2.4e-3, 2.4e-3, 2.4e-3], lowpass_corner_hz: 3000.0}
       bearing_force: {nonlinear: true, axial_nonlinear: true}

@@ -390,3 +390,90 @@ def test_current_lowpass_is_the_matched_pole_first_order(still):
     sensor = CurrentSensor(np.zeros(5), corner, still.control_rate_hz)
     assert sensor.magnitude(f) == pytest.approx(abs(expected), rel=1e-12)
     assert abs(expected) < 0.95                    # the filter really acts at this frequency
+
+
+# ---------------------------------------------------------------------------------------------- hysteresis ripple
+@pytest.mark.parametrize('e_tot', [0.0, 12.0, -30.0])
+def test_ripple_is_the_hysteresis_triangle_at_its_switching_frequency(e_tot):
+    """kernels.ripple_step sampled finely: a triangle between ±h/2 rising at (V_s − e)/L, falling at (V_s + e)/L, at
+    f_sw = (V_s² − e²)/(2·h·L·V_s); one long step lands where many short ones do (it is advanced exactly)."""
+    from amb_plant.kernels import ripple_step
+    supply, inductance, band = 50.0, 9.4e-3, 0.15
+    rise, fall = (supply - e_tot) / inductance, (supply + e_tot) / inductance
+    f_sw = (supply ** 2 - e_tot ** 2) / (2 * band * inductance * supply)
+    dt = 1e-8
+    n = int(round(2e-3 / dt))                     # 2 ms: 20-35 periods
+    ripple = np.array([[0.0], [1.0]])
+    values = np.empty(n)
+    for k in range(n):
+        ripple_step(ripple, 0, band, rise, fall, dt)
+        values[k] = ripple[0, 0]
+    assert values.max() == pytest.approx(band / 2, abs=rise * dt) and values.min() == pytest.approx(-band / 2,
+                                                                                                     abs=fall * dt)
+    slopes = np.diff(values) / dt
+    rising = np.abs(slopes / rise - 1) < 1e-6
+    falling = np.abs(slopes / fall + 1) < 1e-6
+    tops = np.flatnonzero((slopes[:-1] > 0) & (slopes[1:] < 0))          # one per period
+    measured = (len(tops) - 1) / ((tops[-1] - tops[0]) * dt)
+    assert measured == pytest.approx(f_sw, rel=1e-4)
+    # every fine step but the ones with a turn in them rises at (V_s − e)/L or falls at (V_s + e)/L
+    assert np.sum(~(rising | falling)) <= 2 * (len(tops) + 1)
+    whole = slice(tops[0] + 1, tops[-1] + 1)      # whole periods: the time rising over the time falling
+    assert np.sum(rising[whole]) / np.sum(falling[whole]) == pytest.approx(fall / rise, rel=1e-3)
+    # exact over a long interval: one step of the whole time is the fine stepping's end point
+    once = np.array([[0.0], [1.0]])
+    ripple_step(once, 0, band, rise, fall, n * dt)
+    assert once[0, 0] == pytest.approx(values[-1], abs=1e-9) and once[1, 0] == ripple[1, 0]
+
+
+def test_the_sampled_ripple_has_the_triangles_rms_and_aliases_into_the_reading(still):
+    """Zero command (e_tot = 0), h = 0.15 A on a 50 V, 9.4 mH coil: the current samples are the ripple, rms h/(2√3),
+    and their spectrum peaks where f_sw = V_s/(2hL) = 17.7 kHz folds into 0 … f_s/2 (|f_sw − f_s| = 5.2 kHz)."""
+    supply, inductance, band = 50.0, 9.4e-3, 0.15
+    params = imp(**{'amplifier.inductance_h': inductance, 'amplifier.supply_voltage_v': supply,
+                    'amplifier.hysteresis_band_a': band})
+    plant = PlantSimulator(still, initial_state='centred', plant_parameters=params)
+    n = 2 ** 15
+    meas = run_measure(plant, n)
+    read = np.array([m.currents_a[0] for m in meas])
+    assert np.all(np.array([m.true_currents_a for m in meas]) == 0.0)       # the averaged current: untouched
+    assert np.sqrt(np.mean(read ** 2)) == pytest.approx(band / (2 * math.sqrt(3)), rel=0.01)
+    assert np.max(np.abs(read)) <= band / 2 + 1e-8
+    f_s = still.control_rate_hz
+    f_sw = supply / (2 * band * inductance)
+    alias = abs(f_sw - round(f_sw / f_s) * f_s)
+    spectrum = np.abs(np.fft.rfft(read * np.hanning(n)))
+    freqs = np.fft.rfftfreq(n, 1 / f_s)
+    assert freqs[np.argmax(spectrum)] == pytest.approx(alias, abs=2 * f_s / n)
+
+
+def test_the_ripple_is_in_the_reading_only(still):
+    """Random commands through the voltage-limited loop with and without the band: every state (rotor, coil
+    currents) is bit for bit the same, so no ripple reaches the force; the readings differ by less than h/2."""
+    base = imp(**{'amplifier.inductance_h': 9.4e-3, 'amplifier.supply_voltage_v': 50.0})
+    commands = held_commands(np.random.default_rng(8), 400, -3.0, 3.0, hold=(5, 40))
+    runs = []
+    for extra in ({}, imp(**{'amplifier.hysteresis_band_a': 0.2})):
+        plant = PlantSimulator(still, initial_state='centred', plant_parameters={**base, **extra})
+        states, readings = [], []
+        for row in commands:
+            readings.append(plant.measure().currents_a)
+            states.append(plant.state.copy())
+            plant.advance(row)
+        runs.append((np.array(states), np.array(readings)))
+    assert np.array_equal(runs[0][0], runs[1][0])
+    difference = runs[1][1] - runs[0][1]
+    assert np.max(np.abs(difference)) <= 0.1 + 1e-7 and np.std(difference) > 0.03
+
+
+@pytest.mark.parametrize('params, message', [
+    ({'amplifier.hysteresis_band_a': 0.1}, 'inductance_h'),
+    ({'amplifier.hysteresis_band_a': -0.1, 'amplifier.inductance_h': 5e-3, 'amplifier.supply_voltage_v': 50.0},
+     '>= 0'),
+    ({'amplifier.hysteresis_band_a': 4.0, 'amplifier.inductance_h': 5e-3, 'amplifier.supply_voltage_v': 50.0},
+     'implausibly'),
+])
+def test_bad_hysteresis_bands_are_refused_by_name(params, message):
+    with pytest.raises(ProfileError, match=message) as err:
+        imperfections_from_parameters(imp(**params), load_profile('thesis_compressor'))
+    assert "'imperfections.amplifier.hysteresis_band_a'" in str(err.value)

@@ -101,7 +101,7 @@ def test_nonlinear_residual_kernel_gives_the_full_force(ideal):
     plant.state[8] = 1.5           # i_xa
     out = np.zeros(5)
     imperfection_kernel(plant.state, np.zeros(5), plant._amp, plant._delay, plant._fifo, plant._fifo_pos,
-                        plant._bearing_velocity,
+                        plant._bearing_velocity, plant._ripple,
                         plant._channel, plant._tones, 0.0, np.zeros(5),
                         plant.model.bearing_output, plant._force_current, plant._unbalance_planes,
                         plant._correction_shapes, np.zeros(3), plant._inputs, out, plant._work)
