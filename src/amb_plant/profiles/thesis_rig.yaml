@@ -96,6 +96,26 @@
         inductance_h: 9.4e-3
         # ASSUMED: 0.1 ms lag of the force behind the coil current (eddy currents in a laminated stator).
         eddy_time_constant_s: 1.0e-4
+        # Controller computation + PWM-update latency: left 0 here, to be fitted by the calibration (issue 23).
+        command_delay_s: 0.0
+        # The moving rotor's motional EMF k_i x_b' in the coils (physics, nothing to choose: k_i is the plant's true
+        # current stiffness); about 2 V at 20 um and 250 Hz with k_i = 67 N/A (amb_plant.imperfections).
+        back_emf: true
+        # ASSUMED 0.15 A band: the thesis names hysteresis control of the full bridges (§5.1) but not its band. With
+        # the 50 V bus and 9.4 mH it switches at f_sw = V_s/(2 h L) = 17.7 kHz unloaded, the 10-20 kHz usual for
+        # such bridges, with 0.15 A peak-to-peak of ripple (4 % of the current ADC's 3.9 A range).
+        hysteresis_band_a: 0.15
+      current_sensor:
+        # §5.1, eq 5.2: 31 mOhm shunt, isolation amplifier x 8.2, op-amp x 10, 16-bit ADC on +-10 V: 8329.4 counts/A,
+        # 0.12 mA per count (checked against current_counts_per_a above).
+        shunt_ohm: 0.031
+        gain: [8.2, 10.0]
+        adc_range_v: 10.0
+        # ASSUMED 2.4 mA rms: the same 6 mV rms of PWM pick-up at the ADC input as the displacement channel's
+        # assumption above, over the chain's 2.54 V/A (31 mOhm x 82); the thesis gives no current noise.
+        noise_rms_a: [2.4e-3, 2.4e-3, 2.4e-3, 2.4e-3, 2.4e-3]
+        # ASSUMED none: the thesis names no filter in the current path.
+        lowpass_corner_hz: 0.0
       bearing_force:
         nonlinear: true                     # F = k[(i0+i)^2/(g0-x)^2 - (i0-i)^2/(g0+x)^2] over air_gap_m
         axial_nonlinear: true
