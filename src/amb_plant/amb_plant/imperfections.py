@@ -16,6 +16,13 @@ in the controllers reads them.  Parameters (flat ROS names; a list is per channe
     imperfections.amplifier.supply_voltage_v      DC-link voltage V_s (slew limit (V_s - R|i|)/L)
     imperfections.amplifier.eddy_time_constant_s: 0   first-order lag of the force behind the coil current
     imperfections.amplifier.command_delay_s: [5]  controller computation + PWM-update delay τ (default 0)
+    imperfections.amplifier.back_emf: false       motional EMF k_i·ẋ_b in the coil voltage (needs inductance_h)
+    imperfections.amplifier.hysteresis_band_a: 0  hysteresis current controller's band h: its ripple (0 = off)
+    imperfections.current_sensor.shunt_ohm        the current sensor chain (thesis §5.1, eq 5.2): shunt [Ω],
+    imperfections.current_sensor.gain             amplifier stage gain(s) (a number or a list, multiplied) and the
+    imperfections.current_sensor.adc_range_v      ADC's ±range [V]; together they must give current_counts_per_a
+    imperfections.current_sensor.noise_rms_a: [5] white noise of the current reading [A rms] (default 0)
+    imperfections.current_sensor.lowpass_corner_hz: 0   first-order low-pass of the current reading (0 = none)
     imperfections.bearing_force.nonlinear: false  radial force of the magnet pairs over the profile's air_gap_m
     imperfections.bearing_force.axial_nonlinear: false   the same for the axial bearing (axial_air_gap_m)
     imperfections.speed.ripple_fraction: 0        drive-speed ripple amplitude / scheduled speed
@@ -56,6 +63,36 @@ Closed forms (each tested in ``test/test_imperfections.py``):
   (:func:`command_delay_weights`): i_end = c_new + (c_old + (i0 − c_old)·e^{−ω_a f T} − c_new)·e^{−ω_a(1−f)T}
   equals c_eff + (i0 − c_eff)·e^{−ω_a T}.  At the sample instants the delayed response is the undelayed one
   shifted by τ exactly.
+* Back-EMF (``amplifier.back_emf``): the rotor moving at ẋ_b in a channel's bearing plane induces
+  e = k_i·ẋ_b in that channel's coil (k_i the plant's true current stiffness).  Sign from energy: the k_i·i part
+  of the bearing force does mechanical work k_i·i·ẋ_b on the rotor per unit time, which the coil must supply as
+  electrical power e·i, so e opposes the drive: L·di/dt = sat(u) − R·i − e, with u = L·ω_a·(i_cmd − i) + R·i
+  as above (the loop has no EMF feed-forward).  Unsaturated, di/dt = ω_a·(i_cmd − e/(L·ω_a) − i): the current
+  error to a sinusoidal ẋ_b is −(k_i/L)/(jω + ω_a)·ẋ_b; saturated the current relaxes to (±V_s − e)/R, so the
+  coil voltage left for the current, ±V_s − e, is smaller and the limit is reached earlier.  e is taken from the
+  state at t_k and held over the step (ẋ_b = C_b·A·s, C_b the bearing-plane rows, exact at t_k), so the sampled
+  current error is −(1 − e^{−ω_aT})·k_i/(L·ω_a)/(e^{jωT} − e^{−ω_aT})·ẋ_b: against the continuous form 0.06 %
+  in magnitude and 4.2° of lag (between ωT/2 and ωT) at 250 Hz with ω_a = 2π·2 kHz, T = 80 µs.
+* Hysteresis ripple (thesis §5.1: full-bridge hysteresis amplifiers on the 50 V bus; re-derived here, the
+  classical result of hysteresis current control, e.g. Brod & Novotny, IEEE Trans. Ind. Appl. IA-21 (1985)): the
+  bridge applies ±V_s (bipolar) and switches when the coil current leaves ±h/2 around the averaged current the
+  loop above models.  The ripple r = i − ī obeys L·dr/dt = ±V_s − e_tot, e_tot = R·ī + e + L·dī/dt (what the
+  averaged current itself needs), so it rises at (V_s − e_tot)/L for h·L/(V_s − e_tot), falls at (V_s + e_tot)/L
+  for h·L/(V_s + e_tot): a triangle of peak h/2, rms h/(2√3), at f_sw = (V_s² − e_tot²)/(2·h·L·V_s) (17.7 kHz for
+  50 V, 9.4 mH, 0.15 A at e_tot = 0).  Per step e_tot is taken from the averaged current's step (mean current,
+  mean slope (i_end − i0)/T) and the EMF, and the triangle is advanced exactly over T (its phase modulo the
+  period, :func:`amb_plant.kernels.ripple_step`); while |e_tot| ≥ V_s the bridge sits on one rail and the ripple
+  holds.  It starts at 0, rising.  The ripple is ADDED to what the current sensor samples at t_k, before its
+  low-pass, noise and ADC, so it aliases into the measured current spectrum (at |f_sw − n·f_s|) as on the rig;
+  the force uses the averaged current: the ripple's force k_i·h/2 at f_sw moves the rotor by about
+  k_i·h/(2·m_b·(2π·f_sw)²) ≈ 0.2 nm (67 N/A, 0.15 A, m_b ~ 2 kg, 18 kHz), far below the 0.15 µm ADC step.
+* Current sensor (thesis §5.1): the coil current through a shunt R_sh, amplifier stages G_1·G_2·…, into the
+  ADC of ±U_r on ``adc_bits``: counts per ampere R_sh·ΠG·(2^(bits−1) − 1)/U_r (eq 5.2: 31 mΩ·8.2·10·32767/10 V =
+  8329.4/A, 0.12 mA per count), which must be the profile's current_counts_per_a (the controllers and tools scale
+  the counts with it) within 1e-4 (the thesis prints five digits).  The reading is the coil current, through the
+  optional low-pass y_k = a·y_{k−1} + (1 − a)·x_k, a = e^{−2π·f_c·T} (matched pole, unit DC gain;
+  |H(e^{jωT})| = (1 − a)/|1 − a·e^{−jωT}|), plus white noise of the stated rms from its own seeded stream
+  (``default_rng([seed, 4])``), then quantised and clipped as before.
 * Bearing force of a differential pair (thesis eq 2.3 before linearisation):
   F = k·[(i0 + i)²/(g0 − x)² − (i0 − i)²/(g0 + x)²]; at the centre ∂F/∂x = 4k·i0²/g0³ = k_x and
   ∂F/∂i = 4k·i0/g0² = k_i, hence i0 = g0·k_x/k_i and k = k_i·g0²/(4·i0).
@@ -265,6 +302,8 @@ class Amplifier:
     supply_voltage_v: float
     eddy_time_constant_s: float
     command_delay_s: np.ndarray = field(default_factory=lambda: np.zeros(5))    # τ per channel xa, xb, ya, yb, z
+    back_emf: bool = False
+    hysteresis_band_a: float = 0.0
 
     @property
     def voltage_limited(self) -> bool:
@@ -283,6 +322,43 @@ def equivalent_command(i0: float, i_end: float, period_s: float, omega_a: float)
     """The command that makes the linear first-order amplifier end the step at ``i_end``."""
     decay = math.exp(-omega_a * period_s)
     return (i_end - i0 * decay) / (1.0 - decay)
+
+
+# ------------------------------------------------------------------------------ current sensor
+@dataclass(frozen=True)
+class CurrentSensor:
+    """The current-measurement chain (module docstring): shunt, gains, ADC range; noise and low-pass."""
+
+    noise_rms_a: np.ndarray
+    lowpass_corner_hz: float
+    sample_rate_hz: float
+    shunt_ohm: float = 0.0             # 0: no chain declared (the profile's current_counts_per_a stands alone)
+    gains: tuple[float, ...] = ()
+    adc_range_v: float = 0.0
+
+    @property
+    def noisy(self) -> bool:
+        return bool(np.any(self.noise_rms_a > 0.0))
+
+    @property
+    def pole(self) -> float:
+        """a of the low-pass (0: none)."""
+        if self.lowpass_corner_hz == 0.0:
+            return 0.0
+        return math.exp(-TWO_PI * self.lowpass_corner_hz / self.sample_rate_hz)
+
+    def magnitude(self, freq_hz) -> np.ndarray:
+        """|H(e^{jωT})| of the low-pass."""
+        a = self.pole
+        return (1.0 - a) / np.abs(1.0 - a * np.exp(-1j * TWO_PI * np.asarray(freq_hz) / self.sample_rate_hz))
+
+
+def chain_counts_per_a(shunt_ohm: float, gains, adc_range_v: float, adc_bits: int) -> float:
+    """ADC counts per ampere of a shunt current sensor (thesis eq 5.2): R_sh·ΠG·(2^(bits−1) − 1)/U_r."""
+    return shunt_ohm * math.prod(gains) * (2 ** (adc_bits - 1) - 1) / adc_range_v
+
+
+CHAIN_TOLERANCE = 1e-4      # relative: the thesis prints counts per ampere to five digits (8329.4)
 
 
 # ------------------------------------------------------------------------------- bearing force
@@ -370,6 +446,7 @@ class Imperfections:
     axial_force: BearingForce | None = None
     speed: SpeedWander = field(default_factory=SpeedWander)
     forces: DisturbanceForces = field(default_factory=DisturbanceForces)
+    current_sensor: CurrentSensor | None = None
 
     @property
     def eddy_time_constant_s(self) -> float:
@@ -426,6 +503,19 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
     if np.any(delay > MAX_COMMAND_DELAY_S):
         raise ProfileError(name('amplifier.command_delay_s'), f'must be at most {MAX_COMMAND_DELAY_S:g} s, got '
                            f'{get("amplifier.command_delay_s")!r}', source)
+    back_emf = get('amplifier.back_emf', False)
+    if not isinstance(back_emf, bool):
+        raise ProfileError(name('amplifier.back_emf'), f'must be true or false, got {back_emf!r}', source)
+    if back_emf and not inductance > 0.0:
+        raise ProfileError(name('amplifier.back_emf'), 'needs imperfections.amplifier.inductance_h > 0 (the EMF '
+                           'acts through the coil voltage)', source)
+    band = _num(name('amplifier.hysteresis_band_a'), get('amplifier.hysteresis_band_a', 0.0), source, 0.0)
+    if band > 0.0 and not inductance > 0.0:
+        raise ProfileError(name('amplifier.hysteresis_band_a'), 'needs imperfections.amplifier.inductance_h > 0 (the '
+                           'ripple slopes are (V_s -+ e)/L)', source)
+    if band > 0.5 * profile.current_limit_a:
+        raise ProfileError(name('amplifier.hysteresis_band_a'), f'{band} A is implausibly wide for a '
+                           f'{profile.current_limit_a:g} A amplifier', source)
     amplifier = None
     if inductance > 0.0 or eddy > 0.0 or np.any(delay > 0.0):
         supply = 0.0
@@ -437,7 +527,7 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
                 raise ProfileError(name('amplifier.supply_voltage_v'),
                                    f'{supply} V cannot hold the current limit ({r_i:g} V across R)', source)
         amplifier = Amplifier(profile.amplifier_bandwidth_hz, inductance, profile.coil_resistance_ohm, supply, eddy,
-                              delay)
+                              delay, back_emf, band)
 
     # g0 is the profile's air gap (validated there to exceed the backup clearance), i0 = g0·k_x/k_i
     radial_force = axial_force = None
@@ -489,4 +579,39 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
         channels.append(CHANNELS.index(c))
     broadband = _num(name('forces.broadband_rms_n'), get('forces.broadband_rms_n', 0.0), source, 0.0)
     forces = DisturbanceForces(freqs, amps, phases, tuple(channels), broadband)
-    return Imperfections(noise, sensor_filter, amplifier, radial_force, axial_force, speed, forces)
+    return Imperfections(noise, sensor_filter, amplifier, radial_force, axial_force, speed, forces,
+                         _current_sensor(get, name, profile, source))
+
+
+def _current_sensor(get, name, profile: RigProfile, source: str) -> CurrentSensor | None:
+    """The ``current_sensor.*`` keys (module docstring), or None when none is given."""
+    keys = ('shunt_ohm', 'gain', 'adc_range_v', 'noise_rms_a', 'lowpass_corner_hz')
+    if all(get(f'current_sensor.{key}') is None for key in keys):
+        return None
+    fs = profile.control_rate_hz
+    noise = _per_channel(name('current_sensor.noise_rms_a'), get('current_sensor.noise_rms_a'), source, 0.0)
+    corner = _num(name('current_sensor.lowpass_corner_hz'), get('current_sensor.lowpass_corner_hz', 0.0), source, 0.0)
+    if corner >= 0.5 * fs:
+        raise ProfileError(name('current_sensor.lowpass_corner_hz'), f'must be below Nyquist {0.5 * fs:g} Hz, got '
+                           f'{corner}', source)
+    chain = [get(f'current_sensor.{key}') for key in ('shunt_ohm', 'gain', 'adc_range_v')]
+    if all(value is None for value in chain):
+        return CurrentSensor(noise, corner, fs)
+    for key, value in zip(('shunt_ohm', 'gain', 'adc_range_v'), chain):
+        if value is None:
+            raise ProfileError(name(f'current_sensor.{key}'), 'is missing: the chain needs shunt_ohm, gain and '
+                               'adc_range_v together', source)
+    shunt = _num(name('current_sensor.shunt_ohm'), chain[0], source, 0.0, strict=True)
+    raw_gains = chain[1] if isinstance(chain[1], (list, tuple)) else [chain[1]]
+    if not raw_gains:
+        raise ProfileError(name('current_sensor.gain'), 'must be a number or a non-empty list', source)
+    gains = tuple(_num(name('current_sensor.gain'), g, source, 0.0, strict=True) for g in raw_gains)
+    adc_range = _num(name('current_sensor.adc_range_v'), chain[2], source, 0.0, strict=True)
+    counts = chain_counts_per_a(shunt, gains, adc_range, profile.adc_bits)
+    if abs(counts / profile.current_counts_per_a - 1.0) > CHAIN_TOLERANCE:
+        stages = ' x '.join(f'{g:g}' for g in gains)
+        raise ProfileError(name('current_sensor.shunt_ohm'),
+                           f'the chain gives {counts:.6g} counts/A ({shunt:g} ohm x {stages} x '
+                           f'{2 ** (profile.adc_bits - 1) - 1}/{adc_range:g} V) but current_counts_per_a is '
+                           f'{profile.current_counts_per_a:g}', source)
+    return CurrentSensor(noise, corner, fs, shunt, gains, adc_range)

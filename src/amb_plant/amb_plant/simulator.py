@@ -222,6 +222,7 @@ class PlantSimulator:
         self._noise_source = NoiseGenerator(imp.noise, self.rng, np.random.default_rng([seed, 1]))
         self._jitter_rng = np.random.default_rng([seed, 2])
         self._force_rng = np.random.default_rng([seed, 3])
+        self._current_rng = np.random.default_rng([seed, 4])
         self.step_index = 0
         self.period_s = profile.control_period_s
         self.state = np.zeros(self.model.n_states)
@@ -316,7 +317,16 @@ class PlantSimulator:
                if amp is not None and amp.voltage_limited else (0.0, 0.0, 0.0))
         delayed = amp is not None and amp.delayed
         omega_a = 2.0 * math.pi * p.amplifier_bandwidth_hz
-        self._amp = np.array([p.current_limit_a, self.period_s, omega_a, *lrv, float(delayed)])
+        emf = amp is not None and amp.back_emf
+        band = amp.hysteresis_band_a if amp is not None else 0.0
+        self._amp = np.array([p.current_limit_a, self.period_s, omega_a, *lrv, float(delayed), float(emf), band])
+        # the hysteresis ripple per channel: value [A], direction (+1 rising); 0, rising at the start (kernels)
+        self._rippled = band > 0.0
+        self._ripple = np.zeros((2, 5))
+        self._ripple[1] = 1.0
+        # ẋ_b = C_b·A·s: the bearing-plane rows pick positions only, whose derivatives A takes from the velocity
+        # states alone (C_b·B = 0), at any speed (the gyroscopic terms sit in the velocity rows)
+        self._bearing_velocity = np.ascontiguousarray(model.bearing_output @ model.continuous_matrices(0.0)[0])
         # command latency (imperfections docstring): per channel d, α, f·T, T − f·T and the decays over both parts
         self._delay = np.zeros((6, 5))
         lags = [0] * 5
@@ -362,7 +372,14 @@ class PlantSimulator:
         self._jitter_pos = 0
         self._broadband_block = np.zeros((0, 5))
         self._broadband_pos = 0
-        self._noisy = bool(imp.noise.has_pink or np.any(imp.noise.white_rms_m))
+        sensor = imp.current_sensor
+        self._current_noisy = bool(sensor is not None and sensor.noisy)
+        self._current_pole = float(sensor.pole) if sensor is not None else 0.0
+        self._current_shaped = bool(self._current_noisy or self._current_pole != 0.0)
+        self._current_state = np.zeros(5)
+        self._current_noise_rms = (np.ascontiguousarray(sensor.noise_rms_a, dtype=float) if sensor is not None
+                                   else np.zeros(5))
+        self._noisy = bool(imp.noise.has_pink or np.any(imp.noise.white_rms_m) or self._current_noisy)
         if self._speed_wander is not None and self._speed_wander.jitter_fraction_rms > 0.0:
             w = self._speed_wander
             self._jitter_decay = math.exp(-self.period_s / w.jitter_correlation_s)
@@ -420,8 +437,13 @@ class PlantSimulator:
         return (self._runout_coeff @ np.exp(1j * self._runout_orders * angle_rad)).real
 
     def refill_noise(self) -> None:
-        """The next block of sensor noise rows (when the current one is used up)."""
-        self._noise = self._noise_source.block(self.NOISE_BLOCK)
+        """The next block of sensor noise rows (when the current one is used up): displacement (5) and, with a noisy
+        current sensor, current (5 more, from its own stream)."""
+        block = self._noise_source.block(self.NOISE_BLOCK)
+        if self._current_noisy:
+            current = self._current_rng.standard_normal((self.NOISE_BLOCK, 5)) * self._current_noise_rms
+            block = np.hstack([block, current])
+        self._noise = block
         self._noise_pos = 0
 
     def refill_broadband(self) -> None:
@@ -449,7 +471,8 @@ class PlantSimulator:
                                  self._runout_orders, angle, self._next_noise(), self._displacement_scale,
                                  self._current_scale, self._adc_min, self._adc_max, displacement, true, currents,
                                  true_currents, self._sensor_shaped, self._sensor, *self._filt, self._filt_state,
-                                 self._filt_scratch)
+                                 self._filt_scratch, self._current_shaped, self._current_noisy, self._current_pole,
+                                 self._current_state, self._rippled, self._ripple)
         if clipped != self._adc_clipped:
             self._record_adc_transitions(clipped, displacement, currents)
         revolutions = math.floor(angle / TWO_PI)
@@ -572,9 +595,10 @@ class PlantSimulator:
             motion = self._motion
             motion[0], motion[1], motion[2] = angle_mid, omega_mid, alpha_mid
             command_flags = imperfection_kernel(
-                self.state, command, self._amp, self._delay, self._fifo, self._fifo_pos, self._channel, self._tones,
-                t_mid, self._broadband_forces(), self.model.bearing_output, self._force_current, self._unbalance_planes,
-                self._correction_shapes, motion, self._inputs, self._command_eff, self._work)
+                self.state, command, self._amp, self._delay, self._fifo, self._fifo_pos, self._bearing_velocity,
+                self._ripple, self._channel, self._tones, t_mid, self._broadband_forces(), self.model.bearing_output,
+                self._force_current, self._unbalance_planes, self._correction_shapes, motion, self._inputs,
+                self._command_eff, self._work)
             applied = self._command_eff
         flags = advance_kernel(self.state, ad0, bd0, ad1, bd1, blend, applied, p.current_limit_a,
                                self._gravity_q, self._unbalance_force, self._unbalance_moment,
@@ -680,12 +704,14 @@ class PlantSimulator:
         measure = (self.state, self.model.sensor_output, self._runout_amp, self._runout_phase, self._runout_orders,
                    float(self._displacement_scale), float(self._current_scale), int(self._adc_min),
                    int(self._adc_max), self._sensor_shaped, self._sensor, self._filt[0], self._filt[1],
-                   self._filt_state, self._filt_scratch, self._noisy)
+                   self._filt_state, self._filt_scratch, self._noisy, self._current_shaped, self._current_noisy,
+                   self._current_pole, self._current_state, self._rippled, self._ripple)
         drive = self.schedule_arrays() + (self._wander_params, self._wander, self._speed_wander is not None,
                                           self._jittered, float(self._jitter_decay), float(self._jitter_drive))
-        advance = (self._imperfect_advance, self._amp, self._delay, self._fifo, self._fifo_pos, self._channel,
-                   self._tones, self.imperfections.forces.broadband_rms_n != 0.0, self.model.bearing_output,
-                   self._force_current, self._unbalance_planes, self._correction_shapes, self._motion, self._inputs,
+        advance = (self._imperfect_advance, self._amp, self._delay, self._fifo, self._fifo_pos,
+                   self._bearing_velocity, self._ripple, self._channel, self._tones,
+                   self.imperfections.forces.broadband_rms_n != 0.0, self.model.bearing_output, self._force_current,
+                   self._unbalance_planes, self._correction_shapes, self._motion, self._inputs,
                    self._command_eff, self._work, float(p.current_limit_a), self._gravity_q, self._unbalance_force,
                    self._unbalance_moment, self._z_backup, float(p.backup_clearance_m),
                    float(p.axial_backup_clearance_m), float(self.period_s), self._free, int(self.contact_substeps),

@@ -188,3 +188,292 @@ def test_no_delay_is_the_default(still):
     one = imperfections_from_parameters(imp(**{'amplifier.command_delay_s': 1e-4}), still)
     np.testing.assert_array_equal(one.amplifier.command_delay_s, np.full(5, 1e-4))
     assert one.amplifier.delayed and not one.amplifier.voltage_limited
+
+
+# ------------------------------------------------------------------------------------------------------ back-EMF
+def coil_reference(i0, command, period, omega_a, inductance, resistance, supply, emf):
+    """L·di/dt = sat(L·ω_a·(c − i) + R·i) − R·i − e over one period, by a fine adaptive integration."""
+    def rate(_t, i):
+        demand = inductance * omega_a * (command - i[0]) + resistance * i[0]
+        return [(min(max(demand, -supply), supply) - resistance * i[0] - emf) / inductance]
+    return solve_ivp(rate, (0.0, period), [i0], method='DOP853', rtol=1e-13, atol=1e-15,
+                     max_step=period / 200).y[0, -1]
+
+
+@pytest.mark.parametrize('resistance', [1.0, 0.0])
+def test_coil_step_with_back_emf_is_the_exact_voltage_limited_loop(resistance):
+    """kernels.coil_step against the ODE, over currents, commands and EMFs that leave the loop linear, saturate it,
+    let it leave saturation, and (an EMF beyond what the bridge can drive) push it into saturation."""
+    from amb_plant.kernels import amplifier_step, coil_step
+    period, omega_a, inductance, supply = 1 / 12500, TWO_PI * 2000.0, 9.4e-3, 50.0
+    rng = np.random.default_rng(2)
+    cases = [(0.0, 0.1, 2.0), (0.0, 5.0, 0.0), (0.0, 5.0, 20.0), (0.0, 5.0, -20.0), (1.0, -4.0, 10.0),
+             (0.5, 0.5, 45.0), (0.5, 0.5, -60.0), (2.0, 2.0, 80.0), (-3.0, 6.0, -30.0)]
+    cases += [tuple(row) for row in np.column_stack([rng.uniform(-5, 5, 40), rng.uniform(-6, 6, 40),
+                                                     rng.uniform(-70, 70, 40)])]
+    for i0, c, emf in cases:
+        got = coil_step(i0, c, period, omega_a, inductance, resistance, supply, emf)
+        ref = coil_reference(i0, c, period, omega_a, inductance, resistance, supply, emf)
+        assert got == pytest.approx(ref, abs=1e-9), (i0, c, emf)
+        if emf == 0.0:
+            assert got == amplifier_step(i0, c, period, omega_a, inductance, resistance, supply)
+
+
+def test_bearing_velocity_is_the_velocity_states_at_the_bearing_planes():
+    """ẋ_b = C_b·A·s: the rigid velocities through the bearing transform, ż, and the modes' η̇ (thesis_rig has one
+    bending mode); C_b·B = 0, so nothing else enters."""
+    plant = PlantSimulator(load_profile('thesis_rig'), initial_state='centred')
+    model = plant.model
+    state = np.random.default_rng(4).standard_normal(model.n_states)
+    expected = model.bearing_output[:, 0:4] @ state[4:8]
+    expected[4] += model.bearing_output[4, 12] * state[13]
+    for mode in range(model.n_modes):
+        for direction in (0, 1):
+            eta = model.modal_position(mode, direction)
+            expected += model.bearing_output[:, eta] * state[eta + 2]
+    assert model.n_modes == 1
+    np.testing.assert_allclose(plant._bearing_velocity @ state, expected, rtol=1e-13, atol=1e-15)
+    for speed in (0.0, 1500.0):
+        assert np.all(model.bearing_output @ model.continuous_matrices(speed)[1] == 0.0)
+
+
+@pytest.fixture(scope='module')
+def floating():
+    """The fine-ADC, gravity-free compressor with the thesis magnet's k_i = 67 N/A but no negative stiffness to speak
+    of: a rotor that a tonal force shakes freely."""
+    return load_profile('thesis_compressor').replace(displacement_counts_per_m=1e12, current_counts_per_a=1e8,
+                                                     adc_bits=32, gravity_m_s2=0.0, current_stiffness_n_per_a=67.0,
+                                                     position_stiffness_n_per_m=1e-3)
+
+
+def test_back_emf_current_error_is_the_first_order_closed_form(floating):
+    """A 250 Hz force shakes the rotor (tens of µm, ~2 V of EMF); with zero command and the loop unsaturated the coil
+    current obeys i_{k+1} = e^{−ω_aT}·i_k − (1 − e^{−ω_aT})·k_i·ẋ_b(t_k)/(L·ω_a) exactly (the EMF held from t_k), and
+    its phasor is −(k_i/L)/(jω + ω_a) of ẋ_b's within what holding e over the step costs (the sampled closed form
+    −(1 − e^{−ω_aT})·k_i/(L·ω_a)/(e^{jωT} − e^{−ω_aT}): 0.06 % and 4.2° at 250 Hz)."""
+    period = floating.control_period_s
+    inductance, supply, f = 9.4e-3, 50.0, 250.0
+    params = imp(**{'amplifier.inductance_h': inductance, 'amplifier.supply_voltage_v': supply,
+                    'amplifier.back_emf': True, 'forces.frequencies_hz': [f], 'forces.amplitudes_n': [100.0],
+                    'forces.phases_deg': [90.0], 'forces.channels': ['xa']})
+    plant = PlantSimulator(floating, initial_state='centred', plant_parameters=params)
+    rotor = plant.model
+    n = 500                                                   # 10 periods
+    currents, velocity = [], []
+    for _ in range(n + 1):
+        s = plant.state
+        velocity.append(rotor.bearing_output[:4, 0:4] @ s[4:8])
+        currents.append(plant.measure().true_currents_a[:4])
+        plant.advance(np.zeros(5))
+    i, v = np.array(currents), np.array(velocity)
+    omega_a = TWO_PI * floating.amplifier_bandwidth_hz
+    decay = math.exp(-omega_a * period)
+    k_i = floating.current_stiffness_n_per_a
+    emf = k_i * v
+    assert 1.5 < np.max(np.abs(emf[:, 0])) < 4.0              # the order the issue quotes: ~2 V at 20 µm, 250 Hz
+    np.testing.assert_allclose(i[1:], decay * i[:-1] - (1 - decay) * emf[:-1] / (inductance * omega_a),
+                               rtol=1e-9, atol=1e-12)
+    # the continuous closed form, on the last 8 whole periods (the start-up transient has decayed with ω_a)
+    t = period * np.arange(n + 1)
+    tail = slice(100, n)
+    w = TWO_PI * f
+    basis = np.exp(-1j * w * t[tail])
+    closed = -(k_i / inductance) / (1j * w + omega_a)
+    held = -(1 - decay) * k_i / (inductance * omega_a) / (np.exp(1j * w * period) - decay)   # e held from t_k
+    for ch in (0, 1):
+        ratio = np.mean(i[tail, ch] * basis) / np.mean(v[tail, ch] * basis)
+        assert abs(ratio / held - 1) < 1e-3
+    # the hold costs 0.06 % of magnitude and 4.2° (between ωT/2 and ωT) at 250 Hz against the continuous loop
+    assert abs(abs(held) / abs(closed) - 1) < 1e-3
+    assert w * period / 2 < np.angle(closed / held) < w * period
+    # without the key the same shaking leaves the coil current at zero
+    quiet = PlantSimulator(floating, initial_state='centred',
+                           plant_parameters={k: v for k, v in params.items() if 'back_emf' not in k})
+    assert np.all(np.array([m.true_currents_a for m in run_measure(quiet, 50)]) == 0.0)
+
+
+def run_measure(plant, n):
+    out = []
+    for _ in range(n):
+        out.append(plant.measure())
+        plant.advance(np.zeros(5))
+    return out
+
+
+@pytest.mark.parametrize('params, message', [
+    ({'amplifier.back_emf': 'yes', 'amplifier.inductance_h': 5e-3, 'amplifier.supply_voltage_v': 50.0}, 'true or'),
+    ({'amplifier.back_emf': True}, 'inductance_h'),
+])
+def test_bad_back_emf_is_refused_by_name(params, message):
+    with pytest.raises(ProfileError, match=message) as err:
+        imperfections_from_parameters(imp(**params), load_profile('thesis_compressor'))
+    assert 'imperfections.amplifier.back_emf' in str(err.value)
+
+
+# ------------------------------------------------------------------------------------------------ current sensor
+THESIS_CHAIN = {'current_sensor.shunt_ohm': 0.031, 'current_sensor.gain': [8.2, 10.0],
+                'current_sensor.adc_range_v': 10.0}
+
+
+def test_the_thesis_chain_gives_its_counts_per_ampere():
+    """31 mΩ × 8.2 × 10 × 32767/10 V = 8329.4 counts/A (eq 5.2), 0.12 mA per count: accepted on thesis_rig; a chain
+    that gives other counts is refused, naming both."""
+    from amb_plant.imperfections import chain_counts_per_a
+    profile = load_profile('thesis_rig')
+    counts = chain_counts_per_a(0.031, (8.2, 10.0), 10.0, 16)
+    assert counts == pytest.approx(8329.4, abs=0.05) and 1e3 / counts == pytest.approx(0.12, abs=0.001)
+    sensor = imperfections_from_parameters(imp(**THESIS_CHAIN), profile).current_sensor
+    assert sensor.gains == (8.2, 10.0) and sensor.shunt_ohm == 0.031 and not sensor.noisy and sensor.pole == 0.0
+    with pytest.raises(ProfileError, match='current_counts_per_a is 8329.4') as err:
+        imperfections_from_parameters(imp(**{**THESIS_CHAIN, 'current_sensor.gain': [8.0, 10.0]}), profile)
+    assert 'imperfections.current_sensor.shunt_ohm' in str(err.value) and '8126' in str(err.value)
+
+
+@pytest.mark.parametrize('params, key, message', [
+    ({'current_sensor.shunt_ohm': 0.031}, 'current_sensor.gain', 'missing'),
+    ({**THESIS_CHAIN, 'current_sensor.shunt_ohm': -0.031}, 'current_sensor.shunt_ohm', '> 0'),
+    ({**THESIS_CHAIN, 'current_sensor.gain': ['x', 10.0]}, 'current_sensor.gain', 'number'),
+    ({**THESIS_CHAIN, 'current_sensor.gain': []}, 'current_sensor.gain', 'non-empty'),
+    ({'current_sensor.noise_rms_a': -1e-3}, 'current_sensor.noise_rms_a', '>= 0'),
+    ({'current_sensor.noise_rms_a': [1e-3, 1e-3]}, 'current_sensor.noise_rms_a', 'list of 5'),
+    ({'current_sensor.lowpass_corner_hz': 7000.0}, 'current_sensor.lowpass_corner_hz', 'Nyquist'),
+])
+def test_bad_current_sensors_are_refused_by_name(params, key, message):
+    with pytest.raises(ProfileError, match=message) as err:
+        imperfections_from_parameters(imp(**params), load_profile('thesis_rig'))
+    assert f"'imperfections.{key}'" in str(err.value)
+
+
+def test_current_noise_has_its_rms_from_its_own_stream(still):
+    """A still rotor with zero current: the current readings are the stated white noise (rms per channel, mean 0,
+    uncorrelated from step to step), deterministic per seed, and the displacement noise stream is untouched."""
+    rms = [2.4e-3, 1e-3, 0.0, 5e-3, 2e-3]
+    base = imp(**{'sensor.noise_rms_m': 3e-7})
+    plants = [PlantSimulator(still, seed=9, initial_state='centred',
+                             plant_parameters={**base, **imp(**{'current_sensor.noise_rms_a': rms})}) for _ in range(2)]
+    plain = PlantSimulator(still, seed=9, initial_state='centred', plant_parameters=base)
+    runs = [run_measure(p, 20000) for p in (*plants, plain)]
+    currents = [np.array([m.currents_a for m in run]) for run in runs]
+    assert np.array_equal(currents[0], currents[1])
+    assert np.all(currents[2] == 0.0)
+    np.testing.assert_allclose(currents[0].std(axis=0)[[0, 1, 3, 4]], np.array(rms)[[0, 1, 3, 4]], rtol=0.02)
+    assert np.all(currents[0][:, 2] == 0.0)
+    assert np.all(np.abs(currents[0].mean(axis=0)) < 4 * np.array(rms) / math.sqrt(20000) + 1e-12)
+    lag1 = np.mean(currents[0][1:, 0] * currents[0][:-1, 0]) / np.var(currents[0][:, 0])
+    assert abs(lag1) < 0.03
+    displacement = [np.array([m.displacement_m for m in run]) for run in runs]
+    assert np.array_equal(displacement[0], displacement[2])     # the white displacement noise: the same draws
+    assert np.all(np.array([m.true_currents_a for m in runs[0]]) == 0.0)
+
+
+def test_current_lowpass_is_the_matched_pole_first_order(still):
+    """A 600 Hz sinusoidal coil current through the linear amplifier: the reading's phasor is H(e^{jωT}) of the true
+    current's, H = (1 − a)/(1 − a·e^{−jωT}), a = e^{−2π·f_c·T}."""
+    from amb_plant.imperfections import CurrentSensor
+    period, f, corner = still.control_period_s, 625.0, 1500.0
+    plant = PlantSimulator(still, initial_state='centred',
+                           plant_parameters=imp(**{'current_sensor.lowpass_corner_hz': corner}))
+    n = 2000                                                   # 100 periods of 625 Hz at 12.5 kHz
+    commands = np.zeros((n, 5))
+    commands[:, 1] = 0.5 * np.sin(TWO_PI * f * period * np.arange(n))
+    meas = []
+    for row in commands:
+        meas.append(plant.measure())
+        plant.advance(row)
+    read = np.array([m.currents_a[1] for m in meas])[1000:]
+    true = np.array([m.true_currents_a[1] for m in meas])[1000:]
+    basis = np.exp(-1j * TWO_PI * f * period * np.arange(1000, n))
+    got = np.mean(read * basis) / np.mean(true * basis)
+    a = math.exp(-TWO_PI * corner * period)
+    expected = (1 - a) / (1 - a * np.exp(-1j * TWO_PI * f * period))
+    assert abs(got / expected - 1) < 1e-6          # the ADC step of the fixture is 1e-8 A
+    sensor = CurrentSensor(np.zeros(5), corner, still.control_rate_hz)
+    assert sensor.magnitude(f) == pytest.approx(abs(expected), rel=1e-12)
+    assert abs(expected) < 0.95                    # the filter really acts at this frequency
+
+
+# ---------------------------------------------------------------------------------------------- hysteresis ripple
+@pytest.mark.parametrize('e_tot', [0.0, 12.0, -30.0])
+def test_ripple_is_the_hysteresis_triangle_at_its_switching_frequency(e_tot):
+    """kernels.ripple_step sampled finely: a triangle between ±h/2 rising at (V_s − e)/L, falling at (V_s + e)/L, at
+    f_sw = (V_s² − e²)/(2·h·L·V_s); one long step lands where many short ones do (it is advanced exactly)."""
+    from amb_plant.kernels import ripple_step
+    supply, inductance, band = 50.0, 9.4e-3, 0.15
+    rise, fall = (supply - e_tot) / inductance, (supply + e_tot) / inductance
+    f_sw = (supply ** 2 - e_tot ** 2) / (2 * band * inductance * supply)
+    dt = 1e-8
+    n = int(round(2e-3 / dt))                     # 2 ms: 20-35 periods
+    ripple = np.array([[0.0], [1.0]])
+    values = np.empty(n)
+    for k in range(n):
+        ripple_step(ripple, 0, band, rise, fall, dt)
+        values[k] = ripple[0, 0]
+    assert values.max() == pytest.approx(band / 2, abs=rise * dt) and values.min() == pytest.approx(-band / 2,
+                                                                                                     abs=fall * dt)
+    slopes = np.diff(values) / dt
+    rising = np.abs(slopes / rise - 1) < 1e-6
+    falling = np.abs(slopes / fall + 1) < 1e-6
+    tops = np.flatnonzero((slopes[:-1] > 0) & (slopes[1:] < 0))          # one per period
+    measured = (len(tops) - 1) / ((tops[-1] - tops[0]) * dt)
+    assert measured == pytest.approx(f_sw, rel=1e-4)
+    # every fine step but the ones with a turn in them rises at (V_s − e)/L or falls at (V_s + e)/L
+    assert np.sum(~(rising | falling)) <= 2 * (len(tops) + 1)
+    whole = slice(tops[0] + 1, tops[-1] + 1)      # whole periods: the time rising over the time falling
+    assert np.sum(rising[whole]) / np.sum(falling[whole]) == pytest.approx(fall / rise, rel=1e-3)
+    # exact over a long interval: one step of the whole time is the fine stepping's end point
+    once = np.array([[0.0], [1.0]])
+    ripple_step(once, 0, band, rise, fall, n * dt)
+    assert once[0, 0] == pytest.approx(values[-1], abs=1e-9) and once[1, 0] == ripple[1, 0]
+
+
+def test_the_sampled_ripple_has_the_triangles_rms_and_aliases_into_the_reading(still):
+    """Zero command (e_tot = 0), h = 0.15 A on a 50 V, 9.4 mH coil: the current samples are the ripple, rms h/(2√3),
+    and their spectrum peaks where f_sw = V_s/(2hL) = 17.7 kHz folds into 0 … f_s/2 (|f_sw − f_s| = 5.2 kHz)."""
+    supply, inductance, band = 50.0, 9.4e-3, 0.15
+    params = imp(**{'amplifier.inductance_h': inductance, 'amplifier.supply_voltage_v': supply,
+                    'amplifier.hysteresis_band_a': band})
+    plant = PlantSimulator(still, initial_state='centred', plant_parameters=params)
+    n = 2 ** 15
+    meas = run_measure(plant, n)
+    read = np.array([m.currents_a[0] for m in meas])
+    assert np.all(np.array([m.true_currents_a for m in meas]) == 0.0)       # the averaged current: untouched
+    assert np.sqrt(np.mean(read ** 2)) == pytest.approx(band / (2 * math.sqrt(3)), rel=0.01)
+    assert np.max(np.abs(read)) <= band / 2 + 1e-8
+    f_s = still.control_rate_hz
+    f_sw = supply / (2 * band * inductance)
+    alias = abs(f_sw - round(f_sw / f_s) * f_s)
+    spectrum = np.abs(np.fft.rfft(read * np.hanning(n)))
+    freqs = np.fft.rfftfreq(n, 1 / f_s)
+    assert freqs[np.argmax(spectrum)] == pytest.approx(alias, abs=2 * f_s / n)
+
+
+def test_the_ripple_is_in_the_reading_only(still):
+    """Random commands through the voltage-limited loop with and without the band: every state (rotor, coil
+    currents) is bit for bit the same, so no ripple reaches the force; the readings differ by less than h/2."""
+    base = imp(**{'amplifier.inductance_h': 9.4e-3, 'amplifier.supply_voltage_v': 50.0})
+    commands = held_commands(np.random.default_rng(8), 400, -3.0, 3.0, hold=(5, 40))
+    runs = []
+    for extra in ({}, imp(**{'amplifier.hysteresis_band_a': 0.2})):
+        plant = PlantSimulator(still, initial_state='centred', plant_parameters={**base, **extra})
+        states, readings = [], []
+        for row in commands:
+            readings.append(plant.measure().currents_a)
+            states.append(plant.state.copy())
+            plant.advance(row)
+        runs.append((np.array(states), np.array(readings)))
+    assert np.array_equal(runs[0][0], runs[1][0])
+    difference = runs[1][1] - runs[0][1]
+    assert np.max(np.abs(difference)) <= 0.1 + 1e-7 and np.std(difference) > 0.03
+
+
+@pytest.mark.parametrize('params, message', [
+    ({'amplifier.hysteresis_band_a': 0.1}, 'inductance_h'),
+    ({'amplifier.hysteresis_band_a': -0.1, 'amplifier.inductance_h': 5e-3, 'amplifier.supply_voltage_v': 50.0},
+     '>= 0'),
+    ({'amplifier.hysteresis_band_a': 4.0, 'amplifier.inductance_h': 5e-3, 'amplifier.supply_voltage_v': 50.0},
+     'implausibly'),
+])
+def test_bad_hysteresis_bands_are_refused_by_name(params, message):
+    with pytest.raises(ProfileError, match=message) as err:
+        imperfections_from_parameters(imp(**params), load_profile('thesis_compressor'))
+    assert "'imperfections.amplifier.hysteresis_band_a'" in str(err.value)
