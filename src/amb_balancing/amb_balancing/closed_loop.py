@@ -30,8 +30,8 @@ class ClosedLoopRecord:
     true_displacement_m: np.ndarray
     currents_a: np.ndarray
     command_a: np.ndarray
-    angle_rad: np.ndarray
-    revolutions: np.ndarray
+    angle_rad: np.ndarray           # the angle, revolutions and speed the controller's reader took from the
+    revolutions: np.ndarray         # angle sensor (amb_common.angle_sensing; the ideal sensor: the plant's own)
     speed_hz: np.ndarray
     # a sensorless controller (speed_ramp.SensorlessController), after its step: the speed its plug-ins got, the
     # estimate it published (NaN while not locked), the estimator's raw Ω̃/2π, its lock and bandwidth (fll; NaN
@@ -41,6 +41,9 @@ class ClosedLoopRecord:
     raw_estimate_hz: np.ndarray | None = None
     estimate_locked: np.ndarray | None = None
     estimate_bandwidth_hz: np.ndarray | None = None
+    # the sensor's pulses as published (index or keyphasor): the count seen and the step of the last
+    pulse_count: np.ndarray | None = None
+    last_pulse_step: np.ndarray | None = None
 
     @property
     def unwrapped_angle_rad(self) -> np.ndarray:
@@ -81,13 +84,16 @@ def run_per_step(plant: PlantSimulator, controller: ControllerCore, n_steps: int
     angle = np.zeros(rows)
     revs = np.zeros(rows, dtype=np.int64)
     speed = np.zeros(rows)
+    pulses = np.zeros(rows, dtype=np.int64)
+    last_pulse = np.zeros(rows, dtype=np.int64)
     estimator = getattr(controller, 'estimator', None)
+    core = controller.core if estimator is not None else controller
     if estimator is not None:
         extra = {name: np.zeros(rows, dtype=bool if name == 'estimate_locked' else float)
                  for name in SENSORLESS_FIELDS}
     for n in range(n_steps):
         meas = plant.measure()
-        command = controller.step(meas.displacement_m, meas.angle_rad, meas.speed_hz)
+        command = controller.step(meas.displacement_m, meas.angle_rad, meas.speed_hz, meas.reading)
         if record and n % decimate == 0:
             r = n // decimate
             step[r] = meas.step
@@ -95,9 +101,12 @@ def run_per_step(plant: PlantSimulator, controller: ControllerCore, n_steps: int
             out['true_displacement_m'][r] = meas.true_displacement_m
             out['currents_a'][r] = meas.currents_a
             out['command_a'][r] = command
-            angle[r] = meas.angle_rad
-            revs[r] = meas.revolutions
-            speed[r] = meas.speed_hz
+            sensed = core.sensed
+            angle[r] = sensed[0]
+            revs[r] = sensed[1]
+            speed[r] = sensed[2]
+            pulses[r] = meas.pulse_count
+            last_pulse[r] = meas.last_pulse_step
             if estimator is not None:
                 extra['fed_speed_hz'][r] = controller.speed_fed_hz
                 extra['estimate_hz'][r] = controller.previous_estimate_hz
@@ -109,4 +118,5 @@ def run_per_step(plant: PlantSimulator, controller: ControllerCore, n_steps: int
         return None
     if estimator is not None:
         out.update(extra)
-    return ClosedLoopRecord(step=step, angle_rad=angle, revolutions=revs, speed_hz=speed, **out)
+    return ClosedLoopRecord(step=step, angle_rad=angle, revolutions=revs, speed_hz=speed, pulse_count=pulses,
+                            last_pulse_step=last_pulse, **out)

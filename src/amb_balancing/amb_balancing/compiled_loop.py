@@ -7,7 +7,9 @@
 LMS, excitation, each optionally behind a DelayedStart), the cross-feedback's ``cross_feedback_step``
 (amb_controller.cross_feedback, the one command plug-in compiled) and, for a sensorless controller
 (amb_balancing.speed_ramp.SensorlessController), SpeedHold's ``hold_kernel`` and the speed estimator's
-``estimator_kernel`` (amb_controller.speed_estimation: FLL or the seed's notch), on the plant's and controller's own
+``estimator_kernel`` (amb_controller.speed_estimation: FLL or the seed's notch), the angle sensor's ``sensor_kernel``
+(amb_plant.angle_sensor) and the controller's reader of it (``decode_kernel``, amb_common.angle_sensing), on the
+plant's and controller's own
 state arrays, in the order ``plant.measure() → controller.step() → plant.advance()`` (the sensorless step: the speed
 SpeedHold makes of the estimate of step k − 1, the core with it, then the estimator on sample k).  There is one
 implementation of each piece's arithmetic, ``fastmath`` is off, so the compiled path is bit-identical to the
@@ -17,7 +19,7 @@ Whatever needs Python stops the kernel and is handled by the same Python code th
 kernel continues:
 
 * before a step: a discretisation the step needs is not loaded (a new speed, a ramp's next grid cell), or a
-  random block (sensor noise, jitter, broadband force) is used up;
+  random block (sensor noise, jitter, broadband force, the angle sensor's jitter) is used up;
 * after a step: an ADC, contact or saturation transition (the plant records the events), a controller fault
   (a non-finite sample: the core latches the reason), the divergence guard (PlantDiverged, as ``advance``).
 
@@ -32,11 +34,13 @@ import sys
 import numba
 import numpy as np
 
+from amb_common.angle_sensing import decode_kernel
 from amb_controller.cross_feedback import FilteredCrossFeedback, cross_feedback_step
 from amb_controller.pid import pid_kernel
 from amb_controller.plugins import COMPILED_ERROR_PLUGINS, DelayedStart, empty_pack, error_plugin_kernel
 from amb_controller.speed_estimation import METHOD_FLL, estimator_kernel, hold_kernel
 from amb_plant import kernels as pk
+from amb_plant.angle_sensor import ST_LAST_PULSE, ST_PULSES, sensor_kernel
 
 TWO_PI = 2.0 * math.pi
 N_SLOTS = 4                 # error plug-in slots (a suppression method + a forward x/y excitation = 3); empty
@@ -45,13 +49,13 @@ GRID_BELOW, GRID_CELLS = 1, 4   # ramp grid cells loaded at a time: one below th
 MAX_CHUNK = 1 << 16         # steps per kernel call at most: Python sees a signal (Ctrl-C) between calls
 
 # loop_kernel's status: why it returned (counters tell how far it got)
-DONE, NEED_DISCRETISATION, NEED_NOISE, NEED_JITTER, NEED_BROADBAND, EVENT, GUARD = range(7)
+DONE, NEED_DISCRETISATION, NEED_NOISE, NEED_JITTER, NEED_BROADBAND, EVENT, GUARD, NEED_ANGLE_JITTER = range(8)
 # fault codes (out_int[FAULT])
 FAULT_NONE, FAULT_DISPLACEMENT, FAULT_MOTION = 0, 1, 2
 # out_int layout
 STATUS, FLAGS, CLIPPED, GUARD_CODE, FAULT, TRACE_COUNT = range(6)
 # counters layout (PlantSimulator.loop_pack)
-C_STEP, C_NOISE, C_JITTER, C_BROADBAND, C_FLAGS, C_CLIPPED = range(6)
+C_STEP, C_NOISE, C_JITTER, C_BROADBAND, C_FLAGS, C_CLIPPED, C_ANGLE = range(7)
 # the speed estimator's part (speed_ramp.SensorlessController): none; it runs, the plug-ins get the encoder's speed;
 # it runs, the plug-ins get SpeedHold's speed from the estimate of the previous sample
 NO_ESTIMATOR, ESTIMATOR_ENCODER_FED, ESTIMATOR_FED = range(3)
@@ -87,7 +91,8 @@ def _slot_step(slot, delay, error, angle, speed, correction, trace, out_int):
 @numba.njit(cache=True, nogil=True)
 def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, discs, controller, slots, delays,
                 n_plugins, command_plugin, sensorless, trace, record, decimate, rec_step, rec_disp, rec_true, rec_curr,
-                rec_cmd, rec_angle, rec_revs, rec_speed, rec_estimator, buffers, out_int, out_float):
+                rec_cmd, rec_angle, rec_revs, rec_speed, rec_estimator, buffers, out_int, out_float, angle_sensor,
+                reader, rec_pulses):
     """Run up to ``n_steps`` steps (module docstring); returns the number of steps completed.
 
     ``n_first`` is the index of the first step within the caller's run (for the decimated record);
@@ -97,7 +102,9 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
     ``sensorless`` = (mode, method, estimator state, parameters, sensor span, acceleration slot, SpeedHold state,
     parameters, published) of a SensorlessController; ``rec_estimator`` = (fed speed, estimate, raw estimate,
     bandwidth, locked) records of it; ``buffers`` = (displacement, true displacement, currents, true currents,
-    command) of the last step.
+    command) of the last step; ``angle_sensor`` = the plant's amb_plant.angle_sensor.sensor_kernel arrays,
+    ``reader`` = (parameters, state, sensed) of the controller's reader (amb_common.angle_sensing.decode_kernel),
+    ``rec_pulses`` = (pulse count, step of the last pulse) records.
     """
     (state, sensor_output, runout_amp, runout_phase, runout_orders, displacement_scale, current_scale, adc_min,
      adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch, noisy) = measure
@@ -107,7 +114,10 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
      correction_shapes, motion, inputs, command_eff, work, current_limit, gravity_q, unbalance_force,
      unbalance_moment, backup_z, clearance, axial_clearance, period, free, n_sub, hertz, damping, friction,
      depth, max_penetration, air_gap, axial_air_gap, grid_rad_s) = advance
-    noise, jitter_block, broadband_block = blocks
+    noise, jitter_block, broadband_block, angle_block = blocks
+    a_kind, a_fp, a_st, a_ring, a_pending, a_out, a_jittered = angle_sensor
+    reader_params, reader_state, sensed = reader
+    rec_pulse_count, rec_last_pulse = rec_pulses
     constant, grid = discs
     const_omega, cad, cbd, sub_omega, csad, csbd = constant
     first_cell, grid_ad, grid_bd, grid_sad, grid_sbd = grid
@@ -139,6 +149,9 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
             return done
         if wandering and jittered and counters[C_JITTER] >= jitter_block.shape[0]:
             out_int[STATUS] = NEED_JITTER
+            return done
+        if a_jittered and counters[C_ANGLE] >= angle_block.shape[0]:
+            out_int[STATUS] = NEED_ANGLE_JITTER
             return done
         t_mid = (k + 0.5) * period
         pk.drive_motion(times, angles, omegas, slopes, segment, t_mid, 0.5 * period, wander_params, wander_state,
@@ -178,9 +191,14 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
                                     displacement_scale, current_scale, adc_min, adc_max, displacement, true,
                                     currents, true_currents, shaped, sensor, filt_a, filt_bcd, filt_state,
                                     filt_scratch)
-        revolutions = math.floor(now[0] / TWO_PI)
-        angle = now[0] - revolutions * TWO_PI
-        speed_hz = now[1] / TWO_PI
+        # the angle sensor (the plant's) and the controller's reader of it
+        counters[C_ANGLE] += sensor_kernel(a_kind, a_fp, a_st, a_ring, a_pending, k, now[0], now[1], angle_block,
+                                           min(counters[C_ANGLE], angle_block.shape[0] - 1), a_out)
+        decode_kernel(reader_params, reader_state, a_out[0], a_out[1], a_out[2], k, a_st[ST_PULSES],
+                      a_st[ST_LAST_PULSE], sensed)
+        angle = sensed[0]
+        revolutions = sensed[1]
+        speed_hz = sensed[2]
         # ---- controller.step() (SensorlessController.step: the speed from SpeedHold, the core, the estimator)
         if mode == ESTIMATOR_FED:
             fed = hold_kernel(hold_state, hold_params, published[P_ESTIMATE], published[P_ACCEL],
@@ -239,8 +257,10 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
                 rec_curr[r, ch] = currents[ch]
                 rec_cmd[r, ch] = command[ch]
             rec_angle[r] = angle
-            rec_revs[r] = revolutions
+            rec_revs[r] = np.int64(revolutions)
             rec_speed[r] = speed_hz
+            rec_pulse_count[r] = a_st[ST_PULSES]
+            rec_last_pulse[r] = a_st[ST_LAST_PULSE]
             if mode != NO_ESTIMATOR:
                 rec_fed[r] = fed
                 rec_estimate[r] = published[P_ESTIMATE]
@@ -363,6 +383,9 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
     angle = np.zeros(rows)
     revs = np.zeros(rows, dtype=np.int64)
     speed = np.zeros(rows)
+    rec_pulses = (np.zeros(rows, dtype=np.int64), np.zeros(rows, dtype=np.int64))
+    reader = controller.angle_reader
+    reader_pack = (reader.params, reader.state, reader.out)
     pid = controller.pid
     slots, delays, n_plugins = _slots(controller)
     if controller.command_plugins:
@@ -388,7 +411,7 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
     grid = plant.loop_no_grid()
     try:
         while done < n_steps:
-            measure, drive, advance, blocks, counters = plant.loop_pack()
+            measure, drive, advance, blocks, counters, angle_sensor = plant.loop_pack()
             ctrl = (faulted, controller.setpoint_m, pid.integral, pid.derivative, pid.previous_error,
                     pid.pending_output, pid.kp, pid._ki_t, pid._kd_gain, pid.derivative_pole, float(pid.limit_a),
                     pid_first)
@@ -396,7 +419,7 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
                               (plant.loop_discretisations(), grid), ctrl, slots, delays, n_plugins, command_plugin,
                               est, trace, record, decimate, step, rec['displacement_m'], rec['true_displacement_m'],
                               rec['currents_a'], rec['command_a'], angle, revs, speed, rec_estimator, buffers, out_int,
-                              out_float)
+                              out_float, angle_sensor, reader_pack, rec_pulses)
             done += got
             plant.loop_commit(counters)
             status = int(out_int[STATUS])
@@ -407,6 +430,8 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
                     plant.prepare_discretisations(float(out_float[0]), False)
             elif status in (NEED_NOISE, NEED_JITTER, NEED_BROADBAND):
                 plant.loop_refill(status - NEED_NOISE)
+            elif status == NEED_ANGLE_JITTER:
+                plant.loop_refill(3)
             elif status in (EVENT, GUARD):
                 k = int(counters[C_STEP]) - 1
                 disp, _, curr, _, command = buffers
@@ -429,5 +454,6 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
     if sensorless is not None:
         fed, estimate, raw, bandwidth, locked = rec_estimator
         rec.update(zip(SENSORLESS_FIELDS, (fed, estimate, raw, locked, bandwidth)))
-    return ClosedLoopRecord(step=step, angle_rad=angle, revolutions=revs, speed_hz=speed, **rec)
+    return ClosedLoopRecord(step=step, angle_rad=angle, revolutions=revs, speed_hz=speed, pulse_count=rec_pulses[0],
+                            last_pulse_step=rec_pulses[1], **rec)
 

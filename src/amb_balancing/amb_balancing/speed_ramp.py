@@ -146,13 +146,14 @@ class SensorlessController:
     previous_locked = array_slot(2, bool, 'published')
     speed_fed_hz = array_slot(3, array='published')
 
-    def step(self, displacement_m, angle_rad, encoder_speed_hz):
+    def step(self, displacement_m, angle_rad, encoder_speed_hz, reading=None):
+        angle_rad, sensed_speed_hz = self.core.sense(angle_rad, encoder_speed_hz, reading)
         if self.speed_source == 'encoder':
-            speed = encoder_speed_hz
+            speed = sensed_speed_hz
         else:
             speed = self.hold.update(self.previous_estimate_hz, self.previous_accel_hz_s, self.previous_locked)
         self.speed_fed_hz = speed
-        command = self.core.step(displacement_m, angle_rad, speed)
+        command = self.core.step_sensed(displacement_m, angle_rad, speed)
         est = self.estimator
         self.previous_estimate_hz = est.update(displacement_m)
         self.previous_accel_hz_s = est.accel_hz_s

@@ -124,6 +124,8 @@ SUPPRESSION_PARAMETER_DEFAULTS: dict[str, Any] = {
     'suppression.max_speed_hz': 0.0,
     'suppression.design_speeds_hz': [250.0],
     'suppression.check_stability': True,
+    'suppression.timing': 'angle',
+    'suppression.set_speed_hz': 0.0,
     'suppression.crc.gain': 0.2,
     'suppression.crc.cutoff_hz': 2250.0,
     'suppression.crc.lead_samples': 0,
@@ -224,9 +226,15 @@ IMPERFECTION_KEYS = (
     'sensor.lowpass_corner_hz', 'amplifier.inductance_h', 'amplifier.supply_voltage_v',
     'amplifier.eddy_time_constant_s', 'bearing_force.nonlinear', 'bearing_force.axial_nonlinear',
     'speed.ripple_fraction', 'speed.ripple_hz', 'speed.ripple_phase_deg', 'speed.jitter_fraction_rms',
-    'speed.jitter_correlation_s', 'forces.frequencies_hz', 'forces.amplitudes_n', 'forces.phases_deg',
+    'speed.jitter_correlation_s', 'speed.steady_error_fraction', 'forces.frequencies_hz', 'forces.amplitudes_n',
+    'forces.phases_deg',
     'forces.channels', 'forces.broadband_rms_n',
 )
+# the profile's rotor-angle sensor (amb_common.angle_sensing: the meaning of each, their checks); the plant
+# simulates it and every reader of amb/rotor_angle decodes its readings with it, so it is the profile's, not a plant
+# override
+ANGLE_SENSOR_KEYS = ('kind', 'counts_per_rev', 'index_angle_deg', 'speed_window_s', 'edge_jitter_s',
+                     'pulse_angle_deg', 'pulse_jitter_s', 'average_revolutions', 'min_speed_hz')
 MODAL_PLANES = ('bearing_a', 'bearing_b', 'sensor_a', 'sensor_b', 'correction_a', 'correction_b')
 MODAL_KEYS = ('frequencies_hz', 'damping_ratios', *MODAL_PLANES)
 PLANT_FAMILY_KEYS: dict[str, tuple[str, ...]] = {

@@ -99,7 +99,7 @@ class ControllerNode(Node):
             self.hot_subscriptions.append(
                 self.create_subscription(SpeedEstimate, 'amb/speed_estimate', self._on_estimate, STEP_QOS))
         self.pending_displacement: dict[int, np.ndarray] = {}
-        self.pending_angle: dict[int, tuple[float, float]] = {}
+        self.pending_angle: dict[int, tuple[float, float, tuple]] = {}
         self.estimates: dict[int, tuple[float, float, bool]] = {}
         self.last_step = -1
         self.last_sample_wall = None
@@ -178,7 +178,8 @@ class ControllerNode(Node):
         self._try_steps()
 
     def _on_angle(self, msg: RotorAngle) -> None:
-        self.pending_angle[msg.step] = (msg.angle_rad, msg.speed_hz)
+        self.pending_angle[msg.step] = (msg.angle_rad, msg.speed_hz, (msg.step, msg.revolutions, msg.pulse_count,
+                                                                      msg.last_pulse_step))
         self._try_steps()
 
     def _decoded(self, layout, raw: bytes, topic: str):
@@ -198,8 +199,8 @@ class ControllerNode(Node):
     def _on_angle_cdr(self, raw: bytes) -> None:
         values = self._decoded(ANGLE_CDR, raw, 'amb/rotor_angle')
         if values is not None:
-            step, angle, _revolutions, speed = values
-            self.pending_angle[step] = (angle, speed)
+            step, angle, revolutions, speed, _kind, pulses, last_pulse = values
+            self.pending_angle[step] = (angle, speed, (step, revolutions, pulses, last_pulse))
             self._try_steps()
 
     def _awaited(self):
@@ -241,10 +242,11 @@ class ControllerNode(Node):
             if k - began + 1 >= ramp.steps:
                 self.setpoint_ramp = None
         displacement = self.pending_displacement.pop(k)
-        angle, speed = self.pending_angle.pop(k)
+        angle, speed, reading = self.pending_angle.pop(k)
+        angle, speed = self.core.sense(angle, speed, reading)      # the angle sensor's reader
         if self.sensorless:
             speed = self.speed_hold.update(*self.estimates.pop(k - 1, (math.nan, 0.0, False)))
-        command = self.core.step(displacement, angle, speed)
+        command = self.core.step_sensed(displacement, angle, speed)
         if self.raw:
             self.pub_cmd.publish(COMMAND_CDR.encode(step_stamp_ns(k, self.period_ns, self.profile.control_rate_hz),
                                                     (k, *command.tolist(), self.core.faulted)))

@@ -7,6 +7,9 @@ Pipeline for one control step k (docs/CONVENTIONS.md for channel order and units
     u_k = PID(e'_k)                                 command [A] (one-sample computation delay inside)
     u'_k = u_k + Σ command plug-ins (y_k, θ_k, Ω_k) e.g. filtered cross-feedback (seed 002 eq 16)
 
+θ_k, Ω_k are what the profile's angle sensor gives, as its reader decodes them (amb_common.angle_sensing: an
+encoder's counted angle and speed, a keyphasor's interpolation between pulses, nothing for none); never the truth.
+
 A non-finite displacement makes the core command zero current, latch a fault and say why; the node shell
 adds the stale-sensor watchdog (which needs wall-clock time).  A fault latches until :meth:`reset`.
 """
@@ -17,6 +20,7 @@ from typing import Protocol
 
 import numpy as np
 
+from amb_common.angle_sensing import AngleReader, angle_sensor_of
 from amb_common.channels import CHANNELS
 from amb_common.profiles import RigProfile
 from amb_controller.pid import DecentralisedPid, all_finite
@@ -77,6 +81,9 @@ class ControllerCore:
         self.error_plugins: list[ErrorPlugin] = []
         self.command_plugins: list[CommandPlugin] = []
         self.fault_reason = ''
+        # the reader of the declared angle sensor; ``sensed`` = the (angle, revolutions, speed) of the last step
+        self.angle_reader = AngleReader(angle_sensor_of(profile))
+        self.sensed = self.angle_reader.out
 
     @property
     def mode(self) -> str:
@@ -106,8 +113,22 @@ class ControllerCore:
             return 'non-finite rotor angle or speed'
         return ''
 
-    def step(self, displacement_m: np.ndarray, angle_rad: float = 0.0, speed_hz: float = 0.0) -> np.ndarray:
-        """Command [A] for this step from the displacement sample [m]; zeros while faulted."""
+    def step(self, displacement_m: np.ndarray, angle_rad: float = 0.0, speed_hz: float = 0.0,
+             reading=None) -> np.ndarray:
+        """Command [A] for this step from the displacement sample [m] and the angle sensor's reading (angle,
+        speed and ``reading`` = (step, revolutions, pulse_count, last_pulse_step): simulator.Measurement.reading);
+        zeros while faulted."""
+        angle_rad, speed_hz = self.sense(angle_rad, speed_hz, reading)
+        return self.step_sensed(displacement_m, angle_rad, speed_hz)
+
+    def sense(self, angle_rad: float, speed_hz: float, reading=None) -> tuple[float, float]:
+        """(θ, f) the plug-ins get from one reading of the angle sensor (its reader; ``sensed`` holds them)."""
+        step, revolutions, pulses, last_pulse = reading if reading is not None else (0, 0, 0, 0)
+        angle, _, speed = self.angle_reader(angle_rad, revolutions, speed_hz, step, pulses, last_pulse)
+        return angle, speed
+
+    def step_sensed(self, displacement_m: np.ndarray, angle_rad: float, speed_hz: float) -> np.ndarray:
+        """The step on an angle and speed already decoded (:meth:`sense`)."""
         if not self.fault_reason:
             reason = self.input_fault(displacement_m, angle_rad, speed_hz)
             if reason:

@@ -13,6 +13,8 @@
 | suppression.min_speed_hz | 0.0 | plug-in active from this speed; 0 → 0.9 × min(design speeds) |
 | suppression.max_speed_hz | 0.0 | … up to this speed; 0 → 1.1 × max(design speeds) |
 | suppression.check_stability | true | refuse a gain outside the bound (closed-loop eigenvalues) |
+| suppression.timing | angle | CRC/ZORC delay line: angle (the sensed angle) or set_speed (N = f_s/f_set, thesis ~475) |
+| suppression.set_speed_hz | 0.0 | f_set of the set_speed timing (> 0 there); the band and the bound are checked there |
 | suppression.crc.{gain,cutoff_hz,lead_samples,interp_taps} | 0.2 / 2250 / 0 / 6 | ε, Q corner, C = z^m, interp. |
 | suppression.zorc.{gain,q_a,q_b,lead_samples,interp_taps} | 0.3 / 0.25 / 0.5 / 0 / 6 | ε, Q = az + b + az⁻¹, C = z^m |
 | suppression.notch.gain | 60.0 | k_f [1/s] (time constant 2/(k_f·\\|S0\\|)) |
@@ -27,6 +29,10 @@
 A bad value raises ValueError naming the parameter; a gain outside its stability bound raises
 ValueError giving the bound (suppression_analysis.exact_gain_bound, the exact closed-loop eigenvalue
 bound; the thesis' sufficient eq 3.17/3.27 is reported alongside when it applies).
+
+The angle the plug-ins get is the profile's angle sensor's (amb_common.angle_sensing): a plug-in that needs an angle
+(CRC and ZORC on the angle timing, the notch, LMS) is refused when the profile declares none, and one acting below a
+keyphasor's stated minimum speed is refused (the reader gives no speed there).
 """
 from __future__ import annotations
 
@@ -37,6 +43,7 @@ from typing import Any, Mapping
 import numba
 import numpy as np
 
+from amb_common.angle_sensing import angle_sensor_of
 from amb_common.channels import CHANNELS
 from amb_common.profiles import RigProfile
 from amb_common.node_parameters import SUPPRESSION_PARAMETER_DEFAULTS
@@ -215,16 +222,32 @@ def build_plugins(profile: RigProfile, params: Mapping[str, Any]):
     mask = channel_mask(_get(params, 'suppression.channels'))
     fs = profile.control_rate_hz
     delay_s = _number(params, 'suppression.enable_after_s', minimum=0.0)
-    design = _speeds(params)
-    # the plug-in acts only inside [min, max]; the band's ends are checked with the design speeds
-    min_speed = _number(params, 'suppression.min_speed_hz', minimum=0.0) or 0.9 * min(design)
-    max_speed = _number(params, 'suppression.max_speed_hz', minimum=0.0) or 1.1 * max(design)
+    timing = _choice(params, 'suppression.timing', ('angle', 'set_speed'))
+    if timing == 'set_speed':
+        if method not in ('crc', 'zorc'):
+            raise ValueError(f"parameter 'suppression.timing': set_speed is a timing of crc and zorc, not {method}")
+        set_speed = _number(params, 'suppression.set_speed_hz', minimum=0.0, strict_min=True, maximum=0.5 * fs)
+        # the fixed line N = f_s/f_set: its band and its bound are the set speed's
+        design = [set_speed]
+        min_speed, max_speed = set_speed, 1.0 + set_speed
+    else:
+        design = _speeds(params)
+        # the plug-in acts only inside [min, max]; the band's ends are checked with the design speeds
+        min_speed = _number(params, 'suppression.min_speed_hz', minimum=0.0) or 0.9 * min(design)
+        max_speed = _number(params, 'suppression.max_speed_hz', minimum=0.0) or 1.1 * max(design)
+        sensor = angle_sensor_of(profile)
+        if not sensor.has_angle:
+            raise ValueError(f"parameter 'suppression.method': {method} needs a rotor angle and the profile's "
+                             "angle_sensor.kind is none (use suppression.timing: set_speed for crc/zorc)")
+        if sensor.kind == 'keyphasor' and min_speed < sensor.min_speed_hz:
+            raise ValueError(f"parameter 'suppression.min_speed_hz': {min_speed:g} Hz is below the keyphasor's "
+                             f"stated minimum angle_sensor.min_speed_hz = {sensor.min_speed_hz:g} Hz")
     if max_speed <= min_speed:
         raise ValueError(f"parameter 'suppression.max_speed_hz': must exceed suppression.min_speed_hz "
                          f"({min_speed:g} Hz), got {max_speed:g}")
     if max_speed >= 0.5 * fs:
         raise ValueError(f"parameter 'suppression.max_speed_hz': must be below Nyquist ({0.5 * fs:g} Hz)")
-    speeds = sorted(set(design) | {min_speed, max_speed})
+    speeds = sorted(set(design) | {min_speed, max_speed}) if timing == 'angle' else design
     check = _bool(params, 'suppression.check_stability')
     if method in ('notch', 'lms') and mask[4]:
         raise ValueError("parameter 'suppression.channels': the notch and LMS act on radial channels only")
@@ -286,6 +309,8 @@ def build_plugins(profile: RigProfile, params: Mapping[str, Any]):
             _check_modulated(profile, 'lms', mu1, harmonic, phase, speeds, mask, 'suppression.lms.mu1',
                              per_speed=(variant != 'fixed'))
     plugin.max_speed_hz = max_speed
+    if timing == 'set_speed':
+        plugin.set_speed_hz = design[0]
     if delay_s > 0.0:
         plugin = DelayedStart(plugin, int(round(delay_s * fs)))
     return [plugin], []

@@ -17,6 +17,11 @@ plug-in from the wrapped encoder angle), so during a ramp the delay is always ex
 default 6) between the stored samples — never by rounding.  C(z) = z^m (``lead_samples`` m, default 0:
 C = 1, chosen because lead only lowers the exact bound on the thesis compressor, see analysis).
 
+The thesis' own timing (``suppression.timing: set_speed``, thesis ~line 475: N = ω_s/ω_d from the set speed): the
+delay line is indexed by the clock angle θ_n = 2π·f_set·n/f_s of its n-th sample instead of the sensed angle, so it
+holds exactly N = f_s/f_set samples per revolution whatever the rotor does (and the band check uses f_set); a rotor
+at f_set·(1 + δ) then drifts through the line by 2π·δ per revolution (the detuning the thesis rig has).
+
 Outside [``min_speed_hz``, ``max_speed_hz``] (the band whose stability plugins.build_plugins checked), or
 before a delay's worth of history exists, the correction is zero.
 Channels are selected by a boolean mask over (xa, xb, ya, yb, z).
@@ -38,10 +43,10 @@ TWO_PI = 2.0 * math.pi
 _JIT = numba.njit(cache=True, nogil=True)
 
 # the pack of a repetitive plug-in (compiled_pack): fp = [gain, q_a, q_b, q_a, min_speed, max_speed, enabled,
-# alpha], ip = the selected channels, st = [count, cursor, lead, taps], v1 = the unwrapper [has previous,
+# alpha, set speed (0: the angle timing), control rate], ip = the selected channels, st = [count, cursor, lead, taps], v1 = the unwrapper [has previous,
 # previous, angle], v2 = the line's angles, v3 = CRC's w (ZORC: scratch v), v4 = Lagrange weights (scratch),
 # m1 = the line's values, m2 = the read-out (scratch, 4 rows)
-FP_GAIN, FP_Q, FP_MIN, FP_MAX, FP_ENABLED, FP_ALPHA = 0, 1, 4, 5, 6, 7
+FP_GAIN, FP_Q, FP_MIN, FP_MAX, FP_ENABLED, FP_ALPHA, FP_SET_SPEED, FP_RATE = 0, 1, 4, 5, 6, 7, 8, 9
 ST_COUNT, ST_CURSOR, ST_LEAD, ST_TAPS = 0, 1, 2, 3
 
 
@@ -118,9 +123,18 @@ def line_read(angles, values, st, target_angle, offsets, n_offsets, newest_allow
 
 
 @_JIT
+def line_angle(fp, st, v1, angle, speed):
+    """(θ, f) that index the delay line: the unwrapped sensed angle and speed, or in the set-speed timing the clock
+    angle 2π·f_set·n/f_s of the n-th sample and f_set (module docstring)."""
+    if fp[FP_SET_SPEED] > 0.0:
+        return TWO_PI * fp[FP_SET_SPEED] * st[ST_COUNT] / fp[FP_RATE], fp[FP_SET_SPEED]
+    return unwrap_angle(v1, angle), speed
+
+
+@_JIT
 def zorc_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
     """One ZORC step (module docstring): out ← the correction (5 channels)."""
-    theta = unwrap_angle(v1, angle)
+    theta, speed = line_angle(fp, st, v1, angle, speed)
     for ch in range(5):
         out[ch] = 0.0
     have = False
@@ -143,7 +157,7 @@ def zorc_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
 @_JIT
 def crc_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
     """One CRC step (module docstring): out ← the correction (5 channels)."""
-    theta = unwrap_angle(v1, angle)
+    theta, speed = line_angle(fp, st, v1, angle, speed)
     for ch in range(5):
         out[ch] = 0.0
     have = False
@@ -237,7 +251,8 @@ class _RepetitiveBase:
         self.line = AngleDelayLine(int(self.mask.sum()), capacity, interp_taps)
         self.line.st[ST_LEAD] = self.lead_samples
         self.unwrap = AngleUnwrapper()
-        self._fp = np.array([self.gain, 0.0, 0.0, 0.0, self.min_speed_hz, math.inf, 1.0, 0.0])
+        self._fp = np.array([self.gain, 0.0, 0.0, 0.0, self.min_speed_hz, math.inf, 1.0, 0.0, 0.0,
+                             self.control_rate_hz])
         self._channels = np.flatnonzero(self.mask).astype(np.int64)
         self._scratch = np.zeros(int(self.mask.sum()))
         self._past = np.zeros((4, int(self.mask.sum())))
@@ -250,6 +265,15 @@ class _RepetitiveBase:
     @max_speed_hz.setter
     def max_speed_hz(self, value: float) -> None:
         self._fp[FP_MAX] = value
+
+    @property
+    def set_speed_hz(self) -> float:
+        """The set-speed timing's f_set (0: the delay line follows the sensed angle)."""
+        return float(self._fp[FP_SET_SPEED])
+
+    @set_speed_hz.setter
+    def set_speed_hz(self, value: float) -> None:
+        self._fp[FP_SET_SPEED] = value
 
     @property
     def enabled(self) -> bool:

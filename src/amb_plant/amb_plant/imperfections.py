@@ -22,6 +22,7 @@ in the controllers reads them.  Parameters (flat ROS names; a list is per channe
     imperfections.speed.ripple_phase_deg: 0
     imperfections.speed.jitter_fraction_rms: 0    random speed wander (rms / scheduled speed)
     imperfections.speed.jitter_correlation_s      its correlation time (Ornstein-Uhlenbeck)
+    imperfections.speed.steady_error_fraction: 0  the drive's steady speed error δ: the rotor turns at Ω_s·(1 + δ)
     imperfections.forces.frequencies_hz: []       fixed-frequency forces at the bearing planes (base
     imperfections.forces.amplitudes_n: []         excitation seen by the rotor), parallel arrays with
     imperfections.forces.phases_deg: []           phases and channels (xa, xb, ya, yb, z)
@@ -49,7 +50,8 @@ Closed forms (each tested in ``test/test_imperfections.py``):
 * Bearing force of a differential pair (thesis eq 2.3 before linearisation):
   F = k·[(i0 + i)²/(g0 − x)² − (i0 − i)²/(g0 + x)²]; at the centre ∂F/∂x = 4k·i0²/g0³ = k_x and
   ∂F/∂i = 4k·i0/g0² = k_i, hence i0 = g0·k_x/k_i and k = k_i·g0²/(4·i0).
-* Speed ripple and jitter: Ω(t) = Ω_s(t)·(1 + ε(t)), ε = a_r·sin(2πf_r·t + φ_r) + ε_j(t), ε_j an
+* Steady speed error, ripple and jitter: Ω(t) = Ω_s(t)·(1 + δ)·(1 + ε(t)), the scheduled angle scaled by (1 + δ)
+  (a drive holding the speed to a fraction δ; the set speed is what the controllers may assume), ε = a_r·sin(2πf_r·t + φ_r) + ε_j(t), ε_j an
   Ornstein-Uhlenbeck process; the angle integrates Ω (midpoint rule per control step).  At constant Ω_s
   the rotor angle is phase-modulated, θ = Ω_s·t − β·cos(2πf_r·t + φ_r) + const, β = a_r·Ω_s/(2πf_r), so
   a synchronous signal cos θ has side lines at Ω_s ± 2πf_r of relative amplitude J₁(β)/J₀(β).
@@ -279,10 +281,11 @@ class SpeedWander:
     ripple_phase_rad: float = 0.0
     jitter_fraction_rms: float = 0.0
     jitter_correlation_s: float = 0.0
+    steady_error_fraction: float = 0.0
 
     @property
     def active(self) -> bool:
-        return self.ripple_fraction > 0.0 or self.jitter_fraction_rms > 0.0
+        return self.ripple_fraction > 0.0 or self.jitter_fraction_rms > 0.0 or self.steady_error_fraction != 0.0
 
     def ripple(self, t: float) -> tuple[float, float]:
         """(ε_r(t), dε_r/dt)."""
@@ -408,12 +411,16 @@ def imperfections_from_parameters(params: Mapping[str, Any], profile: RigProfile
     if jitter > 0.0:
         correlation = _num(name('speed.jitter_correlation_s'), get('speed.jitter_correlation_s'), source, 0.0,
                            strict=True)
+    steady = _num(name('speed.steady_error_fraction'), get('speed.steady_error_fraction', 0.0), source)
+    if abs(steady) >= 0.05:
+        raise ProfileError(name('speed.steady_error_fraction'), f'must be within ±0.05 (a speed-controlled drive), '
+                                                                f'got {steady!r}', source)
     if ripple >= 0.5 or jitter >= 0.1:
         raise ProfileError(name('speed.ripple_fraction' if ripple >= 0.5 else 'speed.jitter_fraction_rms'),
                            'is implausibly large for a speed-controlled drive', source)
     speed = SpeedWander(ripple, ripple_hz, math.radians(_num(name('speed.ripple_phase_deg'),
                                                              get('speed.ripple_phase_deg', 0.0), source)),
-                        jitter, correlation)
+                        jitter, correlation, steady)
 
     arrays = {key: list(get(f'forces.{key}', []) or []) for key in ('frequencies_hz', 'amplitudes_n', 'phases_deg',
                                                                    'channels')}

@@ -551,7 +551,8 @@ WANDER_ANGLE, WANDER_JITTER, WANDER_MID = 0, 1, 2
 @_JIT
 def drive_motion(times, angles, omegas, slopes, segment, t, into_step, wander_params, wander_state, out):
     """out ← (θ, Ω, Ω̇) of the drive at t: the piecewise-linear schedule (amb_common.disturbances.SpeedSchedule,
-    angle integrated exactly) plus ripple and jitter (amb_plant.imperfections.SpeedWander).
+    angle integrated exactly), scaled by the steady error 1 + δ, plus ripple and jitter
+    (amb_plant.imperfections.SpeedWander; wander_params = [on, ripple fraction, ripple Hz, ripple phase, δ]).
 
     ``segment[0]`` caches the schedule segment of the last call.  ``into_step`` > 0 (t = t_mid) also stores
     Ω_s·ε in ``wander_state[WANDER_MID]`` for :func:`wander_advance`.
@@ -573,6 +574,11 @@ def drive_motion(times, angles, omegas, slopes, segment, t, into_step, wander_pa
         out[1] = omega
         out[2] = slope
         return
+    if wander_params[4] != 0.0:      # the drive's steady error δ: Ω_s·(1 + δ), its angle alike
+        scale = 1.0 + wander_params[4]
+        angle *= scale
+        omega *= scale
+        slope *= scale
     ripple = 0.0
     ripple_rate = 0.0
     if wander_params[1] != 0.0:

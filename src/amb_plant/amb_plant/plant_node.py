@@ -131,7 +131,8 @@ class PlantNode(Node):
                                    p.current_limit_a, self.plant.current_adc_full_scale_a,
                                    str(params['initial_state']))
         self.trace = ({'step': [], 'displacement_m': [], 'true_displacement_m': [], 'currents_a': [],
-                      'command_a': [], 'angle_rad': [], 'revolutions': [], 'speed_hz': []}
+                      'command_a': [], 'angle_rad': [], 'revolutions': [], 'speed_hz': [], 'pulse_count': [],
+                      'last_pulse_step': []}
                       if params['trace_file'] else None)
         self.pending_speed_command = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -256,6 +257,9 @@ class PlantNode(Node):
         angle.angle_rad = meas.angle_rad
         angle.revolutions = meas.revolutions
         angle.speed_hz = meas.speed_hz
+        angle.sensor_kind = meas.sensor_kind
+        angle.pulse_count = meas.pulse_count
+        angle.last_pulse_step = meas.last_pulse_step
         self.pub_angle.publish(angle)
         for publisher, msg, values in ((self.pub_disp, disp, meas.displacement_m),
                                        (self.pub_true, true, meas.true_displacement_m)):
@@ -279,7 +283,8 @@ class PlantNode(Node):
         of a publish.  amb/displacement goes last: the controller sleeps on it alone and finds the angle in."""
         k = meas.step
         ns = step_stamp_ns(k, self.period_ns, self.profile.control_rate_hz)
-        self.pub_angle.publish(ANGLE_CDR.encode(ns, (k, meas.angle_rad, meas.revolutions, meas.speed_hz)))
+        self.pub_angle.publish(ANGLE_CDR.encode(ns, (k, meas.angle_rad, meas.revolutions, meas.speed_hz,
+                                                     meas.sensor_kind, meas.pulse_count, meas.last_pulse_step)))
         if 'wake' in GRAPH_VARIANT:
             self.pub_curr.publish(CURRENTS_CDR.encode(ns, (k, *meas.currents_a.tolist())))
             if self.pub_true is not None:
@@ -503,6 +508,8 @@ class PlantNode(Node):
             self.trace['angle_rad'].append(meas.angle_rad)
             self.trace['revolutions'].append(meas.revolutions)
             self.trace['speed_hz'].append(meas.speed_hz)
+            self.trace['pulse_count'].append(meas.pulse_count)
+            self.trace['last_pulse_step'].append(meas.last_pulse_step)
 
     def _finish(self, interrupted: bool) -> int:
         self._record_previous()

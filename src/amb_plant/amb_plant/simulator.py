@@ -67,11 +67,13 @@ from scipy.optimize import brentq
 from scipy.special import beta as beta_function
 
 from amb_plant import kernels
+from amb_plant.angle_sensor import OUT_LAST_PULSE, OUT_PULSES, PlantAngleSensor
 from amb_plant.imperfections import BearingForce, NoiseGenerator, imperfections_from_parameters
 from amb_plant.kernels import advance_kernel, contact_kernel, guard_kernel, imperfection_kernel, measure_kernel
 from amb_plant.modal import modes_from_parameters
 from amb_plant.plant_model import PlantModel
 from amb_plant.truth import plant_parameters_of, plant_truth
+from amb_common.angle_sensing import angle_sensor_of
 from amb_common.channels import CHANNELS
 from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule, UnbalanceMass
 from amb_common.profiles import ProfileError, RigProfile
@@ -168,11 +170,20 @@ class Measurement:
     displacement_m: np.ndarray      # 5, as the ADC sees it (runout, noise, quantisation)
     true_displacement_m: np.ndarray  # 5, true position at the sensor planes
     currents_a: np.ndarray          # 5, measured coil currents (quantised, clipped at the ADC's range)
-    angle_rad: float                # wrapped to [0, 2π)
+    angle_rad: float                # what the angle sensor gives (amb_common.angle_sensing), wrapped to [0, 2π)
     revolutions: int
     speed_hz: float
     true_currents_a: np.ndarray | None = None   # 5, the coil currents themselves
     adc_clipped: int = 0            # bits 0-4: displacement ADC at its range end; bits 5-9: current ADC
+    sensor_kind: int = 0            # amb_common.angle_sensing.KIND_*
+    pulse_count: int = 0            # index / keyphasor pulses seen
+    last_pulse_step: int = 0        # the step of the last one
+
+    @property
+    def reading(self) -> tuple[int, int, int, int]:
+        """(step, revolutions, pulse_count, last_pulse_step): what a reader decodes besides angle and speed
+        (amb_common.angle_sensing.decode_kernel)."""
+        return self.step, self.revolutions, self.pulse_count, self.last_pulse_step
 
 
 @dataclass
@@ -221,6 +232,8 @@ class PlantSimulator:
         self._noise_source = NoiseGenerator(imp.noise, self.rng, np.random.default_rng([seed, 1]))
         self._jitter_rng = np.random.default_rng([seed, 2])
         self._force_rng = np.random.default_rng([seed, 3])
+        # the declared rotor-angle sensor (the nominal profile's: the controllers decode with the same one)
+        self.angle_sensor = PlantAngleSensor(angle_sensor_of(self.nominal), np.random.default_rng([seed, 4]))
         self.step_index = 0
         self.period_s = profile.control_period_s
         self.state = np.zeros(self.model.n_states)
@@ -339,8 +352,9 @@ class PlantSimulator:
         # [Δθ at t_k from ripple and jitter [rad], ε_j over the current step, Ω_s·ε at t_mid] (kernels.drive_motion)
         self._wander = np.zeros(3)
         wander = self._speed_wander
-        self._wander_params = (np.array([1.0, wander.ripple_fraction, wander.ripple_hz, wander.ripple_phase_rad])
-                               if wander is not None else np.zeros(4))
+        self._wander_params = (np.array([1.0, wander.ripple_fraction, wander.ripple_hz, wander.ripple_phase_rad,
+                                         wander.steady_error_fraction])
+                               if wander is not None else np.zeros(5))
         self._jittered = bool(wander is not None and wander.jitter_fraction_rms > 0.0)
         self._jitter_decay = self._jitter_drive = 0.0
         self._jitter_block = np.zeros(0)
@@ -437,9 +451,11 @@ class PlantSimulator:
                                  self._filt_scratch)
         if clipped != self._adc_clipped:
             self._record_adc_transitions(clipped, displacement, currents)
-        revolutions = math.floor(angle / TWO_PI)
-        return Measurement(self.step_index, t, displacement, true, currents,
-                           angle - revolutions * TWO_PI, revolutions, omega / TWO_PI, true_currents, clipped)
+        sensor = self.angle_sensor
+        out = sensor.read(self.step_index, angle, omega)
+        return Measurement(self.step_index, t, displacement, true, currents, float(out[0]), int(out[1]),
+                           float(out[2]), true_currents, clipped, sensor.kind, int(out[OUT_PULSES]),
+                           int(out[OUT_LAST_PULSE]))
 
     def _record_adc_transitions(self, clipped: int, displacement: np.ndarray, currents: np.ndarray) -> None:
         changed = clipped ^ self._adc_clipped
@@ -659,7 +675,8 @@ class PlantSimulator:
 
         The kernel steps ``measure``/``advance`` with exactly their kernels (measure_kernel, drive_motion,
         imperfection_kernel, advance_kernel, contact_kernel, guard_kernel, wander_advance) on these arrays, in
-        place; the counters come back through :meth:`loop_commit`.  Returns (measure, drive, advance, blocks).
+        place; the counters come back through :meth:`loop_commit`.  Returns (measure, drive, advance, blocks,
+        counters, angle sensor: amb_plant.angle_sensor.sensor_kernel's arguments).
         """
         p = self.profile
         measure = (self.state, self.model.sensor_output, self._runout_amp, self._runout_phase, self._runout_orders,
@@ -678,10 +695,14 @@ class PlantSimulator:
                    float(p.contact_friction),
                    self._depth, self.max_penetration_m, float(p.air_gap_m), float(p.axial_air_gap_m),
                    float(TWO_PI * self.RAMP_GRID_HZ))
-        blocks = (self._noise, self._jitter_block, self._broadband_block)
+        sensor = self.angle_sensor
+        if sensor.needs_refill:
+            sensor.refill()
+        blocks = (self._noise, self._jitter_block, self._broadband_block, sensor.block)
         counters = np.array([self.step_index, self._noise_pos, self._jitter_pos, self._broadband_pos, self._flags,
-                             self._adc_clipped], dtype=np.int64)
-        return measure, drive, advance, blocks, counters
+                             self._adc_clipped, sensor.pos], dtype=np.int64)
+        angle = (sensor.kind, sensor.fp, sensor.st, sensor.ring, sensor.pending, sensor.out, sensor.jittered)
+        return measure, drive, advance, blocks, counters, angle
 
     def loop_discretisations(self):
         """The constant-speed discretisations loaded now (transposed), for the kernel: (Ω, Adᵀ, Bdᵀ, sub-step Ω,
@@ -718,8 +739,9 @@ class PlantSimulator:
         self._substep_discretisations(omega, ramping)
 
     def loop_refill(self, which: int) -> None:
-        """Refill the noise (0), jitter (1) or broadband-force (2) block the kernel has used up."""
-        (self.refill_noise, self.refill_jitter, self.refill_broadband)[which]()
+        """Refill the noise (0), jitter (1), broadband-force (2) or angle-sensor jitter (3) block the kernel has used
+        up."""
+        (self.refill_noise, self.refill_jitter, self.refill_broadband, self.angle_sensor.refill)[which]()
 
     def loop_commit(self, counters) -> None:
         """Take back the step index and block positions the kernel advanced."""
@@ -727,6 +749,7 @@ class PlantSimulator:
         self._noise_pos = int(counters[1])
         self._jitter_pos = int(counters[2])
         self._broadband_pos = int(counters[3])
+        self.angle_sensor.pos = int(counters[6])
 
     def loop_events(self, step: int, flags: int, clipped: int, displacement, currents, command) -> None:
         """Record the events of kernel step ``step`` (ADC, then contact and saturation transitions)."""
