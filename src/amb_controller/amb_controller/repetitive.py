@@ -43,9 +43,9 @@ TWO_PI = 2.0 * math.pi
 _JIT = numba.njit(cache=True, nogil=True)
 
 # the pack of a repetitive plug-in (compiled_pack): fp = [gain, q_a, q_b, q_a, min_speed, max_speed, enabled,
-# alpha, set speed (0: the angle timing), control rate], ip = the selected channels, st = [count, cursor, lead, taps], v1 = the unwrapper [has previous,
-# previous, angle], v2 = the line's angles, v3 = CRC's w (ZORC: scratch v), v4 = Lagrange weights (scratch),
-# m1 = the line's values, m2 = the read-out (scratch, 4 rows)
+# alpha, set speed (0: the angle timing), control rate], ip = the selected channels, st = [count, cursor, lead,
+# taps], v1 = the unwrapper [has previous, previous, angle], v2 = the line's angles, v3 = CRC's w (ZORC: scratch
+# v), v4 = Lagrange weights (scratch), m1 = the line's values, m2 = the read-out (scratch, 4 rows)
 FP_GAIN, FP_Q, FP_MIN, FP_MAX, FP_ENABLED, FP_ALPHA, FP_SET_SPEED, FP_RATE = 0, 1, 4, 5, 6, 7, 8, 9
 ST_COUNT, ST_CURSOR, ST_LEAD, ST_TAPS = 0, 1, 2, 3
 

@@ -51,8 +51,9 @@ Closed forms (each tested in ``test/test_imperfections.py``):
   F = k·[(i0 + i)²/(g0 − x)² − (i0 − i)²/(g0 + x)²]; at the centre ∂F/∂x = 4k·i0²/g0³ = k_x and
   ∂F/∂i = 4k·i0/g0² = k_i, hence i0 = g0·k_x/k_i and k = k_i·g0²/(4·i0).
 * Steady speed error, ripple and jitter: Ω(t) = Ω_s(t)·(1 + δ)·(1 + ε(t)), the scheduled angle scaled by (1 + δ)
-  (a drive holding the speed to a fraction δ; the set speed is what the controllers may assume), ε = a_r·sin(2πf_r·t + φ_r) + ε_j(t), ε_j an
-  Ornstein-Uhlenbeck process; the angle integrates Ω (midpoint rule per control step).  At constant Ω_s
+  (a drive holding the speed to a fraction δ; the set speed is what the controllers may assume),
+  ε = a_r·sin(2πf_r·t + φ_r) + ε_j(t), ε_j an Ornstein-Uhlenbeck process; the angle integrates Ω (midpoint rule
+  per control step).  At constant Ω_s
   the rotor angle is phase-modulated, θ = Ω_s·t − β·cos(2πf_r·t + φ_r) + const, β = a_r·Ω_s/(2πf_r), so
   a synchronous signal cos θ has side lines at Ω_s ± 2πf_r of relative amplitude J₁(β)/J₀(β).
 """
