@@ -87,7 +87,10 @@ def plugin_in_process(path: Path, compiled: bool) -> dict:
             core.error_plugins += list(errors)
             core.command_plugins += list(commands)
     record = run_closed_loop(plant, core, int(round(sc.duration_s * profile.control_rate_hz)), compiled=compiled)
-    return {key: getattr(record, key) for key in TRACE_FIELDS}
+    return {key: getattr(record, key) for key in TRACE_FIELDS + PULSE_FIELDS}
+
+
+PULSE_FIELDS = ('pulse_count', 'last_pulse_step')
 
 
 @pytest.mark.parametrize('case', list(PLUGIN_CONTROLLERS))
@@ -113,3 +116,55 @@ def test_graph_equals_both_in_process_paths_for_every_plugin(tmp_path, ros_env, 
     path.write_text(yaml.safe_dump(doc))
     bare = plugin_in_process(path, compiled=True)
     assert not np.array_equal(bare['command_a'], compiled['command_a'])     # the plug-in acted
+
+
+# the declared angle sensors with their jitter on (amb_common.angle_sensing), every imperfection on, under ZORC on the
+# sensed angle and CRC on the set-speed timing
+SENSORS = {
+    'encoder+zorc': ({'kind': 'encoder', 'counts_per_rev': 360, 'speed_window_s': 0.004, 'edge_jitter_s': 2.0e-6},
+                     {'suppression': {'method': 'zorc'}}),
+    'keyphasor+zorc': ({'kind': 'keyphasor', 'pulse_angle_deg': 30.0, 'pulse_jitter_s': 3.0e-6,
+                        'average_revolutions': 2, 'min_speed_hz': 20.0}, {'suppression': {'method': 'zorc'}}),
+    'keyphasor+crc@set_speed': ({'kind': 'keyphasor', 'min_speed_hz': 20.0},
+                                {'suppression': {'method': 'crc', 'timing': 'set_speed', 'set_speed_hz': 250.0,
+                                                 'crc': {'gain': 0.1}}}),
+}
+
+
+@pytest.mark.parametrize('case', list(SENSORS))
+def test_graph_equals_both_in_process_paths_with_the_angle_sensors_on(tmp_path, ros_env, case):
+    """What the plant publishes (the sensor's reading) and what the controller decodes from it are the same in the
+    graph, per step in-process and in the compiled loop, bit for bit, jitter draws included."""
+    from amb_common.angle_sensing import AngleReader, angle_sensor_of
+    from amb_common.profiles import load_profile, read_parameter_file
+    sensor, controller = SENSORS[case]
+    doc = yaml.safe_load(SCENARIO.read_text())
+    sc = doc['scenario']
+    base = load_profile(sc['profile'])
+    profile_doc = {'/**': {'ros__parameters': {**read_parameter_file(base.source_path),
+                                               **{f'angle_sensor.{k}': v for k, v in sensor.items()}}}}
+    profile_path = tmp_path / 'sensed.yaml'
+    profile_path.write_text(yaml.safe_dump(profile_doc))
+    sc['profile'] = str(profile_path)
+    sc['duration_s'] = 0.3
+    sc['disturbances']['speed'] = {'times_s': [0.0, 0.08, 0.16], 'speeds_hz': [0.0, 0.0, 250.0]}
+    sc['controller'] = controller
+    trace = tmp_path / 'trace.npz'
+    sc['plant']['trace_file'] = str(trace)
+    path = tmp_path / f'{case}.yaml'
+    path.write_text(yaml.safe_dump(doc))
+    proc = subprocess.run(['run_scenario', str(path), '--run-dir', str(tmp_path / 'run'), '--timeout-s', '240'],
+                          env=ros_env, capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stdout + proc.stderr
+    graph = dict(np.load(trace))
+    per_step, compiled = plugin_in_process(path, compiled=False), plugin_in_process(path, compiled=True)
+    # the plant's reading, decoded as the controller decodes it (for an encoder the reading itself)
+    reader = AngleReader(angle_sensor_of(load_profile(str(profile_path))))
+    decoded = dict(zip(('angle_rad', 'revolutions', 'speed_hz'),
+                       reader.record(graph['angle_rad'], graph['revolutions'], graph['speed_hz'], graph['step'],
+                                     graph['pulse_count'], graph['last_pulse_step'])))
+    graph.update(decoded)
+    for key in TRACE_FIELDS + PULSE_FIELDS:
+        assert np.array_equal(graph[key], per_step[key]), key
+        assert np.array_equal(graph[key], compiled[key]), key
+    assert graph['pulse_count'][-1] > 20              # the sensor's pulses were there and counted

@@ -46,6 +46,7 @@ from amb_common.profiles import ProfileError
 from amb_common.reporting import jsonable
 
 from amb_common import bag_io
+from amb_common.angle_sensing import sensed_from_columns
 from amb_common.channels import CHANNELS, CURRENT_FIELDS, DISPLACEMENT_FIELDS
 from amb_common import cli
 from amb_balancing import harmonics as hm
@@ -111,7 +112,7 @@ def default_window(data: dict[str, bag_io.TopicData], control_rate_hz: float | N
     steps = ra['step'].astype(np.int64)[order]
     fs = control_rate_hz or _control_rate(steps, ra['stamp'][order])
     t = steps / fs
-    steady = views.steady_window(t, ra['speed_hz'][order], event_times(data, fs))
+    steady = views.steady_window(t, sensed_from_columns(ra, order, fs)[1], event_times(data, fs))
     if steady is None:
         return None, 'whole bag (the speed is never steady: read the waterfall)'
     return steady, f'steady part {steady[0]:.4f}–{steady[1]:.4f} s (constant speed, after the last event)'
@@ -127,8 +128,9 @@ def analyze_data(data: dict[str, bag_io.TopicData], window: tuple[float | None, 
     steps_all = ra['step'].astype(np.int64)
     order = np.argsort(steps_all, kind='stable')
     steps_all = steps_all[order]
-    theta_all = hm.unwrapped_angle(ra['angle_rad'][order], ra['revolutions'][order])
     fs = control_rate_hz or _control_rate(steps_all, ra['stamp'][order])
+    # the angle as the rig's sensor gives it (amb_common.angle_sensing), not the plant's
+    theta_all, speed_all = sensed_from_columns(ra, order, fs)
     t_all = steps_all / fs
     t0, t1 = window if window is not None else (None, None)
     i0 = 0 if t0 is None else int(np.searchsorted(t_all, t0, side='left'))
@@ -140,7 +142,7 @@ def analyze_data(data: dict[str, bag_io.TopicData], window: tuple[float | None, 
     steps = steps_all[sl]
     theta = theta_all[sl]
     t = t_all[sl]
-    speed = ra['speed_hz'][order][sl]
+    speed = speed_all[sl]
     res: dict[str, Any] = {
         'bag': source, 'harmonics': list(orders), 'control_rate_hz': fs,
         'window_s': [float(t[0]), float(t[-1] + 1.0 / fs)], 'requested_window_s': [t0, t1],

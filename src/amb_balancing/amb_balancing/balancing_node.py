@@ -62,6 +62,7 @@ import time
 import numpy as np
 
 from amb_common import ros_common
+from amb_common.angle_sensing import AngleReader, angle_sensor_of
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS
 from amb_common.profiles import ProfileError, load_profile
 from amb_common.reporting import jsonable
@@ -447,6 +448,8 @@ class BalancingNode(Node):
         self.rec_disp: dict[int, list] = {}
         self.rec_curr: dict[int, list] = {}
         self.rec_angle: dict[int, tuple[float, float]] = {}
+        if not hasattr(self, 'angle_reader'):       # one reader for the run: it keeps the pulses it has seen
+            self.angle_reader = AngleReader(angle_sensor_of(self.profile))
 
     def _recording(self, step: int) -> bool:
         return self.record_window is not None and self.record_window[0] <= step <= self.record_window[1]
@@ -465,9 +468,12 @@ class BalancingNode(Node):
 
     def _on_angle(self, msg: RotorAngle) -> None:
         self.last_angle_step = max(self.last_angle_step, msg.step)
-        self.speed_hz = float(msg.speed_hz)
+        # the angle as the declared sensor's reader takes it (amb_common.angle_sensing), never the plant's
+        angle, revolutions, speed = self.angle_reader(msg.angle_rad, msg.revolutions, msg.speed_hz, msg.step,
+                                                      msg.pulse_count, msg.last_pulse_step)
+        self.speed_hz = speed
         if self._recording(msg.step):
-            self.rec_angle[msg.step] = (float(msg.angle_rad + 2.0 * math.pi * msg.revolutions), float(msg.speed_hz))
+            self.rec_angle[msg.step] = (float(angle + 2.0 * math.pi * revolutions), speed)
 
     def _on_currents(self, msg: CoilCurrents) -> None:
         self.last_current_step = max(self.last_current_step, msg.step)

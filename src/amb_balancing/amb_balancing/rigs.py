@@ -240,7 +240,7 @@ class BagRig:
     def from_bag(cls, path: str, window: str, profile) -> 'BagRig':
         """The samples of bag ``path`` in ``window`` ('t0:t1' seconds; '' or 'all': the whole bag)."""
         from amb_common import bag_io
-        from amb_balancing.harmonics import unwrapped_angle
+        from amb_common.angle_sensing import angle_sensor_of, sensed_from_columns
         from amb_interfaces.msg import PlantEvent
 
         data = bag_io.read_bag(path, topics=('amb/rotor_angle', 'amb/displacement', 'amb/coil_currents',
@@ -258,8 +258,8 @@ class BagRig:
         if t1 is not None:
             keep &= t < t1
         steps = steps[keep]
-        theta = unwrapped_angle(ra['angle_rad'][order], ra['revolutions'][order])[keep]
-        speed = ra['speed_hz'][order][keep]
+        theta, speed = sensed_from_columns(ra, order, rate, angle_sensor_of(profile))    # the sensed angle
+        theta, speed = theta[keep], speed[keep]
         disp = aligned(data, 'amb/displacement', DISPLACEMENT_FIELDS, steps)
         curr = aligned(data, 'amb/coil_currents', CURRENT_FIELDS, steps)
         curr = np.zeros_like(disp) if curr is None else np.where(np.isfinite(curr), curr, 0.0)

@@ -274,3 +274,33 @@ class AngleReader:
                              zeros if pulse_count is None else np.asarray(pulse_count, dtype=np.int64),
                              zeros if last_pulse_step is None else np.asarray(last_pulse_step, dtype=np.int64), out)
         return out[:, 0], out[:, 1].astype(np.int64), out[:, 2]
+
+
+def sensed_from_columns(columns, order: np.ndarray, control_rate_hz: float,
+                        sensor: AngleSensor | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """(unwrapped angle [rad], speed [Hz]) a reader takes from recorded ``amb/rotor_angle`` columns (a bag's:
+    bag_io.TopicData), rows in ``order``.  ``sensor``: the declared one (the profile's); without it, the kind the bag
+    recorded with the defaults of that kind (a keyphasor at 0°, T̂ over one revolution).  A bag recorded before the
+    sensor fields existed holds the plant's exact angle (the ideal sensor)."""
+    angle = np.asarray(columns['angle_rad'], dtype=float)[order]
+    revolutions = np.asarray(columns['revolutions'], dtype=float)[order]
+    speed = np.asarray(columns['speed_hz'], dtype=float)[order]
+    if 'sensor_kind' not in columns or len(angle) == 0:
+        return angle + TWO_PI * revolutions, speed
+    kinds = np.unique(np.asarray(columns['sensor_kind']))
+    if len(kinds) != 1:
+        raise ValueError(f'amb/rotor_angle: the sensor kind changes within the record ({kinds.tolist()})')
+    kind = KIND_NAMES.get(int(kinds[0]), '')
+    if sensor is None or sensor.kind != kind:
+        if kind == 'keyphasor':
+            sensor = AngleSensor('keyphasor', min_speed_hz=1e-9, control_period_s=1.0 / control_rate_hz)
+        else:
+            sensor = AngleSensor(kind or 'ideal', control_period_s=1.0 / control_rate_hz)
+    if sensor.kind == 'none':
+        raise ValueError('amb/rotor_angle: the rig has no angle sensor (angle_sensor.kind none): no synchronous '
+                         'fit can be made from this record')
+    steps = np.asarray(columns['step'], dtype=np.int64)[order]
+    pulses = np.asarray(columns['pulse_count'], dtype=np.int64)[order]
+    last = np.asarray(columns['last_pulse_step'], dtype=np.int64)[order]
+    theta, turns, speed_hz = AngleReader(sensor).record(angle, revolutions, speed, steps, pulses, last)
+    return theta + TWO_PI * turns, speed_hz

@@ -538,6 +538,9 @@ def read_bag(path: str | Path, topics: Sequence[str] | None = None, *,
         want |= set(required)
     per_topic: dict[str, tuple[str, list[bytes], list[int]]] = {}
     present: dict[str, str] = {}
+    # each topic is decoded with the definitions the bag itself holds (a bag recorded before a message gained a
+    # field, e.g. RotorAngle's sensor fields, decodes as recorded); the current ones for a bag without them
+    stores: dict[str, Any] = {}
     t0 = time.monotonic()
     for part in parts:
         try:
@@ -548,6 +551,8 @@ def read_bag(path: str | Path, topics: Sequence[str] | None = None, *,
         try:
             for c in reader.connections:
                 present[c.topic] = c.msgtype
+                if c.msgtype in reader.typestore.fielddefs:
+                    stores.setdefault(c.topic, reader.typestore)
             conns = [c for c in reader.connections if want is None or c.topic in want]
             total = sum(c.msgcount for c in conns)
             show = progress and total > 200_000
@@ -579,12 +584,13 @@ def read_bag(path: str | Path, topics: Sequence[str] | None = None, *,
     out: dict[str, TopicData] = {}
     for topic, (msgtype, raws, tss) in per_topic.items():
         cols = None
-        if msgtype in store.fielddefs:
-            fixed = _fixed_fields(store, msgtype)
+        own = stores.get(topic, store)
+        if msgtype in own.fielddefs:
+            fixed = _fixed_fields(own, msgtype)
             if fixed is not None:
                 cols = _decode_fixed(raws, fixed)
             if cols is None:
-                cols = _decode_generic(store, raws, msgtype)
+                cols = _decode_generic(own, raws, msgtype)
         else:
             cols = {}
         out[topic] = TopicData(topic, msgtype, np.asarray(tss, dtype=np.int64), cols)

@@ -278,10 +278,13 @@ def profile_from_parameters(params: Mapping[str, Any], source: str = '') -> RigP
     known = set(_SCALARS) | {'profile_name', 'description', 'gravity_direction'}
     extra = {k: v for k, v in params.items()
              if k not in known and not k.startswith(('pid.', 'axial_pid.'))}
-    return RigProfile(
+    profile = RigProfile(
         name=profile_name, description=str(params.get('description', '')),
         gravity_direction=tuple(float(c) for c in direction),
         radial_pid=radial_pid, axial_pid=axial_pid, source_path=source, extra=extra, **values)
+    from amb_common.angle_sensing import angle_sensor_of     # (it builds on this module)
+    angle_sensor_of(profile)            # the declared angle sensor: refused here, at load, when it is wrong
+    return profile
 
 
 def family_parameters(defaults: Mapping[str, Any], profile: RigProfile, overrides: Mapping[str, Any] | None,
