@@ -58,7 +58,7 @@ def sensor_kernel(kind, fp, st, ring, pending, step, theta, omega, draws, draw_a
         count = math.floor(n_counts * (angle - fp[FP_INDEX]) / TWO_PI)
         c = np.int64(count)
         st[ST_COUNT] = c
-        pulses = np.int64(math.floor(count / n_counts)) + 1
+        pulses = c // np.int64(n_counts) + 1
         if pulses < 0:
             pulses = 0
         if pulses != st[ST_PULSES]:
@@ -73,9 +73,14 @@ def sensor_kernel(kind, fp, st, ring, pending, step, theta, omega, draws, draw_a
         if back > 0:
             speed = (c - ring[(n - back) % size]) / (n_counts * back * fp[FP_PERIOD])
         st[ST_SAMPLES] = n + 1
-        unwrapped = fp[FP_INDEX] + TWO_PI * count / n_counts
-        turns = math.floor(unwrapped / TWO_PI)
-        out[OUT_ANGLE] = unwrapped - turns * TWO_PI
+        # the angle θ_i + 2π·c/N as whole turns (from the count itself, not a rounded quotient) and the rest
+        per_rev = np.int64(n_counts)
+        turns = c // per_rev
+        wrapped = fp[FP_INDEX] + TWO_PI * (c - turns * per_rev) / n_counts
+        if wrapped >= TWO_PI:
+            wrapped -= TWO_PI
+            turns += 1
+        out[OUT_ANGLE] = wrapped
         out[OUT_REVS] = turns
         out[OUT_SPEED] = speed
     elif kind == KIND_KEYPHASOR:
