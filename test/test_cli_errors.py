@@ -152,3 +152,32 @@ def test_a_bad_plant_override_is_refused_up_front(cli, argv, content, name, mess
     assert err.count('\n') == 1 and err.endswith('\n'), err
     assert name in err and message in err, err
     assert not (tmp_path / 'run').exists()          # nothing started
+
+
+SENSOR_CASES = [
+    # (the profile's angle_sensor section, what the line says)
+    ({'kind': 'resolver'}, "'angle_sensor.kind'", "unknown sensor kind 'resolver'"),
+    ({'kind': 'encoder', 'counts_per_rev': 0, 'speed_window_s': 0.01}, "'angle_sensor.counts_per_rev'",
+     'must be > 0'),
+    ({'kind': 'keyphasor', 'min_speed_hz': 1000.0}, "'angle_sensor.min_speed_hz'",
+     'the keyphasor is slower than its stated minimum'),
+]
+
+
+@pytest.mark.parametrize('cli', ['compare_suppression', 'speed_ramp', 'balance_scenario'])
+@pytest.mark.parametrize('sensor, name, message', SENSOR_CASES, ids=[m for _, _, m in SENSOR_CASES])
+def test_a_bad_angle_sensor_is_one_line_and_exit_2(cli, sensor, name, message, capsys, tmp_path, monkeypatch):
+    """The profile's declared angle sensor (amb_common.angle_sensing) is checked when the profile loads."""
+    import yaml
+    from amb_common.profiles import read_parameter_file, resolve_profile_path
+    monkeypatch.chdir(tmp_path)
+    params = read_parameter_file(resolve_profile_path('thesis_compressor'))
+    params.update({f'angle_sensor.{k}': v for k, v in sensor.items()})
+    path = tmp_path / 'bad_sensor.yaml'
+    path.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))
+    argv = ['--profile', str(path)] + (['--in-process'] if cli == 'speed_ramp' else [])
+    code = call(cli, argv)
+    err = capsys.readouterr().err
+    assert code == 2, err
+    assert err.count('\n') == 1 and err.endswith('\n'), err
+    assert name in err and message in err, err

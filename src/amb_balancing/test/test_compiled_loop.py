@@ -21,7 +21,7 @@ from amb_controller.plugins import build_plugins
 from amb_plant.simulator import PlantDiverged, PlantSimulator
 
 FIELDS = ('step', 'displacement_m', 'true_displacement_m', 'currents_a', 'command_a', 'angle_rad', 'revolutions',
-          'speed_hz')
+          'speed_hz', 'pulse_count', 'last_pulse_step')
 FORCES = {'imperfections.forces.frequencies_hz': [123.0], 'imperfections.forces.amplitudes_n': [1.0],
           'imperfections.forces.phases_deg': [0.0], 'imperfections.forces.channels': ['ya'],
           'imperfections.forces.broadband_rms_n': 0.2}
@@ -37,6 +37,18 @@ CASES = {
     'zorc+forward_injection': {'suppression.method': 'zorc', 'forward_injection': 1},
     'cross_feedback': {'cross_feedback': True},
     'zorc+cross_feedback': {'suppression.method': 'zorc', 'cross_feedback': True},
+    # the declared angle sensors with their jitter (amb_common.angle_sensing), the drive's steady speed error, the
+    # set-speed timing
+    'encoder+crc': {'suppression.method': 'crc', 'suppression.crc.gain': 0.1,
+                    'angle_sensor': {'kind': 'encoder', 'counts_per_rev': 256, 'speed_window_s': 0.003,
+                                     'edge_jitter_s': 3e-6}},
+    'keyphasor+zorc@set_speed+steady_error': {
+        'suppression.method': 'zorc', 'suppression.timing': 'set_speed', 'suppression.set_speed_hz': 240.0,
+        'steady_error': 3e-4,
+        'angle_sensor': {'kind': 'keyphasor', 'pulse_angle_deg': 15.0, 'pulse_jitter_s': 4e-6,
+                         'average_revolutions': 3, 'min_speed_hz': 10.0}},
+    'keyphasor+lms': {'suppression.method': 'lms', 'suppression.lms.variant': 'eq17',
+                      'angle_sensor': {'kind': 'keyphasor', 'pulse_jitter_s': 4e-6, 'min_speed_hz': 10.0}},
 }
 
 
@@ -50,7 +62,12 @@ def build(profile, params, seed=5):
     dist = Disturbances(masses=[UnbalanceMass('A', 3e-4, 0.5, profile.correction_radius_m),
                                 UnbalanceMass('B', 2e-4, 3.5, profile.correction_radius_m)],
                         runout=[RunoutHarmonic('A', 1, 2e-6, 0.7), RunoutHarmonic('B', 3, 1e-6, 1.7)], speed=speed)
-    plant = PlantSimulator(profile, dist, seed=seed, initial_state='resting', plant_parameters=FORCES)
+    if 'angle_sensor' in params:
+        profile = profile.replace(**{f'angle_sensor.{k}': v for k, v in params['angle_sensor'].items()})
+    plant_parameters = dict(FORCES)
+    if 'steady_error' in params:
+        plant_parameters['imperfections.speed.steady_error_fraction'] = params['steady_error']
+    plant = PlantSimulator(profile, dist, seed=seed, initial_state='resting', plant_parameters=plant_parameters)
     core = ControllerCore(profile)
     suppression = {k: v for k, v in params.items() if k.startswith('suppression.')}
     if suppression:
@@ -93,6 +110,12 @@ def test_compiled_loop_is_bit_identical_to_the_per_step_path(profile, case):
     assert {e.kind for e in c_events} >= {'liftoff'}      # the run starts on the backup bearings
     for name in ('integral', 'derivative', 'previous_error', 'pending_output'):
         assert np.array_equal(getattr(p_core.pid, name), getattr(c_core.pid, name)), name
+    # the angle sensor's and its reader's state
+    assert np.array_equal(p_core.angle_reader.state, c_core.angle_reader.state)
+    for name in ('st', 'ring', 'pending', 'pos'):
+        assert np.array_equal(getattr(p_plant.angle_sensor, name), getattr(c_plant.angle_sensor, name)), name
+    if 'angle_sensor' in CASES[case]:
+        assert c_recs[-1].pulse_count[-1] > 20
     for p_plugin, c_plugin in zip(p_core.error_plugins, c_core.error_plugins):
         inner_p = getattr(p_plugin, 'plugin', p_plugin)
         inner_c = getattr(c_plugin, 'plugin', c_plugin)
@@ -107,8 +130,9 @@ def test_compiled_loop_is_bit_identical_to_the_per_step_path(profile, case):
             assert np.array_equal(a, b)
     # the plug-in really acted (its correction reached the command)
     if case != 'pid':
-        _, bare = build(profile, {})
-        plant, _ = build(profile, {})
+        bare_params = {k: v for k, v in CASES[case].items() if k in ('angle_sensor', 'steady_error')}
+        _, bare = build(profile, bare_params)
+        plant, _ = build(profile, bare_params)
         ref = run_closed_loop(plant, bare, 3000)
         assert not np.array_equal(ref.command_a, np.concatenate([r.command_a for r in c_recs]))
 

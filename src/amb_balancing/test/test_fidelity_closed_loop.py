@@ -90,3 +90,95 @@ def test_nothing_outside_the_plant_reads_the_truth():
         if re.search(r'\bPlantTruth\b|\.truth\.profile\b|(?<!amb_)plant\.truth\b', text):
             offenders.append(f'{path.name}: reads the plant truth')
     assert offenders == []
+
+
+# the plant's true motion in the compiled loop: the names drive_motion fills, and what may read them
+TRUE_MOTION = {'now', 'mid', 'angle_mid', 'omega_mid', 'alpha_mid'}
+
+
+def _true_motion_readers(source: str, function: str) -> list[str]:
+    """The statements (or if/while tests) of ``function`` that read a TRUE_MOTION name, as source text."""
+    import ast
+    tree = ast.parse(source)
+    fn = next(n for n in ast.walk(tree) if isinstance(n, ast.FunctionDef) and n.name == function)
+    parents = {}
+    for node in ast.walk(fn):
+        for child in ast.iter_child_nodes(node):
+            parents[child] = node
+    found = set()
+    for node in ast.walk(fn):
+        if isinstance(node, ast.Name) and node.id in TRUE_MOTION and isinstance(node.ctx, ast.Load):
+            up = node
+            while not isinstance(parents[up], (ast.stmt,)) or (
+                    isinstance(parents[up], (ast.If, ast.While)) and up is not parents[up].test):
+                up = parents[up]
+                if isinstance(up, ast.stmt):
+                    break
+            owner = parents[up] if not isinstance(up, ast.stmt) else up
+            text = ast.unparse(owner.test if isinstance(owner, (ast.If, ast.While)) else owner)
+            found.add(text.split('\n')[0])
+    return sorted(found)
+
+
+def test_nothing_but_the_plant_reads_the_true_angle():
+    """Source check: the true angle and speed (kernels.drive_motion, PlantSimulator._speed) are read in amb_plant
+    only, and in the compiled loop (which runs the plant's kernels) only by the plant's kernels -- the step,
+    imperfection, advance kernels, the sensor kernel (amb_plant.angle_sensor) -- and the plant's choice of
+    discretisation.  The controller's angle comes from the sensor's reading through its reader
+    (amb_common.angle_sensing.decode_kernel)."""
+    import re
+    from pathlib import Path
+    src = Path(HERE).parents[1]
+    offenders = []
+    for path in src.glob('amb_*/amb_*/*.py'):
+        if path.parts[-3] == 'amb_plant':
+            continue
+        text = path.read_text(encoding='utf-8')
+        if re.search(r'\bdrive_motion\b|\._speed\(|\bschedule_arrays\b|\.angle_sensor\.(st|out)\b', text) and \
+                path.name != 'compiled_loop.py':
+            offenders.append(path.name)
+    assert offenders == []
+    allowed = (r'^pk\.\w+\(', r'^\w+ = pk\.\w+\(', r'^flags \|?= pk\.\w+\(', r'^counters\[C_ANGLE\] \+= sensor_kernel\(',
+               r'^(angle_mid|omega_mid|alpha_mid) = mid\[\d\]$', r'^motion\[\d\] = (angle|omega|alpha)_mid$',
+               r'^ramping = alpha_mid != 0\.0$', r'^omega_mid != const_omega or omega_mid != sub_omega$',
+               r'^cell = omega_mid / grid_rad_s$', r'^out_float\[0\] = omega_mid$')
+    text = (src / 'amb_balancing' / 'amb_balancing' / 'compiled_loop.py').read_text(encoding='utf-8')
+    readers = _true_motion_readers(text, 'loop_kernel')
+    assert any(r.startswith('counters[C_ANGLE] += sensor_kernel(') for r in readers)    # the check sees them
+    assert [r for r in readers if not any(re.match(a, r) for a in allowed)] == []
+
+
+@pytest.mark.parametrize('compiled', [False, True])
+def test_the_controller_sees_the_encoder_not_the_rotor(compiled):
+    """An encoder of N counts: every angle the controller took is a whole count (θ_i + 2π·c/N) and lags the true
+    angle by less than one count; its speed is a whole number of counts over the window."""
+    profile = load_profile('thesis_compressor').replace(**{
+        'angle_sensor.kind': 'encoder', 'angle_sensor.counts_per_rev': 500, 'angle_sensor.speed_window_s': 0.002})
+    from amb_common.disturbances import Disturbances, SpeedSchedule
+    plant = PlantSimulator(profile, Disturbances(speed=SpeedSchedule.constant(233.3)), initial_state='centred')
+    rec = run_closed_loop(plant, ControllerCore(profile), 3000, compiled=compiled)
+    counts = rec.angle_rad * 500 / (2 * np.pi)
+    np.testing.assert_allclose(counts, np.round(counts), rtol=0, atol=1e-9)      # whole counts (to rounding)
+    true = 2 * np.pi * 233.3 * rec.step * profile.control_period_s
+    lag = true - rec.unwrapped_angle_rad
+    assert np.all((lag >= -1e-9) & (lag < 2 * np.pi / 500)) and lag.max() > 0.5 * 2 * np.pi / 500
+    window_counts = rec.speed_hz[25:] * 500 * 25 * profile.control_period_s
+    np.testing.assert_allclose(window_counts, np.round(window_counts), atol=1e-9)
+    assert np.any(rec.speed_hz[25:] != 233.3)
+
+
+def test_no_angle_sensor_refuses_the_plugins_that_need_one():
+    """kind none: CRC/ZORC on the angle timing, the notch and LMS refuse to start in one line naming the reason;
+    ZORC on the set-speed timing needs no angle and runs."""
+    from amb_controller.plugins import build_plugins
+    profile = load_profile('thesis_compressor').replace(**{'angle_sensor.kind': 'none'})
+    for method in ('crc', 'zorc', 'notch', 'lms'):
+        with pytest.raises(ValueError, match="needs a rotor angle and the profile's angle_sensor.kind is none"):
+            build_plugins(profile, {'suppression.method': method})
+    errors, _ = build_plugins(profile, {'suppression.method': 'zorc', 'suppression.timing': 'set_speed',
+                                        'suppression.set_speed_hz': 250.0})
+    assert errors[0].set_speed_hz == 250.0
+    keyphasor = load_profile('thesis_compressor').replace(**{'angle_sensor.kind': 'keyphasor',
+                                                             'angle_sensor.min_speed_hz': 100.0})
+    with pytest.raises(ValueError, match="below the keyphasor's stated minimum"):
+        build_plugins(keyphasor, {'suppression.method': 'zorc', 'suppression.min_speed_hz': 50.0})
