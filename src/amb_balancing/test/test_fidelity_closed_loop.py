@@ -138,7 +138,8 @@ def test_nothing_but_the_plant_reads_the_true_angle():
                 path.name != 'compiled_loop.py':
             offenders.append(path.name)
     assert offenders == []
-    allowed = (r'^pk\.\w+\(', r'^\w+ = pk\.\w+\(', r'^flags \|?= pk\.\w+\(', r'^counters\[C_ANGLE\] \+= sensor_kernel\(',
+    allowed = (r"^pk\.\w+\(", r"^\w+ = pk\.\w+\(", r"^flags \|?= pk\.\w+\(",
+               r"^counters\[C_ANGLE\] \+= sensor_kernel\(",
                r'^(angle_mid|omega_mid|alpha_mid) = mid\[\d\]$', r'^motion\[\d\] = (angle|omega|alpha)_mid$',
                r'^ramping = alpha_mid != 0\.0$', r'^omega_mid != const_omega or omega_mid != sub_omega$',
                r'^cell = omega_mid / grid_rad_s$', r'^out_float\[0\] = omega_mid$')

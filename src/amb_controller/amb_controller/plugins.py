@@ -13,8 +13,11 @@
 | suppression.min_speed_hz | 0.0 | plug-in active from this speed; 0 → 0.9 × min(design speeds) |
 | suppression.max_speed_hz | 0.0 | … up to this speed; 0 → 1.1 × max(design speeds) |
 | suppression.check_stability | true | refuse a gain outside the bound (closed-loop eigenvalues) |
-| suppression.timing | angle | CRC/ZORC delay line: angle (the sensed angle) or set_speed (N = f_s/f_set, thesis ~475) |
-| suppression.set_speed_hz | 0.0 | f_set of the set_speed timing (> 0 there); the band and the bound are checked there |
+| suppression.timing | angle | CRC/ZORC delay line: angle (the sensed one) or set_speed (N = f_s/f_set, thesis ~475) |
+| suppression.set_speed_hz | 0.0 | f_set of the set_speed timing; 0 → the one design speed (the band and bound are f_set's) |
+
+``suppression.timing`` and ``suppression.set_speed_hz`` may be declared by the profile (the rig's timing: thesis_rig);
+the parameters win.  The set-speed timing is CRC's and ZORC's; the notch and LMS keep the sensed angle.
 | suppression.crc.{gain,cutoff_hz,lead_samples,interp_taps} | 0.2 / 2250 / 0 / 6 | ε, Q corner, C = z^m, interp. |
 | suppression.zorc.{gain,q_a,q_b,lead_samples,interp_taps} | 0.3 / 0.25 / 0.5 / 0 / 6 | ε, Q = az + b + az⁻¹, C = z^m |
 | suppression.notch.gain | 60.0 | k_f [1/s] (time constant 2/(k_f·\\|S0\\|)) |
@@ -222,11 +225,21 @@ def build_plugins(profile: RigProfile, params: Mapping[str, Any]):
     mask = channel_mask(_get(params, 'suppression.channels'))
     fs = profile.control_rate_hz
     delay_s = _number(params, 'suppression.enable_after_s', minimum=0.0)
-    timing = _choice(params, 'suppression.timing', ('angle', 'set_speed'))
+    # the timing is the rig's (a profile may declare it, as thesis_rig does); the parameters win
+    timing_params = {name: params[name] if name in params else profile.extra[name]
+                     for name in ('suppression.timing', 'suppression.set_speed_hz')
+                     if name in params or name in profile.extra}
+    timing = _choice(timing_params, 'suppression.timing', ('angle', 'set_speed'))
+    if timing == 'set_speed' and method in ('notch', 'lms'):
+        timing = 'angle'        # the set-speed timing is CRC's and ZORC's; the others take the sensed angle
     if timing == 'set_speed':
-        if method not in ('crc', 'zorc'):
-            raise ValueError(f"parameter 'suppression.timing': set_speed is a timing of crc and zorc, not {method}")
-        set_speed = _number(params, 'suppression.set_speed_hz', minimum=0.0, strict_min=True, maximum=0.5 * fs)
+        set_speed = _number(timing_params, 'suppression.set_speed_hz', minimum=0.0, maximum=0.5 * fs)
+        if set_speed == 0.0:    # the speed the run sets: its one design speed
+            design = _speeds(params)
+            if len(design) != 1:
+                raise ValueError("parameter 'suppression.set_speed_hz': the set_speed timing fixes N = f_s/f_set; "
+                                 f"with set_speed_hz 0 it needs one design speed, got {design}")
+            set_speed = design[0]
         # the fixed line N = f_s/f_set: its band and its bound are the set speed's
         design = [set_speed]
         min_speed, max_speed = set_speed, 1.0 + set_speed
