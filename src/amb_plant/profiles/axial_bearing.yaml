@@ -70,3 +70,10 @@
       ki: 0.0
       kd: 4.7955
       derivative_filter_hz: 695.56
+    # ---------------------------------------------------------------- the rotor-angle sensor (amb_common.angle_sensing)
+    # ASSUMED: seed 003 gives no speed or angle sensor; 1024 counts/rev (a common optical incremental
+    # encoder); the speed over a 10 ms gate
+    angle_sensor:
+      kind: encoder
+      counts_per_rev: 1024
+      speed_window_s: 0.01

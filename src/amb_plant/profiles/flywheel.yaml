@@ -63,3 +63,10 @@
       ki: 60000.0
       kd: 5.0
       derivative_filter_hz: 2000.0
+    # ---------------------------------------------------------------- the rotor-angle sensor (amb_common.angle_sensing)
+    # ASSUMED: seed 001 names no angle sensor; 1024 counts/rev (a common optical incremental encoder); the
+    # speed over a 20 ms gate (0.05 Hz resolution at the paper's 33 Hz)
+    angle_sensor:
+      kind: encoder
+      counts_per_rev: 1024
+      speed_window_s: 0.02

@@ -113,3 +113,11 @@
       omega_l_hz: 80.0                    # ω_l, Table 1
       k_l: 0.0075                         # K_L, Table 1 (K_L·Ω̃, Ω̃ in Hz)
       gain_scale_a_per_m: 1583.4          # k_s·A_a: paper controller units -> A/m
+    # ---------------------------------------------------------------- the rotor-angle sensor (amb_common.angle_sensing)
+    # ASSUMED: seed 002 runs sensorless and compares with an "actual speed" of a sensor it does not
+    # name; 512 counts/rev (a small optical incremental encoder on a pump shaft; 0.18 MHz at 350 Hz); the speed over
+    # a 10 ms gate (0.2 Hz resolution, an order below the seed's 2.04 Hz estimator error)
+    angle_sensor:
+      kind: encoder
+      counts_per_rev: 512
+      speed_window_s: 0.01

@@ -68,3 +68,12 @@
       ki: 200000.0
       kd: 18.0
       derivative_filter_hz: 2500.0
+    # ---------------------------------------------------------------- the rotor-angle sensor (amb_common.angle_sensing)
+    # ASSUMED: the thesis names no encoder for the compressor (seeds/README: the rotor-angle signal of
+    # ~1066 is of an unnamed kind); 1024 counts/rev, a common optical incremental encoder, whose edge rate at the
+    # rated 833 Hz (0.85 MHz) a typical encoder interface takes; the speed as the count difference over a 10 ms gate
+    # (a drive's usual M-method window: 0.1 Hz resolution)
+    angle_sensor:
+      kind: encoder
+      counts_per_rev: 1024
+      speed_window_s: 0.01

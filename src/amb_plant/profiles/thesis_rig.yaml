@@ -106,6 +106,13 @@
         ripple_hz: 50.0
         jitter_fraction_rms: 2.0e-4
         jitter_correlation_s: 0.05
+        # ASSUMED: the drive's steady speed error against the set speed the controller's delay line is built
+        # for (thesis ~475: N = w_s/w_d from the set speed).  The thesis gives no drive data; a general-purpose
+        # inverter states an output-frequency accuracy of +-0.01 % for a digital set speed (e.g. the Yaskawa
+        # A1000 / Mitsubishi FR-A800 catalogue specifications: "digital setting: within +-0.01 %"), taken
+        # here as delta = 1e-4.  Declared, not fitted (compare_suppression's ZORC levels against delta are in
+        # the lead's notes; the value was not chosen from them).
+        steady_error_fraction: 1.0e-4
     # First free-free bending mode of the assumed uniform shaft (python -m amb_plant.modal
     # src/amb_plant/shafts/thesis_rig.yaml thesis_compressor); damping ASSUMED 0.5 % (steel, shrink fits).
     # The bearings sit near its nodes (0.032) and the sensors well outside them (-0.53): non-collocated.
@@ -119,3 +126,19 @@
       correction_a: [-0.82488]
       correction_b: [-0.82488]
     truth_file: truth/thesis_rig.yaml       # calibrate_rig's fit (plant only)
+    # ---------------------------------------------------------------- the rotor-angle sensor (amb_common.angle_sensing)
+    # ASSUMED: for balancing the rig records a "rotor-angle signal" (thesis ~1066) of a kind the text does not
+    # name; a once-per-revolution keyphasor is the least a balancing rig needs and what such a signal usually is.
+    # Its mark at 0 deg (the angle origin of the correction holes), no jitter (no data), the period over one
+    # revolution; it is interpolated from 5 Hz (below the 10 Hz where the thesis' run-up of Fig 4.10 starts).
+    angle_sensor:
+      kind: keyphasor
+      pulse_angle_deg: 0.0
+      average_revolutions: 1
+      min_speed_hz: 5.0
+    # The thesis' own timing of CRC and ZORC (thesis ~475: N = w_s/w_d, from the sampling rate and the set
+    # speed): the delay line is fixed at N = f_s/f_set samples, not indexed by a measured angle; f_set is the
+    # run's set speed (set_speed_hz 0: the one design speed of the run, amb_controller.plugins).
+    suppression:
+      timing: set_speed
+      set_speed_hz: 0.0
