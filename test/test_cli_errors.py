@@ -172,6 +172,7 @@ def test_a_bad_angle_sensor_is_one_line_and_exit_2(cli, sensor, name, message, c
     from amb_common.profiles import read_parameter_file, resolve_profile_path
     monkeypatch.chdir(tmp_path)
     params = read_parameter_file(resolve_profile_path('thesis_compressor'))
+    params = {k: v for k, v in params.items() if not k.startswith('angle_sensor.')}
     params.update({f'angle_sensor.{k}': v for k, v in sensor.items()})
     path = tmp_path / 'bad_sensor.yaml'
     path.write_text(yaml.safe_dump({'/**': {'ros__parameters': params}}))

@@ -141,8 +141,8 @@ def test_graph_equals_both_in_process_paths_with_the_angle_sensors_on(tmp_path, 
     doc = yaml.safe_load(SCENARIO.read_text())
     sc = doc['scenario']
     base = load_profile(sc['profile'])
-    profile_doc = {'/**': {'ros__parameters': {**read_parameter_file(base.source_path),
-                                               **{f'angle_sensor.{k}': v for k, v in sensor.items()}}}}
+    rig = {k: v for k, v in read_parameter_file(base.source_path).items() if not k.startswith('angle_sensor.')}
+    profile_doc = {'/**': {'ros__parameters': {**rig, **{f'angle_sensor.{k}': v for k, v in sensor.items()}}}}
     profile_path = tmp_path / 'sensed.yaml'
     profile_path.write_text(yaml.safe_dump(profile_doc))
     sc['profile'] = str(profile_path)

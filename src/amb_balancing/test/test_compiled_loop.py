@@ -12,6 +12,7 @@ import pytest
 from amb_balancing import compiled_loop
 from amb_balancing.closed_loop import run_closed_loop
 from amb_balancing.rigs import forward_injection
+from amb_common.angle_sensing import with_angle_sensor
 from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule, UnbalanceMass
 from amb_common.profiles import load_profile
 from amb_controller.core import ControllerCore
@@ -63,7 +64,7 @@ def build(profile, params, seed=5):
                                 UnbalanceMass('B', 2e-4, 3.5, profile.correction_radius_m)],
                         runout=[RunoutHarmonic('A', 1, 2e-6, 0.7), RunoutHarmonic('B', 3, 1e-6, 1.7)], speed=speed)
     if 'angle_sensor' in params:
-        profile = profile.replace(**{f'angle_sensor.{k}': v for k, v in params['angle_sensor'].items()})
+        profile = with_angle_sensor(profile, **params['angle_sensor'])
     plant_parameters = dict(FORCES)
     if 'steady_error' in params:
         plant_parameters['imperfections.speed.steady_error_fraction'] = params['steady_error']

@@ -153,8 +153,9 @@ def test_nothing_but_the_plant_reads_the_true_angle():
 def test_the_controller_sees_the_encoder_not_the_rotor(compiled):
     """An encoder of N counts: every angle the controller took is a whole count (θ_i + 2π·c/N) and lags the true
     angle by less than one count; its speed is a whole number of counts over the window."""
-    profile = load_profile('thesis_compressor').replace(**{
-        'angle_sensor.kind': 'encoder', 'angle_sensor.counts_per_rev': 500, 'angle_sensor.speed_window_s': 0.002})
+    from amb_common.angle_sensing import with_angle_sensor
+    profile = with_angle_sensor(load_profile('thesis_compressor'), kind='encoder', counts_per_rev=500,
+                                speed_window_s=0.002)
     from amb_common.disturbances import Disturbances, SpeedSchedule
     plant = PlantSimulator(profile, Disturbances(speed=SpeedSchedule.constant(233.3)), initial_state='centred')
     rec = run_closed_loop(plant, ControllerCore(profile), 3000, compiled=compiled)
@@ -172,14 +173,14 @@ def test_no_angle_sensor_refuses_the_plugins_that_need_one():
     """kind none: CRC/ZORC on the angle timing, the notch and LMS refuse to start in one line naming the reason;
     ZORC on the set-speed timing needs no angle and runs."""
     from amb_controller.plugins import build_plugins
-    profile = load_profile('thesis_compressor').replace(**{'angle_sensor.kind': 'none'})
+    from amb_common.angle_sensing import with_angle_sensor
+    profile = with_angle_sensor(load_profile('thesis_compressor'), kind='none')
     for method in ('crc', 'zorc', 'notch', 'lms'):
         with pytest.raises(ValueError, match="needs a rotor angle and the profile's angle_sensor.kind is none"):
             build_plugins(profile, {'suppression.method': method})
     errors, _ = build_plugins(profile, {'suppression.method': 'zorc', 'suppression.timing': 'set_speed',
                                         'suppression.set_speed_hz': 250.0})
     assert errors[0].set_speed_hz == 250.0
-    keyphasor = load_profile('thesis_compressor').replace(**{'angle_sensor.kind': 'keyphasor',
-                                                             'angle_sensor.min_speed_hz': 100.0})
+    keyphasor = with_angle_sensor(load_profile('thesis_compressor'), kind='keyphasor', min_speed_hz=100.0)
     with pytest.raises(ValueError, match="below the keyphasor's stated minimum"):
         build_plugins(keyphasor, {'suppression.method': 'zorc', 'suppression.min_speed_hz': 50.0})

@@ -304,3 +304,13 @@ def sensed_from_columns(columns, order: np.ndarray, control_rate_hz: float,
     last = np.asarray(columns['last_pulse_step'], dtype=np.int64)[order]
     theta, turns, speed_hz = AngleReader(sensor).record(angle, revolutions, speed, steps, pulses, last)
     return theta + TWO_PI * turns, speed_hz
+
+
+def with_angle_sensor(profile: RigProfile, **keys) -> RigProfile:
+    """``profile`` with its ``angle_sensor.*`` section replaced by ``keys`` (``kind='encoder', counts_per_rev=…``);
+    no keys: the ideal sensor.  Validated as at load."""
+    from amb_common.profiles import profile_from_parameters, profile_to_parameters
+
+    flat = {k: v for k, v in profile_to_parameters(profile).items() if not k.startswith(PREFIX)}
+    flat.update({PREFIX + k: v for k, v in keys.items()})
+    return profile_from_parameters(flat, source=profile.source_path)

@@ -14,7 +14,7 @@
 | suppression.max_speed_hz | 0.0 | … up to this speed; 0 → 1.1 × max(design speeds) |
 | suppression.check_stability | true | refuse a gain outside the bound (closed-loop eigenvalues) |
 | suppression.timing | angle | CRC/ZORC line: angle (the sensed one) or set_speed (N = f_s/f_set, thesis ~475) |
-| suppression.set_speed_hz | 0.0 | f_set of the set_speed timing; 0 → the one design speed (the band and bound are f_set's) |
+| suppression.set_speed_hz | 0.0 | f_set of the set_speed timing; 0 → the one design speed (band, bound at f_set) |
 
 ``suppression.timing`` and ``suppression.set_speed_hz`` may be declared by the profile (the rig's timing: thesis_rig);
 the parameters win.  The set-speed timing is CRC's and ZORC's; the notch and LMS keep the sensed angle.

@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from amb_common.angle_sensing import AngleReader, AngleSensor, angle_sensor_of
+from amb_common.angle_sensing import AngleReader, AngleSensor, angle_sensor_of, with_angle_sensor
 from amb_common.disturbances import Disturbances, SpeedSchedule
 from amb_common.profiles import ProfileError, load_profile
 from amb_plant.angle_sensor import OUT_LAST_PULSE, OUT_PULSES, PlantAngleSensor
@@ -154,7 +154,7 @@ def test_keyphasor_reader_averages_its_period_and_gives_no_speed_below_its_minim
 
 
 def test_no_sensor_gives_no_angle(thesis):
-    profile = thesis.replace(**{'angle_sensor.kind': 'none'})
+    profile = with_angle_sensor(thesis, kind='none')
     plant = PlantSimulator(profile, Disturbances(speed=SpeedSchedule.constant(100.0)), initial_state='centred')
     meas = plant.measure()
     assert math.isnan(meas.angle_rad) and math.isnan(meas.speed_hz) and meas.pulse_count == 0
@@ -179,13 +179,14 @@ def test_no_sensor_gives_no_angle(thesis):
 ])
 def test_a_bad_sensor_is_refused_at_load_naming_it(thesis, params, name, message):
     with pytest.raises(ProfileError) as caught:
-        thesis.replace(**params)
+        with_angle_sensor(thesis, **{k.split('.', 1)[1]: v for k, v in params.items()})
     assert caught.value.parameter == name and message in str(caught.value)
 
 
 def test_the_steady_speed_error_scales_the_drive(thesis):
     """imperfections.speed.steady_error_fraction δ: the rotor turns at f_set·(1 + δ), its angle alike."""
     delta, set_hz = 3e-4, 250.0
+    thesis = with_angle_sensor(thesis)          # the ideal sensor: the plant's own speed, to compare
     plant = PlantSimulator(thesis, Disturbances(speed=SpeedSchedule.constant(set_hz)), initial_state='centred',
                            plant_parameters={'imperfections.speed.steady_error_fraction': delta})
     ideal = PlantSimulator(thesis, Disturbances(speed=SpeedSchedule.constant(set_hz)), initial_state='centred')
