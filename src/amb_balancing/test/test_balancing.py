@@ -6,9 +6,13 @@ import numpy as np
 import pytest
 
 from amb_balancing import balancing as bal
+from amb_common.angle_sensing import with_angle_sensor
 from amb_common.profiles import load_profile
 
-PROFILE = load_profile('thesis_compressor')
+# the ideal angle sensor: the loop model's closed forms hold for an exact angle.  With the profile's 1024-count
+# encoder the fits' phase reference lags by the mean quantisation π/N (0.18°): the PID loop model then misses by
+# 0.33 % (notes of the angle task)
+PROFILE = with_angle_sensor(load_profile('thesis_compressor'))
 R = PROFILE.correction_radius_m
 
 

@@ -4,6 +4,7 @@ import functools
 import numpy as np
 import pytest
 
+from amb_common.angle_sensing import with_angle_sensor
 from amb_common.profiles import load_profile
 from amb_balancing import compare_suppression as cs
 
@@ -24,7 +25,11 @@ def results(speed_hz=250.0, methods=('pid', 'crc', 'zorc')):
 
 @functools.lru_cache(maxsize=None)
 def profile():
-    return load_profile('thesis_compressor')
+    """thesis_compressor with the ideal angle sensor: these floors are the ADCs' and the algorithm's, against an exact
+    angle.  With the profile's 1024-count encoder (quantisation uniform on one count) the ZORC floor at 250 Hz is
+    97.1 / 72.2 / 67.2 / 68.5 dB, on ideal ADCs -101.6 / -93.2 / -90.0 / -88.6 dB, at 200 Hz 97.7 / 80.4 / 65.2 /
+    58.1 dB, along the ramp 80.8 dB at least (notes of the angle task)."""
+    return with_angle_sensor(load_profile('thesis_compressor'))
 
 
 def ideal(p):
