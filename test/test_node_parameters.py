@@ -106,7 +106,7 @@ def test_a_setpoint_set_while_running_ramps_in_stages_from_its_step(in_process):
     assert all(r.successful for r in results)
     seen = []
     for k in range(10 + 25 * stages + 30):
-        node.pending_displacement[k], node.pending_angle[k] = np.zeros(5), (0.0, 0.0)
+        node.pending_displacement[k], node.pending_angle[k] = np.zeros(5), (0.0, 0.0, None)
         node._try_steps()
         seen.append(node.core.setpoint_m.copy())
     for k, value in enumerate(seen):

@@ -41,7 +41,7 @@ def write_synthetic(path, n=N_STEPS, **kw):
             th = 2 * np.pi * 247.3 * k / FS
             w.write('amb/rotor_angle', T['amb_interfaces/msg/RotorAngle'](
                 header=h, step=k, angle_rad=th % (2 * np.pi), revolutions=int(th // (2 * np.pi)),
-                speed_hz=247.3))
+                speed_hz=247.3, sensor_kind=0, pulse_count=0, last_pulse_step=0))
             w.write('amb/displacement', T['amb_interfaces/msg/Displacement'](
                 header=h, step=k, x_sa_m=vals[k, 0], x_sb_m=vals[k, 1], y_sa_m=vals[k, 2],
                 y_sb_m=vals[k, 3], z_m=vals[k, 4]))
@@ -309,3 +309,36 @@ def test_sigkill_recovery_bagwriter(tmp_path):
 
 
 
+
+
+OLD_ROTOR_ANGLE = """std_msgs/Header header
+uint64 step
+float64 angle_rad
+uint64 revolutions
+float64 speed_hz
+"""
+
+
+def test_a_bag_recorded_before_the_sensor_fields_reads_as_recorded(tmp_path):
+    """RotorAngle gained sensor_kind, pulse_count, last_pulse_step: a bag with the old definition embedded decodes
+    with that definition (the reader takes the bag's own), and its angle reads as the ideal sensor's."""
+    import shutil
+    from amb_common.angle_sensing import sensed_from_columns
+    old_dir = tmp_path / 'msg'
+    shutil.copytree(bag_io.msg_dir(), old_dir)
+    (old_dir / 'RotorAngle.msg').write_text(OLD_ROTOR_ANGLE)
+    old = bag_io.amb_typestore(str(old_dir))
+    T = old.types
+    path = tmp_path / 'old_bag'
+    with bag_io.BagWriter(path, typestore=old) as w:
+        for k in range(50):
+            ns = int(round(k * 1e9 / FS))
+            h = T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=0, nanosec=ns), frame_id='')
+            th = 2 * np.pi * 247.3 * k / FS
+            w.write('amb/rotor_angle', T['amb_interfaces/msg/RotorAngle'](
+                header=h, step=k, angle_rad=th % (2 * np.pi), revolutions=int(th // (2 * np.pi)), speed_hz=247.3))
+    ra = bag_io.read_bag(path)['amb/rotor_angle']
+    assert 'sensor_kind' not in ra and len(ra) == 50
+    theta, speed = sensed_from_columns(ra, np.argsort(ra['step']), FS)
+    np.testing.assert_allclose(theta, 2 * np.pi * 247.3 * np.arange(50) / FS, rtol=0, atol=1e-12)
+    assert np.all(speed == 247.3)

@@ -23,13 +23,14 @@ def _message(cls, step, stamp_ns):
     ('Displacement', ('x_sa_m', 'x_sb_m', 'y_sa_m', 'y_sb_m', 'z_m'), ()),
     ('CoilCurrents', ('i_xa_a', 'i_xb_a', 'i_ya_a', 'i_yb_a', 'i_z_a'), ()),
     ('CurrentCommand', ('i_xa_a', 'i_xb_a', 'i_ya_a', 'i_yb_a', 'i_z_a', 'fault'), (True,)),
-    ('RotorAngle', ('angle_rad', 'revolutions', 'speed_hz'), None),
+    ('RotorAngle', ('angle_rad', 'revolutions', 'speed_hz', 'sensor_kind', 'pulse_count', 'last_pulse_step'), None),
 ])
 def test_encode_and_decode_agree_with_rclpy(cls, fields, extra):
     cls = getattr(msgs, cls)
     layout = layout_of(cls)
     assert layout.names == ('step', *fields)
-    values = (2**64 - 2, 6.0, 2**40 + 3, 249.99999999999997) if extra is None else (12345, *VALUES, *extra)
+    values = ((2**64 - 2, 6.0, 2**40 + 3, 249.99999999999997, 2, 2**40 + 5, 2**63 + 7) if extra is None
+              else (12345, *VALUES, *extra))
     stamp_ns = 1_234_567_890_123
     raw = layout.encode(stamp_ns, values)
     back = rclpy_serialization.deserialize_message(raw, cls)

@@ -6,6 +6,7 @@ import pytest
 import scipy.signal
 import scipy.special
 
+from amb_common.angle_sensing import with_angle_sensor
 from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule
 from amb_common.profiles import ProfileError, load_profile
 from amb_common.rotor_model import RotorModel
@@ -20,9 +21,10 @@ TWO_PI = 2 * math.pi
 
 @pytest.fixture(scope='module')
 def ideal():
-    """Thesis compressor with an ADC too fine to matter and no gravity."""
-    return load_profile('thesis_compressor').replace(displacement_counts_per_m=1e12, current_counts_per_a=1e8,
-                                                     adc_bits=32, gravity_m_s2=0.0)
+    """Thesis compressor with an ADC too fine to matter, no gravity and the ideal angle sensor (the plant's own
+    angle and speed)."""
+    return with_angle_sensor(load_profile('thesis_compressor')).replace(
+        displacement_counts_per_m=1e12, current_counts_per_a=1e8, adc_bits=32, gravity_m_s2=0.0)
 
 
 def imp(**values):
