@@ -44,6 +44,9 @@ class ClosedLoopRecord:
     # the sensor's pulses as published (index or keyphasor): the count seen and the step of the last
     pulse_count: np.ndarray | None = None
     last_pulse_step: np.ndarray | None = None
+    # the rotor's own speed, analysis ground truth (like true_displacement_m): what a sensor's or an estimator's
+    # speed is judged against; no controller reads it
+    true_speed_hz: np.ndarray | None = None
 
     @property
     def unwrapped_angle_rad(self) -> np.ndarray:
@@ -86,6 +89,7 @@ def run_per_step(plant: PlantSimulator, controller: ControllerCore, n_steps: int
     speed = np.zeros(rows)
     pulses = np.zeros(rows, dtype=np.int64)
     last_pulse = np.zeros(rows, dtype=np.int64)
+    true_speed = np.zeros(rows)
     estimator = getattr(controller, 'estimator', None)
     core = controller.core if estimator is not None else controller
     if estimator is not None:
@@ -107,6 +111,7 @@ def run_per_step(plant: PlantSimulator, controller: ControllerCore, n_steps: int
             speed[r] = sensed[2]
             pulses[r] = meas.pulse_count
             last_pulse[r] = meas.last_pulse_step
+            true_speed[r] = meas.true_speed_hz
             if estimator is not None:
                 extra['fed_speed_hz'][r] = controller.speed_fed_hz
                 extra['estimate_hz'][r] = controller.previous_estimate_hz
@@ -119,4 +124,4 @@ def run_per_step(plant: PlantSimulator, controller: ControllerCore, n_steps: int
     if estimator is not None:
         out.update(extra)
     return ClosedLoopRecord(step=step, angle_rad=angle, revolutions=revs, speed_hz=speed, pulse_count=pulses,
-                            last_pulse_step=last_pulse, **out)
+                            last_pulse_step=last_pulse, true_speed_hz=true_speed, **out)

@@ -104,7 +104,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
     bandwidth, locked) records of it; ``buffers`` = (displacement, true displacement, currents, true currents,
     command) of the last step; ``angle_sensor`` = the plant's amb_plant.angle_sensor.sensor_kernel arrays,
     ``reader`` = (parameters, state, sensed) of the controller's reader (amb_common.angle_sensing.decode_kernel),
-    ``rec_pulses`` = (pulse count, step of the last pulse) records.
+    ``rec_pulses`` = (pulse count, step of the last pulse, true speed: analysis ground truth) records.
     """
     (state, sensor_output, runout_amp, runout_phase, runout_orders, displacement_scale, current_scale, adc_min,
      adc_max, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch, noisy) = measure
@@ -117,7 +117,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
     noise, jitter_block, broadband_block, angle_block = blocks
     a_kind, a_fp, a_st, a_ring, a_pending, a_out, a_jittered = angle_sensor
     reader_params, reader_state, sensed = reader
-    rec_pulse_count, rec_last_pulse = rec_pulses
+    rec_pulse_count, rec_last_pulse, rec_true_speed = rec_pulses
     constant, grid = discs
     const_omega, cad, cbd, sub_omega, csad, csbd = constant
     first_cell, grid_ad, grid_bd, grid_sad, grid_sbd = grid
@@ -261,6 +261,7 @@ def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, dis
             rec_speed[r] = speed_hz
             rec_pulse_count[r] = a_st[ST_PULSES]
             rec_last_pulse[r] = a_st[ST_LAST_PULSE]
+            rec_true_speed[r] = now[1] / TWO_PI            # analysis ground truth (ClosedLoopRecord.true_speed_hz)
             if mode != NO_ESTIMATOR:
                 rec_fed[r] = fed
                 rec_estimate[r] = published[P_ESTIMATE]
@@ -383,7 +384,7 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
     angle = np.zeros(rows)
     revs = np.zeros(rows, dtype=np.int64)
     speed = np.zeros(rows)
-    rec_pulses = (np.zeros(rows, dtype=np.int64), np.zeros(rows, dtype=np.int64))
+    rec_pulses = (np.zeros(rows, dtype=np.int64), np.zeros(rows, dtype=np.int64), np.zeros(rows))
     reader = controller.angle_reader
     reader_pack = (reader.params, reader.state, reader.out)
     pid = controller.pid
@@ -455,5 +456,5 @@ def run_compiled(plant, controller, n_steps: int, record: bool = True, decimate:
         fed, estimate, raw, bandwidth, locked = rec_estimator
         rec.update(zip(SENSORLESS_FIELDS, (fed, estimate, raw, locked, bandwidth)))
     return ClosedLoopRecord(step=step, angle_rad=angle, revolutions=revs, speed_hz=speed, pulse_count=rec_pulses[0],
-                            last_pulse_step=rec_pulses[1], **rec)
+                            last_pulse_step=rec_pulses[1], true_speed_hz=rec_pulses[2], **rec)
 

@@ -200,9 +200,10 @@ def run(plant: PlantSimulator, ctrl: SensorlessController, n_steps: int, decimat
     while n < n_steps:
         chunk = min(RUN_CHUNK, n_steps - n)
         rec = run_closed_loop(plant, ctrl, chunk, record=True, decimate=1, compiled=compiled)
-        above = rec.speed_hz > check_above_hz
+        true = rec.true_speed_hz                # the estimate is judged against the rotor's own speed
+        above = true > check_above_hz
         checked += int(np.count_nonzero(above))
-        err = np.abs(rec.estimate_hz[above] - rec.speed_hz[above])
+        err = np.abs(rec.estimate_hz[above] - true[above])
         missing = np.isnan(err)
         not_locked += int(np.count_nonzero(missing))
         if not missing.all():
@@ -210,7 +211,7 @@ def run(plant: PlantSimulator, ctrl: SensorlessController, n_steps: int, decimat
         first = -n % decimate              # the chunk's first step on the decimated grid
         rows_here = slice((n + first) // decimate, (n + first) // decimate + len(range(first, chunk, decimate)))
         t[rows_here] = rec.step[first::decimate] * period
-        true_hz[rows_here] = rec.speed_hz[first::decimate]
+        true_hz[rows_here] = true[first::decimate]
         est_hz[rows_here] = rec.estimate_hz[first::decimate]
         raw_hz[rows_here] = rec.raw_estimate_hz[first::decimate]
         fed_hz[rows_here] = rec.fed_speed_hz[first::decimate]
@@ -469,7 +470,7 @@ def graph_record(plant_trace: dict, estimator_trace: dict, period_s: float) -> d
     locked[e_steps[ok]] = np.asarray(estimator_trace['locked'])[ok]
     covered = np.zeros(steps.size, dtype=bool)
     covered[e_steps[ok]] = True
-    return {'time_s': steps * period_s, 'true_hz': np.asarray(plant_trace['speed_hz'], dtype=float),
+    return {'time_s': steps * period_s, 'true_hz': np.asarray(plant_trace['true_speed_hz'], dtype=float),
             'estimate_hz': est, 'locked': locked, 'covered': covered,
             'tail_displacement_m': np.asarray(plant_trace['displacement_m']),
             'true_displacement_m': np.asarray(plant_trace['true_displacement_m'])}

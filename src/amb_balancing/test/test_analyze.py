@@ -37,7 +37,8 @@ def write_harmonic_bag(path, n=6000, fs=FS, f_rot=247.3, change_at=None):
             h = Hdr(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id='')
             w.write('amb/rotor_angle', T['amb_interfaces/msg/RotorAngle'](
                 header=h, step=i, angle_rad=float(th[i] % (2 * np.pi)),
-                revolutions=int(th[i] // (2 * np.pi)), speed_hz=f_rot))
+                revolutions=int(th[i] // (2 * np.pi)), speed_hz=f_rot, sensor_kind=0, pulse_count=0,
+                last_pulse_step=0))
             w.write('amb/displacement', T['amb_interfaces/msg/Displacement'](
                 header=h, step=i, x_sa_m=disp[i, 0], x_sb_m=disp[i, 1], y_sa_m=disp[i, 2],
                 y_sb_m=disp[i, 3], z_m=disp[i, 4]))

@@ -18,7 +18,8 @@ def standstill_bag(path, n=2000):
             ns = int(round(k * 1e9 / FS))
             h = header(stamp=stamp(sec=ns // 10**9, nanosec=ns % 10**9), frame_id='rotor')
             writer.write('amb/rotor_angle', types['amb_interfaces/msg/RotorAngle'](
-                header=h, step=k, angle_rad=0.0, revolutions=0, speed_hz=0.0))
+                header=h, step=k, angle_rad=0.0, revolutions=0, speed_hz=0.0, sensor_kind=0, pulse_count=0,
+                last_pulse_step=0))
             writer.write('amb/displacement', types['amb_interfaces/msg/Displacement'](
                 header=h, step=k, x_sa_m=0.0, x_sb_m=0.0, y_sa_m=0.0, y_sb_m=0.0, z_m=0.0))
 

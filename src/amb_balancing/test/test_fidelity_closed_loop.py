@@ -142,7 +142,8 @@ def test_nothing_but_the_plant_reads_the_true_angle():
                r"^counters\[C_ANGLE\] \+= sensor_kernel\(",
                r'^(angle_mid|omega_mid|alpha_mid) = mid\[\d\]$', r'^motion\[\d\] = (angle|omega|alpha)_mid$',
                r'^ramping = alpha_mid != 0\.0$', r'^omega_mid != const_omega or omega_mid != sub_omega$',
-               r'^cell = omega_mid / grid_rad_s$', r'^out_float\[0\] = omega_mid$')
+               r'^cell = omega_mid / grid_rad_s$', r'^out_float\[0\] = omega_mid$',
+               r'^rec_true_speed\[r\] = now\[1\] / TWO_PI$')       # the record's ground truth, for analysis only
     text = (src / 'amb_balancing' / 'amb_balancing' / 'compiled_loop.py').read_text(encoding='utf-8')
     readers = _true_motion_readers(text, 'loop_kernel')
     assert any(r.startswith('counters[C_ANGLE] += sensor_kernel(') for r in readers)    # the check sees them

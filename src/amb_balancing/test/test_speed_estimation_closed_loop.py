@@ -267,8 +267,11 @@ def test_closed_loop_ramp_error_is_noise_and_the_ramp_end_not_lag(pump, record_t
     group delay times the acceleration is negligible); the spread in the ramp is the phase noise of the sensor
     noise through the loop, 1.32·√S_n·p^{3/2} (S_n = T·s²/A² from the measured noise s and tone A, p the
     loop's bandwidth); and after the ramp's end the error peaks at about 0.840·Δa/p (plus that noise): the
-    acceleration step, which no zero-lag loop can follow faster without more noise."""
+    acceleration step, which no zero-lag loop can follow faster without more noise.  The pump's angle sensor is
+    the ideal one here: the demodulation needs the true angle (the estimator never reads it)."""
     from amb_balancing.closed_loop import run_closed_loop
+    from amb_common.angle_sensing import with_angle_sensor
+    pump = with_angle_sensor(pump)
     from amb_balancing.speed_ramp import build, ramp_steps, scenario_disturbances
     from amb_common.scenario import disturbances_from_mapping
     f0, f1, rate, lead, hold = 100.0, 106.0, 2.0, 1.0, 0.6

@@ -90,7 +90,7 @@ def write_liftoff_bag(path, n=int(0.5 * FS), liftoff_step=400, clearance_m=250e-
             h = Hdr(stamp=Time(sec=ns // 10**9, nanosec=ns % 10**9), frame_id='')
             w.write('amb/rotor_angle', T['amb_interfaces/msg/RotorAngle'](
                 header=h, step=i, angle_rad=float(th[i] % (2 * np.pi)), revolutions=int(th[i] // (2 * np.pi)),
-                speed_hz=speed_hz))
+                speed_hz=speed_hz, sensor_kind=0, pulse_count=0, last_pulse_step=0))
             w.write('amb/displacement', T['amb_interfaces/msg/Displacement'](
                 header=h, step=i, x_sa_m=x[i], x_sb_m=x[i], y_sa_m=y[i], y_sb_m=y[i], z_m=0.0))
             w.write('amb/coil_currents', T['amb_interfaces/msg/CoilCurrents'](

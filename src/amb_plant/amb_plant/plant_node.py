@@ -132,7 +132,7 @@ class PlantNode(Node):
                                    str(params['initial_state']))
         self.trace = ({'step': [], 'displacement_m': [], 'true_displacement_m': [], 'currents_a': [],
                       'command_a': [], 'angle_rad': [], 'revolutions': [], 'speed_hz': [], 'pulse_count': [],
-                      'last_pulse_step': []}
+                      'last_pulse_step': [], 'true_speed_hz': []}
                       if params['trace_file'] else None)
         self.pending_speed_command = None
         self.add_on_set_parameters_callback(self._on_set_parameters)
@@ -510,6 +510,7 @@ class PlantNode(Node):
             self.trace['speed_hz'].append(meas.speed_hz)
             self.trace['pulse_count'].append(meas.pulse_count)
             self.trace['last_pulse_step'].append(meas.last_pulse_step)
+            self.trace['true_speed_hz'].append(meas.true_speed_hz)       # ground truth, for analysis
 
     def _finish(self, interrupted: bool) -> int:
         self._record_previous()

@@ -178,6 +178,8 @@ class Measurement:
     sensor_kind: int = 0            # amb_common.angle_sensing.KIND_*
     pulse_count: int = 0            # index / keyphasor pulses seen
     last_pulse_step: int = 0        # the step of the last one
+    true_speed_hz: float = 0.0      # the rotor's own speed: analysis ground truth (like true_displacement_m), never
+    #                                 a controller's input
 
     @property
     def reading(self) -> tuple[int, int, int, int]:
@@ -455,7 +457,7 @@ class PlantSimulator:
         out = sensor.read(self.step_index, angle, omega)
         return Measurement(self.step_index, t, displacement, true, currents, float(out[0]), int(out[1]),
                            float(out[2]), true_currents, clipped, sensor.kind, int(out[OUT_PULSES]),
-                           int(out[OUT_LAST_PULSE]))
+                           int(out[OUT_LAST_PULSE]), omega / TWO_PI)
 
     def _record_adc_transitions(self, clipped: int, displacement: np.ndarray, currents: np.ndarray) -> None:
         changed = clipped ^ self._adc_clipped

@@ -6,6 +6,7 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
+from amb_common.angle_sensing import with_angle_sensor
 from amb_common.profiles import load_profile
 from amb_common.rotor_model import RotorModel
 from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule, UnbalanceMass
@@ -20,8 +21,9 @@ def thesis():
 
 
 def ideal_sensors(profile):
-    """No quantisation to speak of (1 pm counts over a 32-bit range), no gravity."""
-    return profile.replace(displacement_counts_per_m=1e12, current_counts_per_a=1e9, adc_bits=32, gravity_m_s2=0.0)
+    """No quantisation to speak of (1 pm counts over a 32-bit range), no gravity, the ideal angle sensor."""
+    return with_angle_sensor(profile).replace(displacement_counts_per_m=1e12, current_counts_per_a=1e9, adc_bits=32,
+                                              gravity_m_s2=0.0)
 
 
 def test_open_loop_poles_are_plus_minus_sqrt_k_over_m_per_mode(thesis):
