@@ -112,7 +112,13 @@ def default_window(data: dict[str, bag_io.TopicData], control_rate_hz: float | N
     steps = ra['step'].astype(np.int64)[order]
     fs = control_rate_hz or _control_rate(steps, ra['stamp'][order])
     t = steps / fs
-    steady = views.steady_window(t, sensed_from_columns(ra, order, fs)[1], event_times(data, fs))
+    speed = sensed_from_columns(ra, order, fs)[1]
+    # a sensed speed steps by its quantum (amb_common.angle_sensing): 1.5 x the largest step in the last 0.1 s
+    # (a sensor's resolution; 0 for the ideal sensor, whose speed is the plant's)
+    tail = speed[t >= t[-1] - 0.1] if t.size else speed
+    resolution = 1.5 * float(np.max(np.abs(np.diff(tail)))) if tail.size > 1 and 'sensor_kind' in ra and \
+        np.any(np.asarray(ra['sensor_kind']) != 0) else 0.0
+    steady = views.steady_window(t, speed, event_times(data, fs), resolution_hz=resolution)
     if steady is None:
         return None, 'whole bag (the speed is never steady: read the waterfall)'
     return steady, f'steady part {steady[0]:.4f}–{steady[1]:.4f} s (constant speed, after the last event)'

@@ -329,14 +329,18 @@ def run_method(method: str, profile: RigProfile, scenario: CompareScenario, keep
     return metrics
 
 
-def bag_arrays(bag: str, control_rate_hz: float) -> dict[str, np.ndarray]:
-    """time, unwrapped angle, coil currents (n,5) and measured displacement (n,5) of a bag, by step."""
+def bag_arrays(bag: str, control_rate_hz: float, profile: RigProfile | None = None) -> dict[str, np.ndarray]:
+    """time, unwrapped angle (as the rig's angle sensor gives it, decoded with ``profile``'s sensor:
+    amb_common.angle_sensing), coil currents (n,5) and measured displacement (n,5) of a bag, by step."""
+    from amb_common.angle_sensing import angle_sensor_of, sensed_from_columns
     from amb_common.bag_io import read_by_step
 
     aligned = read_by_step(bag, ('amb/rotor_angle', 'amb/coil_currents', 'amb/displacement'))
-    ang = aligned['amb/rotor_angle'].columns(('angle_rad', 'revolutions'))
+    ra = aligned['amb/rotor_angle']
+    theta, _ = sensed_from_columns(ra, np.arange(len(ra)), control_rate_hz,
+                                   angle_sensor_of(profile) if profile is not None else None)
     return {'time_s': aligned.steps / control_rate_hz,
-            'angle_rad': ang[:, 0] + TWO_PI * ang[:, 1],
+            'angle_rad': theta,
             'currents_a': aligned['amb/coil_currents'].columns(CURRENT_FIELDS),
             'displacement_m': aligned['amb/displacement'].columns(DISPLACEMENT_FIELDS)}
 
@@ -364,7 +368,7 @@ def run_method_graph(method: str, profile: RigProfile, scenario: CompareScenario
     out.mkdir(parents=True, exist_ok=True)
     bag = str(out / f'{base.name}_{method}_bag')
     harness.run(graph_scenario, out / f'{base.name}_{method}.run', bag=bag, timeout_s=timeout_s).check()
-    arrays = bag_arrays(bag, profile.control_rate_hz)
+    arrays = bag_arrays(bag, profile.control_rate_hz, profile)
     suppressing = params.get('suppression.method', 'none') != 'none'
     metrics = metrics_from_arrays(**arrays, harmonics=scenario.compare.harmonics, channel=scenario.compare.channel,
                                   window_s=scenario.compare.window_s,

@@ -41,8 +41,12 @@ def has_signal(y: np.ndarray) -> bool:
 
 
 def steady_window(t: np.ndarray, speed_hz: np.ndarray, event_times_s: Sequence[float] = (),
-                  settle_s: float = 0.1, speed_tolerance_hz: float = 1e-6) -> tuple[float, float] | None:
+                  settle_s: float = 0.1, speed_tolerance_hz: float = 1e-6,
+                  resolution_hz: float = 0.0) -> tuple[float, float] | None:
     """The steady part of a run: the final constant-speed stretch, after the last event plus ``settle_s``.
+
+    Constant: within ``speed_tolerance_hz``·max(1, f) of the final speed, or within ``resolution_hz`` (a sensed
+    speed's own quantisation: an encoder's count over its window, a keyphasor's whole steps per revolution).
 
     Returns (t0, t1) with t1 one sample past the end, or None when the speed is never steady for longer
     than ``settle_s`` (a run-up: read it as a waterfall). Events (touchdown, lift-off, mass change) are
@@ -52,7 +56,8 @@ def steady_window(t: np.ndarray, speed_hz: np.ndarray, event_times_s: Sequence[f
     speed = np.asarray(speed_hz, dtype=float)
     if t.size < 2:
         return None
-    moving = np.nonzero(np.abs(speed - speed[-1]) > speed_tolerance_hz * max(1.0, abs(speed[-1])))[0]
+    tolerance = max(speed_tolerance_hz * max(1.0, abs(speed[-1])), resolution_hz)
+    moving = np.nonzero(np.abs(speed - speed[-1]) > tolerance)[0]
     start = t[moving[-1] + 1] if moving.size else t[0]
     late_events = [e for e in event_times_s if e <= t[-1]]
     if late_events:

@@ -88,3 +88,38 @@ def test_analyze_cli_compare_window(tmp_path, capsys):
     # errors are reported cleanly with exit code 2
     assert analyze.main([str(tmp_path / 'missing')]) == 2
     assert 'does not exist' in capsys.readouterr().err
+
+
+def test_analyze_takes_the_sensed_angle_of_a_keyphasor_bag(tmp_path):
+    """A keyphasor's bag has no angle of its own (NaN): the analysis decodes the pulses as the rig's reader does
+    (amb_common.angle_sensing).  At constant speed the pulses are seen up to one step late, so the fitted phase
+    lags by at most Ω·T (the angle fed between pulses never runs ahead); the amplitude is the harmonic's.  The
+    default window finds the steady part although the sensed speed steps between whole steps per revolution."""
+    from amb_balancing.analyze import analyze_bag, default_window, load
+    n, f_rot, amp_x = 6000, 247.3, 2e-5
+    k = np.arange(n)
+    th = 2 * np.pi * f_rot * k / FS + 0.2
+    pulses = np.floor(th / (2 * np.pi)).astype(np.int64)            # pulse m at θ = 2π·m, seen at the next step
+    last = np.zeros(n, dtype=np.int64)
+    for i in range(1, n):
+        last[i] = i if pulses[i] != pulses[i - 1] else last[i - 1]
+    T = bag_io.amb_typestore().types
+    with bag_io.BagWriter(tmp_path / 'kp') as w:
+        for i in range(n):
+            ns = int(round(i * 1e9 / FS))
+            h = T['std_msgs/msg/Header'](stamp=T['builtin_interfaces/msg/Time'](sec=ns // 10**9, nanosec=ns % 10**9),
+                                         frame_id='')
+            w.write('amb/rotor_angle', T['amb_interfaces/msg/RotorAngle'](
+                header=h, step=i, angle_rad=float('nan'), revolutions=int(pulses[i]), speed_hz=float('nan'),
+                sensor_kind=2, pulse_count=int(pulses[i]), last_pulse_step=int(last[i])))
+            x = amp_x * np.cos(th[i])
+            w.write('amb/displacement', T['amb_interfaces/msg/Displacement'](
+                header=h, step=i, x_sa_m=x, x_sb_m=x, y_sa_m=x, y_sb_m=x, z_m=0.0))
+    window, what = default_window(load(tmp_path / 'kp'))
+    assert window is not None and window[0] < 0.2, what
+    res = analyze_bag(tmp_path / 'kp', window=(0.05, None), harmonics=(1,))
+    one = res['signals']['displacement']['xa']['harmonics']['1']
+    assert one['amplitude'] == pytest.approx(amp_x, rel=0.01)
+    lag = 2 * np.pi * f_rot / FS
+    assert 0.0 <= one['phase_rad'] <= lag                               # θ̂ ≤ θ: cos(θ̂ + φ) fits φ ∈ [0, Ω·T]
+    assert res['speed_hz_mean'] == pytest.approx(f_rot, rel=0.01)
