@@ -57,7 +57,7 @@ class RunStatistics:
         """One step: the plant's Measurement of step k and the command applied over it."""
         step = meas.step
         self.steps = step + 1
-        if meas.speed_hz > 0.0 and self.spin_start_step is None:
+        if meas.true_speed_hz > 0.0 and self.spin_start_step is None:   # the plant's own summary: the truth
             self.spin_start_step = step
         # settling is judged at standstill, before unbalance and runout set the rotor orbiting
         if self.spin_start_step is None and np.max(np.abs(meas.displacement_m[:4])) > self.tolerance_m:
