@@ -182,6 +182,10 @@ def test_no_angle_sensor_refuses_the_plugins_that_need_one():
     errors, _ = build_plugins(profile, {'suppression.method': 'zorc', 'suppression.timing': 'set_speed',
                                         'suppression.set_speed_hz': 250.0})
     assert errors[0].set_speed_hz == 250.0
+    from amb_controller.cross_feedback import build_cross_feedback
+    with pytest.raises(ValueError, match="angle_sensor.kind is none"):
+        build_cross_feedback(profile)
+    assert build_cross_feedback(profile, {'speed_source': 'estimator'}) is not None
     keyphasor = with_angle_sensor(load_profile('thesis_compressor'), kind='keyphasor', min_speed_hz=100.0)
     with pytest.raises(ValueError, match="below the keyphasor's stated minimum"):
         build_plugins(keyphasor, {'suppression.method': 'zorc', 'suppression.min_speed_hz': 50.0})

@@ -487,7 +487,15 @@ class FilteredCrossFeedback:
 
 
 def build_cross_feedback(profile: RigProfile, params: dict | None = None) -> FilteredCrossFeedback:
-    """The plugin for ``controller_node`` (``cross_feedback.*`` parameters; see the defaults dict)."""
+    """The plugin for ``controller_node`` (``cross_feedback.*`` parameters; see the defaults dict).  It needs a
+    speed: from the profile's angle sensor (``speed_source: encoder``) or the speed estimator; refused with a sensor
+    of kind none and the encoder as the source."""
+    from amb_common.angle_sensing import angle_sensor_of
+
+    if (_params(profile, params)['cross_feedback.speed_source'] == 'encoder'
+            and not angle_sensor_of(profile).has_angle):
+        raise ValueError("parameter 'cross_feedback.speed_source': encoder, but the profile's angle_sensor.kind is "
+                         "none (no speed to feed): use the estimator")
     return FilteredCrossFeedback(profile, params)
 
 

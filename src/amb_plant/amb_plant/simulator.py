@@ -7,7 +7,9 @@ t_k = k·T, T = 1/control_rate_hz:
    (thesis eq 2.8, q̂_s = q_s − Θq_s), plus noise, quantised to ``displacement_counts_per_m`` and clipped to
    the ADC range (thesis §5.1, eq 5.1/5.2); the measured coil currents, quantised the same way (an ADC
    at the end of its range is an ``adc_clip`` event: the reading is no longer the current); the true
-   coil currents; the rotor angle and speed from the encoder.
+   coil currents; the rotor angle and speed as the declared angle sensor gives them (amb_plant.angle_sensor:
+   an encoder's count, a keyphasor's pulses, nothing; the ideal sensor by default), and the rotor's own speed as
+   analysis ground truth.
 2. :meth:`PlantSimulator.advance` takes the current command for step k, clips it to ±current_limit_a,
    holds it over the step (zero-order hold), and advances the exact discretisation.  A command or a coil
    current AT the limit is a ``saturation`` event, whoever clipped it (the PID clips its own output).
