@@ -34,14 +34,15 @@ t_k = k·T, T = 1/control_rate_hz:
 Imperfections and plant truth (both OFF by default, so the ideal rig is unchanged): the plant reads
 ``imperfections.*`` and ``modes.*`` from the profile (or the ``plant_parameters`` given to it, which win)
 and ``truth.*`` from ``plant_parameters`` only.  Sensor noise (white + 1/f), the anti-alias filter, the
-true sensor gain and offset act in :meth:`measure`; the voltage-limited amplifier, the nonlinear bearing
-force, disturbance forces and the modal part of the unbalance in :meth:`advance`
-(``kernels.imperfection_kernel``, before the linear step); eddy-current lag, flexible modes and the true
-per-bearing stiffness are states and inputs of :class:`amb_plant.plant_model.PlantModel`; drive-speed
-ripple and jitter perturb the speed schedule (amb_plant.imperfections).  Random streams: the white noise
-draws from ``default_rng(seed)`` as the ideal plant always has; 1/f noise, jitter and broadband forces
-from ``default_rng([seed, 1|2|3])``, so one seed gives one run.  ASSUMED: backup-bearing contact and the
-divergence checks see the rigid-body displacement (an elastic deflection at the bearing of a mode well
+true sensor gain and offset act in :meth:`measure`, and so do the current sensor's low-pass and noise and the
+hysteresis ripple on the sampled current; the voltage-limited amplifier with its command latency (a FIFO of
+commands), back-EMF and ripple state, the nonlinear bearing force, disturbance forces and the modal part of the
+unbalance in :meth:`advance` (``kernels.imperfection_kernel``, before the linear step); eddy-current lag,
+flexible modes and the true per-bearing stiffness are states and inputs of :class:`amb_plant.plant_model.PlantModel`;
+drive-speed ripple and jitter perturb the speed schedule (amb_plant.imperfections).  Random streams: the white
+noise draws from ``default_rng(seed)`` as the ideal plant always has; 1/f noise, jitter, broadband forces and the
+current-sensor noise from ``default_rng([seed, 1|2|3|4])``, so one seed gives one run.  ASSUMED: backup-bearing
+contact and the divergence checks see the rigid-body displacement (an elastic deflection at the bearing of a mode well
 above the running speed is ≪ the clearance); gravity does not load the free-free modes (it is uniform).
 
 Conventions (axes, phasors, channel order) are those of ``docs/CONVENTIONS.md``.
