@@ -9,11 +9,11 @@ scenario:
   disturbances:
     masses:
     - plane: A
-      mass_kg: 0.0018494447387983266
+      mass_kg: 0.000635765780274548
       angle_deg: 30.0
       radius_m: 0.025
     - plane: B
-      mass_kg: 0.001479555791038661
+      mass_kg: 0.0005086126242196383
       angle_deg: 200.0
       radius_m: 0.025
     runout:
@@ -27,27 +27,27 @@ scenario:
       phase_deg: -60.0
     - plane: A
       order: 3
-      amplitude_m: 3.5161965737274256e-06
+      amplitude_m: 1.9434507822140877e-06
       phase_deg: 10.0
     - plane: B
       order: 3
-      amplitude_m: 3.5161965737274256e-06
+      amplitude_m: 1.9434507822140877e-06
       phase_deg: 100.0
     - plane: A
       order: 5
-      amplitude_m: 1.812258073044255e-06
+      amplitude_m: 9.861162157490867e-07
       phase_deg: 0.0
     - plane: B
       order: 5
-      amplitude_m: 1.812258073044255e-06
+      amplitude_m: 9.861162157490867e-07
       phase_deg: 70.0
     - plane: A
       order: 7
-      amplitude_m: 1.7991631244965364e-06
+      amplitude_m: 9.5812612373318e-07
       phase_deg: -30.0
     - plane: B
       order: 7
-      amplitude_m: 1.7991631244965364e-06
+      amplitude_m: 9.5812612373318e-07
       phase_deg: 45.0
     speed:
       times_s:

@@ -9,6 +9,7 @@ from amb_balancing import calibrate_rig
 from amb_balancing import compare_suppression as cs
 from amb_balancing import rig_calibration as rc
 from amb_balancing import sensitivity as sens
+from amb_balancing.thesis_chain import thesis_db
 from amb_common.profiles import load_profile
 
 
@@ -76,7 +77,8 @@ def test_every_method_still_works_on_thesis_rig(rig):
     for method, r in results.items():
         assert r['finite'] and r['max_abs_current_a'] < rig.current_limit_a, method
         assert max(r['orbit_a_m'], r['orbit_b_m']) < rig.backup_clearance_m, method
-    assert results['pid']['amplitude_db'][0] == pytest.approx(2.8, abs=0.5)     # calibrated (Fig 3.10a)
+    # calibrated (Fig 3.10a, on the thesis' scale 20·log10(2·A); amplitude_db is re 1 A amplitude)
+    assert thesis_db(10.0 ** (results['pid']['amplitude_db'][0] / 20.0)) == pytest.approx(2.8, abs=0.5)
     assert all(a > 1.0 for a in results['crc']['attenuation_db'][:2])
     assert all(a > 20.0 for a in results['zorc']['attenuation_db'])
 

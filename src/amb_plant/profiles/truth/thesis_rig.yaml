@@ -1,15 +1,15 @@
-# Plant truth of the rig, written by calibrate_rig: current_stiffness per channel (scales {'xa': 0.661, 'xb': 0.6063, 'ya': 0.5685, 'yb': 0.5724, 'z': 0.6126})
-# fitted to the S0 peaks {'xa': 8.0, 'xb': 10.1, 'ya': 11.0, 'yb': 10.8, 'z': 13.3} dB; residual {'xa': -0.011, 'xb': -0.0, 'ya': -0.001, 'yb': -0.0, 'z': 0.0} dB.
-plant_truth:
-  current_stiffness_n_per_a:
-  - 44.28591
-  - 40.62492
-  - 38.09003
-  - 38.35145
-  axial_current_stiffness_n_per_a: 36.75631
-  sensor_gain:
-  - 1.0
-  - 1.0
-  - 1.0
-  - 1.0
-  - 1.0
+# Plant truth of the rig, written by calibrate_rig: command_delay.xa, command_delay.xb, command_delay.ya, command_delay.yb, command_delay.z
+# fitted to s0_peak.xa, s0_peak.xb, s0_peak.ya, s0_peak.yb, s0_peak.z; rms residual 0.0000 dB.
+#   command_delay.xa = 0.000238954 ± 1.3e-06 s (range 0..0.001)
+#   command_delay.xb = 0.000370794 ± 1.5e-06 s (range 0..0.001)
+#   command_delay.ya = 0.000433746 ± 1.7e-06 s (range 0..0.001)
+#   command_delay.yb = 0.000420846 ± 2.1e-06 s (range 0..0.001)
+#   command_delay.z = 0.000920523 ± 2.3e-06 s (range 0..0.001)
+imperfections:
+  amplifier:
+    command_delay_s:
+    - 0.000238954
+    - 0.000370794
+    - 0.000433746
+    - 0.000420846
+    - 0.000920523
