@@ -100,8 +100,9 @@ def test_crc_and_zorc_gains_keep_their_stated_margin_on_the_rig(rig):
     for method, b in bounds.items():
         assert b['gain'] <= 0.5 * b['nominal_bound'] + 1e-9, method
         assert b['rig_bound'] > b['gain'] and b['rig_spectral_radius'] < 1.0, method
-    # the design margin is needed: the default CRC gain (0.2, within the nominal bound) is not stable on the rig
-    assert rc.stability_bounds(rig, None, 250.0, {'crc': 0.2})['crc']['rig_spectral_radius'] > 1.0
+    # the design margin is needed: a ZORC gain within the nominal model's bound is not stable on the rig (its latency)
+    nominal_ok = 0.9 * bounds['zorc']['nominal_bound']
+    assert rc.stability_bounds(rig, None, 250.0, {'zorc': nominal_ok})['zorc']['rig_spectral_radius'] > 1.0
 
 
 def test_the_delay_register_is_the_delay_response():

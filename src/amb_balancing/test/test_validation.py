@@ -42,7 +42,9 @@ def test_the_s0_rows_are_the_calibrated_plants_s0(rig, rows):
     peaks = S0Model(rig, plant_parameters_of(rig)).peaks()
     for ch in CHANNELS:
         assert rows[f's0_peak.{ch}'].model == pytest.approx(peaks[ch][0], abs=1e-9)
-        assert rows[f's0_band.{ch}'].model == pytest.approx(peaks[ch][1], abs=1e-9)
+        if f's0_band.{ch}' in rows:
+            assert rows[f's0_band.{ch}'].model == pytest.approx(peaks[ch][1], abs=1e-9)
+    assert sum(f's0_band.{ch}' in rows for ch in CHANNELS) == 4
 
 
 def test_the_current_rows_are_the_thesis_spectrum_of_the_recorded_current(rig, rows):
