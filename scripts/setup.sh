@@ -68,6 +68,13 @@ else
     rm -f "$build_stamp"
     # .venv must stay on AMENT_PREFIX_PATH (rosidl finds its typesupports through the
     # ament index there). An empty local_setup.sh stops colcon warning that it has none.
+    # every build writes each Python package's console scripts afresh: remove the old ones first, so that
+    # an entry point that moved to another package leaves no stale executable on PATH (env.sh puts every
+    # install/<pkg>/lib/<pkg> there, and a stale one could shadow the new one)
+    for pkg_setup in src/*/setup.py; do
+        pkg="$(basename "$(dirname "$pkg_setup")")"
+        rm -rf "install/$pkg/lib/$pkg"
+    done
     [[ -e "$VENV/local_setup.sh" ]] || echo '# placeholder: keeps colcon quiet about .venv on AMENT_PREFIX_PATH' > "$VENV/local_setup.sh"
     if ! colcon build \
         --base-paths src \

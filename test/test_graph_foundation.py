@@ -69,15 +69,12 @@ def run_in_process(compiled: bool = True) -> dict:
 @pytest.fixture(scope='module')
 def graph_runs(tmp_path_factory, install_dir):
     import os
-    from conftest import _acquire_domain
-    domain, fd = _acquire_domain('test_graph_foundation')
-    env = dict(os.environ, ROS_DOMAIN_ID=str(domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
-    try:
+    from amb_common.run_claim import claim_free_domain
+    with claim_free_domain('test_graph_foundation') as lock:
+        env = dict(os.environ, ROS_DOMAIN_ID=str(lock.domain), ROS_AUTOMATIC_DISCOVERY_RANGE='LOCALHOST')
         tmp = tmp_path_factory.mktemp('graph')
         first = run_graph(tmp, 'first', env)
         second = run_graph(tmp, 'second', env)
-    finally:
-        os.close(fd)
     return first, second
 
 

@@ -292,7 +292,7 @@ def test_a_second_plant_in_a_namespace_is_refused_as_a_clash(tmp_path, ros_env, 
     """The second plant is refused at once by the namespace's claim, not by what discovery has shown it so
     far (in the loaded full suite it once did not see the first within its 60 s start-up), and the first
     run goes on unharmed: with a controller it levitates its 0.1 s and exits 0."""
-    from conftest import profile_params
+    from amb_fixtures import profile_params
 
     def argv(executable, name, **params):
         package = 'amb_plant' if executable == 'plant_node' else 'amb_controller'
@@ -332,7 +332,7 @@ def test_the_plant_keeps_the_awaited_command_when_a_later_one_follows_in_the_sam
     from amb_common.ros_common import StopFlag
     from amb_interfaces.msg import CurrentCommand
     from amb_plant.plant_node import PlantNode
-    from conftest import profile_params
+    from amb_fixtures import profile_params
 
     path = harness.write_params(tmp_path / 'p.yaml', profile_params())
     rclpy.init(args=['--ros-args', '--params-file', str(path)])
@@ -437,7 +437,7 @@ def test_a_node_whose_teardown_hangs_still_exits_after_the_stated_timeout(ros_en
 
 @pytest.mark.ros
 def test_nodes_started_by_hand_exit_once_their_plant_has_gone(tmp_path, ros_proc, ros_exe, proc_log):
-    from conftest import profile_params
+    from amb_fixtures import profile_params
     watch = {'master_timeout_s': 1.0}
     controller = ros_proc([ros_exe('amb_controller', 'controller_node'), '--ros-args', '--params-file',
                            harness.write_params(tmp_path / 'c.yaml', profile_params(**watch))])

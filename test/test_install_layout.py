@@ -8,12 +8,12 @@ import time
 
 import pytest
 
-EXECUTABLES = {
-    'amb_plant': ['plant_node', 'run_scenario'],
-    'amb_controller': ['controller_node', 'speed_estimator_node', 'compare_suppression',
-                       'speed_ramp', 'root_locus_design'],
-    'amb_balancing': ['recorder_node', 'analyze', 'balancing_node', 'balance_scenario',
-                      'sensitivity_sweep', 'stiffness_identification'],
+EXECUTABLES = {        # each package installs only its own executables (a module of its own behind each)
+    'amb_plant': ['plant_node'],
+    'amb_controller': ['controller_node', 'speed_estimator_node', 'root_locus_design'],
+    'amb_balancing': ['recorder_node', 'analyze', 'balancing_node', 'balance_scenario', 'sensitivity_sweep',
+                      'stiffness_identification', 'compare_suppression', 'speed_ramp', 'calibrate_rig', 'campaign',
+                      'run_scenario'],
 }
 PACKAGES = ['amb_interfaces', *EXECUTABLES]
 
@@ -130,3 +130,24 @@ def test_entry_point_resolves(install_dir, pkg, exe):
     module = eps[exe].value.split(':')[0]
     assert importlib.util.find_spec(module) is not None, f'{module} is missing'
     assert callable(eps[exe].load())
+
+
+@pytest.mark.parametrize('pkg', list(EXECUTABLES))
+def test_a_package_installs_exactly_its_own_executables(install_dir, pkg):
+    """No executable of another package's module, and no stale one left by an entry point that moved."""
+    from importlib.metadata import distribution
+
+    eps = {ep.name: ep.value for ep in distribution(pkg.replace('_', '-')).entry_points
+           if ep.group == 'console_scripts'}
+    assert sorted(eps) == sorted(EXECUTABLES[pkg])
+    assert all(value.split('.')[0] == pkg for value in eps.values()), eps
+    installed = sorted(p.name for p in (install_dir / pkg / 'lib' / pkg).iterdir())
+    assert installed == sorted(EXECUTABLES[pkg]), f'stale executables: {sorted(set(installed) - set(eps))}'
+
+
+def test_graph_nodes_and_profiles_are_declared_in_the_ament_index(install_dir):
+    """The two declared look-ups of the lower layers (amb_common.harness.known_nodes, profiles.profile_directory)."""
+    from ament_index_python.resources import get_resources
+
+    assert sorted(get_resources('amb_graph_nodes')) == ['amb_balancing', 'amb_controller', 'amb_plant']
+    assert sorted(get_resources('amb_profiles')) == ['amb_plant']

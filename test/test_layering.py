@@ -87,7 +87,7 @@ def _violations(pkg: str, files: list[Path], allowed: set[str], comments: str, i
                     problems.append(f'{where}: {pkg}/package.xml does not declare {top}')
                 if not is_test and module in entry_points and module != own:
                     problems.append(f'{where}: a node shell or CLI module')
-            elif top in std or top in ('__future__', 'conftest'):
+            elif top in std or top in ('__future__', 'amb_fixtures'):
                 continue
             elif top in PIP_ONLY:
                 if not re.search(rf'\b{top}\b', comments):

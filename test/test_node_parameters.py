@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from amb_common.harness import write_params
-from conftest import profile_params
+from amb_fixtures import profile_params
 
 pytestmark = pytest.mark.ros
 

@@ -7,7 +7,7 @@ import time
 import pytest
 
 from amb_common.harness import write_params
-from conftest import profile_params
+from amb_fixtures import profile_params
 
 pytestmark = pytest.mark.ros
 

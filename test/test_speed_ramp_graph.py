@@ -14,8 +14,6 @@ Determinism: the estimate sequence of the graph equals, bit for bit, an in-proce
 scenario through ``speed_ramp.SensorlessController`` (the controller uses the estimate of step k−1 at
 step k in both, through the same ``speed_estimation.SpeedHold``).
 """
-import os
-
 import numpy as np
 import pytest
 
@@ -29,21 +27,17 @@ STEPS = 20000
 
 @pytest.fixture(scope='module')
 def graph_ramp(tmp_path_factory, install_dir):
-    from conftest import _acquire_domain
     from amb_balancing.speed_ramp import speed_ramp_graph
-    domain, fd = _acquire_domain('test_speed_ramp_graph')
-    try:
-        with pytest.MonkeyPatch.context() as mp:
-            mp.setenv('ROS_DOMAIN_ID', str(domain))
-            mp.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
-            mp.delenv('ROS_STATIC_PEERS', raising=False)
-            mp.setenv('PYTHONUNBUFFERED', '1')
-            result = speed_ramp_graph('molecular_pump', FROM_HZ, TO_HZ, RATE_HZ_S, hold_s=0.0, window_s=1.0,
-                                      speed_source='estimator', cross_feedback=True, seed=0, lead_s=LEAD_S,
-                                      estimator_params=ESTIMATOR, run_dir=tmp_path_factory.mktemp('ramp') / 'run',
-                                      timeout_s=400, log=None)
-    finally:
-        os.close(fd)
+    from amb_common.run_claim import claim_free_domain
+    with claim_free_domain('test_speed_ramp_graph') as lock, pytest.MonkeyPatch.context() as mp:
+        mp.setenv('ROS_DOMAIN_ID', str(lock.domain))
+        mp.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
+        mp.delenv('ROS_STATIC_PEERS', raising=False)
+        mp.setenv('PYTHONUNBUFFERED', '1')
+        result = speed_ramp_graph('molecular_pump', FROM_HZ, TO_HZ, RATE_HZ_S, hold_s=0.0, window_s=1.0,
+                                  speed_source='estimator', cross_feedback=True, seed=0, lead_s=LEAD_S,
+                                  estimator_params=ESTIMATOR, run_dir=tmp_path_factory.mktemp('ramp') / 'run',
+                                  timeout_s=400, log=None)
     return result
 
 
@@ -99,7 +93,7 @@ def _params_file(path, params):
 
 
 def _profile_params(**changes):
-    from conftest import profile_params
+    from amb_fixtures import profile_params
     return profile_params('molecular_pump', **changes)
 
 

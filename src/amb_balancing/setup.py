@@ -11,6 +11,8 @@ setup(
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        # the graph harness' node registry (amb_common.harness.known_nodes)
+        ('share/ament_index/resource_index/amb_graph_nodes', ['resource/amb_graph_nodes/' + package_name]),
         (os.path.join('share', package_name), ['package.xml']),
         (os.path.join('share', package_name, 'config'), glob('config/*.yaml')),
     ],
@@ -33,6 +35,7 @@ setup(
             'speed_ramp = amb_balancing.speed_ramp_cli:main',
             'calibrate_rig = amb_balancing.calibrate_rig:main',
             'campaign = amb_balancing.campaign_cli:main',
+            'run_scenario = amb_balancing.run_scenario_cli:main',
         ],
     },
 )

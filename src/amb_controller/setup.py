@@ -10,6 +10,8 @@ setup(
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        # the graph harness' node registry (amb_common.harness.known_nodes)
+        ('share/ament_index/resource_index/amb_graph_nodes', ['resource/amb_graph_nodes/' + package_name]),
         (os.path.join('share', package_name), ['package.xml']),
     ],
     install_requires=['setuptools'],
@@ -23,8 +25,6 @@ setup(
         'console_scripts': [
             'controller_node = amb_controller.controller_node:main',
             'speed_estimator_node = amb_controller.speed_estimator_node:main',
-            'compare_suppression = amb_balancing.compare_suppression_cli:main',
-            'speed_ramp = amb_balancing.speed_ramp_cli:main',
             'root_locus_design = amb_controller.root_locus:main',
         ],
     },

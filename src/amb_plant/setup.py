@@ -11,6 +11,10 @@ setup(
     packages=find_packages(exclude=['test', 'test.*']),
     data_files=[
         ('share/ament_index/resource_index/packages', ['resource/' + package_name]),
+        # the graph harness' node registry (amb_common.harness.known_nodes)
+        ('share/ament_index/resource_index/amb_graph_nodes', ['resource/amb_graph_nodes/' + package_name]),
+        # the rig profiles' directory (amb_common.profiles.profile_directory)
+        ('share/ament_index/resource_index/amb_profiles', ['resource/amb_profiles/' + package_name]),
         (os.path.join('share', package_name), ['package.xml']),
         (os.path.join('share', package_name, 'profiles'), glob('profiles/*.yaml')),
         (os.path.join('share', package_name, 'profiles', 'truth'), glob('profiles/truth/*.yaml')),
@@ -27,7 +31,6 @@ setup(
     entry_points={
         'console_scripts': [
             'plant_node = amb_plant.plant_node:main',
-            'run_scenario = amb_plant.run_scenario:main',
         ],
     },
 )

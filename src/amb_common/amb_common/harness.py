@@ -20,10 +20,10 @@ or simply ``result = run(scenario, run_dir, bag=...)``.
 Isolation (two runs on one ROS_DOMAIN_ID).  Every run has a run id (``RunResult.run_id``); its nodes run
 in the namespace ``/<run id>`` (every AMB topic is relative, docs/CONVENTIONS.md; ``/clock`` is remapped
 into the namespace), so a plant only ever sees its own run's controller and recorder and vice versa.  The
-run id is claimed with a lock file per ROS domain for the run's life: a second run with the same id
-refuses to start with a message naming the clash (:class:`RunClash`); a node started by hand into a run's
-namespace is refused by the plant's start gate and by the answering nodes (two publishers of a time
-master's topic).  The bag's topic names do not change (the recorder stores them as given).
+run id is claimed with a lock file per ROS domain for the run's life (amb_common.run_claim): a second run
+with the same id refuses to start with a message naming the clash (:class:`RunClash`); a node started by
+hand into a run's namespace is refused by the plant's start gate and by the answering nodes (two
+publishers of a time master's topic).  The bag's topic names do not change (the recorder stores them as given).
 
 Readiness comes from the ROS graph only, never from log text: a node of the harness' own (a separate rclpy
 context, no publishers or subscriptions of its own) waits until every expected node name is present in the
@@ -38,13 +38,19 @@ first, so it writes its summary; the recorder last, so it drains and closes the 
 metadata.yaml); the result's outcome is then ``interrupted`` and :func:`interrupted_exit_code` gives
 128 + the signal number (130, 143).
 
+Nodes (:func:`known_nodes`): this layer names no node.  Each package that has graph nodes declares them
+in the ament index (resource type ``amb_graph_nodes``; its ``graph_nodes`` module lists one
+:class:`NodeSpec` per executable: package, node name, role, endpoints, the parameters a scenario gives it).
+The run's time master (the plant) starts last and stops first; its recorder starts first and stops last.
+
 Outcome (:func:`classify`): ``levitated``, ``touched down``, ``diverged``, ``deadline missed``,
 ``node failed`` or ``interrupted``, and whether the scenario's ``expect`` section accepts it; the exit
 code follows (``EXIT_*``, docs/RUN_REPORT.md).
 """
 from __future__ import annotations
 
-import fcntl
+import functools
+import importlib
 import json
 import os
 import re
@@ -57,12 +63,13 @@ import time
 import uuid
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, Sequence
+from typing import Any, Callable, Mapping, Sequence
 
 import yaml
 
 from amb_common.profiles import ProfileError, load_profile, profile_to_parameters, resolve_profile_path
-from amb_common.scenario import EXPECT_DEFAULTS, Scenario, disturbances_to_parameters
+from amb_common.run_claim import DomainClaim, RunClash, claim_run_id
+from amb_common.scenario import EXPECT_DEFAULTS, Scenario
 
 STEP_TOPICS = ('amb/rotor_angle', 'amb/displacement', 'amb/coil_currents', 'amb/true_displacement',
                'amb/current_command')
@@ -80,58 +87,78 @@ _RUN_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]{0,62}$')
 
 
 # ------------------------------------------------------------------------------------------ the nodes
+TIME_MASTER = 'time master'   # the plant: started last, stopped first; its exit is the end of the run
+RECORDER = 'recorder'         # started first, stopped last (it drains and closes the bag)
+NODE_RESOURCE = 'amb_graph_nodes'     # ament index resource type of the node registry (known_nodes)
+SUMMARY_FILES = {TIME_MASTER: 'plant_summary.json', RECORDER: 'recorder_summary.json'}   # in the run dir
+
+
+def _no_topics(params: Mapping[str, Any]) -> tuple[str, ...]:
+    return ()
+
+
+def _no_parameters(scenario: Scenario, run_dir: Path, bag: str | None) -> dict:
+    return {}
+
+
 @dataclass(frozen=True)
 class NodeSpec:
-    """What the harness knows of one executable: where it is, the name it gives itself, its endpoints, and
-    where it acknowledges the steps it has taken if the plant must not outrun it (``progress_topic``)."""
+    """What the harness knows of one executable: where it is, the name it gives itself, its role, where it
+    acknowledges the steps it has taken if the plant must not outrun it (``progress_topic``), and three
+    functions of the package that owns the node: its subscriptions and publications for its parameters
+    (the readiness check and ``run_subscribers`` are about them) and the parameters a scenario gives it
+    (``scenario_parameters(scenario, run_dir, bag)``, before the run's own and the caller's overrides)."""
     executable: str
     package: str
     node_name: str
     progress_topic: str = ''
-
-    def subscriptions(self, params: Mapping[str, Any]) -> tuple[str, ...]:
-        """Topics this node subscribes to, with its parameters ``params`` (the readiness check waits for them)."""
-        if self.executable == 'plant_node':
-            window = int(params.get('recorder_window_steps', 0)) > 0
-            return ('amb/current_command',) + (tuple(params.get('progress_topics', ())) if window else ())
-        if self.executable == 'controller_node':
-            sensorless = params.get('speed_source', 'encoder') == 'estimator'
-            return ('amb/displacement', 'amb/rotor_angle') + (('amb/speed_estimate',) if sensorless else ())
-        if self.executable == 'speed_estimator_node':
-            return ('amb/displacement',)
-        if self.executable == 'balancing_node':
-            if params.get('bag'):
-                return ()
-            return ('amb/displacement', str(params.get('rotor_angle_topic', 'amb/rotor_angle')),
-                    'amb/coil_currents', 'amb/plant_events')
-        if self.executable == 'recorder_node':
-            return tuple(str(t).partition(':')[0] for t in params.get('topics', RECORDED_TOPICS))
-        return ()
-
-    def publications(self, params: Mapping[str, Any]) -> tuple[str, ...]:
-        """Topics this node publishes on (those the readiness check and ``run_subscribers`` are about)."""
-        if self.executable == 'plant_node':
-            truth = bool(params.get('publish_truth', True))
-            return ('amb/rotor_angle', 'amb/displacement', 'amb/coil_currents') + (
-                ('amb/true_displacement',) if truth else ()) + ('amb/plant_events',)
-        if self.executable == 'controller_node':
-            return ('amb/current_command', 'amb/controller_status')
-        if self.executable == 'speed_estimator_node':
-            return ('amb/speed_estimate',)
-        if self.executable == 'recorder_node':
-            return ('amb/recorder_progress',)
-        if self.executable == 'balancing_node':
-            return ('amb/balancing_result',) + (() if params.get('bag') else ('amb/balancing_progress',))
-        return ()
+    role: str = ''                     # TIME_MASTER, RECORDER or ''
+    subscriptions: Callable[[Mapping[str, Any]], tuple[str, ...]] = _no_topics
+    publications: Callable[[Mapping[str, Any]], tuple[str, ...]] = _no_topics
+    scenario_parameters: Callable[[Scenario, Path, 'str | None'], dict] = _no_parameters
 
 
-KNOWN_NODES = {spec.executable: spec for spec in (
-    NodeSpec('plant_node', 'amb_plant', 'plant_node'),
-    NodeSpec('controller_node', 'amb_controller', 'controller_node'),
-    NodeSpec('speed_estimator_node', 'amb_controller', 'speed_estimator'),
-    NodeSpec('recorder_node', 'amb_balancing', 'recorder', 'amb/recorder_progress'),
-    NodeSpec('balancing_node', 'amb_balancing', 'balancing_node', 'amb/balancing_progress'),
-)}
+@functools.lru_cache(maxsize=1)
+def known_nodes() -> dict[str, NodeSpec]:
+    """The node registry: every package that has graph nodes declares them, and this layer names none.
+
+    A package registers with an ament index resource of type ``amb_graph_nodes`` named after it (setup.py
+    installs ``resource/amb_graph_nodes/<package>``); the resource's text is the module that defines the
+    package's ``GRAPH_NODES`` (a tuple of :class:`NodeSpec`).  Exactly one node has the role TIME_MASTER.
+    """
+    from ament_index_python.resources import get_resource, get_resources
+    specs: dict[str, NodeSpec] = {}
+    for package in sorted(get_resources(NODE_RESOURCE)):
+        module = importlib.import_module(get_resource(NODE_RESOURCE, package)[0].strip())
+        for spec in module.GRAPH_NODES:
+            first = specs.get(spec.executable)
+            if first is not None:
+                raise RuntimeError(f'{NODE_RESOURCE}: {spec.executable} is registered by {first.package} and '
+                                   f'{spec.package}')
+            specs[spec.executable] = spec
+    masters = [s.executable for s in specs.values() if s.role == TIME_MASTER]
+    if len(masters) != 1:
+        raise RuntimeError(f'{NODE_RESOURCE}: the registered nodes need exactly one {TIME_MASTER}, found {masters} '
+                           '(source env.sh, or build the workspace with colcon)')
+    return specs
+
+
+def node_with_role(role: str) -> NodeSpec:
+    """The registered node of ``role`` (TIME_MASTER, RECORDER)."""
+    found = [s for s in known_nodes().values() if s.role == role]
+    if not found:
+        raise RuntimeError(f'{NODE_RESOURCE}: no registered node has the role {role!r}')
+    return found[0]
+
+
+def summary_path(run_dir: Path, role: str) -> Path:
+    """Where the node of ``role`` writes its summary in a run's directory (the harness reads it back)."""
+    return Path(run_dir) / SUMMARY_FILES[role]
+
+
+def profile_parameters(scenario: Scenario) -> dict:
+    """The scenario's rig profile as flat node parameters (what the plant and the controller start from)."""
+    return profile_to_parameters(load_profile(resolve_profile_path(scenario.profile)))
 
 
 def find_executable(package: str, executable: str) -> str:
@@ -166,29 +193,6 @@ def write_params(path, params: Mapping[str, Any]):
     return path
 
 
-def scenario_parameters(scenario: Scenario, executable: str, run_dir: Path, bag: str | None) -> dict:
-    """The parameters a scenario gives one of its nodes (before the run's own and the caller's overrides)."""
-    if executable not in ('plant_node', 'controller_node', 'recorder_node'):
-        return {}
-    if executable == 'recorder_node':
-        return {'output_dir': bag or '', 'summary_file': str(run_dir / 'recorder_summary.json')}
-    params = profile_to_parameters(load_profile(resolve_profile_path(scenario.profile)))
-    if executable == 'plant_node':
-        params.update(disturbances_to_parameters(scenario.disturbances))
-        params.update({'duration_s': scenario.duration_s, 'seed': scenario.seed, 'command_timeout_s': 120.0,
-                       'initial_state': scenario.initial_state,
-                       'summary_file': str(run_dir / 'plant_summary.json')})
-        params.update(scenario.plant)
-    else:
-        # In lock-step the plant may pause (CPU contention on a loaded 2-core machine: 13 s was seen, a
-        # slow recorder) without the sensor being stale in any physical sense; the node's 0.5 s default
-        # suits the real-time mode. A plant that really dies is seen by the harness (its process exits).
-        lock_step = not scenario.plant.get('realtime', False)
-        params['stale_timeout_s'] = 60.0 if lock_step else 0.5
-        params.update(scenario.controller)
-    return params
-
-
 def new_run_id() -> str:
     return 'amb_' + uuid.uuid4().hex[:10]
 
@@ -201,10 +205,6 @@ def check_run_id(run_id: str) -> str:
 
 
 # ---------------------------------------------------------------------------------------- results
-class RunClash(ProfileError):
-    """The run id is in use on this ROS domain: nothing was started."""
-
-
 class GraphRunError(RuntimeError):
     """A graph run did not end as its scenario expects; ``result`` is the :class:`RunResult`."""
 
@@ -484,62 +484,6 @@ def _fq(namespace: str, topic: str) -> str:
     return topic
 
 
-class DomainClaim:
-    """An exclusive claim on ``key`` on this host's ROS domain: a lock file held for the claimant's life.
-
-    Two claimants on one host cannot both hold it, whatever the DDS discovery has seen so far (under load a
-    participant may take tens of seconds to see another); the kernel releases an flock when its process dies,
-    so a killed claimant leaves nothing stale.  With ROS_AUTOMATIC_DISCOVERY_RANGE=LOCALHOST (the default,
-    env.sh) every participant of the domain is on this host, so the claim is complete; across hosts the
-    graph checks remain.  ``holder`` is written into the file for the refusal of a later claimant.
-    Raises :class:`ClaimTaken` (with the holder's text) if another process holds it.
-    """
-
-    def __init__(self, key: str, holder: str = ''):
-        self.domain = os.environ.get('ROS_DOMAIN_ID', '0') or '0'
-        directory = Path(tempfile.gettempdir()) / 'amb-runs'
-        directory.mkdir(parents=True, exist_ok=True)
-        self.path = directory / f'domain{self.domain}_{re.sub(r"[^A-Za-z0-9_]", "_", key)}.lock'
-        self.fd = os.open(self.path, os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(self.fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError:
-            held_by = os.read(self.fd, 200).decode(errors='replace').strip() or 'another process'
-            os.close(self.fd)
-            self.fd = None
-            raise ClaimTaken(held_by, self.path, self.domain) from None
-        os.ftruncate(self.fd, 0)
-        os.write(self.fd, (f'pid {os.getpid()}' + (f', {holder}' if holder else '')).encode())
-
-    def release(self) -> None:
-        if self.fd is not None:
-            try:
-                self.path.unlink()      # while still locked: a later claimant makes a fresh file
-            except OSError:
-                pass
-            os.close(self.fd)
-            self.fd = None
-
-
-class ClaimTaken(Exception):
-    """Another process holds a :class:`DomainClaim`: ``holder`` is its text (``pid N, ...``)."""
-
-    def __init__(self, holder: str, path: Path, domain: str):
-        super().__init__(holder)
-        self.holder = holder
-        self.path = path
-        self.domain = domain
-
-
-def _claim_run_id(run_id: str) -> DomainClaim:
-    """The run id's claim on this ROS domain, or :class:`RunClash` naming the holder."""
-    try:
-        return DomainClaim(f'run_{run_id}')
-    except ClaimTaken as taken:
-        raise RunClash('run_id', f'run id {run_id!r} is in use on ROS_DOMAIN_ID {taken.domain} by {taken.holder} '
-                                 f'(lock {taken.path}); choose another run id') from None
-
-
 class GraphHarness:
     """A scenario's graph: start it, see it ready, wait for its end, stop it, hand back the results."""
 
@@ -560,6 +504,7 @@ class GraphHarness:
         self.failed_node: str | None = None
         self.ready_after_s: float | None = None
         self._plan = self._plan_nodes()
+        self._roles = {spec.executable: spec.role for spec, _ in self._plan}
         self._trap = _SignalTrap()
         self._watcher: GraphWatcher | None = None
         self._lock: DomainClaim | None = None
@@ -574,22 +519,23 @@ class GraphHarness:
         if self.bag and os.path.exists(self.bag):
             raise ProfileError('--bag', f'{self.bag} exists already; choose a new directory (bags are never '
                                         'overwritten)')
-        names = [n for n in sc.nodes if n != 'plant_node']
-        if self.bag and 'recorder_node' not in names:
-            names.insert(0, 'recorder_node')
+        known = known_nodes()
+        master = node_with_role(TIME_MASTER)
+        names = [n for n in sc.nodes if n != master.executable]
+        if self.bag and not any(known[n].role == RECORDER for n in names if n in known):
+            names.insert(0, node_with_role(RECORDER).executable)
         plan: list[tuple[NodeSpec, dict]] = []
         for name in names:
-            spec = KNOWN_NODES.get(name)
+            spec = known.get(name)
             if spec is None:
-                raise ProfileError('scenario.nodes', f'unknown node executable {name!r} (known: {sorted(KNOWN_NODES)})')
-            plan.append((spec, scenario_parameters(sc, name, self.run_dir, self.bag)))
+                raise ProfileError('scenario.nodes', f'unknown node executable {name!r} (known: {sorted(known)})')
+            plan.append((spec, spec.scenario_parameters(sc, self.run_dir, self.bag)))
         for n, extra in enumerate(sc.extra_nodes):
             if not isinstance(extra, Mapping) or not extra.get('executable') or not extra.get('package'):
                 raise ProfileError(f'scenario.extra_nodes[{n}]', 'must be a mapping {package, executable, parameters}')
-            spec = KNOWN_NODES.get(extra['executable']) or NodeSpec(str(extra['executable']), str(extra['package']),
-                                                                    '')
+            spec = known.get(extra['executable']) or NodeSpec(str(extra['executable']), str(extra['package']), '')
             plan.append((spec, dict(extra.get('parameters', {}) or {})))
-        plan.append((KNOWN_NODES['plant_node'], scenario_parameters(sc, 'plant_node', self.run_dir, self.bag)))
+        plan.append((master, master.scenario_parameters(sc, self.run_dir, self.bag)))
         seen = set()
         for spec, params in plan:
             if spec.executable in seen:
@@ -644,7 +590,7 @@ class GraphHarness:
     def start(self) -> None:
         """Claim the run id, write the parameter files, start every node (own process group each)."""
         self.run_dir.mkdir(parents=True, exist_ok=True)
-        self._lock = _claim_run_id(self.run_id)
+        self._lock = claim_run_id(self.run_id)
         self._trap.install()
         env = dict(os.environ)
         env.setdefault('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
@@ -754,8 +700,8 @@ class GraphHarness:
         self._stopped = True
         try:
             if self.processes:
-                plant = [p for p in self.processes if p.name == 'plant_node']
-                recorder = [p for p in self.processes if p.name == 'recorder_node']
+                plant = [p for p in self.processes if self._roles.get(p.name) == TIME_MASTER]
+                recorder = [p for p in self.processes if self._roles.get(p.name) == RECORDER]
                 others = [p for p in self.processes if p not in plant and p not in recorder]
                 for group in (plant, others, recorder):
                     for name, code in stop_processes(group, self.stop_grace_s).items():
@@ -774,13 +720,13 @@ class GraphHarness:
     # ----------------------------------------------------------------------------------- results
     def result(self) -> RunResult:
         self.stop()
-        summary = _read_json(self.run_dir / 'plant_summary.json')
-        recorder = _read_json(self.run_dir / 'recorder_summary.json') if self.bag else {}
+        summary = _read_json(summary_path(self.run_dir, TIME_MASTER))
+        recorder = _read_json(summary_path(self.run_dir, RECORDER)) if self.bag else {}
         failed = self.failed
         if failed is None:
             # a plant whose summary says it diverged ended the run itself (with its own exit code)
             bad = [(n, c) for n, c in self.exit_codes.items()
-                   if c != 0 and not (n == 'plant_node' and summary.get('diverged'))]
+                   if c != 0 and not (self._roles.get(n) == TIME_MASTER and summary.get('diverged'))]
             if bad:
                 self.failed_node = bad[0][0]
                 proc = next(p for p in self.processes if p.name == bad[0][0])
@@ -789,7 +735,7 @@ class GraphHarness:
         if failed is None and self.bag and summary and not summary.get('interrupted'):
             failed = _bag_problem(recorder, int(summary.get('steps', 0)))
             if failed:
-                self.failed_node = 'recorder_node'
+                self.failed_node = next(n for n, r in self._roles.items() if r == RECORDER)
         outcome, reason, expected = classify(summary, expectations(self.scenario), failed=failed,
                                              interrupted=self._trap.signal_name,
                                              initial_state=self.scenario.initial_state)
@@ -868,7 +814,8 @@ def processes_of_run(run_id: str) -> list[int]:
     return found
 
 
-__all__ = ['GraphHarness', 'GraphWatcher', 'RunResult', 'RunClash', 'DomainClaim', 'ClaimTaken', 'GraphRunError',
-           'GraphInterrupted', 'NodeSpec', 'KNOWN_NODES', 'OUTCOMES', 'EXIT_OK', 'EXIT_OUTCOME', 'EXIT_USAGE',
-           'EXIT_NODE_FAILED', 'classify', 'expectations', 'find_executable', 'write_params', 'run',
-           'scenario_parameters', 'interrupted_exit_code', 'processes_of_run', 'new_run_id', 'check_run_id']
+__all__ = ['GraphHarness', 'GraphWatcher', 'RunResult', 'RunClash', 'GraphRunError', 'GraphInterrupted', 'NodeSpec',
+           'known_nodes', 'node_with_role', 'profile_parameters', 'summary_path', 'TIME_MASTER', 'RECORDER',
+           'OUTCOMES', 'EXIT_OK', 'EXIT_OUTCOME', 'EXIT_USAGE', 'EXIT_NODE_FAILED', 'classify', 'expectations',
+           'find_executable', 'write_params', 'run', 'interrupted_exit_code', 'processes_of_run', 'new_run_id',
+           'check_run_id']

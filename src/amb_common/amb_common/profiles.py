@@ -12,6 +12,8 @@ bearing position stiffness ``position_stiffness_n_per_m`` is positive (destabili
 from __future__ import annotations
 
 import dataclasses
+import functools
+import glob
 import math
 import os
 import re
@@ -21,6 +23,7 @@ from typing import Any, Mapping
 import yaml
 
 PROFILE_DIR_ENV = 'AMB_PROFILE_DIR'
+PROFILE_RESOURCE = 'amb_profiles'     # ament index resource type of the profile directory (profile_directory)
 
 
 class _RosYamlLoader(yaml.SafeLoader):
@@ -323,23 +326,40 @@ def profile_to_parameters(profile: RigProfile) -> dict[str, Any]:
 
 
 def profile_directory() -> str:
-    """Where the shipped profiles live: $AMB_PROFILE_DIR, the source tree, or amb_plant's share dir.
+    """Where the shipped profiles live: ``$AMB_PROFILE_DIR``, else the one directory a package declares.
 
-    The profile files are amb_plant's data (the rigs it simulates); this layer only reads them, so the
-    look-up is by path, not by import.
+    The profile files are a plant package's data (the rigs it simulates); this layer names no package.  A
+    package that ships profiles registers an ament index resource of type ``amb_profiles`` named after it
+    (amb_plant: ``resource/amb_profiles/amb_plant``, installed by its setup.py) whose text is the profiles'
+    directory relative to the package's share directory.  Exactly one package may declare one.  With
+    colcon's ``--symlink-install`` (scripts/setup.sh) the installed profiles are links into the source tree:
+    the look-up follows them, so a profile or truth file written there (calibrate_rig) is seen at once.
+    A ProfileError says why when there is no declaration (install space not on AMENT_PREFIX_PATH).
     """
     override = os.environ.get(PROFILE_DIR_ENV)
     if override:
         return override
-    source_tree = os.path.join(os.path.dirname(os.path.realpath(__file__)), os.pardir, os.pardir,
-                               'amb_plant', 'profiles')
-    if os.path.isdir(source_tree):
-        return os.path.normpath(source_tree)
+    return _declared_profile_directory(os.environ.get('AMENT_PREFIX_PATH', ''))
+
+
+@functools.lru_cache(maxsize=4)
+def _declared_profile_directory(ament_prefix_path: str) -> str:
     try:
-        from ament_index_python.packages import get_package_share_directory
-        return os.path.join(get_package_share_directory('amb_plant'), 'profiles')
-    except Exception:
-        return os.path.normpath(source_tree)
+        from ament_index_python.resources import get_resource, get_resources
+        providers = get_resources(PROFILE_RESOURCE)
+    except (ImportError, OSError, LookupError) as error:
+        providers, why = {}, f' ({error})'
+    else:
+        why = ''
+    if len(providers) != 1:
+        found = f'packages {sorted(providers)} declare' if providers else 'no package declares'
+        raise ProfileError('profile', f'{found} the profile directory (ament index resource {PROFILE_RESOURCE!r})'
+                                      f'{why}; source env.sh after building, or set ${PROFILE_DIR_ENV}')
+    (package, prefix), = providers.items()
+    relative = get_resource(PROFILE_RESOURCE, package)[0].strip()
+    directory = os.path.join(prefix, 'share', package, relative)
+    linked = sorted(f for f in glob.glob(os.path.join(directory, '*.yaml')) if os.path.islink(f))
+    return os.path.dirname(os.path.realpath(linked[0])) if linked else directory
 
 
 def resolve_profile_path(name_or_path: str) -> str:

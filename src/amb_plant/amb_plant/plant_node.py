@@ -38,7 +38,7 @@ import time
 import numpy as np
 
 from amb_common import ros_common
-from amb_common.harness import ClaimTaken, DomainClaim
+from amb_common.run_claim import ClaimTaken, DomainClaim
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS, message_values, set_message_values
 from amb_common.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp, step_stamp_ns
 from amb_common.step_cdr import layout_of

@@ -1,4 +1,4 @@
-"""run_scenario: run a scenario's graph, one process per node, without ros2 launch, and report how it ended.
+"""run_scenario's core: run a scenario's graph, one process per node, without ros2 launch, and report how it ended.
 
 ``run_scenario <scenario.yaml> [--bag DIR] [--run-dir DIR] [--timeout-s S] [--run-id ID] [--json FILE]
 [--no-analysis]``
@@ -8,21 +8,25 @@ the scenario and its profile are checked before anything starts, then every node
 in the run's namespace (``/<run id>``), the recorder (amb_balancing's recorder_node) too with ``--bag``,
 readiness comes from the ROS graph, and the run ends when the plant, the time master, has simulated the
 scenario's duration.  The report: the plant's summary (lift-off, settling, extremes, events, real-time
-deadlines), with a bag the harmonic analysis of ``analyze`` from amb_balancing, and last the outcome
-line (docs/RUN_REPORT.md).  Exit code: 0 the outcome the scenario expects (``expect:``, by default
+deadlines), with a bag the bag analysis of the ``analyse`` hook, and last the outcome line
+(docs/RUN_REPORT.md).  Exit code: 0 the outcome the scenario expects (``expect:``, by default
 levitated), 1 another (touched down, diverged, deadline missed), 2 a bad parameter or a run-id clash
 (nothing started), 3 a node failed, 130/143 interrupted by SIGINT/SIGTERM (every node stopped, the bag
 closed).  ``--json`` carries the same fields.
 
 Executables are found on PATH (``source env.sh``) or in the ament index (``<prefix>/lib/<pkg>/<exe>``).
+
+The ``run_scenario`` executable is amb_balancing's (amb_balancing.run_scenario_cli): it is this
+:func:`main` with the bag analysis of amb_balancing's ``analyze`` as its hook, so this package names no
+executable of a higher one.  ``python -m amb_plant.run_scenario`` runs the same without the analysis.
 """
 from __future__ import annotations
 
 import json
-import subprocess
 import sys
 import tempfile
 from pathlib import Path
+from typing import Callable
 
 from amb_common import cli, harness
 from amb_common.profiles import ProfileError
@@ -64,7 +68,9 @@ def format_report(scenario: Scenario, result: harness.RunResult) -> str:
     return '\n'.join(lines)
 
 
-def main(argv=None) -> int:
+def main(argv=None, analyse: Callable[[str, Scenario], None] | None = None) -> int:
+    """The run_scenario command line; ``analyse(bag, scenario)`` prints the analysis of a recorded bag after
+    the report (skipped by ``--no-analysis``, after a failed node, and without a bag)."""
     parser = cli.ArgumentParser(prog='run_scenario', description=__doc__.split('\n\n')[0])
     parser.add_argument('scenario', help='scenario YAML file')
     parser.add_argument('--bag', help='record a rosbag2 MCAP bag into this (new) directory')
@@ -97,15 +103,8 @@ def main(argv=None) -> int:
               f'(run {result.run_id}, logs in {result.run_dir})', file=sys.stderr)
         return result.exit_code
     print(format_report(scenario, result))
-    if result.bag and result.outcome != 'node failed' and not args.no_analysis:
-        try:
-            analyze = harness.find_executable('amb_balancing', 'analyze')
-            print()
-            sys.stdout.flush()
-            subprocess.run([analyze, result.bag, '--harmonics', '1,3,5,7', '--window',
-                            f'{max(0.0, scenario.duration_s - 0.5)}:{scenario.duration_s}'], check=False)
-        except FileNotFoundError as error:
-            print(f'(no bag analysis: {error})')
+    if analyse is not None and result.bag and result.outcome != 'node failed' and not args.no_analysis:
+        analyse(result.bag, scenario)
     if result.outcome == 'node failed' and result.failed_node:
         print(f'(log of {result.failed_node}: {Path(result.run_dir) / (result.failed_node + ".log")})')
     print()

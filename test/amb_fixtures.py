@@ -1,4 +1,10 @@
-"""Shared pytest fixtures for the AMB toolkit (repo-level ``test/``).
+"""Shared pytest fixtures of the AMB toolkit: a pytest plugin, loaded by the repository's root conftest.py.
+
+Every test under the checkout sees them, whichever way pytest is started (``make test``,
+``python -m pytest src/amb_plant/test`` from the root, ``colcon test``): pytest loads the root
+conftest.py for every test path below it, and it puts test/ on sys.path and names this plugin.  Helpers
+for test code are imported from here by name (``from amb_fixtures import profile_params``); the
+package code never imports it, so the packages do not depend on pytest at run time.
 
 Fixtures
 --------
@@ -20,24 +26,15 @@ Everything here expects the environment of ``env.sh`` (``make test`` sources it)
 
 from __future__ import annotations
 
-import errno
-import fcntl
-import hashlib
 import os
 import signal
 import subprocess
-import sys
-import tempfile
 from pathlib import Path
 
 import pytest
 
 REPO_ROOT = Path(__file__).resolve().parent.parent
 INSTALL_DIR = REPO_ROOT / 'install'
-# Fast DDS's ports are 7400 + 250·domain + 2·participant + 10/11: above domain 101 they fall inside Linux's
-# ephemeral range (32768-60999), where any client socket may hold them (the ROS 2 docs' "safe" range is 0-101)
-DOMAIN_MIN, DOMAIN_MAX = 1, 101
-_LOCK_DIR = Path(tempfile.gettempdir()) / 'amb-ros-domain-locks'
 
 
 def _install_problem() -> str | None:
@@ -63,27 +60,24 @@ def _need_install():
 _ROS_FIXTURES = frozenset({'install_dir', 'ros_env', 'ros_exe', 'ros_proc'})
 
 
-# pytest.ini loads this file twice: as a plugin (`-p conftest`, so that src/*/test see the
-# fixtures too) and as test/'s own conftest. Fixtures may be defined twice; hooks only once.
-if not getattr(sys, '_amb_conftest_hooks', False):
-    sys._amb_conftest_hooks = True
+def pytest_report_header(config):
+    problem = _install_problem()
+    return [f'amb install space: {"OK" if problem is None else "NOT USABLE - " + problem}',
+            f'RMW_IMPLEMENTATION={os.environ.get("RMW_IMPLEMENTATION", "")} '
+            f'ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")}']
 
-    def pytest_report_header(config):
-        problem = _install_problem()
-        return [f'amb install space: {"OK" if problem is None else "NOT USABLE - " + problem}',
-                f'RMW_IMPLEMENTATION={os.environ.get("RMW_IMPLEMENTATION", "")} '
-                f'ROS_AUTOMATIC_DISCOVERY_RANGE={os.environ.get("ROS_AUTOMATIC_DISCOVERY_RANGE", "")}']
 
-    def pytest_collection_modifyitems(config, items):
-        # so that `-m "not ros"` deselects every test that would need the install space
-        for item in items:
-            if _ROS_FIXTURES & set(getattr(item, 'fixturenames', ())) and item.get_closest_marker('ros') is None:
-                item.add_marker(pytest.mark.ros)
+def pytest_collection_modifyitems(config, items):
+    # so that `-m "not ros"` deselects every test that would need the install space
+    for item in items:
+        if _ROS_FIXTURES & set(getattr(item, 'fixturenames', ())) and item.get_closest_marker('ros') is None:
+            item.add_marker(pytest.mark.ros)
 
-    def pytest_runtest_setup(item):
-        # Tests marked @pytest.mark.ros need the install space even without using ros_env.
-        if item.get_closest_marker('ros') is not None:
-            _need_install()
+
+def pytest_runtest_setup(item):
+    # Tests marked @pytest.mark.ros need the install space even without using ros_env.
+    if item.get_closest_marker('ros') is not None:
+        _need_install()
 
 
 def profile_params(profile: str = 'thesis_compressor', **changes) -> dict:
@@ -116,41 +110,17 @@ def install_dir() -> Path:
     return INSTALL_DIR
 
 
-def _acquire_domain(nodeid: str):
-    """Lock a ROS domain id in DOMAIN_MIN..DOMAIN_MAX, starting from a hash of nodeid + pid.
-
-    The lock is an flock() on a per-id file, so it is shared between concurrent pytest
-    processes (xdist workers, two checkouts) and released automatically if a process dies.
-    """
-    _LOCK_DIR.mkdir(parents=True, exist_ok=True)
-    span = DOMAIN_MAX - DOMAIN_MIN + 1
-    start = int(hashlib.sha1(f'{nodeid}:{os.getpid()}'.encode()).hexdigest(), 16) % span
-    for k in range(span):
-        domain = DOMAIN_MIN + (start + k) % span
-        fd = os.open(_LOCK_DIR / f'{domain}.lock', os.O_RDWR | os.O_CREAT, 0o666)
-        try:
-            fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-        except OSError as exc:
-            os.close(fd)
-            if exc.errno in (errno.EAGAIN, errno.EACCES, errno.EWOULDBLOCK):
-                continue
-            raise
-        return domain, fd
-    raise RuntimeError(f'all ROS domain ids {DOMAIN_MIN}..{DOMAIN_MAX} are locked in {_LOCK_DIR}')
-
-
 @pytest.fixture
 def ros_env(request, install_dir, monkeypatch) -> dict:
-    domain, fd = _acquire_domain(request.node.nodeid)
-    try:
-        monkeypatch.setenv('ROS_DOMAIN_ID', str(domain))
+    # a domain id of its own, shared-locked with concurrent pytest processes (xdist workers, two checkouts)
+    from amb_common.run_claim import claim_free_domain
+    with claim_free_domain(request.node.nodeid) as lock:
+        monkeypatch.setenv('ROS_DOMAIN_ID', str(lock.domain))
         monkeypatch.setenv('ROS_AUTOMATIC_DISCOVERY_RANGE', 'LOCALHOST')
         monkeypatch.delenv('ROS_STATIC_PEERS', raising=False)
         monkeypatch.setenv('RMW_IMPLEMENTATION', os.environ.get('RMW_IMPLEMENTATION') or 'rmw_fastrtps_cpp')
         monkeypatch.setenv('PYTHONUNBUFFERED', '1')
         yield dict(os.environ)
-    finally:
-        os.close(fd)  # releases the flock
 
 
 @pytest.fixture(scope='session')
@@ -210,7 +180,7 @@ def read_log(proc) -> str:
         return ''
 
 
-# make `from conftest import read_log` unnecessary: expose it as a fixture too
+# read_log as a fixture too (src/*/test need not import this module)
 @pytest.fixture
 def proc_log():
     return read_log
