@@ -5,6 +5,17 @@ Layers (lower never imports higher; one layer never imports a sibling):
     amb_interfaces  <-  amb_common  <-  amb_plant, amb_controller  <-  amb_balancing
 No module imports a node shell or a CLI module (a module named by a console_scripts entry point)
 of any package, its own included: what two executables share lives in a core module.
+
+Ties that are not imports, checked on the source too (:func:`_hidden_ties`):
+  * entry points: every console_scripts entry of a package's setup.py names a module of that package
+    (it installs only its own executables);
+  * executables started by name: no module names a higher or sibling package, or one of its executables,
+    in a call that finds or starts a process (find_executable, shutil.which, get_package_prefix,
+    subprocess.run/Popen/..., os.exec*, NodeSpec); the lower layers reach the nodes and tools of the
+    upper ones through a declared look-up instead (the ament index resources amb_graph_nodes and
+    amb_profiles, amb_common.harness.known_nodes and profiles.profile_directory) or a hook handed down;
+  * share-directory look-ups: no get_package_share_directory / _path of a higher or sibling package.
+A string constant of the module (``PKG = 'amb_plant'``) counts as the literal.
 """
 from __future__ import annotations
 
@@ -44,12 +55,17 @@ def _imports(path: Path) -> list[tuple[int, str]]:
     return found
 
 
-def _entry_point_modules() -> set[str]:
-    modules = set()
+def _console_scripts(src: Path = SRC) -> dict[str, list[tuple[str, str]]]:
+    """package -> [(executable, module)] of its setup.py's console_scripts."""
+    found = {}
     for pkg in PYTHON_PACKAGES:
-        text = (SRC / pkg / 'setup.py').read_text(encoding='utf-8')
-        modules |= set(re.findall(r"=\s*([\w.]+):main'", text))
-    return modules
+        text = (src / pkg / 'setup.py').read_text(encoding='utf-8')
+        found[pkg] = re.findall(r"'\s*([\w-]+)\s*=\s*([\w.]+):\w+\s*'", text)
+    return found
+
+
+def _entry_point_modules() -> set[str]:
+    return {module for scripts in _console_scripts().values() for _, module in scripts}
 
 
 def _package_modules(pkg: str) -> list[Path]:
@@ -137,3 +153,116 @@ def test_the_checker_catches_an_upward_import(tmp_path):
     sneaky.write_text('import amb_controller.controller_node\nimport numba\n')
     assert any('node shell' in p for p in _violations('amb_controller', [sneaky], run, '', is_test=False))
     assert any('pip requirement' in p for p in _violations('amb_controller', [sneaky], run, '', is_test=False))
+
+
+# ------------------------------------------------------------------------------ ties that are not imports
+STARTERS = {'find_executable', 'which', 'get_package_prefix', 'run', 'Popen', 'call', 'check_call', 'check_output',
+            'execv', 'execve', 'execvp', 'execvpe', 'execl', 'execlp', 'spawnv', 'spawnvp', 'NodeSpec'}
+SHARE_LOOKUPS = {'get_package_share_directory', 'get_package_share_path'}
+
+
+def _call_name(call: ast.Call) -> str:
+    return call.func.attr if isinstance(call.func, ast.Attribute) else getattr(call.func, 'id', '')
+
+
+def _literals(node: ast.AST, constants: dict[str, str]):
+    """The string literals of a call argument (into lists, tuples, starred), module constants resolved."""
+    if isinstance(node, ast.Constant) and isinstance(node.value, str):
+        yield node.value
+    elif isinstance(node, ast.Name) and node.id in constants:
+        yield constants[node.id]
+    elif isinstance(node, (ast.List, ast.Tuple, ast.Set)):
+        for item in node.elts:
+            yield from _literals(item, constants)
+    elif isinstance(node, ast.Starred):
+        yield from _literals(node.value, constants)
+
+
+def _hidden_ties(src: Path = SRC) -> list[str]:
+    """Upward (or sideways) ties the import check cannot see; see the module docstring."""
+    scripts = _console_scripts(src)
+    problems = [f'{pkg}/setup.py installs {exe} = {module}: a module of another package'
+                for pkg, entries in scripts.items() for exe, module in entries if module.split('.')[0] != pkg]
+    owner = {exe: pkg for pkg, entries in scripts.items() for exe, _ in entries}
+    for pkg in PYTHON_PACKAGES:
+        above = {other for other in LAYER if other != pkg and LAYER[other] >= LAYER[pkg]}
+        for path in sorted((src / pkg / pkg).rglob('*.py')):
+            tree = ast.parse(path.read_text(encoding='utf-8'), filename=str(path))
+            constants = {target.id: node.value.value for node in tree.body if isinstance(node, ast.Assign)
+                         and isinstance(node.value, ast.Constant) and isinstance(node.value.value, str)
+                         for target in node.targets if isinstance(target, ast.Name)}
+            shown = path.relative_to(src)
+            for call in (n for n in ast.walk(tree) if isinstance(n, ast.Call)):
+                name = _call_name(call)
+                if name not in STARTERS | SHARE_LOOKUPS:
+                    continue
+                for text in (s for arg in [*call.args, *(k.value for k in call.keywords)]
+                             for s in _literals(arg, constants)):
+                    where = f'{shown}:{call.lineno} {name}({text!r})'
+                    if name in SHARE_LOOKUPS and text in above:
+                        problems.append(f'{where}: reads the share directory of {text}, not below {pkg}')
+                    elif text in above:
+                        problems.append(f'{where}: names the package {text}, not below {pkg}')
+                    elif owner.get(text) in above:
+                        problems.append(f'{where}: starts {owner[text]}\'s executable {text} by name')
+    return problems
+
+
+def test_no_hidden_upward_ties_in_entry_points_started_executables_or_share_lookups():
+    assert _hidden_ties() == []
+
+
+def _fake_tree(root: Path, scripts: dict[str, list[str]], modules: dict[str, str]) -> Path:
+    for pkg in PYTHON_PACKAGES:
+        (root / pkg / pkg).mkdir(parents=True)
+        entries = ''.join(f"'{line}', " for line in scripts.get(pkg, []))
+        (root / pkg / 'setup.py').write_text(f"setup(entry_points={{'console_scripts': [{entries}]}})\n")
+    for rel, text in modules.items():
+        (root / rel).write_text(text)
+    return root
+
+
+CLEAN_TREE = {
+    'amb_plant': ['plant_node = amb_plant.plant_node:main'],
+    'amb_balancing': ['analyze = amb_balancing.analyze:main', 'run_scenario = amb_balancing.run_scenario_cli:main'],
+}
+
+
+def test_the_tie_checker_passes_a_clean_tree(tmp_path):
+    """Own executables, lower packages' share directories and hooks are not ties."""
+    root = _fake_tree(tmp_path, CLEAN_TREE, {
+        'amb_balancing/amb_balancing/run_scenario_cli.py':
+            "import subprocess\nsubprocess.run([find_executable('amb_balancing', 'analyze'), 'bag'])\n",
+        'amb_plant/amb_plant/data.py': "PKG = 'amb_interfaces'\nget_package_share_directory(PKG)\n",
+        'amb_common/amb_common/harness.py': "find_executable(spec.package, spec.executable)\n"
+                                            "'a docstring naming amb_balancing and analyze'\n",
+    })
+    assert _hidden_ties(root) == []
+
+
+@pytest.mark.parametrize('scripts,modules,expected', [
+    # an executable installed by a package whose module is another's (amb_controller installing speed_ramp)
+    ({'amb_controller': ['speed_ramp = amb_balancing.speed_ramp_cli:main']}, {},
+     'amb_controller/setup.py installs speed_ramp = amb_balancing.speed_ramp_cli: a module of another package'),
+    # a lower package starting a higher one's executable by name (run_scenario starting analyze)
+    ({}, {'amb_plant/amb_plant/run_scenario.py': "import subprocess\nsubprocess.run(['analyze', 'bag'])\n"},
+     "amb_plant/amb_plant/run_scenario.py:2 run('analyze'): starts amb_balancing's executable analyze by name"),
+    ({}, {'amb_plant/amb_plant/run_scenario.py': "exe = find_executable('amb_balancing', 'analyze')\n"},
+     "amb_plant/amb_plant/run_scenario.py:1 find_executable('amb_balancing'): names the package amb_balancing, "
+     "not below amb_plant"),
+    # a node table of the lowest layer naming the executables above it (harness.KNOWN_NODES)
+    ({}, {'amb_common/amb_common/harness.py': "NODES = [NodeSpec('recorder_node', 'amb_balancing', 'recorder')]\n"},
+     "amb_common/amb_common/harness.py:1 NodeSpec('amb_balancing'): names the package amb_balancing, not below "
+     "amb_common"),
+    # a sibling is not below either
+    ({}, {'amb_controller/amb_controller/x.py': "import shutil\nshutil.which('plant_node')\n"},
+     "amb_controller/amb_controller/x.py:2 which('plant_node'): starts amb_plant's executable plant_node by name"),
+    # amb_common.profiles reading amb_plant's share directory, through a module constant
+    ({}, {'amb_common/amb_common/profiles.py': "PKG = 'amb_plant'\nd = get_package_share_directory(PKG)\n"},
+     "amb_common/amb_common/profiles.py:2 get_package_share_directory('amb_plant'): reads the share directory of "
+     "amb_plant, not below amb_common"),
+])
+def test_the_tie_checker_catches_each_planted_violation(tmp_path, scripts, modules, expected):
+    tree = {pkg: CLEAN_TREE.get(pkg, []) + scripts.get(pkg, []) for pkg in PYTHON_PACKAGES}
+    problems = _hidden_ties(_fake_tree(tmp_path, tree, modules))
+    assert expected in problems, problems
