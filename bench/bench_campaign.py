@@ -14,11 +14,11 @@ three error plug-ins, compiled since amb_balancing.compiled_loop has four slots)
 """
 from __future__ import annotations
 
-import argparse
-import json
 import os
 import sys
 import time
+
+from amb_common import cli
 
 
 def measure(workers: int, cases: int, revolutions: int | None, calibration: str = 'nominal') -> dict:
@@ -56,8 +56,9 @@ def measure(workers: int, cases: int, revolutions: int | None, calibration: str 
             'records': sorted(result.records, key=lambda r: r['index'])}
 
 
+@cli.command('bench_campaign')
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap = cli.ArgumentParser(prog='bench_campaign', description=__doc__.split('\n')[0])
     ap.add_argument('--cases', type=int, default=16)
     # the campaign's default capture: short fixed cases (0.1 s) would time Dask's per-task overhead, not a campaign
     ap.add_argument('--revolutions', type=int, default=0,
@@ -77,12 +78,12 @@ def main(argv=None) -> int:
               f"warm-up {r['start_and_warm_up_s']:.1f} s; {r['failed']} failed)")
     print(f'  ratio 2/1 workers: {ratio:.2f} (goal >= 1.8)   identical records: {same}')
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as fh:
-            json.dump({'cases': args.cases, 'revolutions': args.revolutions, 'calibration': args.calibration,
-                       'cores': os.cpu_count(),
-                       'cases_per_min_1_worker': one['cases_per_min'], 'cases_per_min_2_workers': two['cases_per_min'],
-                       'ratio': ratio, 'goal_ratio': 1.8, 'identical_records': same,
-                       'runs': [{k: v for k, v in r.items() if k != 'records'} for r in runs]}, fh, indent=1)
+        cli.write_json(args.json, {'cases': args.cases, 'revolutions': args.revolutions,
+                                   'calibration': args.calibration, 'cores': os.cpu_count(),
+                                   'cases_per_min_1_worker': one['cases_per_min'],
+                                   'cases_per_min_2_workers': two['cases_per_min'],
+                                   'ratio': ratio, 'goal_ratio': 1.8, 'identical_records': same,
+                                   'runs': [{k: v for k, v in r.items() if k != 'records'} for r in runs]})
     return 0 if same else 1
 
 

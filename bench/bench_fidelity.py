@@ -7,11 +7,11 @@ the same run, interleaved so that machine load hits both alike.  Goal: at most 1
 """
 from __future__ import annotations
 
-import argparse
-import json
 import sys
 import time
 from pathlib import Path
+
+from amb_common import cli
 
 ROOT = Path(__file__).resolve().parent.parent
 GOAL_RATIO = 1.5
@@ -39,15 +39,15 @@ def make_loop(all_on: bool):
     return run
 
 
+@cli.command('bench_fidelity')
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__.split('\n')[0])
-    parser.add_argument('--steps', type=int, default=50000)
-    parser.add_argument('--repeats', type=int, default=5)
+    parser = cli.ArgumentParser(prog='bench_fidelity', description=__doc__.split('\n')[0])
+    parser.add_argument('--steps', type=cli.positive_int, default=50000)
+    parser.add_argument('--repeats', type=cli.positive_int, default=5)
     parser.add_argument('--json', default=None)
     args = parser.parse_args(argv)
-    if args.steps < 1000 or args.repeats < 1:
-        print('error: --steps must be >= 1000 and --repeats >= 1', file=sys.stderr)
-        return 2
+    if args.steps < 1000:
+        parser.error(f'argument --steps: must be >= 1000, got {args.steps}')
     ideal, full = make_loop(False), make_loop(True)
     ideal(2000)
     full(2000)                 # compile / load the kernels, discretise once
@@ -62,10 +62,9 @@ def main(argv=None) -> int:
     print(f'  every imperfection on:  {best_full * 1e6:8.2f} us/step  ({1 / best_full:9.0f} steps/s)')
     print(f'  ratio {ratio:.3f} (goal <= {GOAL_RATIO})  {"ok" if ratio <= GOAL_RATIO else "ABOVE GOAL"}')
     if args.json:
-        Path(args.json).write_text(json.dumps({'steps': args.steps, 'repeats': args.repeats,
-                                               'ideal_us_per_step': best_ideal * 1e6,
-                                               'all_on_us_per_step': best_full * 1e6, 'ratio': ratio,
-                                               'goal_ratio': GOAL_RATIO}, indent=2))
+        cli.write_json(args.json, {'steps': args.steps, 'repeats': args.repeats,
+                                   'ideal_us_per_step': best_ideal * 1e6, 'all_on_us_per_step': best_full * 1e6,
+                                   'ratio': ratio, 'goal_ratio': GOAL_RATIO})
     return 0 if ratio <= GOAL_RATIO else 1
 
 

@@ -23,9 +23,10 @@ from __future__ import annotations
 import argparse
 import contextlib
 import io
-import json
 import sys
 import time
+
+from amb_common import cli
 
 CASES = {'pid': {}, 'pid+zorc': {'suppression.method': 'zorc'}, 'pid+cross_feedback': {'cross_feedback': True}}
 
@@ -90,8 +91,10 @@ def campaign_case_s(compiled: bool) -> float:
         closed_loop.COMPILED = True
 
 
+@cli.command('bench_inprocess')
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = cli.ArgumentParser(prog='bench_inprocess', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--per-step-steps', type=int, default=20000)
     parser.add_argument('--compiled-steps', type=int, default=1000000)
     parser.add_argument('--ramp-s', type=float, default=4.0, help='length of the speed_ramp case [s] (0: skip it)')
@@ -135,8 +138,7 @@ def main() -> int:
     out['goal'] = {'ratio_min': 15.0, 'pid_zorc_min_steps_per_s': 2e6, 'met': met}
     print(f'goal (ratio >= 15, PID + ZORC >= 2M steps/s): {"met" if met else "NOT met"}')
     if args.json:
-        with open(args.json, 'w') as stream:
-            json.dump(out, stream, indent=1)
+        cli.write_json(args.json, out)
     return 0
 
 

@@ -30,6 +30,8 @@ from pathlib import Path
 
 import yaml
 
+from amb_common import cli
+
 ROOT = Path(__file__).resolve().parent.parent
 
 
@@ -91,8 +93,10 @@ def spread(values: list[float]) -> dict:
     return {'median': statistics.median(values), 'min': min(values), 'max': max(values), 'runs': values}
 
 
+@cli.command('bench_lockstep')
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = cli.ArgumentParser(prog='bench_lockstep', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--graph-steps', type=int, default=6000)
     parser.add_argument('--pingpong-steps', type=int, default=5000)
     parser.add_argument('--inprocess-steps', type=int, default=200000, help='0: skip the in-process figure')
@@ -162,7 +166,7 @@ def main() -> int:
                   'variants': {n: {'graph_steps_per_s': spread(graphs[n]), 'ratio': spread(ratios[n]),
                                    'cpu_us_per_step': spread(cpus[n])} for n in names},
                   'in_process_steps_per_s': inproc}
-        args.json.write_text(json.dumps(result, indent=2))
+        cli.write_json(args.json, result)
     return 0
 
 

@@ -31,6 +31,8 @@ import subprocess
 import sys
 import time
 
+from amb_common import cli
+
 WAITS = ('executor', 'spin_once', 'events', 'mt', 'waitset', 'poll')
 QOSES = ('reliable', 'best_effort')
 TRANSPORTS = ('DEFAULT', 'UDPv4', 'SHM')
@@ -311,8 +313,10 @@ def run_variant(name, wait, qos, transport, args) -> dict:
                 b.wait()
 
 
+@cli.command('bench_pingpong')
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap = cli.ArgumentParser(prog='bench_pingpong', description=__doc__,
+                            formatter_class=argparse.RawDescriptionHelpFormatter)
     ap.add_argument('-n', '--steps', type=int, default=5000, help='timed steps per variant')
     ap.add_argument('--warmup', type=int, default=500, help='untimed steps first')
     ap.add_argument('--variants', default=','.join(DEFAULT_VARIANTS),

@@ -20,6 +20,8 @@ from pathlib import Path
 
 import yaml
 
+from amb_common import cli
+
 
 def realtime_run(rate_hz: float, steps: int, env: dict) -> dict:
     with tempfile.TemporaryDirectory() as tmp:
@@ -35,8 +37,10 @@ def realtime_run(rate_hz: float, steps: int, env: dict) -> dict:
         return json.loads(result.read_text())
 
 
+@cli.command('bench_realtime')
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = cli.ArgumentParser(prog='bench_realtime', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument('--rates', default='250,500,1000,2000,5000,12500', help='control rates [Hz]')
     parser.add_argument('--steps', type=int, default=2000, help='steps per run')
     args = parser.parse_args()

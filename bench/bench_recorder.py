@@ -14,7 +14,6 @@ Run (after `make setup`)::
 
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import random
@@ -26,6 +25,8 @@ import time
 from pathlib import Path
 
 import numpy as np
+
+from amb_common import cli
 
 ROOT = Path(__file__).resolve().parents[1]
 sys.path.insert(0, str(ROOT / 'src' / 'amb_balancing'))
@@ -91,8 +92,9 @@ def read_speed(bag: Path, repeats: int = 3) -> dict:
     return {'messages': n, **{f'{k}_msgs_per_s': n / v for k, v in best.items()}}
 
 
+@cli.command('bench_recorder')
 def main() -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap = cli.ArgumentParser(prog='bench_recorder', description=__doc__.split('\n')[0])
     ap.add_argument('--steps', type=int, default=20000)
     ap.add_argument('--window', type=int, default=2000)
     a = ap.parse_args()

@@ -18,11 +18,11 @@ within 0.5 Hz and locked from then on, 1 ms record).
 """
 from __future__ import annotations
 
-import argparse
-import json
 import math
 import sys
 import time
+
+from amb_common import cli
 
 GOALS = {1.0: 0.05, 2.0: 0.10, 10.0: 0.30}       # Hz, max error above 50 Hz (issue #14)
 JUMPS = ((200.0, 220.0), (300.0, 250.0))
@@ -73,16 +73,14 @@ def _fmt(x, unit=''):
     return 'never' if x is None else ('inf' if x == math.inf else f'{x:.3f}{unit}')
 
 
+@cli.command('bench_speed_estimator')
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(description=__doc__.split('\n')[0])
+    ap = cli.ArgumentParser(prog='bench_speed_estimator', description=__doc__.split('\n')[0])
     ap.add_argument('--full', action='store_true', help="the issue's whole 30 -> 300 Hz ramps (slow)")
-    ap.add_argument('--rates', type=float, nargs='+', default=sorted(GOALS))
+    ap.add_argument('--rates', type=cli.positive_float, nargs='+', default=sorted(GOALS))
     ap.add_argument('--no-jumps', action='store_true')
     ap.add_argument('--json', default=None)
     a = ap.parse_args(argv)
-    if any(not (r > 0.0) or not math.isfinite(r) for r in a.rates):
-        print(f'bench_speed_estimator: --rates must be positive numbers, got {a.rates}', file=sys.stderr)
-        return 2
     report = {'mode': 'full' if a.full else 'short', 'ramps': [], 'jumps': []}
     kind = '30 -> 300 Hz' if a.full else f'short ramp ending at {SHORT_END_HZ:g} Hz'
     print(f'speed estimation, molecular_pump, sensorless with cross-feedback, in-process ({kind}):')
@@ -115,8 +113,7 @@ def main(argv=None) -> int:
     report['goals_met'] = f'{sum(met)}/{len(met)}'
     print(f"  goals met by the fll: {report['goals_met']}")
     if a.json:
-        with open(a.json, 'w', encoding='utf-8') as fh:
-            json.dump(report, fh, indent=2, allow_nan=True)
+        cli.write_json(a.json, report)      # a figure that was not measured (NaN) is null
     return 0
 
 

@@ -15,10 +15,11 @@ Per CPU second of this process (time.process_time), which a loaded shared machin
 from __future__ import annotations
 
 import argparse
-import json
 import sys
 import time
 from pathlib import Path
+
+from amb_common import cli
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
@@ -106,15 +107,14 @@ def draws(profile, repeat: int) -> dict:
             'jitter_us_per_step': best_of(lambda: rng.standard_normal(rows))}
 
 
+@cli.command('profile_compiled_loop')
 def main() -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument('--steps', type=int, default=200000)
-    parser.add_argument('--repeat', type=int, default=3)
+    parser = cli.ArgumentParser(prog='profile_compiled_loop', description=__doc__,
+                                formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument('--steps', type=cli.positive_int, default=200000)
+    parser.add_argument('--repeat', type=cli.positive_int, default=3)
     parser.add_argument('--json', default='')
     args = parser.parse_args()
-    if args.steps <= 0 or args.repeat <= 0:
-        print('profile_compiled_loop: --steps and --repeat must be positive', file=sys.stderr)
-        return 2
     from bench_inprocess import CASES
 
     from amb_common.profiles import load_profile
@@ -133,8 +133,7 @@ def main() -> int:
           f'{d["numpy_block_us_per_step"]:.3f} us/step, imperfections.noise_block {d["noise_block_us_per_step"]:.3f}'
           f' us/step; jitter {d["jitter_us_per_step"]:.3f} us/step')
     if args.json:
-        with open(args.json, 'w') as stream:
-            json.dump(out, stream, indent=1)
+        cli.write_json(args.json, out)
     return 0
 
 

@@ -11,17 +11,21 @@ import sys
 import time
 from pathlib import Path
 
+from amb_common import cli
+
 HERE = Path(__file__).resolve().parent
 
 
+@cli.command('run_all')
 def main(argv=None) -> int:
-    filters = (argv if argv is not None else sys.argv[1:])
+    ap = cli.ArgumentParser(prog='run_all', description=__doc__.split('\n')[0])
+    ap.add_argument('filters', nargs='*', help='run only the benches whose name contains one of these')
+    filters = ap.parse_args(argv).filters
     benches = sorted(HERE.glob('bench_*.py'))
     if filters:
         benches = [b for b in benches if any(f in b.stem for f in filters)]
     if not benches:
-        print('run_all: no bench/bench_*.py matched', file=sys.stderr)
-        return 1
+        return cli.fail_usage('run_all', f'no bench/bench_*.py matched {filters}')
     results = []
     for bench in benches:
         print(f'\n===== {bench.name} =====', flush=True)

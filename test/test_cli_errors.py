@@ -12,7 +12,7 @@ import os
 import pytest
 
 CLIS = {
-    'run_scenario': 'amb_plant.run_scenario:main',
+    'run_scenario': 'amb_balancing.run_scenario_cli:main',
     'speed_ramp': 'amb_balancing.speed_ramp_cli:main',
     'compare_suppression': 'amb_balancing.compare_suppression_cli:main',
     'balance_scenario': 'amb_balancing.balance_scenario:main',
@@ -22,6 +22,7 @@ CLIS = {
     'root_locus_design': 'amb_controller.root_locus:main',
     'bag_io': 'amb_common.bag_io:_main',
     'calibrate_rig': 'amb_balancing.calibrate_rig:main',
+    'modal': 'amb_plant.modal:main',
 }
 DEFAULT = os.path.join(os.path.dirname(__file__), os.pardir, 'src', 'amb_plant', 'scenarios', 'default.yaml')
 
@@ -73,6 +74,8 @@ CASES = [
     ('calibrate_rig', ['--scenario', 'no_such.yaml'], 'no such file: no_such.yaml'),
     ('calibrate_rig', ['--profile', 'nosuch'], "unknown profile 'nosuch'"),
     ('calibrate_rig', ['--free', ''], "'--free': declares nothing to fit"),     # was a quiet exit 0
+    ('modal', ['no_such_shaft.yaml', 'thesis_compressor', '--count', '0'], '--count: must be a whole number > 0'),
+    ('modal', ['no_such_shaft.yaml', 'thesis_compressor'], 'no_such_shaft.yaml'),
     ('bag_io', [], 'the following arguments are required: cmd'),
     ('bag_io', ['info', 'no_such_bag'], 'no such bag'),
 ]

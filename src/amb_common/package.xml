@@ -14,6 +14,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <exec_depend>python3-matplotlib</exec_depend>  <!-- cli.pyplot: imported only when a tool draws plots -->
   <!-- imports rosbags (pip: rosbags==0.11.9, requirements.txt; no rosdep key) -->
   <!-- imports mcap (pip: mcap==1.6.0, requirements.txt; no rosdep key) -->
   <!-- tests import mcap_ros2 (pip: mcap-ros2-support==0.6.0, requirements.txt; no rosdep key) -->

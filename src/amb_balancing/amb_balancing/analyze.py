@@ -33,7 +33,6 @@ Conventions
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -43,7 +42,6 @@ from typing import Any, Sequence
 import numpy as np
 
 from amb_common.profiles import ProfileError
-from amb_common.reporting import jsonable
 
 from amb_common import bag_io
 from amb_common.channels import CHANNELS, CURRENT_FIELDS, DISPLACEMENT_FIELDS
@@ -360,11 +358,7 @@ def plots(results: Sequence[dict[str, Any]], labels: Sequence[str], outdir: str 
     speed varies in the first result's window. ``profile`` adds the backup-clearance circle and the
     nominal model's modes.
     """
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
+    plt = cli.pyplot()
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
@@ -582,6 +576,7 @@ def _public_fields(res: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in res.items() if not k.startswith('_')}
 
 
+@cli.command('analyze', bag_io.BagError, argparse.ArgumentTypeError)
 def main(argv: Sequence[str] | None = None) -> int:
     ap = cli.ArgumentParser(prog='analyze', description=__doc__.split('\n')[0])
     ap.add_argument('bag')
@@ -613,25 +608,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     plot_dir = a.plots or (str(Path(a.report).parent / (Path(a.report).stem + '_plots')) if a.report else None)
     keep = plot_dir is not None
     t_start = time.monotonic()
-    try:
-        profile = profile_for_bag(a.bag, a.profile) if keep else None
-        data = load(a.bag)
-        if a.window is None:
-            window, kind = default_window(data, a.control_rate)
-        else:
-            window = parse_window(a.window)
-            kind = 'whole bag' if window is None else 'requested'
-        before = analyze_bag(a.bag, window, orders, a.resistance, a.control_rate, keep, data=data)
-        before['window_kind'] = kind
-        after = None
-        if a.compare:
-            after = analyze_bag(a.compare, window, orders, a.resistance, a.control_rate, keep)
-        elif a.compare_window:
-            after = analyze_bag(a.bag, a.compare_window, orders, a.resistance, a.control_rate, keep,
-                                data=data)
-    except (bag_io.BagError, argparse.ArgumentTypeError, ProfileError) as exc:
-        print(f'analyze: error: {exc}', file=sys.stderr)
-        return 2
+    profile = profile_for_bag(a.bag, a.profile) if keep else None
+    data = load(a.bag)
+    if a.window is None:
+        window, kind = default_window(data, a.control_rate)
+    else:
+        window = parse_window(a.window)
+        kind = 'whole bag' if window is None else 'requested'
+    before = analyze_bag(a.bag, window, orders, a.resistance, a.control_rate, keep, data=data)
+    before['window_kind'] = kind
+    after = None
+    if a.compare:
+        after = analyze_bag(a.compare, window, orders, a.resistance, a.control_rate, keep)
+    elif a.compare_window:
+        after = analyze_bag(a.bag, a.compare_window, orders, a.resistance, a.control_rate, keep,
+                            data=data)
     texts = [markdown(before)]
     out: dict[str, Any] = {'result': _public_fields(before)}
     if after is not None:
@@ -644,7 +635,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out['analysis_s'] = time.monotonic() - t_start
     print(f'analysed {n_msgs} messages in {out["analysis_s"]:.2f} s', file=sys.stderr)
     if a.json:
-        Path(a.json).write_text(json.dumps(jsonable(out), indent=1, allow_nan=False))
+        cli.write_json(a.json, out)
     plot_files: list[Path] = []
     if plot_dir:
         res = [before] + ([after] if after is not None else [])

@@ -34,8 +34,6 @@ import sys
 import numpy as np
 
 from amb_common import cli
-from amb_common.profiles import ProfileError
-from amb_common.reporting import jsonable
 from amb_plant.truth import add_truth_arguments
 
 from amb_balancing import balancing as bal
@@ -74,10 +72,7 @@ def plot_sweep(before: list[dict], after: list[dict], directory: str, modes_hz=(
     """Fig 4.10 (1× i_xA, i_xB) and Fig 4.11 (1× x_sA, x_sB) before/after, as PNG files."""
     import os
 
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
+    plt = cli.pyplot()
     os.makedirs(directory, exist_ok=True)
     f = [r['speed_hz'] for r in before]
     paths = []
@@ -469,6 +464,7 @@ def plant_overrides_of(args, profile) -> dict:
                                                              getattr(args, 'mismatch', ())))
 
 
+@cli.command('balance_scenario')
 def main(argv=None) -> int:
     from amb_common.harness import GraphInterrupted
     args = build_parser().parse_args(argv)
@@ -480,12 +476,8 @@ def main(argv=None) -> int:
     except bal.BalancingRefused as exc:
         print(f'balance_scenario: refused: {exc.reason}', file=sys.stderr)
         return 2
-    except ProfileError as exc:
-        print(f'balance_scenario: {exc}', file=sys.stderr)
-        return 2
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as fh:
-            json.dump(jsonable(out), fh, indent=1, allow_nan=False)
+        cli.write_json(args.json, out)
     return 0
 
 

@@ -64,7 +64,7 @@ import numpy as np
 from amb_common import ros_common
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS
 from amb_common.profiles import ProfileError, load_profile
-from amb_common.reporting import jsonable
+from amb_common.reporting import jsonable, write_json
 from amb_common.ros_common import EVENT_QOS, INT64_MAX, STEP_QOS, DeferredService, ParameterSpec, fail, stamp
 from amb_controller.core import SetpointRamp
 
@@ -786,8 +786,7 @@ class BalancingNode(Node):
     def _write(self, out: dict) -> None:
         path = self.params['result_file']
         if path:
-            with open(path, 'w', encoding='utf-8') as stream:
-                json.dump(jsonable(out), stream, indent=1, allow_nan=False)
+            write_json(path, out)
 
     # ------------------------------------------------------------------------------------ main
     def run(self) -> int:

@@ -27,7 +27,6 @@ import yaml
 
 from amb_common import cli
 from amb_common.profiles import ProfileError, load_profile, load_yaml, profile_directory
-from amb_common.reporting import jsonable
 from amb_balancing import rig_calibration as rc
 
 FREE = ('current_stiffness', 'sensor_gain', 'amplifier_bandwidth', 'disturbance')
@@ -174,6 +173,7 @@ def _gains_with_margin(profile, document, plant, margin: float) -> dict:
     return bounds
 
 
+@cli.command('calibrate_rig')
 def main(argv=None) -> int:
     parser = cli.ArgumentParser(prog='calibrate_rig', description=__doc__.split('\n')[0])
     parser.add_argument('--profile', default='thesis_rig')
@@ -187,14 +187,9 @@ def main(argv=None) -> int:
     parser.add_argument('--write', action='store_true', help='write the fit (truth file, compare scenario)')
     parser.add_argument('--json', default=None)
     args = parser.parse_args(argv)
-    try:
-        out = calibrate(args)
-    except ProfileError as error:
-        print(f'calibrate_rig: {error}', file=sys.stderr)
-        return 2
+    out = calibrate(args)
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(jsonable(out), stream, indent=2, allow_nan=False)
+        cli.write_json(args.json, out)
     return 0
 
 

@@ -548,10 +548,8 @@ def run_campaign(spec: CampaignSpec, scheduler: str | None = None, workers: int 
 # ---------------------------------------------------------------------------------------------- plots
 def plot_histograms(doc: Mapping[str, Any], directory: str) -> list[str]:
     """One histogram per numeric figure (cases that ran), PNG in ``directory``."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
+    from amb_common.cli import pyplot
+    plt = pyplot()
     os.makedirs(directory, exist_ok=True)
     paths = []
     for name, stats in doc['summary'].items():

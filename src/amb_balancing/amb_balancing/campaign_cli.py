@@ -13,15 +13,11 @@ are written).  What the cases run, the figures and the JSON: :mod:`amb_balancing
 """
 from __future__ import annotations
 
-import json
-import os
 import signal
 import sys
 import time
 
 from amb_common import cli
-from amb_common.profiles import ProfileError
-from amb_common.reporting import jsonable
 
 from amb_balancing import campaign as cp
 
@@ -86,22 +82,12 @@ def _interrupt(signum, frame):
     raise KeyboardInterrupt(signal.Signals(signum).name)
 
 
-def write_json(path: str, doc: dict) -> None:
-    """Replace ``path`` atomically (a reader never sees half a file)."""
-    tmp = f'{path}.part'
-    with open(tmp, 'w', encoding='utf-8') as stream:
-        json.dump(jsonable(doc), stream, indent=1, allow_nan=False)
-    os.replace(tmp, path)
-
-
+@cli.command('campaign', cp.CampaignError)
 def main(argv=None) -> int:
     args = build_parser().parse_args(argv)
-    try:
-        if args.scheduler:      # before anything slow: an unreachable scheduler is known at once
-            cp.check_reachable(args.scheduler)
-        spec = spec_from_args(args)
-    except (cp.CampaignError, ProfileError) as error:
-        return cli.fail_usage('campaign', str(error))
+    if args.scheduler:      # before anything slow: an unreachable scheduler is known at once
+        cp.check_reachable(args.scheduler)
+    spec = spec_from_args(args)
     finished: list[dict] = []
     start = time.perf_counter()
 
@@ -109,21 +95,18 @@ def main(argv=None) -> int:
         """Each finished case goes into the JSON at once: a campaign stopped any way keeps what it ran."""
         finished.append(record)
         if args.json:
-            write_json(args.json, cp.CampaignResult(spec, finished, wall_s=time.perf_counter() - start).as_dict())
+            cli.write_json(args.json, cp.CampaignResult(spec, finished, wall_s=time.perf_counter() - start).as_dict())
 
     # Ctrl-C and SIGTERM stop the campaign the same way, even when the shell started it with SIGINT ignored
     # (a background job): the finished cases are written, the workers closed
     signal.signal(signal.SIGINT, signal.default_int_handler)
     signal.signal(signal.SIGTERM, _interrupt)
 
-    try:
-        result = cp.run_campaign(spec, scheduler=args.scheduler, workers=args.workers, progress=sys.stdout.isatty(),
-                                 on_record=keep)
-    except cp.CampaignError as error:
-        return cli.fail_usage('campaign', str(error))
+    result = cp.run_campaign(spec, scheduler=args.scheduler, workers=args.workers, progress=sys.stdout.isatty(),
+                             on_record=keep)      # a CampaignError (a case's bad input): one line, exit 2
     doc = result.as_dict()
     if args.json:
-        write_json(args.json, doc)
+        cli.write_json(args.json, doc)
     if args.plots and doc['cases']:
         cp.plot_histograms(doc, args.plots)
     print('\n'.join(cp.summary_lines(doc)))

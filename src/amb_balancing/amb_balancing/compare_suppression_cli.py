@@ -4,15 +4,13 @@ The runs, the scenario schema and the metrics: :mod:`amb_balancing.compare_suppr
 """
 from __future__ import annotations
 
-import json
 import os
 import sys
 
 import numpy as np
 
 from amb_common import cli
-from amb_common.profiles import ProfileError, RigProfile, load_profile, load_yaml
-from amb_common.reporting import jsonable
+from amb_common.profiles import RigProfile, load_profile, load_yaml
 from amb_plant.truth import add_truth_arguments, checked_plant_parameters, plant_overrides
 
 from amb_balancing import compare_suppression as core
@@ -64,9 +62,7 @@ def markdown_table(results: dict[str, dict], profile: RigProfile, speed_hz: floa
 
 
 def _plots(results, scenario, profile, directory):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    plt = cli.pyplot()
     from amb_controller.suppression_analysis import analyse
 
     os.makedirs(directory, exist_ok=True)
@@ -101,6 +97,7 @@ def _write_scenario(path: str, scenario: CompareScenario, source: str) -> None:
         yaml.safe_dump(doc, stream, sort_keys=False)
 
 
+@cli.command('compare_suppression')
 def main(argv=None) -> int:
     parser = cli.ArgumentParser(prog='compare_suppression', description=core.__doc__.split('\n')[0])
     parser.add_argument('--profile', default=None, help='profile name or path (default: the scenario\'s)')
@@ -120,15 +117,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.graph and args.in_process:
         parser.error('--graph and --in-process exclude each other')
-    try:
-        scenario = load_scenario(args.scenario or profile_scenario(args.profile))
-        profile = load_profile(args.profile or scenario.base.profile)
-        plant = {**scenario.base.plant, **plant_overrides(args.truth, args.mismatch)}
-        checked_plant_parameters(profile, plant)
-        scenario = scenario.replace(plant=plant)
-    except ProfileError as error:
-        print(f'compare_suppression: {error}', file=sys.stderr)
-        return 2
+    scenario = load_scenario(args.scenario or profile_scenario(args.profile))
+    profile = load_profile(args.profile or scenario.base.profile)
+    plant = {**scenario.base.plant, **plant_overrides(args.truth, args.mismatch)}
+    checked_plant_parameters(profile, plant)
+    scenario = scenario.replace(plant=plant)
     if args.speed_hz is not None:
         scenario = scenario.with_speed(args.speed_hz)
     if args.calibrate:
@@ -152,9 +145,7 @@ def main(argv=None) -> int:
     speed = float(scenario.speed['speeds_hz'][-1])
     print(markdown_table(results, profile, speed))
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(jsonable({'profile': profile.name, 'speed_hz': speed, 'results': results}), stream, indent=2,
-                      allow_nan=False)
+        cli.write_json(args.json, {'profile': profile.name, 'speed_hz': speed, 'results': results})
     if args.plots:
         _plots(results, scenario, profile, args.plots)
     return 0

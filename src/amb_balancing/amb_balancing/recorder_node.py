@@ -68,6 +68,7 @@ from typing import Any
 
 from amb_common import bag_io, ros_common
 from amb_common.profiles import ProfileError
+from amb_common.reporting import write_json
 from amb_common.ros_common import INT64_MAX, ParameterSpec, fail
 
 from rclpy.executors import SingleThreadedExecutor
@@ -293,11 +294,10 @@ class RecorderNode(Node):
             self.writer.set_custom_data('amb.step_gaps', json.dumps(self.gaps, sort_keys=True))
         self.writer.close()
         if self.summary_file:
-            with open(self.summary_file, 'w', encoding='utf-8') as stream:
-                json.dump({'bag': str(self.output), 'run_id': self.run_id, 'complete': complete,
-                           'messages': sum(self.counts.values()), 'counts': self.counts,
-                           'first_step': self.first_step, 'last_step': self.last_step,
-                           'gap_count': self.gaps, 'gaps': self.gap_list}, stream, indent=1)
+            write_json(self.summary_file, {'bag': str(self.output), 'run_id': self.run_id, 'complete': complete,
+                                           'messages': sum(self.counts.values()), 'counts': self.counts,
+                                           'first_step': self.first_step, 'last_step': self.last_step,
+                                           'gap_count': self.gaps, 'gaps': self.gap_list})
         log = self.get_logger()
         total = sum(self.counts.values())
         lines = [f'{t}: {n}' + (f' (last step {self.last_step[t]})' if t in self.last_step else '')

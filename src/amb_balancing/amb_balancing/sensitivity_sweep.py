@@ -20,7 +20,6 @@ with a Bode plot per channel (matplotlib Agg).
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -30,7 +29,6 @@ from pathlib import Path
 import numpy as np
 
 from amb_common.channels import CHANNELS, DISPLACEMENT_FIELDS
-from amb_common.reporting import jsonable
 
 from amb_common.profiles import ProfileError, load_profile
 from amb_common import cli
@@ -109,10 +107,7 @@ def measure_graph(profile_name: str, channel: str, freqs_hz, speed_hz: float = 0
 
 
 def plot_channel(sweep: sens.ChannelSweep, profile, speed_hz: float, path: str) -> None:
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
+    plt = cli.pyplot()
     f_fine = np.geomspace(max(1.0, sweep.freq_hz.min() / 2), sens.sweep_limit_hz(profile), 800)
     ana = sens.analytic_s0(profile, f_fine, speed_hz)[:, sens.channel_index(sweep.channel)]
     fig, (a1, a2) = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -136,6 +131,7 @@ def plot_channel(sweep: sens.ChannelSweep, profile, speed_hz: float, path: str) 
     plt.close(fig)
 
 
+@cli.command('sensitivity_sweep')
 def main(argv=None) -> int:
     parser = cli.ArgumentParser(prog='sensitivity_sweep', description=__doc__.split('\n\n')[0])
     parser.add_argument('--profile', required=True, help='profile name or path')
@@ -153,20 +149,16 @@ def main(argv=None) -> int:
     parser.add_argument('--keep-runs', help='graph mode: directory for run dirs and bags (default: a temp dir)')
     add_truth_arguments(parser)
     args = parser.parse_args(argv)
-    try:
-        profile = load_profile(args.profile)
-        plant_parameters = checked_plant_parameters(profile, plant_overrides(args.truth, args.mismatch))
-        channels = [c.strip().lower() for c in args.channels.split(',') if c.strip()]
-        for c in channels:
-            if c not in CHANNELS:
-                raise ProfileError('--channels', f'unknown channel {c!r}; channels are {", ".join(CHANNELS)}')
-        if args.points < 2 or not 0 < args.f_min < sens.sweep_limit_hz(profile):
-            raise ProfileError('--points/--f-min', 'need >= 2 points and 0 < f_min < f_max')
-        freqs = sens.sweep_frequencies(profile, args.points, args.f_min, args.speed_hz)
-        analytic = sens.analytic_peaks(profile, args.speed_hz)
-    except ProfileError as error:
-        print(f'sensitivity_sweep: {error}', file=sys.stderr)
-        return 2
+    profile = load_profile(args.profile)
+    plant_parameters = checked_plant_parameters(profile, plant_overrides(args.truth, args.mismatch))
+    channels = [c.strip().lower() for c in args.channels.split(',') if c.strip()]
+    for c in channels:
+        if c not in CHANNELS:
+            raise ProfileError('--channels', f'unknown channel {c!r}; channels are {", ".join(CHANNELS)}')
+    if args.points < 2 or not 0 < args.f_min < sens.sweep_limit_hz(profile):
+        raise ProfileError('--points/--f-min', 'need >= 2 points and 0 < f_min < f_max')
+    freqs = sens.sweep_frequencies(profile, args.points, args.f_min, args.speed_hz)
+    analytic = sens.analytic_peaks(profile, args.speed_hz)
     from amb_common.harness import GraphInterrupted, GraphRunError
     sweeps = []
     for c in channels:
@@ -209,10 +201,8 @@ def main(argv=None) -> int:
             plot_channel(s, profile, args.speed_hz, path)
             print(f'plot: {path}')
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(jsonable({'profile': profile.name, 'speed_hz': args.speed_hz, 'f_max_hz': f_max,
-                                'analytic': analytic, 'channels': [s.as_dict() for s in sweeps]}),
-                      stream, indent=2, allow_nan=False)
+        cli.write_json(args.json, {'profile': profile.name, 'speed_hz': args.speed_hz, 'f_max_hz': f_max,
+                                   'analytic': analytic, 'channels': [s.as_dict() for s in sweeps]})
     return 0
 
 

@@ -4,14 +4,12 @@ The ramp itself, its options and its report's fields: :mod:`amb_balancing.speed_
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
 
 from amb_common import cli
-from amb_common.profiles import ProfileError, load_profile
-from amb_common.reporting import jsonable
+from amb_common.profiles import load_profile
 from amb_plant.truth import add_truth_arguments, checked_plant_parameters, plant_overrides
 
 from amb_balancing import speed_ramp as core
@@ -92,9 +90,7 @@ def _modes_text(modes) -> str:
 
 
 def _plots(result, directory):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    plt = cli.pyplot()
     os.makedirs(directory, exist_ok=True)
     rec = result['_record']
     fig, ax = plt.subplots(2, 1, figsize=(8, 6), sharex=True)
@@ -109,6 +105,7 @@ def _plots(result, directory):
     plt.close(fig)
 
 
+@cli.command('speed_ramp')
 def main(argv=None):
     ap = cli.ArgumentParser(prog='speed_ramp', description=core.__doc__.split('\n')[0])
     ap.add_argument('--profile', default='molecular_pump')
@@ -138,10 +135,7 @@ def main(argv=None):
     ap.add_argument('--plots')
     add_truth_arguments(ap)
     a = ap.parse_args(argv)
-    try:
-        plant_parameters = checked_plant_parameters(load_profile(a.profile), plant_overrides(a.truth, a.mismatch))
-    except ProfileError as error:
-        return cli.fail_usage('speed_ramp', str(error))
+    plant_parameters = checked_plant_parameters(load_profile(a.profile), plant_overrides(a.truth, a.mismatch))
     if any('=' not in item for item in a.estimator):
         ap.error(f'--estimator takes NAME=VALUE, got {a.estimator}')
     est = {k.strip(): _number_or_name(v) for k, v in (item.split('=', 1) for item in a.estimator)} or None
@@ -150,20 +144,17 @@ def main(argv=None):
     jump = None if a.jump_s is None else (a.jump_s, a.jump_to_hz)
     if jump is not None and not a.in_process:
         ap.error('the speed-jump scenario runs --in-process only')
-    try:
-        profile = load_profile(a.profile)
-        duration_s = ramp_steps(profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.lead_s, jump) \
-            * profile.control_period_s
-        if a.window_s > duration_s:
-            ap.error(f'--window-s {a.window_s:g} is longer than the run ({duration_s:g} s)')
-        if a.in_process:
-            result = speed_ramp(a.profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.window_s,
-                                a.speed_source or 'encoder', not a.no_cross_feedback, a.seed, estimator_params=est,
-                                lead_s=a.lead_s, jump=jump,
-                                decimate=a.decimate or (10 if jump is not None else 100),
-                                plant_parameters=plant_parameters)
-    except ProfileError as error:       # a bad profile, speed or estimator parameter, named
-        return cli.fail_usage('speed_ramp', str(error))
+    profile = load_profile(a.profile)
+    duration_s = ramp_steps(profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.lead_s, jump) \
+        * profile.control_period_s
+    if a.window_s > duration_s:
+        ap.error(f'--window-s {a.window_s:g} is longer than the run ({duration_s:g} s)')
+    if a.in_process:
+        result = speed_ramp(a.profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.window_s,
+                            a.speed_source or 'encoder', not a.no_cross_feedback, a.seed, estimator_params=est,
+                            lead_s=a.lead_s, jump=jump,
+                            decimate=a.decimate or (10 if jump is not None else 100),
+                            plant_parameters=plant_parameters)
     if not a.in_process:
         n = int(round(duration_s / profile.control_period_s))
         if n > 100_000:
@@ -184,9 +175,7 @@ def main(argv=None):
     if a.plots:
         _plots(result, a.plots)
     if a.json:
-        with open(a.json, 'w', encoding='utf-8') as fh:
-            public = {k: v for k, v in result.items() if not k.startswith('_')}
-            json.dump(jsonable(public), fh, indent=2, allow_nan=False)
+        cli.write_json(a.json, {k: v for k, v in result.items() if not k.startswith('_')})
     return 0 if result.get('ok', True) else 1
 
 

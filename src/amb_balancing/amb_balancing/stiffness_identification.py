@@ -4,7 +4,6 @@ Conventions: see amb_balancing.stiffness_id.
 """
 from __future__ import annotations
 
-import json
 import math
 import sys
 
@@ -12,6 +11,7 @@ from amb_common import cli
 from amb_balancing import stiffness_id as sid
 
 
+@cli.command('stiffness_identification', ValueError, OSError)
 def main(argv=None) -> int:
     t1 = sid.FLYWHEEL_TABLE1
     ap = cli.ArgumentParser(prog='stiffness_identification', description=__doc__.split('\n')[0])
@@ -32,21 +32,17 @@ def main(argv=None) -> int:
     ap.add_argument('--write-csv', default=None, help='save the generated measurements')
     ap.add_argument('--json', default=None)
     a = ap.parse_args(argv)
-    try:
-        if a.csv:
-            meas = sid.read_csv(a.csv, a.mass_kg)
-            truth = None
-        else:
-            meas = sid.generate_measurements([o * 1e-6 for o in a.offsets_um], [math.radians(t) for t in a.tilts_deg],
-                                             a.repeats, a.noise_a, a.noise_m, a.offset_force_n, a.seed, a.mass_kg,
-                                             a.true_ki, a.true_kh)
-            truth = (a.true_ki, a.true_kh)
-            if a.write_csv:
-                sid.write_csv(a.write_csv, meas)
-        est = sid.identify(meas)
-    except (ValueError, OSError) as exc:
-        print(f'stiffness_identification: error: {exc}', file=sys.stderr)
-        return 2
+    if a.csv:
+        meas = sid.read_csv(a.csv, a.mass_kg)
+        truth = None
+    else:
+        meas = sid.generate_measurements([o * 1e-6 for o in a.offsets_um], [math.radians(t) for t in a.tilts_deg],
+                                         a.repeats, a.noise_a, a.noise_m, a.offset_force_n, a.seed, a.mass_kg,
+                                         a.true_ki, a.true_kh)
+        truth = (a.true_ki, a.true_kh)
+        if a.write_csv:
+            sid.write_csv(a.write_csv, meas)
+    est = sid.identify(meas)
     print(f'# Stiffness identification (seed 001 eq 4-13), {est.n_points} points, m = {meas.mass_kg:g} kg\n')
     print('| quantity | identified | ±1σ |' + (' true | error |' if truth else ''))
     print('|---|---|---|' + ('---|---|' if truth else ''))
@@ -60,8 +56,7 @@ def main(argv=None) -> int:
     print(f'| constant force f_0 [N] | {est.offset_force_n:.4g} | |' + (f' {a.offset_force_n:g} | |' if truth else ''))
     print(f'| residual rms [N] | {est.residual_rms_n:.3g} | |' + (' | |' if truth else ''))
     if a.json:
-        with open(a.json, 'w') as fh:
-            json.dump(est.__dict__, fh, indent=2)
+        cli.write_json(a.json, est.__dict__)
     return 0
 
 

@@ -49,10 +49,8 @@ def test_main_prints_the_table_with_the_thesis_figures(tmp_path, capsys):
 
 
 def test_main_rejects_an_unknown_method(capsys):
-    # a bad argument stops the tool with one line naming it and exit code 2 (amb_common.cli)
-    with pytest.raises(SystemExit) as stop:
-        cs_cli.main(['--methods', 'pid,foo'])
-    assert stop.value.code == 2
+    # a bad argument stops the tool with one line naming it and exit code 2, returned by main (amb_common.cli)
+    assert cs_cli.main(['--methods', 'pid,foo']) == 2
     err = capsys.readouterr().err
     assert 'foo' in err and len(err.strip().splitlines()) == 1
 

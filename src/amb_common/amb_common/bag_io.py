@@ -755,15 +755,16 @@ def _main(argv: Sequence[str] | None = None) -> int:
     """``python -m amb_common.bag_io recover <bag> [<out>]`` | ``info <bag>``."""
     from amb_common import cli
 
-    ap = cli.ArgumentParser(prog='python -m amb_common.bag_io')
-    sub = ap.add_subparsers(dest='cmd', required=True)
-    r = sub.add_parser('recover', help='rewrite a killed recording into a valid bag')
-    r.add_argument('bag')
-    r.add_argument('out', nargs='?')
-    i = sub.add_parser('info', help='topics and message counts')
-    i.add_argument('bag')
-    a = ap.parse_args(argv)
-    try:
+    @cli.command('python -m amb_common.bag_io', BagError)
+    def main(argv: Sequence[str] | None) -> int:
+        ap = cli.ArgumentParser(prog='python -m amb_common.bag_io')
+        sub = ap.add_subparsers(dest='cmd', required=True)
+        r = sub.add_parser('recover', help='rewrite a killed recording into a valid bag')
+        r.add_argument('bag')
+        r.add_argument('out', nargs='?')
+        i = sub.add_parser('info', help='topics and message counts')
+        i.add_argument('bag')
+        a = ap.parse_args(argv)
         if a.cmd == 'recover':
             dst = recover(a.bag, a.out)
             d = read_bag(dst, allow_non_amb=True, progress=False)
@@ -772,9 +773,9 @@ def _main(argv: Sequence[str] | None = None) -> int:
             d = read_bag(a.bag, allow_non_amb=True)
             for t, v in d.items():
                 print(f'{t:28s} {v.msgtype:36s} {len(v):10d}')
-    except BagError as exc:
-        return cli.fail_usage(ap.prog, str(exc))
-    return 0
+        return 0
+
+    return main(argv)
 
 
 if __name__ == '__main__':

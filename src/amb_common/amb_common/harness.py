@@ -67,6 +67,7 @@ from typing import Any, Callable, Mapping, Sequence
 
 import yaml
 
+from amb_common.cli import EXIT_USAGE
 from amb_common.profiles import ProfileError, load_profile, profile_to_parameters, resolve_profile_path
 from amb_common.run_claim import DomainClaim, RunClash, claim_run_id
 from amb_common.scenario import EXPECT_DEFAULTS, Scenario
@@ -79,7 +80,7 @@ RECORDED_TOPICS = STEP_TOPICS + ('amb/plant_events', 'amb/controller_status', 'a
 # exit codes of the tools over the harness (docs/RUN_REPORT.md); interrupted: 128 + signal number
 EXIT_OK = 0               # the outcome the scenario expects (by default: levitated)
 EXIT_OUTCOME = 1          # the run ended, but not as the scenario expects (touched down, diverged, deadline missed)
-EXIT_USAGE = 2            # a bad parameter or key, or a run-id clash: nothing was started
+# EXIT_USAGE (2, amb_common.cli): a bad parameter or key, or a run-id clash: nothing was started
 EXIT_NODE_FAILED = 3      # a node failed (or the run hit its wall-clock limit, or the bag is incomplete)
 OUTCOMES = ('levitated', 'touched down', 'diverged', 'deadline missed', 'node failed', 'interrupted')
 

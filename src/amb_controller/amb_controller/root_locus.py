@@ -38,7 +38,6 @@ All quantities SI: kg, N/m, N/A, s, rad/s, A/m.
 """
 from __future__ import annotations
 
-import json
 import math
 import os
 import sys
@@ -510,9 +509,7 @@ def report(plant: AxisPlant, overshoot: float, settling_s: float, static_error: 
 
 def make_plots(plant: AxisPlant, d: dict, plots_dir: str, control_rate_hz=None, delay_samples=1) -> list[str]:
     """Root locus of L = G_c G (python-control root_locus_plot) and reference-step responses."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    plt = cli.pyplot()
     os.makedirs(plots_dir, exist_ok=True)
     files = []
     p_a = d['dominant']['p_a']
@@ -573,6 +570,7 @@ def make_plots(plant: AxisPlant, d: dict, plots_dir: str, control_rate_hz=None, 
     return files
 
 
+@cli.command('root_locus_design', ValueError)
 def main(argv=None) -> int:
     ap = cli.ArgumentParser(prog='root_locus_design', description=__doc__.split('\n')[0])
     ap.add_argument('--mass-kg', type=cli.positive_float, default=PAPER_TABLE1['mass_kg'])
@@ -595,28 +593,20 @@ def main(argv=None) -> int:
                     help='round ζ like the paper (1 → 0.7)')
     ap.add_argument('--json', default=None, help='write the results to this JSON file')
     ap.add_argument('--plots', default=None, help='write root-locus and step plots into this directory')
-    try:
-        a = ap.parse_args(argv)
-    except SystemExit as stop:      # main() returns its exit code (a bad argument: 2, one line already printed)
-        return stop.code
-    try:
-        delay_s = 0.0
-        if a.design_with_amplifier and a.control_rate_hz:
-            delay_s = (a.delay_samples + 0.5) / a.control_rate_hz  # computation delay + ZOH half sample
-        plant = AxisPlant(a.mass_kg, a.position_stiffness, a.current_stiffness, a.amplifier_bandwidth_hz,
-                          delay_s)
-        text, out, d = report(plant, a.overshoot, a.settling_s, a.static_error, a.control_rate_hz,
-                              a.delay_samples, a.lag, a.zeta_decimals, a.design_with_amplifier)
-    except ValueError as exc:
-        print(f'root_locus_design: error: {exc}', file=sys.stderr)
-        return 2
+    a = ap.parse_args(argv)
+    delay_s = 0.0
+    if a.design_with_amplifier and a.control_rate_hz:
+        delay_s = (a.delay_samples + 0.5) / a.control_rate_hz  # computation delay + ZOH half sample
+    plant = AxisPlant(a.mass_kg, a.position_stiffness, a.current_stiffness, a.amplifier_bandwidth_hz,
+                      delay_s)
+    text, out, d = report(plant, a.overshoot, a.settling_s, a.static_error, a.control_rate_hz,
+                          a.delay_samples, a.lag, a.zeta_decimals, a.design_with_amplifier)
     print(text)
     if a.plots:
         for fn in make_plots(plant, d, a.plots, a.control_rate_hz, a.delay_samples):
             print(f'wrote {fn}')
     if a.json:
-        with open(a.json, 'w') as fh:
-            json.dump(jsonable(out), fh, indent=2, allow_nan=False)
+        cli.write_json(a.json, out)
         print(f'wrote {a.json}')
     return 0
 

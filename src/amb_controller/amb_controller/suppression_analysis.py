@@ -170,10 +170,8 @@ def analyse(profile: RigProfile, speed_hz: float, zorc_gain: float = 0.5, crc_ga
 
 def plot_fig36(result: dict, path: str) -> None:
     """|L0|, |L1| (CRC), |L2| (ZORC) in dB like thesis Fig 3.6 (matplotlib, Agg)."""
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
+    from amb_common.cli import pyplot
+    plt = pyplot()
     f = result['freq_hz']
     fig, ax = plt.subplots(figsize=(8, 4.5))
     for key, label in (('L0', 'L0 (PID)'), ('L1', 'L1 (PID+CRC)'), ('L2', 'L2 (PID+ZORC)')):

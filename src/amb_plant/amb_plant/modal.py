@@ -32,7 +32,6 @@ import takes seconds and nothing else needs it.
 """
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from dataclasses import dataclass
@@ -41,6 +40,7 @@ from typing import Any, Mapping
 import numpy as np
 import scipy.linalg
 
+from amb_common import cli
 from amb_common.node_parameters import MODAL_KEYS, MODAL_PLANES, check_family_names
 from amb_common.profiles import ProfileError, RigProfile, load_profile, load_yaml
 
@@ -252,25 +252,20 @@ def ross_frequencies_hz(shaft: Shaft, profile: RigProfile, count: int) -> np.nda
     return np.array(freqs[:count])
 
 
+@cli.command('python -m amb_plant.modal', FileNotFoundError)
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description='Free-free bending modes of a shaft (ROSS) as a profile '
-                                     '"modes:" section')
+    parser = cli.ArgumentParser(prog='python -m amb_plant.modal',
+                                description='Free-free bending modes of a shaft (ROSS) as a profile "modes:" section')
     parser.add_argument('shaft', help='shaft YAML ({shaft: {material, segments}})')
     parser.add_argument('profile', help='profile name or path (its bearing, sensor and correction planes)')
-    parser.add_argument('--count', type=int, default=2)
-    parser.add_argument('--damping', type=float, default=0.005, help='modal damping ratio (ASSUMED)')
+    parser.add_argument('--count', type=cli.positive_int, default=2)
+    parser.add_argument('--damping', type=cli.finite_float, default=0.005, help='modal damping ratio (ASSUMED)')
     args = parser.parse_args(argv)
-    try:
-        profile = load_profile(args.profile)
-        shaft = shaft_from_mapping(load_yaml(args.shaft), args.shaft)
-        if args.count < 1:
-            raise ProfileError('--count', f'must be >= 1, got {args.count}')
-        if not 0.0 <= args.damping < 1.0:
-            raise ProfileError('--damping', f'must be in [0, 1), got {args.damping}')
-        modes = shaft_modes(shaft, profile, args.count, args.damping)
-    except (ProfileError, FileNotFoundError) as error:
-        print(f'error: {error}', file=sys.stderr)
-        return 2
+    profile = load_profile(args.profile)
+    shaft = shaft_from_mapping(load_yaml(args.shaft), args.shaft)
+    if not 0.0 <= args.damping < 1.0:
+        raise ProfileError('--damping', f'must be in [0, 1), got {args.damping}')
+    modes = shaft_modes(shaft, profile, args.count, args.damping)
     print(f'# shaft {args.shaft}: {shaft.mass_kg:.3f} kg, {shaft.length_m:.3f} m (free-free, ROSS matrices)')
     print('modes:')
     for key, values in modes.to_parameters().items():

@@ -38,6 +38,7 @@ import time
 import numpy as np
 
 from amb_common import ros_common
+from amb_common.reporting import write_json
 from amb_common.run_claim import ClaimTaken, DomainClaim
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS, message_values, set_message_values
 from amb_common.ros_common import EVENT_QOS, STEP_QOS, LockStepSpinner, fail, stamp, step_stamp_ns
@@ -521,8 +522,7 @@ class PlantNode(Node):
             summary.update({'deadline_misses': misses, 'late_commands': self.late_commands,
                             'deadline_miss_rate': misses / summary['steps'] if summary['steps'] else None})
         if self.params['summary_file']:
-            with open(self.params['summary_file'], 'w', encoding='utf-8') as stream:
-                json.dump(summary, stream, indent=2)
+            write_json(self.params['summary_file'], summary)
         if self.trace is not None:
             np.savez(self.params['trace_file'], **{k: np.asarray(v) for k, v in self.trace.items()})
         outcome = 'interrupted' if interrupted else 'diverged' if summary['diverged'] else 'complete'

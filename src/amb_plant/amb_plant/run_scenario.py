@@ -22,15 +22,12 @@ executable of a higher one.  ``python -m amb_plant.run_scenario`` runs the same 
 """
 from __future__ import annotations
 
-import json
 import sys
 import tempfile
 from pathlib import Path
 from typing import Callable
 
 from amb_common import cli, harness
-from amb_common.profiles import ProfileError
-from amb_common.reporting import jsonable
 from amb_common.scenario import Scenario, load_scenario
 from amb_plant.run_summary import summary_rows
 from amb_plant.truth import check_scenario_plant
@@ -68,6 +65,7 @@ def format_report(scenario: Scenario, result: harness.RunResult) -> str:
     return '\n'.join(lines)
 
 
+@cli.command('run_scenario', FileNotFoundError)
 def main(argv=None, analyse: Callable[[str, Scenario], None] | None = None) -> int:
     """The run_scenario command line; ``analyse(bag, scenario)`` prints the analysis of a recorded bag after
     the report (skipped by ``--no-analysis``, after a failed node, and without a bag)."""
@@ -88,15 +86,11 @@ def main(argv=None, analyse: Callable[[str, Scenario], None] | None = None) -> i
                                         else tempfile.mkdtemp(prefix=f'amb-{scenario.name}-')))
         graph = harness.GraphHarness(scenario, run_dir, bag=args.bag, run_id=args.run_id)
         result = graph.run(args.timeout_s)
-    except (ProfileError, FileNotFoundError) as error:
-        print(f'run_scenario: {error}', file=sys.stderr)
-        return harness.EXIT_USAGE
     except KeyboardInterrupt:        # before or after the harness' own signal handling
         print('run_scenario: interrupted by SIGINT', file=sys.stderr)
         return 130
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(jsonable({'scenario': scenario.name, **result.as_dict()}), stream, indent=2, allow_nan=False)
+        cli.write_json(args.json, {'scenario': scenario.name, **result.as_dict()})
     if result.interrupted:
         bag = f', bag {result.bag} closed' if result.bag and result.recorder else ''
         print(f'run_scenario: interrupted by {result.signal}: stopped {len(result.exit_codes)} nodes{bag} '
