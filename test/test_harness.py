@@ -124,6 +124,23 @@ def test_every_publisher_waits_for_exactly_its_runs_subscriptions(tmp_path):
     assert without_bag.node_parameters('plant_node')['progress_topics'] == ['amb/balancing_progress']
 
 
+def test_the_node_registry_is_what_each_package_declares():
+    """known_nodes() comes from the ament index (resource amb_graph_nodes), one graph_nodes module per package;
+    the plant is the one time master, the recorder the recorder.  Without the declarations there are no nodes."""
+    from amb_balancing import graph_nodes as balancing
+    from amb_controller import graph_nodes as controller
+    from amb_plant import graph_nodes as plant
+
+    declared = {spec.executable: spec for module in (plant, controller, balancing) for spec in module.GRAPH_NODES}
+    assert harness.known_nodes() == declared
+    assert sorted(declared) == ['balancing_node', 'controller_node', 'plant_node', 'recorder_node',
+                                'speed_estimator_node']
+    assert all(spec.package == module.__name__.split('.')[0] for module in (plant, controller, balancing)
+               for spec in module.GRAPH_NODES)
+    assert harness.node_with_role(harness.TIME_MASTER).executable == 'plant_node'
+    assert harness.node_with_role(harness.RECORDER).executable == 'recorder_node'
+
+
 def test_an_incomplete_bag_is_a_failed_run():
     whole = {'gaps': [], 'last_step': {t: 99 for t in harness.STEP_TOPICS}}
     assert harness._bag_problem(whole, 100) is None

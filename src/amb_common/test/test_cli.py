@@ -6,7 +6,7 @@ import math
 import numpy as np
 import pytest
 
-from amb_common import cli
+from amb_common import cli, reporting
 from amb_common.profiles import ProfileError
 
 
@@ -80,6 +80,10 @@ def test_write_json_refuses_what_json_cannot_hold(tmp_path):
     with pytest.raises(TypeError):
         cli.write_json(tmp_path / 'out.json', {'a set': {1, 2}})
     assert not (tmp_path / 'out.json').exists()
+
+
+def test_one_writer_for_every_json_file():
+    assert cli.write_json is reporting.write_json and cli.json_text is reporting.json_text
 
 
 def test_write_json_to_stdout(capsys):
