@@ -236,6 +236,14 @@ def test_a_signal_to_run_scenario_stops_every_node_and_closes_the_bag(tmp_path, 
     assert summary['interrupted'] and summary['steps'] < 30 * 12500
     recorder = json.loads((tmp_path / 'run' / 'recorder_summary.json').read_text())
     assert recorder['complete'] and recorder['run_id'] == run_id
+    # the Foxglove layout (docs/foxglove/amb.json) finds every topic and field it reads in the bag (a lift-off,
+    # so plant events too), read as Foxglove reads it
+    import foxglove_layout as fx
+    layout = fx.load()
+    assert fx.missing_in_bag(layout, bag) == []
+    layout['configById']['Plot!speed']['paths'][0]['value'] = 'amb/rotor_angle.speed'        # a planted typo
+    assert fx.missing_in_bag(layout, bag) == ["amb/rotor_angle.speed: amb_interfaces/msg/RotorAngle has no field "
+                                              "'speed'"]
 
 
 @pytest.mark.ros
