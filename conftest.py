@@ -1,8 +1,10 @@
 """The repository's root conftest: every test below this directory (src/*/test and test/) gets the shared
 fixtures of test/amb_fixtures.py (repo_root, install_dir, ros_env, ros_exe, ros_proc, hand_model, ...).
 
-pytest loads this file for any test path under the checkout, so ``python -m pytest src/amb_plant/test``
-from the root and ``colcon test`` (pytest in each package) see the fixtures as ``make test`` does.
+pytest.ini loads the plugin too (``-p amb_fixtures``, for every run that reads it, wherever its test files
+are); this file is for a run that does not read pytest.ini but collects tests under the checkout (another
+``-c``, an IDE's runner, ``colcon test`` in a package's directory): pytest loads the root conftest for any
+test path below it.  A plugin registered twice is one plugin (pytest keys it by its module name).
 """
 import sys
 from pathlib import Path
