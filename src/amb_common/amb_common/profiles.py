@@ -333,8 +333,10 @@ def profile_directory() -> str:
     (amb_plant: ``resource/amb_profiles/amb_plant``, installed by its setup.py) whose text is the profiles'
     directory relative to the package's share directory.  Exactly one package may declare one.  With
     colcon's ``--symlink-install`` (scripts/setup.sh) the installed profiles are links into the source tree:
-    the look-up follows them, so a profile or truth file written there (calibrate_rig) is seen at once.
-    A ProfileError says why when there is no declaration (install space not on AMENT_PREFIX_PATH).
+    the look-up follows them, so a profile or truth file written there (calibrate_rig) is seen at once.  In a
+    source checkout whose install space is not on AMENT_PREFIX_PATH the same declaration is read from the
+    packages' source trees (``src/<package>/resource/amb_profiles/<package>``).  A ProfileError says why when
+    there is none.
     """
     override = os.environ.get(PROFILE_DIR_ENV)
     if override:
@@ -346,18 +348,25 @@ def profile_directory() -> str:
 def _declared_profile_directory(ament_prefix_path: str) -> str:
     try:
         from ament_index_python.resources import get_resource, get_resources
-        providers = get_resources(PROFILE_RESOURCE)
-    except (ImportError, OSError, LookupError) as error:
-        providers, why = {}, f' ({error})'
-    else:
-        why = ''
+        providers = {package: os.path.join(prefix, 'share', package, get_resource(PROFILE_RESOURCE, package)[0].strip())
+                     for package, prefix in get_resources(PROFILE_RESOURCE).items()}
+    except (ImportError, OSError, LookupError):
+        providers = {}
+    where = f'ament index resource {PROFILE_RESOURCE!r}'
+    if not providers:
+        # a source checkout without its install space on AMENT_PREFIX_PATH (ROS-free tests, `-m "not ros"`):
+        # the same declaration, read from the packages' source trees (their share dirs mirror them)
+        source = os.path.normpath(os.path.join(os.path.dirname(os.path.realpath(__file__)), os.pardir, os.pardir))
+        for marker in sorted(glob.glob(os.path.join(source, '*', 'resource', PROFILE_RESOURCE, '*'))):
+            package_dir = os.path.dirname(os.path.dirname(os.path.dirname(marker)))
+            with open(marker, encoding='utf-8') as stream:
+                providers[os.path.basename(marker)] = os.path.join(package_dir, stream.read().strip())
+        where += f' (none installed; {source}/*/resource/{PROFILE_RESOURCE})'
     if len(providers) != 1:
         found = f'packages {sorted(providers)} declare' if providers else 'no package declares'
-        raise ProfileError('profile', f'{found} the profile directory (ament index resource {PROFILE_RESOURCE!r})'
-                                      f'{why}; source env.sh after building, or set ${PROFILE_DIR_ENV}')
-    (package, prefix), = providers.items()
-    relative = get_resource(PROFILE_RESOURCE, package)[0].strip()
-    directory = os.path.join(prefix, 'share', package, relative)
+        raise ProfileError('profile', f'{found} the profile directory ({where}); build and source env.sh, or set '
+                                      f'${PROFILE_DIR_ENV}')
+    (directory,) = providers.values()
     linked = sorted(f for f in glob.glob(os.path.join(directory, '*.yaml')) if os.path.islink(f))
     return os.path.dirname(os.path.realpath(linked[0])) if linked else directory
 
