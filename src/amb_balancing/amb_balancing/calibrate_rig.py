@@ -31,7 +31,6 @@ import yaml
 
 from amb_common import cli
 from amb_common.profiles import ProfileError, load_profile, profile_directory
-from amb_common.reporting import jsonable
 from amb_plant.truth import plant_parameters_of
 from amb_balancing import rig_calibration as rc
 from amb_balancing.thesis_chain import thesis_db
@@ -221,6 +220,7 @@ def _gains_with_margin(profile, document, plant, margin: float) -> dict:
     return bounds
 
 
+@cli.command('calibrate_rig')
 def main(argv=None) -> int:
     parser = cli.ArgumentParser(prog='calibrate_rig', description=__doc__.split('\n')[0])
     parser.add_argument('--profile', default='thesis_rig')
@@ -245,14 +245,9 @@ def main(argv=None) -> int:
                         help='--validate: rotations of the rotor\'s own unbalance for the rows with added masses')
     parser.add_argument('--table', default=None, help='--validate: also write the markdown table to this file')
     args = parser.parse_args(argv)
-    try:
-        out = run_validation(args) if args.validate else calibrate(args)
-    except ProfileError as error:
-        print(f'calibrate_rig: {error}', file=sys.stderr)
-        return 2
+    out = run_validation(args) if args.validate else calibrate(args)
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(jsonable(out), stream, indent=2, allow_nan=False)
+        cli.write_json(args.json, out)
     return 0
 
 
