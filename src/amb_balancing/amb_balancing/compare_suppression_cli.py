@@ -4,6 +4,7 @@ The runs, the scenario schema and the metrics: :mod:`amb_balancing.compare_suppr
 """
 from __future__ import annotations
 
+import math
 import os
 import sys
 
@@ -32,15 +33,19 @@ def markdown_table(results: dict[str, dict], profile: RigProfile, speed_hz: floa
     head = (['method'] + [f'{h}× [dB]' for h in harmonics] + [f'att {h}× [dB]' for h in harmonics]
             + ['peak AC [A]', 'loss proxy [W]', 'loss cut', 'orbit A [µm]', 'orbit B [µm]', 'converge [s]'])
     title = f'i_xB harmonics, {profile.name} at {speed_hz:g} Hz'
+    # beside the thesis, our dB (re 1 A amplitude) on its scale 20·log10(2·A) (amb_balancing.thesis_chain)
+    scale_db = 20.0 * math.log10(2.0) if thesis else 0.0
     if thesis:
-        title += ' — ours (thesis Fig 3.10 / Table 3.1 / Fig 3.11 in brackets, measured at 250 Hz)'
+        title += (' — ours (thesis Fig 3.10 / Table 3.1 / Fig 3.11 in brackets, measured at 250 Hz); dB on the '
+                  "thesis' scale 20·log10(2·A)")
     lines = [title, '', '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     pid_thesis = THESIS_FIG_3_10['pid']
     for m, r in results.items():
         th = THESIS_FIG_3_10.get(m) if thesis else None
         th_att = [a - b for a, b in zip(pid_thesis, th)] if th else None
         cells = [m]
-        cells += [_cell(v, th[k] if th and len(th) > k else None) for k, v in enumerate(r['amplitude_db'])]
+        cells += [_cell(v + scale_db, th[k] if th and len(th) > k else None)
+                  for k, v in enumerate(r['amplitude_db'])]
         cells += [_cell(v, th_att[k] if th_att and len(th_att) > k else None)
                   for k, v in enumerate(r['attenuation_db'])]
         cells.append(_cell(r['peak_ac_a'], THESIS_PEAK_A.get(m) if thesis else None, '{:.3f}'))
@@ -57,7 +62,8 @@ def markdown_table(results: dict[str, dict], profile: RigProfile, speed_hz: floa
     if thesis:
         lines += ['', 'Thesis figures in brackets; its power (Table 3.1) is the whole system\'s, so only the relative '
                   'cut compares with our Σ R·i_ac² proxy.  Thesis ZORC attenuation: 42.8, 44.2, 32.6, 34.1 dB.  '
-                  'Its 0.7 A peak does not square with its own 2.8 dB (1.38 A) 1st harmonic.']
+                  'Its dB are 20·log10(2·A): its 2.8 dB 1st harmonic is 0.69 A, beside its 0.7 A waveform '
+                  '(seeds README).']
     return '\n'.join(lines)
 
 
