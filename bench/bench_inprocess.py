@@ -4,6 +4,8 @@ plant.advance from Python) against the compiled whole loop (amb_balancing.compil
 on thesis_rig with its imperfections on (noise, filter, amplifier, eddy lag, nonlinear force, drive ripple and
 jitter, bending mode, truth), at a constant 250 Hz with unbalance and runout, for PID alone, PID + ZORC and PID +
 cross-feedback (the command plug-in, seed 002).  Goal: ratio >= 15 and >= 2M steps/s for PID + ZORC.
+The twin's cost: the compiled PID + ZORC with thesis_rig's issue-23 pieces on (as shipped) against off, same run
+(goal: at most 1.5x).
 
 speed_ramp: the sensorless ramp of seed 002 §5.2 in-process (molecular_pump, the FLL estimator feeding the
 cross-feedback through SpeedHold, seed tilt and noise), ``--ramp-s`` of a 1 Hz/s ramp from 100 Hz, per-step vs
@@ -31,6 +33,27 @@ from amb_common import cli
 CASES = {'pid': {}, 'pid+zorc': {'suppression.method': 'zorc'}, 'pid+cross_feedback': {'cross_feedback': True}}
 
 
+# thesis_rig's twin pieces (issue 23) switched off: the exact angle, the angle-indexed delay line, no latency,
+# back-EMF, ripple, current-sensor noise or drive speed error
+TWIN_OFF_PLANT = {'imperfections.amplifier.command_delay_s': 0.0, 'imperfections.amplifier.back_emf': False,
+                  'imperfections.amplifier.hysteresis_band_a': 0.0, 'imperfections.current_sensor.noise_rms_a': 0.0,
+                  'imperfections.speed.steady_error_fraction': 0.0}
+
+
+def twin_cost(profile, steps: int) -> dict:
+    """Compiled PID + ZORC on thesis_rig with its twin pieces on (as shipped) and off, one after the other."""
+    from amb_common.angle_sensing import with_angle_sensor
+
+    on, on_cpu = rate(profile, {'suppression.method': 'zorc'}, steps, True)
+    off_profile = with_angle_sensor(profile)
+    off, off_cpu = rate(off_profile, {'suppression.method': 'zorc', 'suppression.timing': 'angle',
+                                      'plant': TWIN_OFF_PLANT}, steps, True)
+    return {'what': 'compiled PID + ZORC, thesis_rig at 250 Hz: keyphasor, set-speed timing, fitted latency, back-EMF, '
+                    'hysteresis ripple, current-sensor noise, drive speed error on vs off',
+            'on_steps_per_s': on, 'off_steps_per_s': off, 'cost': off / on, 'cost_per_cpu_s': off_cpu / on_cpu,
+            'goal_max_cost': 1.5, 'met': off_cpu / on_cpu <= 1.5}
+
+
 def fresh(profile, params):
     from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule, UnbalanceMass
     from amb_controller.core import ControllerCore
@@ -39,7 +62,7 @@ def fresh(profile, params):
 
     dist = Disturbances(masses=[UnbalanceMass('A', 3e-4, 0.5, profile.correction_radius_m)],
                         runout=[RunoutHarmonic('A', 1, 1e-6, 0.3)], speed=SpeedSchedule.constant(250.0))
-    plant = PlantSimulator(profile, dist, seed=1, initial_state='centred')
+    plant = PlantSimulator(profile, dist, seed=1, initial_state='centred', plant_parameters=params.get('plant'))
     core = ControllerCore(profile)
     suppression = {k: v for k, v in params.items() if k.startswith('suppression.')}
     if suppression:
@@ -133,6 +156,10 @@ def main() -> int:
                                 'per_step_s': before, 'compiled_s': after, 'ratio': before / after}
         print(f'campaign case (balance_scenario, zorc, thesis_rig): per-step {before:.2f} s, compiled {after:.2f} s '
               f'({before / after:.1f}x)')
+    twin = out['twin'] = twin_cost(profile, args.compiled_steps)
+    print(f'twin pieces (issue 23), compiled PID + ZORC: on {twin["on_steps_per_s"]:,.0f}, off '
+          f'{twin["off_steps_per_s"]:,.0f} steps/s: cost {twin["cost"]:.2f}x (per CPU second '
+          f'{twin["cost_per_cpu_s"]:.2f}x; goal <= 1.5x: {"met" if twin["met"] else "NOT met"})')
     zorc = out['pid+zorc']
     met = zorc['ratio'] >= 15.0 and zorc['compiled_steps_per_s'] >= 2e6 and out['pid']['ratio'] >= 15.0
     out['goal'] = {'ratio_min': 15.0, 'pid_zorc_min_steps_per_s': 2e6, 'met': met}

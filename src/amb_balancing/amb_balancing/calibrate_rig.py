@@ -31,7 +31,6 @@ import yaml
 
 from amb_common import cli
 from amb_common.profiles import ProfileError, load_profile, profile_directory
-from amb_plant.truth import plant_parameters_of
 from amb_balancing import rig_calibration as rc
 from amb_balancing.thesis_chain import thesis_db
 
@@ -132,7 +131,7 @@ def calibrate(args) -> dict:
     if 'disturbance' in free:       # checked before the S0 fit, not minutes later
         rc.load_compare_document(args.scenario)
     # a refit starts from the profile without its truth file's earlier fit
-    plant = plant_parameters_of(profile, {'truth_file': ''})
+    plant = rc.plant_parameters_of(profile, {'truth_file': ''})
     if s0_free:
         targets = _targets(args)
         fit = rc.fit_s0_peaks(profile, targets, s0_free, plant)

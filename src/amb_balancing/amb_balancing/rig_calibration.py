@@ -242,7 +242,10 @@ def stability_bounds(profile: RigProfile, plant_parameters, speed_hz: float,
 
 def true_s0_peaks(profile: RigProfile, plant_parameters, f_max_hz: float = 2000.0,
                   n_points: int = 300) -> dict[str, tuple[float, float]]:
-    """{channel: (peak dB, peak Hz)} of :func:`true_s0` (:meth:`S0Model.peaks`)."""
+    """{channel: (peak dB, peak Hz)} of :func:`true_s0` (:meth:`S0Model.peaks`); ``plant_parameters`` None: the
+    profile as calibrated (its own parameters and truth file)."""
+    if plant_parameters is None:
+        plant_parameters = plant_parameters_of(profile)
     return S0Model(profile, plant_parameters).peaks(f_max_hz, n_points)
 
 

@@ -179,9 +179,8 @@ class ValidationRuns:
         return [float(v) for v in chain.thesis_db(amps)]
 
     def s0(self) -> dict[str, Any]:
-        from amb_balancing.rig_calibration import S0Model
-        from amb_plant.truth import plant_parameters_of
-        peaks = S0Model(self.profile, plant_parameters_of(self.profile)).peaks()
+        from amb_balancing.rig_calibration import true_s0_peaks
+        peaks = true_s0_peaks(self.profile, None)
         out = {f's0_peak.{ch}': peaks[ch][0] for ch in CHANNELS}
         out.update({f's0_band.{ch}': peaks[ch][1] for ch in CHANNELS})
         return out

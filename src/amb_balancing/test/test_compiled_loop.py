@@ -205,7 +205,12 @@ CF_SCALE = 0.1
 SENSORLESS = {
     # case: (speed profile, estimator method, speed source, error plug-in parameters)
     'fll_ramp': ('ramp', 'fll', 'estimator', {}),
-    'fll_jump_zorc': ('jump', 'fll', 'estimator', {'suppression.method': 'zorc', 'suppression.zorc.gain': 0.2}),
+    # ZORC timed by the estimator's speed (thesis_rig's own set-speed timing would hold the delay line at 150 Hz
+    # through the jump).  Its gain: the rig's exact bound at 140-150 Hz is 0.12-0.15 with the fitted latency (the
+    # nominal model's 0.32-0.38), and above ~0.03 the ZORC, whose delay line follows the estimate, shapes the
+    # displacement the FLL locks on until it loses lock (0.04: never relocks after the jump; 0.02 relocks)
+    'fll_jump_zorc': ('jump', 'fll', 'estimator', {'suppression.method': 'zorc', 'suppression.zorc.gain': 0.02,
+                                                   'suppression.timing': 'angle'}),
     'notch_ramp_encoder': ('ramp', 'notch', 'encoder', {}),
 }
 
