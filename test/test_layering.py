@@ -113,6 +113,16 @@ def test_package_tests_import_only_what_package_xml_declares(pkg):
     assert _violations(pkg, files, test, comments, is_test=True) == []
 
 
+def test_numba_is_imported_by_the_kernel_decorator_only():
+    """Every compiled kernel goes through amb_common.jit.njit (its cache is keyed on the kernel's source closure):
+    a module importing numba itself could bring back numba's own cache, stale when a callee in another file is
+    edited (issue 25)."""
+    found = [f'{path.relative_to(SRC)}:{line} imports {module}'
+             for pkg in PYTHON_PACKAGES for path in _package_modules(pkg)
+             for line, module in _imports(path) if module.split('.')[0] == 'numba']
+    assert found and all(where.startswith('amb_common/amb_common/jit.py:') for where in found), found
+
+
 def test_declared_package_dependencies_have_no_cycle():
     graph = {pkg: {d for d in _declared(pkg)[1] if d in LAYER} for pkg in PYTHON_PACKAGES}
     graph['amb_interfaces'] = set()

@@ -20,7 +20,7 @@
   <exec_depend>python3-matplotlib</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <!-- imports rosbags (pip: rosbags==0.11.9, requirements.txt; no rosdep key) -->
-  <!-- imports numba (pip: numba==0.68.1, requirements.txt; the distro package lags the numpy it needs), compiled_loop -->
+  <!-- needs numba (pip: numba==0.68.1, requirements.txt; the distro package lags the numpy it needs): compiled_loop, through amb_common.jit -->
   <!-- imports dask and distributed (pip: dask==2026.8.0, distributed==2026.8.0) and tqdm (pip: tqdm), campaign -->
 
   <test_depend>python3-pytest</test_depend>

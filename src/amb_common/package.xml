@@ -16,6 +16,7 @@
   <exec_depend>python3-yaml</exec_depend>
   <!-- imports rosbags (pip: rosbags==0.11.9, requirements.txt; no rosdep key) -->
   <!-- imports mcap (pip: mcap==1.6.0, requirements.txt; no rosdep key) -->
+  <!-- imports numba (pip: numba==0.68.1, requirements.txt; amb_common.jit, the cached-kernel decorator; the distro package lags the numpy it needs) -->
   <!-- tests import mcap_ros2 (pip: mcap-ros2-support==0.6.0, requirements.txt; no rosdep key) -->
 
   <test_depend>python3-pytest</test_depend>

@@ -14,7 +14,7 @@
   <exec_depend>python3-numpy</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-matplotlib</exec_depend>
-  <!-- imports numba (pip: numba==0.68.1, requirements.txt; the distro package lags the numpy it needs) -->
+  <!-- needs numba (pip: numba==0.68.1, requirements.txt; the distro package lags the numpy it needs): its kernels, through amb_common.jit -->
   <!-- imports control (pip: control==0.10.2, python-control, requirements.txt; no rosdep key) -->
 
   <test_depend>python3-pytest</test_depend>

@@ -18,7 +18,7 @@
   <exec_depend>python3-scipy</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
   <exec_depend>python3-scipy</exec_depend>
-  <!-- imports numba (pip: numba==0.68.1, requirements.txt; the distro package lags the numpy it needs) -->
+  <!-- needs numba (pip: numba==0.68.1, requirements.txt; the distro package lags the numpy it needs): its kernels, through amb_common.jit -->
   <!-- imports ross (pip: ross-rotordynamics==2.3.0, requirements.txt; amb_plant.modal only, lazily) -->
 
   <test_depend>python3-pytest</test_depend>

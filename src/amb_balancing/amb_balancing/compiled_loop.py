@@ -29,9 +29,9 @@ from __future__ import annotations
 import math
 import sys
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_controller.cross_feedback import FilteredCrossFeedback, cross_feedback_step
 from amb_controller.pid import pid_kernel
 from amb_controller.plugins import COMPILED_ERROR_PLUGINS, DelayedStart, empty_pack, error_plugin_kernel
@@ -63,7 +63,7 @@ E_OMEGA, E_LOCKED, E_BANDWIDTH = 2, 7, 11
 _announced: set[str] = set()
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def _slot_step(slot, delay, error, angle, speed, correction, trace, out_int):
     """One error plug-in slot: its correction (zero while its DelayedStart waits) added to ``error``; an
     excitation's (kind 5) trace row when ``trace`` is not empty."""
@@ -84,7 +84,7 @@ def _slot_step(slot, delay, error, angle, speed, correction, trace, out_int):
         error[ch] = error[ch] + correction[ch]
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def loop_kernel(n_steps, n_first, measure, drive, advance, blocks, counters, discs, controller, slots, delays,
                 n_plugins, command_plugin, sensorless, trace, record, decimate, rec_step, rec_disp, rec_true, rec_curr,
                 rec_cmd, rec_angle, rec_revs, rec_speed, rec_estimator, buffers, out_int, out_float):

@@ -67,9 +67,9 @@ from __future__ import annotations
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_common.profiles import RigProfile, family_parameters
 from amb_common.node_parameters import CROSS_FEEDBACK_PARAMETER_DEFAULTS
 
@@ -77,7 +77,7 @@ TWO_PI = 2.0 * math.pi
 
 
 # ----------------------------------------------------------------------------------- gain schedule
-@numba.njit(cache=True, nogil=True)
+@njit
 def _table1(speed_hz, k_l):
     """(K_HΩ, ω_h [Hz], K_LΩ) of Table 1; a non-finite speed is 0 Hz (the one implementation, used by
     :func:`table1_schedule` and the time-domain kernel)."""
@@ -347,7 +347,7 @@ def _params(profile: RigProfile, params: dict | None) -> dict:
     return p
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def _tustin_coefficients(high_pass, w0, xi, period, out):
     """Tustin with pre-warping at w0 of s²/(s²+2ξw0 s+w0²) (high_pass) or w0²/(…): out ← b0 b1 b2 a1 a2."""
     k = w0 / math.tan(0.5 * w0 * period)
@@ -369,7 +369,7 @@ def _tustin_second_order(kind: str, w0: float, xi: float, period: float):
     return tuple(float(v) for v in out)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def _biquad(st, i, x, c, j):
     """Transposed direct form II section with states st[i], st[i+1] and coefficients c[j:j+5]."""
     y = c[j] * x + st[i]
@@ -379,7 +379,7 @@ def _biquad(st, i, x, c, j):
 
 
 # parameters of the kernel: k_l, ξ, T, gain scale, l_sA, l_sB, span; coefficients: lp (5), hp (5)
-@numba.njit(cache=True, nogil=True)
+@njit
 def cross_feedback_kernel(st, p, coef, pending, d, speed_hz):
     """One sample of :class:`FilteredCrossFeedback`: returns the command computed from the previous sample
     (:func:`cross_feedback_step` into a new array)."""
@@ -388,7 +388,7 @@ def cross_feedback_kernel(st, p, coef, pending, d, speed_hz):
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def cross_feedback_step(st, p, coef, pending, d, speed_hz, out):
     """One sample of :class:`FilteredCrossFeedback`: out ← the command computed from the previous sample;
     this sample's is stored in ``pending``.  st: 8 biquad states (HF α, HF β, LF α, LF β) and the ω_h key

@@ -48,9 +48,9 @@ from __future__ import annotations
 import math
 from typing import Any, Mapping
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_common.channels import CHANNELS
 from amb_common.profiles import RigProfile
 from amb_common.node_parameters import EXCITATION_PARAMETER_DEFAULTS
@@ -59,7 +59,7 @@ MAX_FRACTION_OF_CLEARANCE = 0.2
 EXCITATION_MODES = ('channel', 'forward_circle')
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def excitation_value(n, amplitude, omega_t, phases):
     """d_n = A·Σ_i sin(ω_i T·n + φ_i) (module docstring) at excitation sample n ≥ 0."""
     acc = 0.0
@@ -68,7 +68,7 @@ def excitation_value(n, amplitude, omega_t, phases):
     return amplitude * acc
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def excitation_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
     """One excitation step; fp = [A, channel], st = [calls so far, start_steps], v1 = ω_i·T, v2 = φ_i.
     out ← d on the channel (zero elsewhere)."""

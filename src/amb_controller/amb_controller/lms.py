@@ -33,15 +33,15 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_controller.notch import PhaseSchedule, schedule_phase
 
 VARIANTS = ('eq18', 'eq17', 'fixed')
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def lms_step_size(fp, speed_hz, error):
     """μ_k of eq 18 / eq 17 / fixed (fp as lms_kernel's)."""
     variant = int(fp[6])
@@ -53,7 +53,7 @@ def lms_step_size(fp, speed_hz, error):
     return speed_hz * fp[0] / (1.0 + fp[2] * speed_hz * fp[0] * rel)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def lms_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
     """One LMS step (module docstring); fp = [μ1, e_ref, γ, min_speed, max_speed, h, variant, phase on],
     ip = the radial channels, v1/v2 = W_sin/W_cos (4), v3 = the phase table's speeds, v4 = the last μ (4),

@@ -23,17 +23,16 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_common.profiles import RigProfile
 from amb_controller.suppression_analysis import sensitivity_phase_table
 
 
-_JIT = numba.njit(cache=True, nogil=True)
 
 
-@_JIT
+@njit
 def schedule_phase(speeds, phases, channel, speed_hz):
     """θ of ``channel`` at ``speed_hz``: linear interpolation over the table, clamped at its ends."""
     n = speeds.shape[0]
@@ -48,7 +47,7 @@ def schedule_phase(speeds, phases, channel, speed_hz):
     return slope * (speed_hz - speeds[j]) + phases[j, channel]
 
 
-@_JIT
+@njit
 def notch_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
     """One step of the notch (module docstring); fp = [k_f, T, min_speed, max_speed, harmonic], ip = the radial
     channels, v1/v2 = I_s/I_c (4), v3 = the phase table's speeds, m1 = its phases (n_speeds, 4)."""

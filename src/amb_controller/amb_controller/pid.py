@@ -22,9 +22,9 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_common.profiles import PidGains, RigProfile
 
 
@@ -34,7 +34,7 @@ def _gain_vectors(profile: RigProfile):
             np.array([g.kd for g in gains]), np.array([g.derivative_filter_hz for g in gains]))
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def all_finite(values) -> bool:
     """True when no element is NaN or infinite."""
     for v in values:
@@ -43,7 +43,7 @@ def all_finite(values) -> bool:
     return True
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def pid_kernel(error, integral, derivative, previous_error, pending, kp, ki_t, kd_gain, pole, limit,
                out):
     """One PID step for all channels (see amb_controller.pid); out ← pending; pending ← new output."""

@@ -34,9 +34,9 @@ import math
 from dataclasses import replace
 from typing import Any, Mapping
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_common.channels import CHANNELS
 from amb_common.profiles import RigProfile
 from amb_common.node_parameters import SUPPRESSION_PARAMETER_DEFAULTS
@@ -73,13 +73,12 @@ COMPILED_ERROR_PLUGINS = (ZeroPhaseOddRepetitive, ConventionalRepetitive, Genera
                           SineExcitation)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def error_plugin_kernel(kind, fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
     """One step of the error plug-in of ``kind`` (1 ZORC, 2 CRC, 3 notch, 4 LMS, 5 excitation; 0: none).
 
-    numba's on-disk cache of this function holds the kernels it calls (repetitive, notch, …) as they were when it
-    compiled, and is invalidated only by a change to this file: a change to a called kernel must come with an edit
-    here (or a ``make clean``), or the cached copy keeps running the old kernel."""
+    Its on-disk cache holds the kernels it calls (repetitive, notch, …) as they were when it compiled; it is keyed
+    on the source of every module this file imports (amb_common.jit), so an edit of a called kernel recompiles it."""
     if kind == 1:
         zorc_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out)
     elif kind == 2:

@@ -29,13 +29,12 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_controller.loop_model import ZORC_A, ZORC_B
 
 TWO_PI = 2.0 * math.pi
-_JIT = numba.njit(cache=True, nogil=True)
 
 # the pack of a repetitive plug-in (compiled_pack): fp = [gain, q_a, q_b, q_a, min_speed, max_speed, enabled,
 # alpha], ip = the selected channels, st = [count, cursor, lead, taps], v1 = the unwrapper [has previous,
@@ -45,7 +44,7 @@ FP_GAIN, FP_Q, FP_MIN, FP_MAX, FP_ENABLED, FP_ALPHA = 0, 1, 4, 5, 6, 7
 ST_COUNT, ST_CURSOR, ST_LEAD, ST_TAPS = 0, 1, 2, 3
 
 
-@_JIT
+@njit
 def unwrap_angle(state, angle):
     """Wrapped encoder angle → continuous angle (|Δθ| < π per step); state = [has previous, previous, angle]."""
     if state[0] == 0.0:
@@ -58,7 +57,7 @@ def unwrap_angle(state, angle):
     return state[2]
 
 
-@_JIT
+@njit
 def lagrange_weights(mu, n_taps, out):
     """Lagrange weights at j0 + mu for the offsets −(n_taps/2 − 1) … n_taps/2 (loop_model.lagrange_taps)."""
     first = -(n_taps // 2 - 1)
@@ -72,7 +71,7 @@ def lagrange_weights(mu, n_taps, out):
         out[i] = w
 
 
-@_JIT
+@njit
 def line_push(angles, values, st, angle, v):
     slot = st[ST_COUNT] % angles.shape[0]
     angles[slot] = angle
@@ -81,7 +80,7 @@ def line_push(angles, values, st, angle, v):
     st[ST_COUNT] += 1
 
 
-@_JIT
+@njit
 def line_read(angles, values, st, target_angle, offsets, n_offsets, newest_allowed, taps, weights, out):
     """out[r] ← the values at fractional index j* + offsets[r] (j*: where the angle equalled target); False when
     the line holds no such history or the taps would pass ``newest_allowed`` (a causality guard)."""
@@ -117,7 +116,7 @@ def line_read(angles, values, st, target_angle, offsets, n_offsets, newest_allow
     return True
 
 
-@_JIT
+@njit
 def zorc_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
     """One ZORC step (module docstring): out ← the correction (5 channels)."""
     theta = unwrap_angle(v1, angle)
@@ -140,7 +139,7 @@ def zorc_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
     line_push(v2, m1, st, theta, v3)
 
 
-@_JIT
+@njit
 def crc_kernel(fp, ip, st, v1, v2, v3, v4, m1, m2, error, angle, speed, out):
     """One CRC step (module docstring): out ← the correction (5 channels)."""
     theta = unwrap_angle(v1, angle)

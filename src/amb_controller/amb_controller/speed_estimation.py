@@ -109,9 +109,9 @@ import cmath
 import math
 from dataclasses import dataclass
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_common.node_parameters import SPEED_ESTIMATOR_PARAMETER_DEFAULTS, unknown_name
 from amb_common.profiles import ProfileError, RigProfile, family_parameters
 
@@ -200,7 +200,7 @@ _Y_RE, _Y_IM, _OMEGA, _OMEGA_HAT, _P_Y, _P_R, _ACCEL, _LOCKED, _GOOD, _STEP, _DO
  _CPL_IM) = range(13)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def notch_kernel(st, p, alpha, beta):
     """One sample of the seed's estimator (module docstring, ``method: notch``) on state ``st`` with
     parameters ``p``; returns the published speed [Hz] (NaN while not locked)."""
@@ -256,7 +256,7 @@ def notch_kernel(st, p, alpha, beta):
  _F_P_ACQ, _F_MARGIN, _F_PSI_MAX, _F_MIN_OMEGA, _F_INBAND_MAX) = range(15)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def fll_kernel(st, p, alpha, beta):
     """One sample of the type-2 FLL (module docstring, ``method: fll``) on state ``st`` with parameters
     ``p``; returns the published speed [Hz] (NaN while not locked)."""
@@ -342,7 +342,7 @@ def fll_kernel(st, p, alpha, beta):
 METHOD_FLL, METHOD_NOTCH = 0, 1
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def estimator_kernel(method, st, p, span, d):
     """One sample of the estimator of ``method`` (METHOD_FLL / METHOD_NOTCH) from the displacement ``d``
     [x_sA, x_sB, y_sA, y_sB, z] (tilt of the module docstring); returns the published speed [Hz].  What
@@ -560,7 +560,7 @@ class SpeedHold:
         return self._st, self._p
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def hold_kernel(st, p, speed_hz, accel_hz_s, locked):
     """One estimate through :class:`SpeedHold` (its docstring); returns the speed for the plug-ins [Hz].
     min/max written out as Python's builtins resolve ties (the first argument wins)."""

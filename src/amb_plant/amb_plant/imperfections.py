@@ -60,10 +60,10 @@ import math
 from dataclasses import dataclass, field
 from typing import Any, Mapping
 
-import numba
 import numpy as np
 import scipy.signal
 
+from amb_common.jit import njit
 from amb_common.channels import CHANNELS
 from amb_common.node_parameters import IMPERFECTION_KEYS, check_family_names
 from amb_common.profiles import ProfileError, RigProfile
@@ -124,7 +124,7 @@ class SensorNoise:
         return 2.0 / self.sample_rate_hz * np.sum(b ** 2 / np.abs(1.0 - poles * z) ** 2, axis=1)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def _pink_section(a, b, drive, state, out):
     """out += the AR(1) section y[n] = a·y[n−1] + b·drive[n, c] (per channel c) from y[−1] = state[c]; state ← the
     last y.  The roundings of scipy.signal.lfilter([b], [1, −a], zi=a·y[−1]): y = a·y⁻ + b·x."""
@@ -136,7 +136,7 @@ def _pink_section(a, b, drive, state, out):
             state[c] = y
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def pink_sum(poles, gains, drive, state):
     """Σ_k of the AR(1) sections y_k[n] = a_k·y_k[n−1] + b_k·drive[k, n] (per channel), from y_k[−1] = state[k];
     state ← the last y_k (:func:`_pink_section`, k in order)."""
@@ -147,7 +147,7 @@ def pink_sum(poles, gains, drive, state):
     return out
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def noise_block(rng, pink_rng, rows, white_rms, pink_rms, poles, gains, state):
     """``rng.standard_normal((rows, 5))·white_rms`` plus (``poles`` not empty) ``pink_sum(poles, gains,
     pink_rng.standard_normal((len(poles), rows, 5)), state)·pink_rms``: the same draws from the same generators in

@@ -32,12 +32,11 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_common.rotor_model import CURRENT_INDICES
 
-_JIT = numba.njit(cache=True, fastmath=False, nogil=True)
 
 # State layout (rotor_model): q = s[0:4] = [x, y, α, β], v = s[4:8], radial currents s[8:12], z = s[12],
 # ż = s[13], i_z = s[14].  Input w = [i_cmd (5), Q_x, Q_y, Q_α, Q_β, F_z].
@@ -50,7 +49,7 @@ CONTACT_PENDING = 1 << 8        # the rotor may touch during this step: call con
 GUARD_OK, GUARD_NON_FINITE, GUARD_RADIAL, GUARD_AXIAL = 0, 1, 2, 3
 
 
-@_JIT
+@njit
 def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order, angle, noise,
                    displacement_scale, current_scale, adc_min, adc_max, out_displacement, out_true,
                    out_current, out_true_current, shaped, sensor, filt_a, filt_bcd, filt_state, filt_scratch):
@@ -115,13 +114,13 @@ def measure_kernel(state, sensor_output, runout_amp, runout_phase, runout_order,
     return clipped
 
 
-@_JIT
+@njit
 def _plane_xy(s, offset, z):
     """Radial (x, y) at axial position z of the positions (offset 0) or velocities (offset 4) in s."""
     return s[offset] + s[offset + 3] * z, s[offset + 1] - s[offset + 2] * z
 
 
-@_JIT
+@njit
 def _linear_step(state, ad0, bd0, ad1, bd1, blend, work, out):
     """out = Ad·state + Bd·w, with (Ad, Bd) blended between two discretisations (simulator docstring).
 
@@ -154,7 +153,7 @@ def _linear_step(state, ad0, bd0, ad1, bd1, blend, work, out):
                 out[i] += (keep * bd0[j, i] + blend * bd1[j, i]) * x
 
 
-@_JIT
+@njit
 def advance_kernel(state, ad0, bd0, ad1, bd1, blend, command, current_limit, gravity_q,
                    unbalance_force, unbalance_moment, angle_mid, omega_mid, alpha_mid,
                    backup_z, clearance, axial_clearance, period, work, free):
@@ -212,7 +211,7 @@ def advance_kernel(state, ad0, bd0, ad1, bd1, blend, command, current_limit, gra
     return flags
 
 
-@_JIT
+@njit
 def hertz_held_force(g0, g1, hertz, damping, substep):
     """(N̄, ∂N̄/∂g1) of the normal force held over a sub-step whose gap goes from g0 to g1 (module docstring).
 
@@ -245,7 +244,7 @@ def hertz_held_force(g0, g1, hertz, damping, substep):
     return force, slope + damping * weight * (1.0 / substep + rate * slope / (6.0 * spring))
 
 
-@_JIT
+@njit
 def _held_normal(g0, g_free, comp, hertz, damping, substep, guess):
     """The held force N ≥ 0 of one contact with N = N̄(g0, g_free + comp·N) (comp < 0: the gap per unit force).
 
@@ -275,7 +274,7 @@ def _held_normal(g0, g_free, comp, hertz, damping, substep, guess):
     return force
 
 
-@_JIT
+@njit
 def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, clearance, axial_clearance,
                    period, hertz, damping, friction, out_depth):
     """Integrate one step with backup-bearing contact in ``n_sub`` sub-steps (module docstring).
@@ -414,7 +413,7 @@ def contact_kernel(state, ads0, bds0, ads1, bds1, blend, n_sub, work, backup_z, 
     return flags
 
 
-@_JIT
+@njit
 def guard_kernel(state, backup_z, air_gap, axial_air_gap):
     """GUARD_OK, or why the state cannot be a rotor inside its magnets (non-finite, radial, axial)."""
     for i in range(state.shape[0]):
@@ -429,13 +428,13 @@ def guard_kernel(state, backup_z, air_gap, axial_air_gap):
     return GUARD_OK
 
 
-@_JIT
+@njit
 def amplifier_step(i0, command, period, omega_a, inductance, resistance, supply):
     """Coil current after one step of the voltage-limited current loop, exactly (amb_plant.imperfections)."""
     return _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply, math.exp(-omega_a * period))
 
 
-@_JIT
+@njit
 def _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply, decay):
     """:func:`amplifier_step` with ``decay`` = exp(−ω_a·T) given (the same for every channel and step)."""
     lw = inductance * omega_a
@@ -458,7 +457,7 @@ def _amplifier_step(i0, command, period, omega_a, inductance, resistance, supply
     return command + (i_switch - command) * math.exp(-omega_a * (period - t_switch))
 
 
-@_JIT
+@njit
 def imperfection_kernel(state, command, amp, channel, tones, t_mid, broadband, bearing_output, force_current,
                         unbalance_planes, correction_shapes, motion, inputs, out_command, work):
     """The plant's imperfections for one step, before :func:`advance_kernel` (amb_plant.imperfections).
@@ -548,7 +547,7 @@ def imperfection_kernel(state, command, amp, channel, tones, t_mid, broadband, b
 WANDER_ANGLE, WANDER_JITTER, WANDER_MID = 0, 1, 2
 
 
-@_JIT
+@njit
 def drive_motion(times, angles, omegas, slopes, segment, t, into_step, wander_params, wander_state, out):
     """out ← (θ, Ω, Ω̇) of the drive at t: the piecewise-linear schedule (amb_common.disturbances.SpeedSchedule,
     angle integrated exactly) plus ripple and jitter (amb_plant.imperfections.SpeedWander).
@@ -591,7 +590,7 @@ def drive_motion(times, angles, omegas, slopes, segment, t, into_step, wander_pa
     out[2] = slope * (1.0 + eps) + omega * ripple_rate
 
 
-@_JIT
+@njit
 def wander_advance(wander_state, period, jitter_decay, jitter_drive, jitter_draw, jittered):
     """Δθ(t_{k+1}) = Δθ(t_k) + T·Ω_s(t_mid)·ε(t_mid); with ``jittered`` the jitter's next (Ornstein-Uhlenbeck)
     step from the standard normal ``jitter_draw``."""
@@ -600,14 +599,14 @@ def wander_advance(wander_state, period, jitter_decay, jitter_drive, jitter_draw
         wander_state[WANDER_JITTER] = jitter_decay * wander_state[WANDER_JITTER] + jitter_drive * jitter_draw
 
 
-@_JIT
+@njit
 def _impact_rate(u, v, ratio):
     """u'' of the impact in the contact's own units (simulator._impact_in_units_of_the_contact)."""
     depth = max(u, 0.0)
     return -depth ** 1.5 - ratio * depth ** 0.25 * v
 
 
-@_JIT
+@njit
 def hertz_impact_kernel(ratio, dt):
     """(restitution, deepest u) of u'' = −u^1.5 − ζ·u^(1/4)·u', u(0) = 0, u'(0) = 1, until the force
     u^1.5 + ζ·u^(1/4)·u' vanishes; classical Runge–Kutta with step ``dt``, the events interpolated in their step."""
