@@ -50,6 +50,7 @@ _EXTERNAL_DIRS = ('site-packages', 'dist-packages')
 _STDLIB = tuple({os.path.realpath(sysconfig.get_paths()[key]) + os.sep for key in ('stdlib', 'platstdlib')})
 
 
+@functools.lru_cache(maxsize=None)
 def _is_project_file(path: str | None) -> bool:
     """A ``.py`` source outside the standard library and every site-/dist-packages directory (module docstring)."""
     if not path or not path.endswith('.py') or not os.path.isfile(path):
@@ -60,6 +61,7 @@ def _is_project_file(path: str | None) -> bool:
     return not any(part in _EXTERNAL_DIRS for part in real.split(os.sep))
 
 
+@functools.lru_cache(maxsize=None)
 def _module_file(name: str) -> str | None:
     """The source file of module ``name``, without importing it (a loaded module's own ``__file__`` first)."""
     module = sys.modules.get(name)
@@ -135,6 +137,12 @@ def _imported_names(path: str, mtime_ns: int, size: int, module: str) -> tuple[s
 
 def source_closure(module: str, path: str) -> dict[str, str]:
     """{module name: source file} of ``module`` (file ``path``) and every project module it imports, transitively."""
+    return dict(_closure(module, path))
+
+
+@functools.lru_cache(maxsize=None)
+def _closure(module: str, path: str) -> tuple[tuple[str, str], ...]:
+    # once per module and process, like the import it describes (the names' files are resolved once too)
     found = {module: path}
     todo = [module]
     while todo:
@@ -146,7 +154,7 @@ def source_closure(module: str, path: str) -> dict[str, str]:
             if _is_project_file(file):
                 found[imported] = file
                 todo.append(imported)
-    return found
+    return tuple(found.items())
 
 
 def source_stamp(module: str, path: str) -> str:
