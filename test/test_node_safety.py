@@ -1,8 +1,13 @@
 """Bad input never crashes silently: bad parameters stop a node naming the parameter; a NaN or a stale
-sensor makes the controller command zero current and say why."""
+sensor makes the controller command zero current and say why; a controller that stops trips the real-time
+plant after exactly the declared periods."""
+import json
 import math
 import subprocess
+import threading
 import time
+
+import numpy as np
 
 import pytest
 
@@ -18,6 +23,7 @@ pytestmark = pytest.mark.ros
     ('plant_node', 'amb_plant', {'duration_s': 0.0}, 'duration_s'),
     ('plant_node', 'amb_plant', {'seed': 'abc'}, 'seed'),
     ('plant_node', 'amb_plant', {'initial_state': 'floating'}, 'initial_state'),
+    ('plant_node', 'amb_plant', {'trip_after_periods': 0}, 'trip_after_periods'),
     ('controller_node', 'amb_controller', {'current_stiffness_n_per_a': float('nan')}, 'current_stiffness_n_per_a'),
     ('controller_node', 'amb_controller', {'pid.kp': None}, 'pid.kp'),
     ('controller_node', 'amb_controller', {'stale_timeout_s': -1.0}, 'stale_timeout_s'),
@@ -123,3 +129,73 @@ def test_reset_fault_parameter_clears_the_latch(controller):
     assert plant.spin_until(future.done) and future.result().results[0].successful
     healthy = plant.send(3, 1e-5)
     assert not healthy.fault
+
+
+class StoppingController:
+    """Answers amb/displacement step k with the command [1 mA·k, 0, 0, 0, 0] for k = 0 … ``last``, then is silent
+    (the node stays up: its publisher still matched, nothing arrives)."""
+
+    def __init__(self, last: int):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from amb_interfaces.msg import CurrentCommand, Displacement
+        from amb_common.ros_common import STEP_QOS
+        rclpy.init()
+        self.rclpy, self.last, self.CurrentCommand = rclpy, last, CurrentCommand
+        self.node = rclpy.create_node('stopping_controller')
+        self.pub = self.node.create_publisher(CurrentCommand, 'amb/current_command', STEP_QOS)
+        self.node.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while self.running:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def _on_displacement(self, msg):
+        if msg.step <= self.last:
+            self.pub.publish(self.CurrentCommand(step=msg.step, i_xa_a=1e-3 * msg.step))
+
+    def close(self):
+        self.running = False
+        self.thread.join(timeout=5)
+        self.node.destroy_node()
+        self.rclpy.shutdown()
+
+
+def test_a_controller_that_stops_trips_the_realtime_plant_after_exactly_the_declared_periods(tmp_path, ros_env,
+                                                                                           ros_exe):
+    """Real-time mode, 250 Hz: the controller answers steps 0 … 40 and stops.  The command the plant applies at each
+    step tells which answer it had (1 mA·k), so the trace gives the period p in which the last answer arrived (40
+    when it kept its deadline, later on a loaded machine: counted, not timed).  Steps p+1 … p+5 hold it, step p+6
+    trips: zero command from it on, zero coil current from the next sample on, a trip event, exit code 6
+    (plant_node.TRIPPED_EXIT_CODE)."""
+    last, limit = 40, 5
+    summary_file, trace_file = tmp_path / 'summary.json', tmp_path / 'trace.npz'
+    params = write_params(tmp_path / 'p.yaml', profile_params(
+        realtime=True, control_rate_hz=250.0, rated_speed_hz=100.0, duration_s=0.4, initial_state='centred',
+        gravity_m_s2=0.0, trip_after_periods=limit, summary_file=str(summary_file), trace_file=str(trace_file)))
+    controller = StoppingController(last)
+    try:
+        proc = subprocess.run([ros_exe('amb_plant', 'plant_node'), '--ros-args', '--params-file', str(params)],
+                              env=ros_env, capture_output=True, text=True, timeout=120)
+    finally:
+        controller.close()
+    assert proc.returncode == 6, proc.stdout + proc.stderr
+    summary = json.loads(summary_file.read_text())
+    trace = np.load(trace_file)
+    assert summary['steps'] == 100 and np.array_equal(trace['step'], np.arange(100))
+    command = trace['command_a']
+    assert np.all(command[:, 1:] == 0.0)
+    arrived = int(np.flatnonzero(command[:, 0] == 1e-3 * last)[0])     # the period of the last answer
+    trip = arrived + limit + 1
+    assert last <= arrived < 100 - limit - 2
+    assert (summary['tripped'], summary['trip_step']) == (True, trip)
+    assert np.all(command[arrived:trip, 0] == 1e-3 * last)             # held for `limit` periods after it
+    assert np.all(command[trip:] == 0.0)                                # tripped
+    assert np.all(trace['currents_a'][trip + 1:] == 0.0) and np.any(trace['currents_a'][trip] != 0.0)
+    assert summary['held_periods'] >= limit and summary['deadline_misses'] >= limit + 1
+    assert f'step {trip}: tripped: no command for {limit} periods' in proc.stdout + proc.stderr

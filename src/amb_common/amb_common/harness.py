@@ -71,10 +71,11 @@ RECORDED_TOPICS = STEP_TOPICS + ('amb/plant_events', 'amb/controller_status', 'a
 
 # exit codes of the tools over the harness (docs/RUN_REPORT.md); interrupted: 128 + signal number
 EXIT_OK = 0               # the outcome the scenario expects (by default: levitated)
-EXIT_OUTCOME = 1          # the run ended, but not as the scenario expects (touched down, diverged, deadline missed)
+EXIT_OUTCOME = 1          # the run ended, but not as the scenario expects (touched down, diverged, deadline missed,
+#                           tripped)
 EXIT_USAGE = 2            # a bad parameter or key, or a run-id clash: nothing was started
 EXIT_NODE_FAILED = 3      # a node failed (or the run hit its wall-clock limit, or the bag is incomplete)
-OUTCOMES = ('levitated', 'touched down', 'diverged', 'deadline missed', 'node failed', 'interrupted')
+OUTCOMES = ('levitated', 'touched down', 'diverged', 'deadline missed', 'tripped', 'node failed', 'interrupted')
 
 _RUN_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]{0,62}$')
 
@@ -290,12 +291,13 @@ def classify(summary: Mapping[str, Any], expect: Mapping[str, Any], *, failed: s
     """(outcome, reason, expected) of a run from the plant's summary.
 
     ``failed``: why a node failed (its name and exit code), if one did; ``interrupted``: the signal that
-    stopped the run.  Precedence: interrupted, node failed, deadline missed (the cause of what follows),
-    diverged, touched down, levitated.  A touchdown counts from any state once the rotor had been levitated
-    (after ``liftoff_time_s``, or from a centred start); a rotor that never lifted off is 'touched down' as
-    well.  ``expect`` (the
-    scenario's, :data:`amb_common.scenario.EXPECT_DEFAULTS`) says which outcome is wanted: ``touchdown``
-    and ``divergence`` true make that outcome the expected one (and its absence a failure).
+    stopped the run.  Precedence: interrupted, node failed, tripped (real-time mode: the controller was silent
+    for the plant's ``trip_after_periods``, the drive switched off; never expected), deadline missed (the cause
+    of what follows; counted up to a trip), diverged, touched down, levitated.  A touchdown counts from any
+    state once the rotor had been levitated (after ``liftoff_time_s``, or from a centred start); a rotor that
+    never lifted off is 'touched down' as well.  ``expect`` (the scenario's,
+    :data:`amb_common.scenario.EXPECT_DEFAULTS`) says which outcome is wanted: ``touchdown`` and ``divergence``
+    true make that outcome the expected one (and its absence a failure).
     """
     expect = {**EXPECT_DEFAULTS, **dict(expect)}
     if interrupted:
@@ -309,6 +311,11 @@ def classify(summary: Mapping[str, Any], expect: Mapping[str, Any], *, failed: s
     want_touchdown, want_divergence = bool(expect['touchdown']), bool(expect['divergence'])
     touchdowns = _touchdowns(summary)
     rate = summary.get('deadline_miss_rate')
+    if summary.get('realtime') and summary.get('tripped'):
+        after = f'; then {touchdowns} touchdown(s)' if touchdowns else ''
+        return ('tripped', f'no command for {summary.get("trip_after_periods")} periods: the plant tripped at step '
+                f'{summary.get("trip_step")} (coil currents zero; {summary.get("deadline_misses")} deadline(s) '
+                f'missed before){after}', False)
     if summary.get('realtime') and rate is not None and rate > float(expect['max_deadline_miss_rate']):
         # first: missed commands are the cause of whatever the rotor did next
         after = f'; then {touchdowns} touchdown(s)' if touchdowns else ''
@@ -778,9 +785,9 @@ class GraphHarness:
         recorder = _read_json(self.run_dir / 'recorder_summary.json') if self.bag else {}
         failed = self.failed
         if failed is None:
-            # a plant whose summary says it diverged ended the run itself (with its own exit code)
+            # a plant whose summary says it diverged or tripped ended its run itself (with its own exit code)
             bad = [(n, c) for n, c in self.exit_codes.items()
-                   if c != 0 and not (n == 'plant_node' and summary.get('diverged'))]
+                   if c != 0 and not (n == 'plant_node' and (summary.get('diverged') or summary.get('tripped')))]
             if bad:
                 self.failed_node = bad[0][0]
                 proc = next(p for p in self.processes if p.name == bad[0][0])
@@ -801,7 +808,8 @@ class GraphHarness:
             code = EXIT_NODE_FAILED if outcome == 'node failed' else EXIT_OUTCOME
         events = {k: summary.get(k) for k in ('touchdowns', 'touchdowns_after_liftoff', 'saturation_events',
                                               'deadline_misses', 'late_commands', 'realtime_overruns',
-                                              'deadline_miss_rate', 'diverged') if k in summary}
+                                              'deadline_miss_rate', 'diverged', 'tripped', 'trip_step')
+                  if k in summary}
         if recorder:
             events['bag_gaps'] = recorder.get('gaps', [])
         return RunResult(run_id=self.run_id, namespace=self.namespace, run_dir=str(self.run_dir), bag=self.bag,

@@ -64,6 +64,10 @@ PLANT_PARAMETERS: dict[str, ParameterSpec] = {
     'realtime': ParameterSpec(False, 'pace the steps by the wall clock instead of lock-step', read_only=True),
     'command_timeout_s': ParameterSpec(20.0, 'lock-step: give up if the controller is silent this long (wall) [s]',
                                        (1e-3, 1e6), read_only=True),
+    'trip_after_periods': ParameterSpec(1000, 'real-time mode: hold the last command at most this many control '
+                                              'periods without a new one, then trip (coil currents to zero, the '
+                                              'rotor lands on the backup bearings; >= 1)', (1, INT64_MAX),
+                                        read_only=True),
     'startup_timeout_s': ParameterSpec(30.0, 'wait this long (wall) for the controller to appear [s]', (1e-3, 1e6),
                                        read_only=True),
     'clock_decimation': ParameterSpec(125, 'publish /clock every this many steps (0 = never)', (0, INT64_MAX),

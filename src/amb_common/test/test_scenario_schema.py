@@ -75,6 +75,7 @@ def test_an_unknown_key_is_refused_with_the_nearest_valid_one(change, name, sugg
     (lambda s: s['report'].update(settle_tolerance_m=-1.0), 'scenario.report.settle_tolerance_m', '> 0'),
     (lambda s: s.update(plant={'seed': 'abc'}), 'scenario.plant.seed', 'type int'),
     (lambda s: s.update(plant={'realtime': 'yes'}), 'scenario.plant.realtime', 'type bool'),
+    (lambda s: s.update(plant={'trip_after_periods': 0}), 'scenario.plant.trip_after_periods', 'Min: 1'),
     (lambda s: s.update(plant={'sensor_noise_m': -1e-6}), 'scenario.plant.sensor_noise_m', '>= 0'),
     (lambda s: s.update(controller={'control_rate_hz': 0.0}), 'scenario.controller.control_rate_hz', '> 0'),
     (lambda s: s.update(name=''), 'scenario.name', 'non-empty'),

@@ -7,6 +7,7 @@ uint8 MASS_CHANGED=5   # a mass was attached to or removed from the rotor
 uint8 DIVERGED=6       # the divergence guard ended the run (non-finite state, or the rotor beyond an air gap)
 uint8 ADC_CLIP=7       # an ADC reading reached the end of its range: it no longer measures (channel 'current:xb')
 uint8 ADC_CLIP_END=8   # that ADC is back inside its range
+uint8 TRIP=9           # real-time mode: the controller was silent too long, the drive switched off (zero current)
 std_msgs/Header header
 uint64 step            # control-step index k at which the event happened
 uint8 kind             # one of the constants above

@@ -6,7 +6,10 @@ Lock-step (default): for each control step k the node publishes ``amb/rotor_angl
 ``amb/coil_currents`` and ``amb/true_displacement`` for k, then waits until a ``amb/current_command``
 with ``step == k`` arrives, applies it over [k, k+1) and goes on.  Results are therefore independent of
 machine speed.  With ``realtime: true`` it instead paces steps by the wall clock and holds the latest
-command (hardware-like; Python cannot keep a 12.5 kHz deadline, overruns are counted and reported).
+command (hardware-like; Python cannot keep a 12.5 kHz deadline, overruns are counted and reported) for at most
+``trip_after_periods`` periods without a new command: then the plant trips like a commercial AMB drive (coil
+currents to zero, the rotor lands on the backup bearings, a ``trip`` event, exit code TRIPPED_EXIT_CODE, outcome
+``tripped``; amb_plant.command_watchdog) and runs on to its end, commands ignored.
 
 Transport: the step topics go out as CDR bytes (amb_common.step_cdr; the same bytes rclpy would write, so
 every reader sees the same messages), ``amb/rotor_angle`` and ``amb/displacement`` first (what the controller
@@ -55,6 +58,7 @@ from amb_common.profiles import ProfileError
 from amb_common.scenario import disturbances_from_parameters
 from amb_common.disturbances import UnbalanceMass
 from amb_common.node_parameters import PLANT_PARAMETERS
+from amb_plant.command_watchdog import CommandWatchdog
 from amb_plant.run_summary import RunStatistics
 from amb_plant.simulator import PlantDiverged, PlantSimulator
 
@@ -63,12 +67,13 @@ from amb_plant.simulator import PlantDiverged, PlantSimulator
 
 RECORDER_READY = ros_common.PROGRESS_READY     # a flow-controlled reader's "subscribed, nothing taken yet"
 DIVERGED_EXIT_CODE = 5          # the divergence guard ended the run (simulator docstring); summary 'diverged'
+TRIPPED_EXIT_CODE = 6           # real-time mode: the controller was silent too long, the plant tripped; 'tripped'
 
 EVENT_KINDS = {'touchdown': PlantEvent.TOUCHDOWN, 'liftoff': PlantEvent.LIFTOFF,
                'saturation': PlantEvent.SATURATION, 'saturation_end': PlantEvent.SATURATION_END,
                'mass_changed': PlantEvent.MASS_CHANGED, 'diverged': PlantEvent.DIVERGED,
-               'adc_clip': PlantEvent.ADC_CLIP, 'adc_clip_end': PlantEvent.ADC_CLIP_END}
-WARNING_EVENTS = ('touchdown', 'saturation', 'adc_clip', 'diverged')
+               'adc_clip': PlantEvent.ADC_CLIP, 'adc_clip_end': PlantEvent.ADC_CLIP_END, 'trip': PlantEvent.TRIP}
+WARNING_EVENTS = ('touchdown', 'saturation', 'adc_clip', 'diverged', 'trip')
 GRAPH_VARIANT = set(os.environ.get('AMB_GRAPH_VARIANT', 'raw,events').split(','))   # experiment toggle
 ANGLE_CDR, DISPLACEMENT_CDR = layout_of(RotorAngle), layout_of(Displacement)
 CURRENTS_CDR, COMMAND_CDR = layout_of(CoilCurrents), layout_of(CurrentCommand)
@@ -119,6 +124,11 @@ class PlantNode(Node):
             fail(self, str(error))
         self.realtime_step = -1         # real-time mode: the step being paced (late commands are older)
         self.late_commands = 0
+        self.commands_received = 0      # every command message taken (the real-time watchdog's "arrived")
+        try:
+            self.watchdog = CommandWatchdog(params['trip_after_periods'])
+        except ProfileError as error:
+            fail(self, str(error))
         self.recorder_window = int(params['recorder_window_steps'])
         self.acks: dict[str, int | None] = {str(t): None for t in params['progress_topics']}   # None: not heard
         progress_subs = [self.create_subscription(UInt64, t, lambda msg, t=t: self._on_progress(t, msg), EVENT_QOS)
@@ -154,6 +164,9 @@ class PlantNode(Node):
         self._command(values[0], np.array(values[1:6]))
 
     def _command(self, step: int, currents: np.ndarray) -> None:
+        self.commands_received += 1
+        if self.watchdog.tripped:
+            return                      # real-time mode, tripped: the drive is off, commands change nothing
         if step < self.realtime_step:
             self.late_commands += 1     # arrived after its step's deadline (real-time mode)
         if self.command_step == self.awaited_step != step:
@@ -427,12 +440,15 @@ class PlantNode(Node):
         return self._finish(interrupted=False)
 
     def _run_realtime(self) -> int:
-        """Steps paced by the wall clock; the latest command is held.  Counted: deadline misses (no command
-        for step k by the end of its period: the plant applies an older one), late commands (arrived after
-        their step's deadline) and overruns (the loop itself a whole period behind)."""
+        """Steps paced by the wall clock; the latest command is held, for at most ``trip_after_periods``
+        periods without a new one, then the plant trips (module docstring).  Counted until the trip: deadline
+        misses (no command for step k by the end of its period: the plant applies an older one), late commands
+        (arrived after their step's deadline); over the run: overruns (the loop itself a whole period behind)."""
         period = self.profile.control_period_s
         overruns = misses = 0
         start = None
+        received = 0
+        zero = np.zeros(5)
         for k in range(self.n_steps):
             if k >= self.n_steps:             # end_at_step set while running
                 break
@@ -454,12 +470,19 @@ class PlantNode(Node):
                 self.spinner.spin_once(max(0.0, deadline - time.monotonic()))
                 if time.monotonic() >= deadline:
                     break
-            if self.command_step != k:
-                misses += 1
+            if not self.watchdog.tripped:
+                if self.command_step != k:
+                    misses += 1
+                arrived, received = self.commands_received != received, self.commands_received
+                if self.watchdog.period(k, arrived):
+                    limit = self.watchdog.limit_periods
+                    self.plant.trip(f'no command for {limit} periods ({limit * period * 1e3:.4g} ms) after the '
+                                    f'last one was held')
             if time.monotonic() > deadline + period:
                 overruns += 1
-            self._record(meas, self.command)
-            if not self._advance(self.command):
+            command = zero if self.watchdog.tripped else self.command
+            self._record(meas, command)
+            if not self._advance(command):
                 self.overruns = overruns
                 return self._finish(interrupted=False)
         self.wall_time_s = time.monotonic() - start
@@ -518,16 +541,21 @@ class PlantNode(Node):
                         'run_id': self.params['run_id'], 'namespace': self.get_namespace()})
         if self.params['realtime']:
             misses = getattr(self, 'deadline_misses', 0)
+            trip = self.watchdog.trip_step
+            watched = summary['steps'] if trip is None else min(summary['steps'], trip + 1)  # deadlines to the trip
             summary.update({'deadline_misses': misses, 'late_commands': self.late_commands,
-                            'deadline_miss_rate': misses / summary['steps'] if summary['steps'] else None})
+                            'deadline_miss_rate': misses / watched if watched else None,
+                            'trip_after_periods': self.watchdog.limit_periods, 'tripped': trip is not None,
+                            'trip_step': trip, 'held_periods': self.watchdog.held_periods})
         if self.params['summary_file']:
             with open(self.params['summary_file'], 'w', encoding='utf-8') as stream:
                 json.dump(summary, stream, indent=2)
         if self.trace is not None:
             np.savez(self.params['trace_file'], **{k: np.asarray(v) for k, v in self.trace.items()})
-        outcome = 'interrupted' if interrupted else 'diverged' if summary['diverged'] else 'complete'
+        outcome = ('interrupted' if interrupted else 'diverged' if summary['diverged'] else
+                   'tripped' if summary.get('tripped') else 'complete')
         self.get_logger().info(f'run {outcome}: ' + json.dumps(summary))
-        return DIVERGED_EXIT_CODE if summary['diverged'] else 0
+        return DIVERGED_EXIT_CODE if summary['diverged'] else TRIPPED_EXIT_CODE if summary.get('tripped') else 0
 
 
 def main(args=None) -> int:

@@ -10,7 +10,7 @@ readiness comes from the ROS graph, and the run ends when the plant, the time ma
 scenario's duration.  The report: the plant's summary (lift-off, settling, extremes, events, real-time
 deadlines), with a bag the harmonic analysis of ``analyze`` from amb_balancing, and last the outcome
 line (docs/RUN_REPORT.md).  Exit code: 0 the outcome the scenario expects (``expect:``, by default
-levitated), 1 another (touched down, diverged, deadline missed), 2 a bad parameter or a run-id clash
+levitated), 1 another (touched down, diverged, deadline missed, tripped), 2 a bad parameter or a run-id clash
 (nothing started), 3 a node failed, 130/143 interrupted by SIGINT/SIGTERM (every node stopped, the bag
 closed).  ``--json`` carries the same fields.
 
@@ -51,6 +51,9 @@ def format_report(scenario: Scenario, result: harness.RunResult) -> str:
                   f'of {s.get("steps")} ({fmt(rate, 100.0, " %", 2)}; limit '
                   f'{harness.expectations(scenario)["max_deadline_miss_rate"] * 100:.2f} %) |',
                   f'| late commands / loop overruns | {s.get("late_commands")} / {s.get("realtime_overruns")} |',
+                  f'| trip (no command for {s.get("trip_after_periods")} periods) | '
+                  + (f'tripped at step {s.get("trip_step")}, after {s.get("held_periods")} period(s) held |'
+                     if s.get('tripped') else f'none ({s.get("held_periods")} period(s) held) |'),
                   f'| wall time | {fmt(s.get("wall_time_s"), unit=" s", digits=2)} |']
     else:
         lines.append(f'| lock-step rate | {fmt(s.get("steps_per_s"), digits=0)} steps/s '

@@ -75,7 +75,7 @@ from amb_plant.truth import plant_parameters_of, plant_truth
 from amb_common.channels import CHANNELS
 from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule, UnbalanceMass
 from amb_common.profiles import ProfileError, RigProfile
-from amb_common.rotor_model import AXIAL_Z
+from amb_common.rotor_model import AXIAL_Z, CURRENT_INDICES
 
 TWO_PI = 2.0 * math.pi
 # Sub-steps over one impact at CONTACT_DESIGN_SPEED_M_PER_S (its Hertz duration; touchdowns hit at 0.3-0.7 m/s, and
@@ -178,7 +178,7 @@ class Measurement:
 @dataclass
 class PlantEvent:
     kind: str          # 'touchdown', 'liftoff', 'saturation', 'saturation_end', 'mass_changed', 'adc_clip',
-    #                    'adc_clip_end', 'diverged'
+    #                    'adc_clip_end', 'diverged', 'trip'
     step: int
     channel: str
     value: float
@@ -644,6 +644,19 @@ class PlantSimulator:
     @property
     def in_contact(self) -> bool:
         return any(self._contact.values())
+
+    def trip(self, reason: str) -> None:
+        """The drive switches off (plant_node's real-time watchdog, amb_plant.command_watchdog): the coil currents
+        are zero from this step on and the caller commands zero from here on; a ``trip`` event.  Zero in this
+        model's sense: the control currents of the linearised bearing (rotor_model), the state a rotor resting on
+        the backup bearings starts in, where the negative stiffness k_x pulls it onto the bearing with gravity
+        (a drive that also drops a bias current, taking k_x with it, is not modelled).  ASSUMED: the currents
+        reach zero within a step (a disabled switching amplifier returns the coils' energy through its
+        free-wheel path, far faster than a control period), so the current states are set to zero at once; the
+        eddy-current lag's force currents (if modelled) decay by their own dynamics."""
+        self.state[list(CURRENT_INDICES)] = 0.0
+        self.events.append(PlantEvent('trip', self.step_index, '', 0.0, f'tripped: {reason}; coil currents zero, '
+                                                                         'the rotor falls onto the backup bearings'))
 
     def command_speed(self, target_hz: float, rate_hz_s: float) -> None:
         """From the current step on, ramp the rotor speed to ``target_hz`` at ``rate_hz_s`` (motor command)."""
