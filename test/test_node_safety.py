@@ -133,15 +133,16 @@ def test_reset_fault_parameter_clears_the_latch(controller):
 
 class StoppingController:
     """Answers amb/displacement step k with the command [1 mA·k, 0, 0, 0, 0] for k = 0 … ``last``, then is silent
-    (the node stays up: its publisher still matched, nothing arrives)."""
+    (the node stays up: its publisher still matched, nothing arrives), or with ``faulting`` goes on answering with
+    ``fault`` set (the same 1 mA·k, so the trace shows which answers the plant took)."""
 
-    def __init__(self, last: int):
+    def __init__(self, last: int, faulting: bool = False):
         import rclpy
         from rclpy.executors import SingleThreadedExecutor
         from amb_interfaces.msg import CurrentCommand, Displacement
         from amb_common.ros_common import STEP_QOS
         rclpy.init()
-        self.rclpy, self.last, self.CurrentCommand = rclpy, last, CurrentCommand
+        self.rclpy, self.last, self.faulting, self.CurrentCommand = rclpy, last, faulting, CurrentCommand
         self.node = rclpy.create_node('stopping_controller')
         self.pub = self.node.create_publisher(CurrentCommand, 'amb/current_command', STEP_QOS)
         self.node.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS)
@@ -156,8 +157,8 @@ class StoppingController:
             self.executor.spin_once(timeout_sec=0.02)
 
     def _on_displacement(self, msg):
-        if msg.step <= self.last:
-            self.pub.publish(self.CurrentCommand(step=msg.step, i_xa_a=1e-3 * msg.step))
+        if msg.step <= self.last or self.faulting:
+            self.pub.publish(self.CurrentCommand(step=msg.step, i_xa_a=1e-3 * msg.step, fault=msg.step > self.last))
 
     def close(self):
         self.running = False
@@ -166,19 +167,21 @@ class StoppingController:
         self.rclpy.shutdown()
 
 
+@pytest.mark.parametrize('faulting', [False, True], ids=['silent', 'faulted'])
 def test_a_controller_that_stops_trips_the_realtime_plant_after_exactly_the_declared_periods(tmp_path, ros_env,
-                                                                                           ros_exe):
-    """Real-time mode, 250 Hz: the controller answers steps 0 … 40 and stops.  The command the plant applies at each
-    step tells which answer it had (1 mA·k), so the trace gives the period p in which the last answer arrived (40
-    when it kept its deadline, later on a loaded machine: counted, not timed).  Steps p+1 … p+5 hold it, step p+6
-    trips: zero command from it on, zero coil current from the next sample on, a trip event, exit code 6
+                                                                                           ros_exe, faulting):
+    """Real-time mode, 250 Hz: the controller answers steps 0 … 40 and then stops (or answers with its fault flag
+    set).  The command the plant applies at each step tells which answer it had (1 mA·k), so the trace gives the
+    period p in which the last healthy answer arrived (40 when it kept its deadline, later on a loaded machine:
+    counted, not timed).  Steps p+1 … p+5 hold the last command (a faulted controller's own), step p+6 trips: zero
+    command from it on, zero coil current from the next sample on, a trip event, exit code 6
     (plant_node.TRIPPED_EXIT_CODE)."""
     last, limit = 40, 5
     summary_file, trace_file = tmp_path / 'summary.json', tmp_path / 'trace.npz'
     params = write_params(tmp_path / 'p.yaml', profile_params(
         realtime=True, control_rate_hz=250.0, rated_speed_hz=100.0, duration_s=0.4, initial_state='centred',
         gravity_m_s2=0.0, trip_after_periods=limit, summary_file=str(summary_file), trace_file=str(trace_file)))
-    controller = StoppingController(last)
+    controller = StoppingController(last, faulting)
     try:
         proc = subprocess.run([ros_exe('amb_plant', 'plant_node'), '--ros-args', '--params-file', str(params)],
                               env=ros_env, capture_output=True, text=True, timeout=120)
@@ -190,11 +193,14 @@ def test_a_controller_that_stops_trips_the_realtime_plant_after_exactly_the_decl
     assert summary['steps'] == 100 and np.array_equal(trace['step'], np.arange(100))
     command = trace['command_a']
     assert np.all(command[:, 1:] == 0.0)
-    arrived = int(np.flatnonzero(command[:, 0] == 1e-3 * last)[0])     # the period of the last answer
+    arrived = int(np.flatnonzero(command[:, 0] >= 1e-3 * last)[0])     # the period of the last healthy answer
     trip = arrived + limit + 1
     assert last <= arrived < 100 - limit - 2
     assert (summary['tripped'], summary['trip_step']) == (True, trip)
-    assert np.all(command[arrived:trip, 0] == 1e-3 * last)             # held for `limit` periods after it
+    if faulting:                                                        # the faulted answers, taken as they come
+        assert np.all(command[arrived:trip, 0] >= 1e-3 * last)
+    else:                                                               # held for `limit` periods after it
+        assert np.all(command[arrived:trip, 0] == 1e-3 * last)
     assert np.all(command[trip:] == 0.0)                                # tripped
     assert np.all(trace['currents_a'][trip + 1:] == 0.0) and np.any(trace['currents_a'][trip] != 0.0)
     assert summary['held_periods'] >= limit and summary['deadline_misses'] >= limit + 1

@@ -6,11 +6,13 @@ the same in real-time mode (its ``trip_after_periods``; lock-step waits for ever
 
 Convention: period k is control step k, from its measurement to its deadline (plant_node._run_realtime).  At each
 deadline the node says whether any new command arrived during the period (for step k or a late one for an earlier
-step: the controller is alive either way).  ``silent`` counts the periods in a row that ended without one.  While
-1 ≤ silent ≤ N the plant holds the last command it has; the period at which silent reaches N + 1 trips: its
-command and every later one is zero and the coil currents are set to zero (PlantSimulator.trip).  A controller
-that answers step s on time and then stops gives steps s+1 … s+N held and the trip at step s + N + 1.  The trip is
-latched for the rest of the run (the drive must be re-armed, which a simulated run does not do).
+step: the controller is alive either way; a command flagged ``fault``, the zero a faulted controller sends, does
+not count: the drive holds it, and trips if no healthy one follows).  ``silent`` counts the periods in a row that
+ended without one.  While 1 ≤ silent ≤ N the plant holds the last command it has; the period at which silent
+reaches N + 1 trips: its command and every later one is zero and the coil currents are set to zero
+(PlantSimulator.trip).  A controller that answers step s on time and then stops gives steps s+1 … s+N held and
+the trip at step s + N + 1.  The trip is latched for the rest of the run (the drive must be re-armed, which a
+simulated run does not do).
 """
 from __future__ import annotations
 

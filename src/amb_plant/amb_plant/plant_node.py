@@ -7,7 +7,8 @@ Lock-step (default): for each control step k the node publishes ``amb/rotor_angl
 with ``step == k`` arrives, applies it over [k, k+1) and goes on.  Results are therefore independent of
 machine speed.  With ``realtime: true`` it instead paces steps by the wall clock and holds the latest
 command (hardware-like; Python cannot keep a 12.5 kHz deadline, overruns are counted and reported) for at most
-``trip_after_periods`` periods without a new command: then the plant trips like a commercial AMB drive (coil
+``trip_after_periods`` periods without a new command (a command with ``fault`` set, the controller's zero, is
+applied but does not count as one): then the plant trips like a commercial AMB drive (coil
 currents to zero, the rotor lands on the backup bearings, a ``trip`` event, exit code TRIPPED_EXIT_CODE, outcome
 ``tripped``; amb_plant.command_watchdog) and runs on to its end, commands ignored.
 
@@ -124,7 +125,7 @@ class PlantNode(Node):
             fail(self, str(error))
         self.realtime_step = -1         # real-time mode: the step being paced (late commands are older)
         self.late_commands = 0
-        self.commands_received = 0      # every command message taken (the real-time watchdog's "arrived")
+        self.commands_received = 0      # command messages without a fault (the real-time watchdog's "arrived")
         try:
             self.watchdog = CommandWatchdog(params['trip_after_periods'])
         except ProfileError as error:
@@ -153,7 +154,7 @@ class PlantNode(Node):
 
     # ----------------------------------------------------------------------------- callbacks
     def _on_command(self, msg: CurrentCommand) -> None:
-        self._command(msg.step, message_values(msg, CURRENT_FIELDS))
+        self._command(msg.step, message_values(msg, CURRENT_FIELDS), bool(msg.fault))
 
     def _on_command_cdr(self, raw: bytes) -> None:
         try:
@@ -161,10 +162,11 @@ class PlantNode(Node):
         except ValueError as error:
             self.get_logger().error(f'amb/current_command: dropped a message that is not a CurrentCommand: {error}')
             return
-        self._command(values[0], np.array(values[1:6]))
+        self._command(values[0], np.array(values[1:6]), bool(values[6]))
 
-    def _command(self, step: int, currents: np.ndarray) -> None:
-        self.commands_received += 1
+    def _command(self, step: int, currents: np.ndarray, fault: bool = False) -> None:
+        if not fault:
+            self.commands_received += 1     # a faulted controller's (zero) command does not re-arm the watchdog
         if self.watchdog.tripped:
             return                      # real-time mode, tripped: the drive is off, commands change nothing
         if step < self.realtime_step:
