@@ -205,3 +205,91 @@ def test_a_controller_that_stops_trips_the_realtime_plant_after_exactly_the_decl
     assert np.all(trace['currents_a'][trip + 1:] == 0.0) and np.any(trace['currents_a'][trip] != 0.0)
     assert summary['held_periods'] >= limit and summary['deadline_misses'] >= limit + 1
     assert f'step {trip}: tripped: no command for {limit} periods' in proc.stdout + proc.stderr
+
+
+class StepWatcher:
+    """The last step seen on a step topic (its own rclpy context, spun in a thread)."""
+
+    def __init__(self, topic: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from amb_interfaces.msg import Displacement
+        from amb_common.ros_common import STEP_QOS
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('step_watcher', context=self.context)
+        self.last = -1
+        self.node.create_subscription(Displacement, topic, self._on, STEP_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _on(self, msg):
+        self.last = max(self.last, int(msg.step))
+
+    def _spin(self):
+        while self.running:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait_for_step(self, step: int, timeout_s: float = 120.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while self.last < step and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return self.last >= step
+
+    def close(self):
+        self.running = False
+        self.thread.join(timeout=5)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def test_a_sigkilled_controller_trips_the_realtime_graph_with_a_complete_bag(tmp_path, ros_env):
+    """The whole graph in real-time mode (1 kHz, with a recorder): SIGKILL the controller mid-run.  The plant holds
+    its last command for trip_after_periods and trips (the trace: that command first applied at period p, held to
+    p + N, zero from p + N + 1 on, zero current after), runs to its end, and the harness reports ``tripped`` (exit
+    code 1) naming the dead controller, with a complete bag of every step."""
+    import os
+    import signal
+    from amb_common import harness
+    from amb_common.bag_io import read_bag
+    from amb_common.scenario import scenario_from_mapping
+
+    limit = 20
+    trace_file = tmp_path / 'trace.npz'
+    rig = {'control_rate_hz': 1000.0, 'rated_speed_hz': 400.0}
+    scenario = scenario_from_mapping({'scenario': {
+        'name': 'trip_kill', 'profile': 'thesis_compressor', 'duration_s': 2.0, 'initial_state': 'centred',
+        'disturbances': {'speed': {'times_s': [0.0], 'speeds_hz': [0.0]}},
+        # sensor noise makes every command a new number: the trace shows which one the plant applied
+        'plant': {'realtime': True, 'sensor_noise_m': 2.0e-8, 'trip_after_periods': limit,
+                  'trace_file': str(trace_file), **rig},
+        'controller': dict(rig)}})
+    graph = harness.GraphHarness(scenario, tmp_path / 'run', bag=str(tmp_path / 'bag'))
+    watcher = StepWatcher(f'{graph.namespace}/amb/displacement')
+    try:
+        graph.start()
+        assert graph.wait_until_ready(), graph.failed
+        assert watcher.wait_for_step(300), f'the plant never reached step 300 ({watcher.last})'
+        controller = next(p for p in graph.processes if p.name == 'controller_node')
+        os.kill(controller.proc.pid, signal.SIGKILL)     # somewhere after step 300: what follows is counted
+        assert graph.wait_until_done(timeout_s=120), (graph.failed, graph.exit_codes)
+    finally:
+        graph.stop()
+        watcher.close()
+    result = graph.result()
+    summary = result.summary
+    assert (result.outcome, result.exit_code) == ('tripped', harness.EXIT_OUTCOME), (result.reason, summary)
+    assert 'controller_node exited with code -9' in result.reason and summary['steps'] == 2000
+    trace = np.load(trace_file)
+    command, trip = trace['command_a'], summary['trip_step']
+    held = command[trip - 1]
+    arrived = int(np.flatnonzero(np.all(command == held, axis=1))[0])     # the period the last command arrived in
+    assert trip - arrived == limit + 1 and np.all(command[arrived:trip] == held) and np.any(held != 0.0)
+    assert np.all(command[trip:] == 0.0) and np.all(trace['currents_a'][trip + 1:] == 0.0)
+    assert result.recorder.get('complete') and not result.events.get('bag_gaps')
+    bag = read_bag(result.bag, ['amb/displacement', 'amb/current_command'], progress=False)
+    assert np.array_equal(np.sort(bag['amb/displacement']['step']), np.arange(2000))     # every step recorded
+    assert int(np.max(bag['amb/current_command']['step'])) <= arrived                    # none after the kill

@@ -38,9 +38,10 @@ first, so it writes its summary; the recorder last, so it drains and closes the 
 metadata.yaml); the result's outcome is then ``interrupted`` and :func:`interrupted_exit_code` gives
 128 + the signal number (130, 143).
 
-Outcome (:func:`classify`): ``levitated``, ``touched down``, ``diverged``, ``deadline missed``,
+Outcome (:func:`classify`): ``levitated``, ``touched down``, ``diverged``, ``deadline missed``, ``tripped``,
 ``node failed`` or ``interrupted``, and whether the scenario's ``expect`` section accepts it; the exit
-code follows (``EXIT_*``, docs/RUN_REPORT.md).
+code follows (``EXIT_*``, docs/RUN_REPORT.md).  In real-time mode a controller that dies during the run is
+the plant's to answer (its watchdog trips it, ``trip_after_periods``); the run goes on, recorded, to ``tripped``.
 """
 from __future__ import annotations
 
@@ -684,14 +685,23 @@ class GraphHarness:
         if self._trap.signal_name:
             raise _Stop()
 
+    @property
+    def realtime(self) -> bool:
+        return bool(self.scenario.plant.get('realtime', False))
+
     def _check_nodes(self, during: str) -> None:
         """A node that exited non-zero fails the run; during start-up, any node that exited does.  The plant's
-        exit is the end of the run: its code is judged with its summary (:meth:`result`)."""
+        exit is the end of the run: its code is judged with its summary (:meth:`result`).  In real-time mode a
+        node other than the plant and the recorder that dies during the run (a controller, SIGKILLed say) is
+        the plant's to handle, as on a rig: its watchdog holds the last command, then trips, and the run goes
+        on to its end, recorded (the exit code is judged with the plant's summary)."""
         for proc in self.processes:
             code = proc.poll()
             if code is None or proc.name in self.exit_codes or proc is self.plant:
                 continue
             self.exit_codes[proc.name] = code
+            if during != 'start-up' and self.realtime and proc.name != 'recorder_node':
+                continue
             if code != 0 or during == 'start-up':
                 last = proc.last_line()
                 self.failed_node = proc.name
@@ -785,21 +795,27 @@ class GraphHarness:
         recorder = _read_json(self.run_dir / 'recorder_summary.json') if self.bag else {}
         failed = self.failed
         if failed is None:
-            # a plant whose summary says it diverged or tripped ended its run itself (with its own exit code)
+            # a plant whose summary says it diverged or tripped ended its run itself (with its own exit code); in
+            # real-time mode a tripped plant answered a node that died (_check_nodes): the trip is the outcome
             bad = [(n, c) for n, c in self.exit_codes.items()
-                   if c != 0 and not (n == 'plant_node' and (summary.get('diverged') or summary.get('tripped')))]
+                   if c != 0 and not (n == 'plant_node' and (summary.get('diverged') or summary.get('tripped')))
+                   and not (summary.get('tripped') and self.realtime and n not in ('plant_node', 'recorder_node'))]
             if bad:
                 self.failed_node = bad[0][0]
                 proc = next(p for p in self.processes if p.name == bad[0][0])
                 failed = f'{bad[0][0]} exited with code {bad[0][1]}' + (
                     f': {proc.last_line()}' if proc.last_line() else '')
         if failed is None and self.bag and summary and not summary.get('interrupted'):
-            failed = _bag_problem(recorder, int(summary.get('steps', 0)))
+            failed = _bag_problem(recorder, int(summary.get('steps', 0)), bool(summary.get('tripped')))
             if failed:
                 self.failed_node = 'recorder_node'
         outcome, reason, expected = classify(summary, expectations(self.scenario), failed=failed,
                                              interrupted=self._trap.signal_name,
                                              initial_state=self.scenario.initial_state)
+        died = [f'{n} exited with code {c}' for n, c in self.exit_codes.items()
+                if c != 0 and n not in ('plant_node', 'recorder_node')]
+        if outcome == 'tripped' and died:
+            reason += f' ({", ".join(died)})'
         if outcome == 'interrupted':
             code = interrupted_exit_code(self._trap.signal_name)
         elif expected:
@@ -845,15 +861,16 @@ def _read_json(path: Path) -> dict:
         return {}
 
 
-def _bag_problem(recorder: Mapping[str, Any], steps: int) -> str | None:
-    """Why the bag of a completed run is not whole (None if it is): every step topic, steps 0..steps-1."""
+def _bag_problem(recorder: Mapping[str, Any], steps: int, tripped: bool = False) -> str | None:
+    """Why the bag of a completed run is not whole (None if it is): every step topic, steps 0..steps-1; after a
+    real-time trip the commands end where the controller stopped (amb/current_command then ends anywhere)."""
     if not recorder:
         return 'recorder_node wrote no summary (bag not closed)'
     if recorder.get('gaps'):
         gap = recorder['gaps'][0]
         return f'bag has {len(recorder["gaps"])} step gap(s), first on {gap["topic"]}: {gap["description"]}'
     for topic, last in (recorder.get('last_step') or {}).items():
-        if topic in STEP_TOPICS and last != steps - 1:
+        if topic in STEP_TOPICS and last != steps - 1 and not (tripped and topic == 'amb/current_command'):
             return f'bag: {topic} ends at step {last}, the plant ran {steps} steps'
     return None
 
