@@ -61,7 +61,7 @@ def test_outcome_follows_the_summary_and_the_scenarios_expectations():
     # a trip (the controller silent for trip_after_periods) comes before the miss rate it causes
     tripped = dict(rt, tripped=True, trip_step=57, trip_after_periods=5)
     outcome, reason, ok = harness.classify(tripped, {'max_deadline_miss_rate': 1.0})
-    assert (outcome, ok) == ('tripped', False) and 'no command for 5 periods' in reason and 'step 57' in reason
+    assert (outcome, ok) == ('tripped', False) and 'held 5 periods' in reason and 'step 57' in reason
     assert harness.classify(tripped, expect)[0] == 'tripped' and 'tripped' in harness.OUTCOMES
     assert harness.classify(lev, expect, failed='controller_node exited with code 2')[::2] == ('node failed', False)
     assert harness.classify({}, expect)[:2] == ('node failed', 'plant_node wrote no summary')

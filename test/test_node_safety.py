@@ -204,7 +204,7 @@ def test_a_controller_that_stops_trips_the_realtime_plant_after_exactly_the_decl
     assert np.all(command[trip:] == 0.0)                                # tripped
     assert np.all(trace['currents_a'][trip + 1:] == 0.0) and np.any(trace['currents_a'][trip] != 0.0)
     assert summary['held_periods'] >= limit and summary['deadline_misses'] >= limit + 1
-    assert f'step {trip}: tripped: no command for {limit} periods' in proc.stdout + proc.stderr
+    assert f'step {trip}: tripped: no new command in {limit + 1} periods' in proc.stdout + proc.stderr
 
 
 class StepWatcher:
@@ -250,7 +250,9 @@ def test_a_sigkilled_controller_trips_the_realtime_graph_with_a_complete_bag(tmp
     """The whole graph in real-time mode (1 kHz, with a recorder): SIGKILL the controller mid-run.  The plant holds
     its last command for trip_after_periods and trips (the trace: that command first applied at period p, held to
     p + N, zero from p + N + 1 on, zero current after), runs to its end, and the harness reports ``tripped`` (exit
-    code 1) naming the dead controller, with a complete bag of every step."""
+    code 1) naming the dead controller, with a complete bag of every step.  No gravity, sensor noise: the PID's
+    commands are small (never at the limit) and every one a new number, so the trace shows which one the plant
+    applied."""
     import os
     import signal
     from amb_common import harness
@@ -263,10 +265,9 @@ def test_a_sigkilled_controller_trips_the_realtime_graph_with_a_complete_bag(tmp
     scenario = scenario_from_mapping({'scenario': {
         'name': 'trip_kill', 'profile': 'thesis_compressor', 'duration_s': 2.0, 'initial_state': 'centred',
         'disturbances': {'speed': {'times_s': [0.0], 'speeds_hz': [0.0]}},
-        # sensor noise makes every command a new number: the trace shows which one the plant applied
-        'plant': {'realtime': True, 'sensor_noise_m': 2.0e-8, 'trip_after_periods': limit,
+        'plant': {'realtime': True, 'gravity_m_s2': 0.0, 'sensor_noise_m': 2.0e-8, 'trip_after_periods': limit,
                   'trace_file': str(trace_file), **rig},
-        'controller': dict(rig)}})
+        'controller': {'gravity_m_s2': 0.0, **rig}}})
     graph = harness.GraphHarness(scenario, tmp_path / 'run', bag=str(tmp_path / 'bag'))
     watcher = StepWatcher(f'{graph.namespace}/amb/displacement')
     try:
@@ -286,7 +287,8 @@ def test_a_sigkilled_controller_trips_the_realtime_graph_with_a_complete_bag(tmp
     trace = np.load(trace_file)
     command, trip = trace['command_a'], summary['trip_step']
     held = command[trip - 1]
-    arrived = int(np.flatnonzero(np.all(command == held, axis=1))[0])     # the period the last command arrived in
+    changed = np.flatnonzero(np.any(command[:trip] != held, axis=1))
+    arrived = int(changed[-1]) + 1                      # the period the last command arrived in: it is held since
     assert trip - arrived == limit + 1 and np.all(command[arrived:trip] == held) and np.any(held != 0.0)
     assert np.all(command[trip:] == 0.0) and np.all(trace['currents_a'][trip + 1:] == 0.0)
     assert result.recorder.get('complete') and not result.events.get('bag_gaps')

@@ -314,9 +314,9 @@ def classify(summary: Mapping[str, Any], expect: Mapping[str, Any], *, failed: s
     rate = summary.get('deadline_miss_rate')
     if summary.get('realtime') and summary.get('tripped'):
         after = f'; then {touchdowns} touchdown(s)' if touchdowns else ''
-        return ('tripped', f'no command for {summary.get("trip_after_periods")} periods: the plant tripped at step '
-                f'{summary.get("trip_step")} (coil currents zero; {summary.get("deadline_misses")} deadline(s) '
-                f'missed before){after}', False)
+        return ('tripped', f'the last command held {summary.get("trip_after_periods")} periods without a new one, '
+                f'then the plant tripped at step {summary.get("trip_step")} (coil currents zero; '
+                f'{summary.get("deadline_misses")} deadline(s) missed before){after}', False)
     if summary.get('realtime') and rate is not None and rate > float(expect['max_deadline_miss_rate']):
         # first: missed commands are the cause of whatever the rotor did next
         after = f'; then {touchdowns} touchdown(s)' if touchdowns else ''

@@ -478,8 +478,8 @@ class PlantNode(Node):
                 arrived, received = self.commands_received != received, self.commands_received
                 if self.watchdog.period(k, arrived):
                     limit = self.watchdog.limit_periods
-                    self.plant.trip(f'no command for {limit} periods ({limit * period * 1e3:.4g} ms) after the '
-                                    f'last one was held')
+                    self.plant.trip(f'no new command in {limit + 1} periods (the last one held {limit}, '
+                                    f'{limit * period * 1e3:.4g} ms: trip_after_periods)')
             if time.monotonic() > deadline + period:
                 overruns += 1
             command = zero if self.watchdog.tripped else self.command
