@@ -1,8 +1,13 @@
 """Bad input never crashes silently: bad parameters stop a node naming the parameter; a NaN or a stale
-sensor makes the controller command zero current and say why."""
+sensor makes the controller command zero current and say why; a controller that stops trips the real-time
+plant after exactly the declared periods."""
+import json
 import math
 import subprocess
+import threading
 import time
+
+import numpy as np
 
 import pytest
 
@@ -18,6 +23,7 @@ pytestmark = pytest.mark.ros
     ('plant_node', 'amb_plant', {'duration_s': 0.0}, 'duration_s'),
     ('plant_node', 'amb_plant', {'seed': 'abc'}, 'seed'),
     ('plant_node', 'amb_plant', {'initial_state': 'floating'}, 'initial_state'),
+    ('plant_node', 'amb_plant', {'trip_after_periods': 0}, 'trip_after_periods'),
     ('controller_node', 'amb_controller', {'current_stiffness_n_per_a': float('nan')}, 'current_stiffness_n_per_a'),
     ('controller_node', 'amb_controller', {'pid.kp': None}, 'pid.kp'),
     ('controller_node', 'amb_controller', {'stale_timeout_s': -1.0}, 'stale_timeout_s'),
@@ -123,3 +129,169 @@ def test_reset_fault_parameter_clears_the_latch(controller):
     assert plant.spin_until(future.done) and future.result().results[0].successful
     healthy = plant.send(3, 1e-5)
     assert not healthy.fault
+
+
+class StoppingController:
+    """Answers amb/displacement step k with the command [1 mA·k, 0, 0, 0, 0] for k = 0 … ``last``, then is silent
+    (the node stays up: its publisher still matched, nothing arrives), or with ``faulting`` goes on answering with
+    ``fault`` set (the same 1 mA·k, so the trace shows which answers the plant took)."""
+
+    def __init__(self, last: int, faulting: bool = False):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from amb_interfaces.msg import CurrentCommand, Displacement
+        from amb_common.ros_common import STEP_QOS
+        rclpy.init()
+        self.rclpy, self.last, self.faulting, self.CurrentCommand = rclpy, last, faulting, CurrentCommand
+        self.node = rclpy.create_node('stopping_controller')
+        self.pub = self.node.create_publisher(CurrentCommand, 'amb/current_command', STEP_QOS)
+        self.node.create_subscription(Displacement, 'amb/displacement', self._on_displacement, STEP_QOS)
+        self.executor = SingleThreadedExecutor()
+        self.executor.add_node(self.node)
+        self.running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _spin(self):
+        while self.running:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def _on_displacement(self, msg):
+        if msg.step <= self.last or self.faulting:
+            self.pub.publish(self.CurrentCommand(step=msg.step, i_xa_a=1e-3 * msg.step, fault=msg.step > self.last))
+
+    def close(self):
+        self.running = False
+        self.thread.join(timeout=5)
+        self.node.destroy_node()
+        self.rclpy.shutdown()
+
+
+@pytest.mark.parametrize('faulting', [False, True], ids=['silent', 'faulted'])
+def test_a_controller_that_stops_trips_the_realtime_plant_after_exactly_the_declared_periods(tmp_path, ros_env,
+                                                                                           ros_exe, faulting):
+    """Real-time mode, 250 Hz: the controller answers steps 0 … 40 and then stops (or answers with its fault flag
+    set).  The command the plant applies at each step tells which answer it had (1 mA·k), so the trace gives the
+    period p in which the last healthy answer arrived (40 when it kept its deadline, later on a loaded machine:
+    counted, not timed).  Steps p+1 … p+5 hold the last command (a faulted controller's own), step p+6 trips: zero
+    command from it on, zero coil current from the next sample on, a trip event, exit code 6
+    (plant_node.TRIPPED_EXIT_CODE)."""
+    last, limit = 40, 5
+    summary_file, trace_file = tmp_path / 'summary.json', tmp_path / 'trace.npz'
+    params = write_params(tmp_path / 'p.yaml', profile_params(
+        realtime=True, control_rate_hz=250.0, rated_speed_hz=100.0, duration_s=0.4, initial_state='centred',
+        gravity_m_s2=0.0, trip_after_periods=limit, summary_file=str(summary_file), trace_file=str(trace_file)))
+    controller = StoppingController(last, faulting)
+    try:
+        proc = subprocess.run([ros_exe('amb_plant', 'plant_node'), '--ros-args', '--params-file', str(params)],
+                              env=ros_env, capture_output=True, text=True, timeout=120)
+    finally:
+        controller.close()
+    assert proc.returncode == 6, proc.stdout + proc.stderr
+    summary = json.loads(summary_file.read_text())
+    trace = np.load(trace_file)
+    assert summary['steps'] == 100 and np.array_equal(trace['step'], np.arange(100))
+    command = trace['command_a']
+    assert np.all(command[:, 1:] == 0.0)
+    arrived = int(np.flatnonzero(command[:, 0] >= 1e-3 * last)[0])     # the period of the last healthy answer
+    trip = arrived + limit + 1
+    assert last <= arrived < 100 - limit - 2
+    assert (summary['tripped'], summary['trip_step']) == (True, trip)
+    if faulting:                                                        # the faulted answers, taken as they come
+        assert np.all(command[arrived:trip, 0] >= 1e-3 * last)
+    else:                                                               # held for `limit` periods after it
+        assert np.all(command[arrived:trip, 0] == 1e-3 * last)
+    assert np.all(command[trip:] == 0.0)                                # tripped
+    assert np.all(trace['currents_a'][trip + 1:] == 0.0) and np.any(trace['currents_a'][trip] != 0.0)
+    assert summary['held_periods'] >= limit and summary['deadline_misses'] >= limit + 1
+    assert f'step {trip}: tripped: no new command in {limit + 1} periods' in proc.stdout + proc.stderr
+
+
+class StepWatcher:
+    """The last step seen on a step topic (its own rclpy context, spun in a thread)."""
+
+    def __init__(self, topic: str):
+        import rclpy
+        from rclpy.executors import SingleThreadedExecutor
+        from amb_interfaces.msg import Displacement
+        from amb_common.ros_common import STEP_QOS
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context)
+        self.node = rclpy.create_node('step_watcher', context=self.context)
+        self.last = -1
+        self.node.create_subscription(Displacement, topic, self._on, STEP_QOS)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        self.running = True
+        self.thread = threading.Thread(target=self._spin, daemon=True)
+        self.thread.start()
+
+    def _on(self, msg):
+        self.last = max(self.last, int(msg.step))
+
+    def _spin(self):
+        while self.running:
+            self.executor.spin_once(timeout_sec=0.02)
+
+    def wait_for_step(self, step: int, timeout_s: float = 120.0) -> bool:
+        deadline = time.monotonic() + timeout_s
+        while self.last < step and time.monotonic() < deadline:
+            time.sleep(0.01)
+        return self.last >= step
+
+    def close(self):
+        self.running = False
+        self.thread.join(timeout=5)
+        self.node.destroy_node()
+        self.context.try_shutdown()
+
+
+def test_a_sigkilled_controller_trips_the_realtime_graph_with_a_complete_bag(tmp_path, ros_env):
+    """The whole graph in real-time mode (1 kHz, with a recorder): SIGKILL the controller mid-run.  The plant holds
+    its last command for trip_after_periods and trips (the trace: that command first applied at period p, held to
+    p + N, zero from p + N + 1 on, zero current after), runs to its end, and the harness reports ``tripped`` (exit
+    code 1) naming the dead controller, with a complete bag of every step.  No gravity, sensor noise: the PID's
+    commands are small (never at the limit) and every one a new number, so the trace shows which one the plant
+    applied."""
+    import os
+    import signal
+    from amb_common import harness
+    from amb_common.bag_io import read_bag
+    from amb_common.scenario import scenario_from_mapping
+
+    limit = 20
+    trace_file = tmp_path / 'trace.npz'
+    rig = {'control_rate_hz': 1000.0, 'rated_speed_hz': 400.0}
+    scenario = scenario_from_mapping({'scenario': {
+        'name': 'trip_kill', 'profile': 'thesis_compressor', 'duration_s': 2.0, 'initial_state': 'centred',
+        'disturbances': {'speed': {'times_s': [0.0], 'speeds_hz': [0.0]}},
+        'plant': {'realtime': True, 'gravity_m_s2': 0.0, 'sensor_noise_m': 2.0e-8, 'trip_after_periods': limit,
+                  'trace_file': str(trace_file), **rig},
+        'controller': {'gravity_m_s2': 0.0, **rig}}})
+    graph = harness.GraphHarness(scenario, tmp_path / 'run', bag=str(tmp_path / 'bag'))
+    watcher = StepWatcher(f'{graph.namespace}/amb/displacement')
+    try:
+        graph.start()
+        assert graph.wait_until_ready(), graph.failed
+        assert watcher.wait_for_step(300), f'the plant never reached step 300 ({watcher.last})'
+        controller = next(p for p in graph.processes if p.name == 'controller_node')
+        os.kill(controller.proc.pid, signal.SIGKILL)     # somewhere after step 300: what follows is counted
+        assert graph.wait_until_done(timeout_s=120), (graph.failed, graph.exit_codes)
+    finally:
+        graph.stop()
+        watcher.close()
+    result = graph.result()
+    summary = result.summary
+    assert (result.outcome, result.exit_code) == ('tripped', harness.EXIT_OUTCOME), (result.reason, summary)
+    assert 'controller_node exited with code -9' in result.reason and summary['steps'] == 2000
+    trace = np.load(trace_file)
+    command, trip = trace['command_a'], summary['trip_step']
+    held = command[trip - 1]
+    changed = np.flatnonzero(np.any(command[:trip] != held, axis=1))
+    arrived = int(changed[-1]) + 1                      # the period the last command arrived in: it is held since
+    assert trip - arrived == limit + 1 and np.all(command[arrived:trip] == held) and np.any(held != 0.0)
+    assert np.all(command[trip:] == 0.0) and np.all(trace['currents_a'][trip + 1:] == 0.0)
+    assert result.recorder.get('complete') and not result.events.get('bag_gaps')
+    bag = read_bag(result.bag, ['amb/displacement', 'amb/current_command'], progress=False)
+    assert np.array_equal(np.sort(bag['amb/displacement']['step']), np.arange(2000))     # every step recorded
+    assert int(np.max(bag['amb/current_command']['step'])) <= arrived                    # none after the kill

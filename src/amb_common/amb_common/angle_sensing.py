@@ -45,9 +45,9 @@ import math
 from dataclasses import dataclass
 from typing import Any, Mapping
 
-import numba
 import numpy as np
 
+from amb_common.jit import njit
 from amb_common.node_parameters import ANGLE_SENSOR_KEYS, unknown_name
 from amb_common.profiles import ProfileError, RigProfile
 
@@ -184,7 +184,7 @@ def new_reader_state() -> np.ndarray:
     return np.zeros(3 + MAX_AVERAGE_REVOLUTIONS, dtype=np.int64)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def decode_kernel(params, state, angle, revolutions, speed, step, pulse_count, last_pulse_step, out):
     """out ← (angle [rad, wrapped], revolutions, speed [Hz]) a reader takes from one reading (module docstring).
 
@@ -229,7 +229,7 @@ def decode_kernel(params, state, angle, revolutions, speed, step, pulse_count, l
     out[2] = f_hat if f_hat >= params[RP_MIN_SPEED] else 0.0
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def decode_record_kernel(params, state, angle, revolutions, speed, steps, pulse_count, last_pulse_step, out):
     """:func:`decode_kernel` over a record of consecutive readings: out[i] ← (angle, revolutions, speed)."""
     row = np.empty(3)

@@ -43,9 +43,10 @@ in the ament index (resource type ``amb_graph_nodes``; its ``graph_nodes`` modul
 :class:`NodeSpec` per executable: package, node name, role, endpoints, the parameters a scenario gives it).
 The run's time master (the plant) starts last and stops first; its recorder starts first and stops last.
 
-Outcome (:func:`classify`): ``levitated``, ``touched down``, ``diverged``, ``deadline missed``,
+Outcome (:func:`classify`): ``levitated``, ``touched down``, ``diverged``, ``deadline missed``, ``tripped``,
 ``node failed`` or ``interrupted``, and whether the scenario's ``expect`` section accepts it; the exit
-code follows (``EXIT_*``, docs/RUN_REPORT.md).
+code follows (``EXIT_*``, docs/RUN_REPORT.md).  In real-time mode a controller that dies during the run is
+the plant's to answer (its watchdog trips it, ``trip_after_periods``); the run goes on, recorded, to ``tripped``.
 """
 from __future__ import annotations
 
@@ -79,10 +80,11 @@ RECORDED_TOPICS = STEP_TOPICS + ('amb/plant_events', 'amb/controller_status', 'a
 
 # exit codes of the tools over the harness (docs/RUN_REPORT.md); interrupted: 128 + signal number
 EXIT_OK = 0               # the outcome the scenario expects (by default: levitated)
-EXIT_OUTCOME = 1          # the run ended, but not as the scenario expects (touched down, diverged, deadline missed)
+EXIT_OUTCOME = 1          # the run ended, but not as the scenario expects (touched down, diverged, deadline missed,
+#                           tripped)
 # EXIT_USAGE (2, amb_common.cli): a bad parameter or key, or a run-id clash: nothing was started
 EXIT_NODE_FAILED = 3      # a node failed (or the run hit its wall-clock limit, or the bag is incomplete)
-OUTCOMES = ('levitated', 'touched down', 'diverged', 'deadline missed', 'node failed', 'interrupted')
+OUTCOMES = ('levitated', 'touched down', 'diverged', 'deadline missed', 'tripped', 'node failed', 'interrupted')
 
 _RUN_ID = re.compile(r'^[A-Za-z][A-Za-z0-9_]{0,62}$')
 
@@ -291,12 +293,13 @@ def classify(summary: Mapping[str, Any], expect: Mapping[str, Any], *, failed: s
     """(outcome, reason, expected) of a run from the plant's summary.
 
     ``failed``: why a node failed (its name and exit code), if one did; ``interrupted``: the signal that
-    stopped the run.  Precedence: interrupted, node failed, deadline missed (the cause of what follows),
-    diverged, touched down, levitated.  A touchdown counts from any state once the rotor had been levitated
-    (after ``liftoff_time_s``, or from a centred start); a rotor that never lifted off is 'touched down' as
-    well.  ``expect`` (the
-    scenario's, :data:`amb_common.scenario.EXPECT_DEFAULTS`) says which outcome is wanted: ``touchdown``
-    and ``divergence`` true make that outcome the expected one (and its absence a failure).
+    stopped the run.  Precedence: interrupted, node failed, tripped (real-time mode: the controller was silent
+    for the plant's ``trip_after_periods``, the drive switched off; never expected), deadline missed (the cause
+    of what follows; counted up to a trip), diverged, touched down, levitated.  A touchdown counts from any
+    state once the rotor had been levitated (after ``liftoff_time_s``, or from a centred start); a rotor that
+    never lifted off is 'touched down' as well.  ``expect`` (the scenario's,
+    :data:`amb_common.scenario.EXPECT_DEFAULTS`) says which outcome is wanted: ``touchdown`` and ``divergence``
+    true make that outcome the expected one (and its absence a failure).
     """
     expect = {**EXPECT_DEFAULTS, **dict(expect)}
     if interrupted:
@@ -310,6 +313,11 @@ def classify(summary: Mapping[str, Any], expect: Mapping[str, Any], *, failed: s
     want_touchdown, want_divergence = bool(expect['touchdown']), bool(expect['divergence'])
     touchdowns = _touchdowns(summary)
     rate = summary.get('deadline_miss_rate')
+    if summary.get('realtime') and summary.get('tripped'):
+        after = f'; then {touchdowns} touchdown(s)' if touchdowns else ''
+        return ('tripped', f'the last command held {summary.get("trip_after_periods")} periods without a new one, '
+                f'then the plant tripped at step {summary.get("trip_step")} (coil currents zero; '
+                f'{summary.get("deadline_misses")} deadline(s) missed before){after}', False)
     if summary.get('realtime') and rate is not None and rate > float(expect['max_deadline_miss_rate']):
         # first: missed commands are the cause of whatever the rotor did next
         after = f'; then {touchdowns} touchdown(s)' if touchdowns else ''
@@ -624,14 +632,23 @@ class GraphHarness:
         if self._trap.signal_name:
             raise _Stop()
 
+    @property
+    def realtime(self) -> bool:
+        return bool(self.scenario.plant.get('realtime', False))
+
     def _check_nodes(self, during: str) -> None:
         """A node that exited non-zero fails the run; during start-up, any node that exited does.  The plant's
-        exit is the end of the run: its code is judged with its summary (:meth:`result`)."""
+        exit is the end of the run: its code is judged with its summary (:meth:`result`).  In real-time mode a
+        node other than the plant and the recorder that dies during the run (a controller, SIGKILLed say) is
+        the plant's to handle, as on a rig: its watchdog holds the last command, then trips, and the run goes
+        on to its end, recorded (the exit code is judged with the plant's summary)."""
         for proc in self.processes:
             code = proc.poll()
             if code is None or proc.name in self.exit_codes or proc is self.plant:
                 continue
             self.exit_codes[proc.name] = code
+            if during != 'start-up' and self.realtime and proc.name != 'recorder_node':
+                continue
             if code != 0 or during == 'start-up':
                 last = proc.last_line()
                 self.failed_node = proc.name
@@ -725,21 +742,29 @@ class GraphHarness:
         recorder = _read_json(summary_path(self.run_dir, RECORDER)) if self.bag else {}
         failed = self.failed
         if failed is None:
-            # a plant whose summary says it diverged ended the run itself (with its own exit code)
+            # a plant whose summary says it diverged or tripped ended its run itself (with its own exit code); in
+            # real-time mode a tripped plant answered a node that died (_check_nodes): the trip is the outcome
             bad = [(n, c) for n, c in self.exit_codes.items()
-                   if c != 0 and not (self._roles.get(n) == TIME_MASTER and summary.get('diverged'))]
+                   if c != 0 and not (self._roles.get(n) == TIME_MASTER
+                                      and (summary.get('diverged') or summary.get('tripped')))
+                   and not (summary.get('tripped') and self.realtime
+                            and self._roles.get(n) not in (TIME_MASTER, RECORDER))]
             if bad:
                 self.failed_node = bad[0][0]
                 proc = next(p for p in self.processes if p.name == bad[0][0])
                 failed = f'{bad[0][0]} exited with code {bad[0][1]}' + (
                     f': {proc.last_line()}' if proc.last_line() else '')
         if failed is None and self.bag and summary and not summary.get('interrupted'):
-            failed = _bag_problem(recorder, int(summary.get('steps', 0)))
+            failed = _bag_problem(recorder, int(summary.get('steps', 0)), bool(summary.get('tripped')))
             if failed:
                 self.failed_node = next(n for n, r in self._roles.items() if r == RECORDER)
         outcome, reason, expected = classify(summary, expectations(self.scenario), failed=failed,
                                              interrupted=self._trap.signal_name,
                                              initial_state=self.scenario.initial_state)
+        died = [f'{n} exited with code {c}' for n, c in self.exit_codes.items()
+                if c != 0 and n not in ('plant_node', 'recorder_node')]
+        if outcome == 'tripped' and died:
+            reason += f' ({", ".join(died)})'
         if outcome == 'interrupted':
             code = interrupted_exit_code(self._trap.signal_name)
         elif expected:
@@ -748,7 +773,8 @@ class GraphHarness:
             code = EXIT_NODE_FAILED if outcome == 'node failed' else EXIT_OUTCOME
         events = {k: summary.get(k) for k in ('touchdowns', 'touchdowns_after_liftoff', 'saturation_events',
                                               'deadline_misses', 'late_commands', 'realtime_overruns',
-                                              'deadline_miss_rate', 'diverged') if k in summary}
+                                              'deadline_miss_rate', 'diverged', 'tripped', 'trip_step')
+                  if k in summary}
         if recorder:
             events['bag_gaps'] = recorder.get('gaps', [])
         return RunResult(run_id=self.run_id, namespace=self.namespace, run_dir=str(self.run_dir), bag=self.bag,
@@ -784,15 +810,16 @@ def _read_json(path: Path) -> dict:
         return {}
 
 
-def _bag_problem(recorder: Mapping[str, Any], steps: int) -> str | None:
-    """Why the bag of a completed run is not whole (None if it is): every step topic, steps 0..steps-1."""
+def _bag_problem(recorder: Mapping[str, Any], steps: int, tripped: bool = False) -> str | None:
+    """Why the bag of a completed run is not whole (None if it is): every step topic, steps 0..steps-1; after a
+    real-time trip the commands end where the controller stopped (amb/current_command then ends anywhere)."""
     if not recorder:
         return 'recorder_node wrote no summary (bag not closed)'
     if recorder.get('gaps'):
         gap = recorder['gaps'][0]
         return f'bag has {len(recorder["gaps"])} step gap(s), first on {gap["topic"]}: {gap["description"]}'
     for topic, last in (recorder.get('last_step') or {}).items():
-        if topic in STEP_TOPICS and last != steps - 1:
+        if topic in STEP_TOPICS and last != steps - 1 and not (tripped and topic == 'amb/current_command'):
             return f'bag: {topic} ends at step {last}, the plant ran {steps} steps'
     return None
 

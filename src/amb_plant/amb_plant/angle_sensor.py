@@ -20,10 +20,10 @@ from __future__ import annotations
 
 import math
 
-import numba
 import numpy as np
 
 from amb_common.angle_sensing import KIND_ENCODER, KIND_IDEAL, KIND_KEYPHASOR, AngleSensor
+from amb_common.jit import njit
 
 TWO_PI = 2.0 * math.pi
 # fp: [counts N, index angle, pulse angle, jitter rms [s], period T, window W]
@@ -34,7 +34,7 @@ ST_COUNT, ST_PULSES, ST_LAST_PULSE, ST_SAMPLES = range(4)
 OUT_ANGLE, OUT_REVS, OUT_SPEED, OUT_PULSES, OUT_LAST_PULSE = range(5)
 
 
-@numba.njit(cache=True, nogil=True)
+@njit
 def sensor_kernel(kind, fp, st, ring, pending, step, theta, omega, draws, draw_at, out):
     """One reading at step ``step`` from the true (θ, Ω) (module docstring); returns the jitter draws used (0, 1).
 
