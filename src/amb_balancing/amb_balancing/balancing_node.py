@@ -184,7 +184,8 @@ class GraphRig:
         rate = node.profile.control_rate_hz
         if node.speed_hz is None:
             raise bal.BalancingRefused('no rotor speed known yet (no rotor angle)', 'no_angle')
-        if abs(node.speed_hz - roll_hz) > 1e-6 * max(roll_hz, 1.0):
+        if abs(node.speed_hz - roll_hz) > max(1e-6 * max(roll_hz, 1.0),
+                                              1.01 * node.angle_reader.sensor.speed_resolution_hz(roll_hz)):
             node.bring_to_speed(roll_hz)
         start = node.schedule_base
         n_settle, n_avg = static_mean_steps(node.profile, settle_s, average_s, roll_hz)
@@ -309,7 +310,10 @@ class GraphRig:
         node.clear_recording()
         touched = node.touched_between(switch_step, last) or node.in_contact
         self.touched_down = self.touched_down or touched
-        if theta is not None and speeds.size and np.ptp(speeds) > tol * max(abs(np.mean(speeds)), 1e-9):
+        # a sensed speed steps by its resolution either way around the true one (amb_common.angle_sensing)
+        resolution = node.angle_reader.sensor.speed_resolution_hz(speed_hz)
+        if theta is not None and speeds.size and np.ptp(speeds) > tol * max(abs(np.mean(speeds)), 1e-9) + \
+                2.0 * resolution:
             raise bal.BalancingRefused(f'the speed changed during the capture ({speeds.min():.2f}..{speeds.max():.2f} '
                                        'Hz); the identification needs a steady speed', 'speed_not_steady')
         try:
@@ -630,7 +634,9 @@ class BalancingNode(Node):
         effective = self._effective_step(at)
         self.get_logger().info(f'{name}: speed command {speed_hz:g} Hz at {rate:g} Hz/s from step {effective}')
         start_hz = self.speed_hz
-        tolerance_hz = 1e-6 * max(speed_hz, 1.0)
+        # reached: within the sensed speed's own step (an encoder's count over its window, a keyphasor's step per
+        # revolution: amb_common.angle_sensing), which a reading never comes closer than
+        tolerance_hz = max(1e-6 * max(speed_hz, 1.0), 1.01 * self.angle_reader.sensor.speed_resolution_hz(speed_hz))
         self.spin_until(lambda: self.speed_hz is not None and abs(self.speed_hz - speed_hz) <= tolerance_hz,
                         f'the rotor to reach {speed_hz:g} Hz')
         ramp_steps = int(math.ceil(abs(speed_hz - start_hz) / rate * self.profile.control_rate_hz))

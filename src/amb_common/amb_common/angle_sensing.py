@@ -29,8 +29,9 @@ the counted angle; a keyphasor or none: NaN angle and speed, the revolutions cou
 
 Encoder (the plant's side): count c_k = ⌊N·(θ(t_k − j_k) − θ_i)/2π⌋, j_k the edge jitter; angle
 θ̂ = θ_i + 2π·c/N, so the quantisation error θ − θ̂ is uniform on [0, 2π/N): mean π/N, rms 2π/(√3·N), standard
-deviation 2π/(√12·N).  Speed f̂_k = (c_k − c_{k−W})/(N·W·T), W = round(speed_window_s/T) (the count difference; the
-first W steps use the steps there are).
+deviation 2π/(√12·N).  Speed f̂_k = (c_k − c_{k−W})/(N·W·T), W = round(speed_window_s/T) (the count difference,
+within one count 1/(N·W·T) of the mean speed over the window; the counts before the run's first step are those of
+the speed it begins with).
 
 Keyphasor (the reader's side, :func:`decode_kernel`): the pulses are seen at steps p_1 < p_2 < …; with M =
 min(average_revolutions, pulses − 1) intervals, T̂ = (p_n − p_{n−M})·T/M and the angle between pulses is
@@ -96,6 +97,15 @@ class AngleSensor:
     @property
     def window_steps(self) -> int:
         return max(1, int(round(self.speed_window_s / self.control_period_s))) if self.kind == 'encoder' else 1
+
+    def speed_resolution_hz(self, speed_hz: float) -> float:
+        """The step of the sensed speed near ``speed_hz``: an encoder's one count over its window, 1/(N·W·T); a
+        keyphasor's one control step over its M revolutions, f²·T/M; 0 for the ideal sensor, inf for none."""
+        if self.kind == 'encoder':
+            return 1.0 / (self.counts_per_rev * self.window_steps * self.control_period_s)
+        if self.kind == 'keyphasor':
+            return speed_hz ** 2 * self.control_period_s / self.average_revolutions
+        return 0.0 if self.kind == 'ideal' else math.inf
 
     def reader_params(self) -> np.ndarray:
         return np.array([float(self.code), self.pulse_angle_rad, self.control_period_s, self.min_speed_hz,

@@ -6,7 +6,8 @@ module is what the hardware does with the true angle θ(t_k) and speed Ω(t_k) a
 * ideal: θ and Ω/2π themselves (the default, the ideal rig);
 * encoder: the count c_k = ⌊N·(θ(t_k) − Ω·j_k − θ_i)/2π⌋ (edge jitter j_k ~ N(0, σ_e²) per step: the latest edge
   shifted in time, to first order in Ω·j), the angle θ_i + 2π·c_k/N, the index pulses ⌊c_k/N⌋ + 1 (the
-  revolutions of the published angle), the speed (c_k − c_{k−W})/(N·W·T);
+  revolutions of the published angle), the speed (c_k − c_{k−W})/(N·W·T), the counts before the first step those
+  of the speed the run begins with (the encoder counted before the simulation started);
 * keyphasor: pulse m (m = 0, 1, …) fires when θ(t − j_m) reaches θ_p + 2π·m (pulse jitter j_m ~ N(0, σ_p²), one
   draw per pulse), and is seen at the first control step t_k at or after it; the reading is the pulse count and the
   step of the last pulse (angle and speed NaN: the reader interpolates, amb_common.angle_sensing.decode_kernel);
@@ -67,11 +68,14 @@ def sensor_kernel(kind, fp, st, ring, pending, step, theta, omega, draws, draw_a
         window = np.int64(fp[FP_WINDOW])
         size = ring.shape[0]
         n = st[ST_SAMPLES]
+        if n == 0:
+            # the encoder counted before the run began, at the speed it begins with: the counts of the W steps
+            # before (a rotor at rest: the same count), so the first speed is already a whole window's
+            for j in range(1, window + 1):
+                ring[(n - j) % size] = np.int64(math.floor(
+                    n_counts * (theta - omega * j * fp[FP_PERIOD] - fp[FP_INDEX]) / TWO_PI))
         ring[n % size] = c
-        back = min(n, window)
-        speed = 0.0
-        if back > 0:
-            speed = (c - ring[(n - back) % size]) / (n_counts * back * fp[FP_PERIOD])
+        speed = (c - ring[(n - window) % size]) / (n_counts * window * fp[FP_PERIOD])
         st[ST_SAMPLES] = n + 1
         # the angle θ_i + 2π·c/N as whole turns (from the count itself, not a rounded quotient) and the rest
         per_rev = np.int64(n_counts)

@@ -56,15 +56,17 @@ def test_encoder_quantisation_error_is_uniform_on_zero_to_one_count():
 
 
 def test_encoder_speed_is_the_count_difference_over_its_window():
-    """f̂ = (c_k − c_{k−W})/(N·W·T): within one count of the window, 1/(N·W·T), of the true speed; its mean over
-    the run converges to the true speed."""
+    """f̂ = (c_k − c_{k−W})/(N·W·T): within one count of the window, 1/(N·W·T), of the true speed from the first
+    step on (the encoder counted before the run, at the speed it begins with); its mean converges to the true
+    speed."""
     n_counts, window_s = 1024, 0.004
     w = int(round(window_s / T))
     speed_hz = 151.7371
     k = np.arange(20_000)
     rows = readings(encoder(n_counts, window_s), TWO_PI * speed_hz * k * T, np.full(k.size, TWO_PI * speed_hz))
-    speed = rows[w:, 2]
+    speed = rows[:, 2]
     resolution = 1.0 / (n_counts * w * T)
+    assert encoder(n_counts, window_s).speed_resolution_hz(speed_hz) == pytest.approx(resolution, rel=1e-12)
     assert np.all(np.abs(speed - speed_hz) < resolution + 1e-9)
     assert np.any(np.abs(speed - speed_hz) > 0.1 * resolution)        # the count's quantisation is there
     assert abs(speed.mean() - speed_hz) < 0.01 * resolution
