@@ -310,10 +310,12 @@ def test_a_capture_with_samples_that_never_arrived_is_refused():
     import math as m
     from amb_balancing import balancing as bal
     from amb_balancing.balancing_node import GraphRig
+    from amb_common.angle_sensing import AngleReader, angle_sensor_of
     from amb_common.profiles import load_profile
 
     class Node:                  # the parts of BalancingNode a capture uses, fed 'by the graph' below
         profile = load_profile('thesis_compressor')
+        angle_reader = AngleReader(angle_sensor_of(profile))
         speed_hz = 250.0
         params = {'speed_tolerance': 0.01, 'settle_s': 0.0}
         schedule_base = 0

@@ -35,7 +35,7 @@ SCENARIO = {
 
 # everything plant_node's trace_file holds: the samples it published and the command it applied, per step
 TRACE_FIELDS = ('step', 'displacement_m', 'true_displacement_m', 'currents_a', 'command_a', 'angle_rad',
-                'revolutions', 'speed_hz')
+                'revolutions', 'speed_hz', 'pulse_count', 'last_pulse_step', 'true_speed_hz')
 
 
 def run_graph(tmp_path: Path, name: str, env: dict) -> tuple[dict, dict]:
