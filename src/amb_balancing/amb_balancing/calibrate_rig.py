@@ -186,10 +186,15 @@ def run_validation(args) -> dict:
     """``--validate``: the table of amb_balancing.validation for the profile as calibrated."""
     from amb_balancing import validation
     profile = load_profile(args.profile)
-    measurements = validation.load_measurements(args.measurements or validation.default_measurements_path(
-        profile.name))
-    rows = validation.validate(profile, measurements, args.phases)
-    table = validation.markdown(rows, f'Validation of {profile.name} against the thesis rig')
+    path = args.measurements or validation.default_measurements_path(profile.name)
+    measurements = validation.load_measurements(path)
+    header = validation.measurement_header(path)
+    runs = {}
+    if header.get('plant_truth'):            # the rig's twin for the pump's rows (amb_balancing.validation)
+        runs[validation.PumpRuns] = validation.PumpRuns(profile, truth_file=validation.plant_truth_path(path))
+    rows = validation.validate(profile, measurements, args.phases, runs)
+    table = validation.markdown(rows, f'Validation of {profile.name} against {header.get("source", "its rig")}',
+                                str(header.get('note', '')).strip())
     print(table)
     if args.table:
         with open(args.table, 'w', encoding='utf-8') as stream:

@@ -63,7 +63,8 @@ from amb_common.disturbances import Disturbances, SpeedSchedule
 from amb_plant.simulator import PlantSimulator
 from amb_plant.truth import checked_plant_parameters
 from amb_controller.core import ControllerCore
-from amb_controller.cross_feedback import build_cross_feedback, discrete_stability, gyroscopic_peaks
+from amb_controller.cross_feedback import (build_cross_feedback, discrete_stability, gyroscopic_peaks,
+                                          profile_speed_source)
 from amb_controller.speed_estimation import (SpeedEstimator, SpeedHold, array_slot, tilt_from_displacement,
                                              tilt_runout)
 
@@ -338,15 +339,19 @@ def alpha_noise_check(profile, displacement_m, gyro: dict, half_band_hz=(3.0, 1.
 
 
 def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz_s=1.0, hold_s=4.0,
-               window_s=2.0, speed_source='encoder', cross_feedback=True, seed=0, compare_off=True,
+               window_s=2.0, speed_source=None, cross_feedback=True, seed=0, compare_off=True,
                estimator_params=None, log=print, lead_s=0.0, jump=None, decimate=100, plant_parameters=None,
                compiled=None) -> dict:
-    """The §5.2 ramp in-process (module docstring).  ``jump=(t_s, new_hz)``: instead of the ramp, the speed
+    """The §5.2 ramp in-process (module docstring).  ``speed_source`` None: the profile's
+    ``cross_feedback.speed_source`` (molecular_pump: the estimator, it has no speed sensor).
+    ``jump=(t_s, new_hz)``: instead of the ramp, the speed
     holds ``from_hz`` until t_s and then jumps to new_hz for ``hold_s``; the report then has
     ``reacquisition`` (:func:`reacquisition`, record every ``decimate`` steps).  ``compiled`` False: the per-step
     reference path instead of the compiled whole loop (:func:`run`)."""
     from amb_common.scenario import disturbances_from_mapping
     profile = load_profile(profile_name)
+    if speed_source is None:
+        speed_source = profile_speed_source(profile)
     if jump is not None:
         to_hz = float(jump[1])
     # through the scenario mapping, exactly as the graph's plant_node gets it (speed_ramp_graph)

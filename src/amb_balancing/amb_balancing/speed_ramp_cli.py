@@ -120,7 +120,7 @@ def main(argv=None):
                     help='hold the start speed this long before the ramp')
     ap.add_argument('--window-s', type=cli.positive_float, default=2.0)
     ap.add_argument('--speed-source', choices=('encoder', 'estimator'), default=None,
-                    help='default: encoder in-process, estimator in the graph')
+                    help="default: the profile's cross_feedback.speed_source in-process, estimator in the graph")
     ap.add_argument('--no-cross-feedback', action='store_true')
     ap.add_argument('--in-process', action='store_true', help='run in-process instead of in the ROS graph')
     ap.add_argument('--run-dir', help='graph mode: parameter files, logs and traces (default: a temp dir)')
@@ -158,7 +158,7 @@ def main(argv=None):
             ap.error(f'--window-s {a.window_s:g} is longer than the run ({duration_s:g} s)')
         if a.in_process:
             result = speed_ramp(a.profile, a.from_hz, a.to_hz, a.rate_hz_s, a.hold_s, a.window_s,
-                                a.speed_source or 'encoder', not a.no_cross_feedback, a.seed, estimator_params=est,
+                                a.speed_source, not a.no_cross_feedback, a.seed, estimator_params=est,
                                 lead_s=a.lead_s, jump=jump,
                                 decimate=a.decimate or (10 if jump is not None else 100),
                                 plant_parameters=plant_parameters)

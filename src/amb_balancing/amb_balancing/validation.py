@@ -22,6 +22,21 @@ The rotor's own residual unbalance (what the 250 Hz calibration fitted) sits at 
 added masses.  Rows with added or correction masses are therefore computed for ``phases`` rotations of the residual
 and the model's value is the range over them; such a row passes when the rig's value is within tolerance of it.
 A band value [lo, hi] passes when the model lies within tolerance of the band.
+
+The molecular pump (seed 002; ``calibrate_rig --validate --profile molecular_pump``,
+``config/molecular_pump_measurements.yaml``), groups ``pump_*`` (:class:`PumpRuns`): §5.2's run-up, 1 Hz/s from 20
+to 350 Hz and a hold, sensorless (the paper's estimator feeding Table 1's cross-feedback), once on the rig's twin
+(the profile with the measurement file's ``plant_truth``, config/pump_imperfections.yaml) for the rig's rows and
+once on the ideal profile for the rows of the paper's own simulation (role ``paper_sim``, counted apart):
+
+* ``pump_estimator``: max |estimate − true speed| at every sample above 50 Hz (ramp and hold);
+* ``pump_touchdowns``: touchdowns during the run;
+* ``pump_level``: the α peak with cross-feedback in the nutation / precession band (amb_controller.cross_feedback
+  .mode_bands) over the ambient noise, :func:`alpha_level_db` on the hold's record;
+* ``pump_change``: with − without cross-feedback at 350 Hz.  The paper's dBV scale is not established (the
+  measurement file's header), so only the change is compared.  The model's loop without cross-feedback at 350 Hz
+  has no steady state (growing nutation and precession modes, as the paper's own Fig 5 analysis, Z = 1): its
+  change is not computed and the row names the growth rates and when the rotor touches down after switching off.
 """
 from __future__ import annotations
 
@@ -36,7 +51,7 @@ from amb_common.channels import CHANNELS, RADIAL_CHANNELS
 from amb_common.profiles import ProfileError, RigProfile, load_yaml
 from amb_balancing import thesis_chain as chain
 
-ROLES = ('fitted', 'predicted')
+ROLES = ('fitted', 'predicted', 'paper_sim')
 THESIS_ADDED_MASSES = (('A', 596e-6, -140.0), ('B', 559e-6, -125.0))          # Table 4.2, added
 THESIS_IDENTIFIED_MASSES = (('A', 648e-6, -148.0), ('B', 646e-6, -128.0))     # Table 4.2, identified (ZORC)
 HOLE_PITCH_DEG = 10.0                                                           # §4.4: 36 holes
@@ -56,6 +71,10 @@ MISSING_PHYSICS = {
     'runup_current': 'the 1x sensor runout (ASSUMED 5 um; at 10 Hz the rig reads 80-120 um) and the correction '
                      'radius',
     'runup_displacement': 'the 1x sensor runout (ASSUMED 5 um; at 10 Hz the rig reads 80-120 um)',
+    'pump_estimator': 'the rig\'s speed reference (unnamed in seed 002) and its drive\'s speed ripple (ASSUMED 0.05 %)',
+    'pump_touchdowns': 'the loop lag beyond g_a (amb_controller.cross_feedback.lag_budget)',
+    'pump_level': 'the rig\'s ambient noise spectrum (only white and ASSUMED 1/f probe noise here)',
+    'pump_change': 'what holds the rig\'s loop without cross-feedback at 350 Hz',     # with the run's figures
 }
 
 
@@ -130,6 +149,18 @@ def load_measurements(path: str) -> list[Measurement]:
         out.append(Measurement(rid, str(raw.get('figure', '')), str(raw.get('quantity', rid)), str(raw['unit']),
                                value, tol, relative, str(raw['role'])))
     return out
+
+
+def measurement_header(path: str) -> dict[str, Any]:
+    """The measurement file's keys other than ``rows`` (``source``, ``note``, ``plant_truth``)."""
+    doc = load_yaml(path) if os.path.exists(path) else {}
+    return {k: v for k, v in (doc or {}).items() if k != 'rows'} if isinstance(doc, dict) else {}
+
+
+def plant_truth_path(path: str) -> str:
+    """The measurement file's ``plant_truth`` (relative to the file's directory), '' without one."""
+    name = measurement_header(path).get('plant_truth')
+    return os.path.join(os.path.dirname(os.path.abspath(path)), str(name)) if name else ''
 
 
 def _rotated(masses, phase_deg: float) -> list[dict]:
@@ -264,31 +295,144 @@ class ValidationRuns:
         return {k: _span(v) for k, v in found.items()}
 
 
+PUMP_RAMP = (20.0, 350.0, 1.0)        # §5.2 / §5.3: from, to [Hz], rate [Hz/s]
+PUMP_HOLD_S = 4.0                     # the hold at 350 Hz; its record is the spectra's
+PUMP_SEGMENT_S = (1.0, 1.0)           # Welch segments of alpha_level_db: nutation, precession (1 Hz bins)
+
+
+def alpha_level_db(profile: RigProfile, displacement_m: np.ndarray, speed_hz: float,
+                   segment_s: tuple[float, float] = PUMP_SEGMENT_S) -> dict[str, dict[str, float]]:
+    """The α peak of each gyroscopic band over the ambient noise [dB], from a record of the sensor readings:
+    α = (y_sA − y_sB)/(l_sA + l_sB) (mean removed), Welch PSD (Hann segments of ``segment_s``, 50 % overlap), in the
+    band of amb_controller.cross_feedback.mode_bands at ``speed_hz``: 10·log10(max PSD / median PSD), the peak over
+    the band's own floor (0 dB: nothing stands out of the noise; a spectrum of white noise alone gives a few dB,
+    the spread of its averaged periodogram)."""
+    from amb_controller.cross_feedback import mode_bands
+    from amb_controller.speed_estimation import tilt_from_displacement
+    alpha, _ = tilt_from_displacement(profile, displacement_m)
+    alpha = alpha - np.mean(alpha)
+    period = profile.control_period_s
+    out = {}
+    for (mode, (lo, hi)), seg_s in zip(mode_bands(profile, speed_hz).items(), segment_s):
+        n = int(round(seg_s / period))
+        if alpha.size < n:
+            raise ProfileError('pump_level', f'the record ({alpha.size} samples) is shorter than a segment ({n})')
+        window = np.hanning(n)
+        starts = range(0, alpha.size - n + 1, n // 2)
+        psd = np.mean([np.abs(np.fft.rfft(alpha[i:i + n] * window)) ** 2 for i in starts], axis=0)
+        f = np.fft.rfftfreq(n, period)
+        band = (f >= lo) & (f <= hi)
+        k = np.flatnonzero(band)[int(np.argmax(psd[band]))]
+        out[mode] = {'freq_hz': float(f[k]), 'db': float(10.0 * math.log10(psd[k] / np.median(psd[band])))}
+    return out
+
+
+@dataclass
+class PumpRuns:
+    """The pump's runs (module docstring): the rig's twin and the ideal pump, each once, §5.2's run-up."""
+
+    profile: RigProfile
+    phases: int = 8                   # unused (the thesis rows' rotations); the same constructor as ValidationRuns
+    ramp: tuple[float, float, float] = PUMP_RAMP
+    hold_s: float = PUMP_HOLD_S
+    truth_file: str = ''
+    cache: dict[str, dict[str, Any]] = field(default_factory=dict)
+
+    def __post_init__(self):
+        if not self.truth_file:
+            self.truth_file = plant_truth_path(default_measurements_path(self.profile.name))
+        if not self.truth_file or not os.path.exists(self.truth_file):
+            raise ProfileError('plant_truth', f'no such truth file: {self.truth_file}')
+
+    def plant_parameters(self) -> dict:
+        from amb_plant.truth import checked_plant_parameters, plant_overrides
+        return checked_plant_parameters(self.profile, plant_overrides(self.truth_file))
+
+    def run(self, plant_parameters=None) -> dict:
+        """One §5.2 run-up (amb_balancing.speed_ramp.speed_ramp): the paper's estimator (from 0 Hz, not locked: it
+        locks during the ramp's start), cross-feedback on, then the switch-off window (the loop without it, from the
+        end state, for ``hold_s``)."""
+        from amb_balancing.speed_ramp import speed_ramp
+        lo, hi, rate = self.ramp
+        return speed_ramp(self.profile.name, lo, hi, rate, hold_s=self.hold_s, window_s=self.hold_s,
+                          speed_source='estimator', cross_feedback=True, compare_off=True,
+                          estimator_params={'method': 'notch'}, log=None,
+                          plant_parameters=plant_parameters)
+
+    def rows(self, result: dict, suffix: str) -> dict[str, Any]:
+        """The rows of one run; ``suffix`` 'rig' (the twin) or 'sim' (the ideal pump, the paper's simulation),
+        with what a miss lacks (``note:<id>``) from the run itself."""
+        speed = float(self.ramp[1])
+        out: dict[str, Any] = {f'pump_estimator.{suffix}': float(result['full_rate_above_50hz']['max_error_hz']),
+                               f'pump_touchdowns.{suffix}': float(len(result['touchdowns']))}
+        out[f'note:pump_estimator.{suffix}'] = (
+            MISSING_PHYSICS['pump_estimator'] if suffix == 'rig' else
+            'the paper\'s discrete realisation of eq 11-15 (its step and integration are not given)')
+        levels = alpha_level_db(self.profile, result['_record']['tail_displacement_m'], speed)
+        unstable = result['stability_at_end']['without']['unstable_modes']
+        off = result.get('first_touchdown_after_switch_off_s')
+        growth = ', '.join(f'{abs(f):.2f} Hz at {rate:+.2f} 1/s' for f, rate in unstable if f > 0)
+        whose = 'the rig\'s loop' if suffix == 'rig' else 'the paper\'s simulated loop (its own Fig 5: Z = 1)'
+        for mode in ('nutation', 'precession'):
+            out[f'pump_level.{mode}.{suffix}'] = levels[mode]['db']
+            with_cf = result['gyroscopic']['with'][mode]
+            delay = ' with the ASSUMED 10 kHz loop delay the paper does not model' if suffix == 'sim' else ''
+            out[f'note:pump_level.{mode}.{suffix}'] = (
+                f'the {mode} mode\'s damping with cross-feedback (model: {with_cf["mode_hz"]:.2f} Hz decaying at '
+                f'{with_cf["mode_rate_per_s"]:.2f} 1/s{delay}) and {"the rig" if suffix == "rig" else "the simulation"}'
+                '\'s noise floor (not given)')
+            out[f'pump_change.{mode}.{suffix}'] = None
+            out[f'note:pump_change.{mode}.{suffix}'] = (
+                f'what holds {whose} without cross-feedback at 350 Hz: the model\'s has no steady state (modes '
+                f'growing: {growth or "none"}' + (f'; the rotor touches down {off:.2f} s after switch-off)'
+                                                  if off is not None else ')'))
+        out[f'_result.{suffix}'] = result
+        return out
+
+    def rig(self) -> dict[str, Any]:
+        return self.rows(self.run(self.plant_parameters()), 'rig')
+
+    def sim(self) -> dict[str, Any]:
+        return self.rows(self.run(None), 'sim')
+
+
 GROUPS = {'s0_peak': 's0', 's0_band': 's0', 's0_phase': 's0_phase', 'pid_ixb': 'experiment',
           'crc_ixb': 'experiment', 'zorc_ixb': 'experiment', 'waveform': 'experiment', 'orbit': None,
-          'masses_current': 'masses', 'masses_ixb': 'masses', 'runup_current': 'runup', 'runup_displacement': 'runup'}
+          'masses_current': 'masses', 'masses_ixb': 'masses', 'runup_current': 'runup', 'runup_displacement': 'runup',
+          'pump_estimator': 'pump', 'pump_touchdowns': 'pump', 'pump_level': 'pump', 'pump_change': 'pump'}
 GROUP_RUNS = {'s0': ValidationRuns.s0, 's0_phase': ValidationRuns.s0_phase, 'experiment': ValidationRuns.experiment,
-              'masses': ValidationRuns.masses, 'runup': ValidationRuns.runup}
+              'masses': ValidationRuns.masses, 'runup': ValidationRuns.runup, 'pump.rig': PumpRuns.rig,
+              'pump.sim': PumpRuns.sim}
+RUNS_CLASS = {'pump': PumpRuns}          # the runs object of a group (default ValidationRuns)
 
 
 def _run_group(measurement: Measurement) -> str:
     if measurement.group == 'orbit':
         return 'experiment' if measurement.id == 'orbit.delivered' else 'masses'
-    return GROUPS[measurement.group]
+    group = GROUPS[measurement.group]
+    if group == 'pump':
+        return 'pump.sim' if measurement.role == 'paper_sim' else 'pump.rig'
+    return group
 
 
-def validate(profile: RigProfile, measurements: Sequence[Measurement], phases: int = 8) -> list[Row]:
-    """One Row per measurement, the model's value from the runs (module docstring)."""
-    runs = ValidationRuns(profile, phases)
+def validate(profile: RigProfile, measurements: Sequence[Measurement], phases: int = 8, runs=None) -> list[Row]:
+    """One Row per measurement, the model's value from the runs (module docstring).  ``runs``: {class: the runs
+    object} to use (made here when absent)."""
+    runs = {} if runs is None else runs
     rows = []
     for m in measurements:
         group = _run_group(m)
-        if group not in runs.cache:
-            runs.cache[group] = GROUP_RUNS[group](runs)
-        value = runs.cache[group].get(m.id)
+        cls = RUNS_CLASS.get(GROUPS[m.group], ValidationRuns)
+        if cls not in runs:
+            runs[cls] = cls(profile, phases)
+        owner = runs[cls]
+        if group not in owner.cache:
+            owner.cache[group] = GROUP_RUNS[group](owner)
+        value = owner.cache[group].get(m.id)
         row = Row(m, value)
         if not row.passed:
-            row.note = MISSING_PHYSICS.get(m.group, '') if value is not None else 'not computed'
+            row.note = owner.cache[group].get(f'note:{m.id}') or (
+                MISSING_PHYSICS.get(m.group, '') if value is not None else 'not computed')
         rows.append(row)
     return rows
 
@@ -297,26 +441,35 @@ def _fmt(value, unit: str) -> str:
     if value is None:
         return '–'
     digits = 1 if unit in ('dB', 'deg', 'Hz', 'um') else 2
+    if unit == 'count':
+        digits = 0
+    elif unit == 'Hz' and not isinstance(value, tuple) and abs(value) < 10.0:
+        digits = 2
     if isinstance(value, tuple):
         return f'{value[0]:.{digits}f} … {value[1]:.{digits}f}'
     return f'{value:.{digits}f}'
 
 
-def markdown(rows: Sequence[Row], title: str = '') -> str:
-    """The table: row, figure, rig, model, tolerance, fitted/predicted, verdict, what a miss lacks."""
+def markdown(rows: Sequence[Row], title: str = '', note: str = '') -> str:
+    """The table: row, figure, rig, model, tolerance, role, verdict, what a miss lacks; ``note`` below it."""
     lines = [title] if title else []
-    lines += ['| row | thesis | rig | model | tolerance | role | verdict | missing physics |',
+    lines += ['| row | source | rig | model | tolerance | role | verdict | missing physics |',
               '| --- | --- | --- | --- | --- | --- | --- | --- |']
     for r in rows:
         m = r.measurement
         tol = f'{100 * m.tolerance:g} %' if m.relative else f'{m.tolerance:g} {m.unit}'
         lines.append(f'| {m.quantity} | {m.figure} | {_fmt(m.value, m.unit)} {m.unit} | {_fmt(r.model, m.unit)} '
                      f'{m.unit} | {tol} | {m.role} | {"ok" if r.passed else "MISS"} | {r.note} |')
-    fitted = [r for r in rows if r.measurement.role == 'fitted']
-    predicted = [r for r in rows if r.measurement.role == 'predicted']
     lines.append('')
-    lines.append(f'fitted rows within tolerance: {sum(r.passed for r in fitted)} of {len(fitted)}; predicted rows '
-                 f'within tolerance: {sum(r.passed for r in predicted)} of {len(predicted)}')
+    counts = []
+    for role in ROLES:
+        these = [r for r in rows if r.measurement.role == role]
+        if these:
+            counts.append(f'{role.replace("_", " ")} rows within tolerance: {sum(r.passed for r in these)} of '
+                          f'{len(these)}')
+    lines.append('; '.join(counts))
+    if note:
+        lines += ['', note]
     return '\n'.join(lines)
 
 

@@ -8,8 +8,14 @@ imperfections:
     # ASSUMED: 2nd-order anti-alias filter at 4 kHz before the (ASSUMED) 10 kHz ADC
     lowpass_order: 2
     lowpass_corner_hz: 4000.0
-  amplifier:
-    eddy_time_constant_s: 1.0e-4          # ASSUMED, laminated stator (as thesis_rig)
+  # No eddy-current lag of the force behind the current (it was 0.1 ms, ASSUMED "as thesis_rig"): seed 002 models the
+  # whole actuator lag as its amplifier g_a = A_a/(T_a s + 1), T_a = 1.12 ms (eq 18; §4.2 "the power amplifier's
+  # phase lag" is what excites the nutation), which the profile's amplifier_bandwidth_hz realises, and designs
+  # Table 1 on it for a 20 deg nutation margin.  Seed 002's rig runs to 350 Hz on that design, so its lag beyond
+  # g_a at the 350 Hz nutation crossover (250.3 Hz, margin 21.5 deg on eq 19) is below 21.5 deg.  The ASSUMED
+  # 10 kHz loop's 1.5 samples (computation + ZOH) take 13.5 deg of it and the anti-alias filter above 5.1 deg:
+  # 2.9 deg (32 us) are left, less than a 0.1 ms eddy lag's 8.9 deg (with which the pump went unstable above
+  # ~310 Hz and touched down: amb_controller.cross_feedback.lag_budget, test_pump_validation).
   bearing_force:
     nonlinear: true                       # over the profile's s_0 = 0.1 mm (Table 2)
   speed:

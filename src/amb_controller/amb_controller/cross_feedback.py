@@ -316,6 +316,45 @@ def design_cross_feedback(model: RotationModel, speed_hz: float, gamma_n_deg: fl
     return res
 
 
+def lag_phase_deg(f_hz: float, delay_s: float = 0.0, eddy_time_constant_s: float = 0.0,
+                  lowpass_order: int = 0, lowpass_corner_hz: float = 0.0) -> float:
+    """Phase lag [deg] at f_hz of lags in series with the loop that eq 18-19 do not contain: a pure delay
+    (ω·τ), a first-order lag (atan ωτ_e) and an analogue Butterworth low-pass of order n at f_c (the phase of
+    Π_k 1/(s/ω_c − p_k), p_k its poles on the unit circle; n = 2: atan(√2·r/(1 − r²)), r = f/f_c)."""
+    w = TWO_PI * f_hz
+    lag = w * delay_s + math.atan(w * eddy_time_constant_s)
+    if lowpass_order:
+        n = int(lowpass_order)
+        poles = np.exp(1j * math.pi * (2 * np.arange(1, n + 1) + n - 1) / (2 * n))
+        lag += float(np.sum(np.angle(1j * f_hz / lowpass_corner_hz - poles)))
+    return math.degrees(lag)
+
+
+def lag_budget(profile: RigProfile, speed_hz: float, delay_s: float = 0.0, eddy_time_constant_s: float = 0.0,
+               lowpass_order: int = 0, lowpass_corner_hz: float = 0.0, xi: float = 0.707) -> dict:
+    """The nutation phase margin of seed 002's design (eq 19, Table 1 at ``speed_hz``) and what unmodelled lags
+    take of it.  At the nutation crossover f_c (the 0 dB crossing of g_oc(+jω) above J_z/J_r·Ω/2 with the phase
+    on the stable side of π, as eq 22) the margin is γ = ∠g_oc − π; a lag φ(f) in series rotates g_oc(jω) by −φ,
+    so (to first order in the lag's small change of the crossover, which moves |g_oc| not at all) the loop keeps
+    γ − φ(f_c) and is unstable once φ(f_c) > γ (the Nyquist criterion eq 20 at the one crossing that moves).
+    Returns f_c [Hz], γ [deg], each lag's phase there [deg] (:func:`lag_phase_deg`) and the remaining margin."""
+    model = RotationModel.from_profile(profile)
+    cf = table1_schedule(speed_hz)
+    ratio = profile.inertia_polar_kgm2 / profile.inertia_radial_kgm2
+    f = np.linspace(0.5 * ratio * speed_hz, min(0.97 * speed_hz, 1.3 * ratio * speed_hz), 40001)
+    g = model.open_loop(2j * math.pi * f, speed_hz, cf, xi)
+    idx = np.flatnonzero(np.diff(np.sign(np.abs(g) - 1.0)) != 0)
+    margins = [(float(f[i]), (math.degrees(float(np.angle(g[i]))) % 360.0) - 180.0) for i in idx]
+    stable_side = [fm for fm in margins if fm[1] > 0.0]
+    f_c, gamma = (stable_side or margins)[-1]
+    lags = {'delay': lag_phase_deg(f_c, delay_s=delay_s),
+            'eddy': lag_phase_deg(f_c, eddy_time_constant_s=eddy_time_constant_s),
+            'lowpass': lag_phase_deg(f_c, lowpass_order=lowpass_order, lowpass_corner_hz=lowpass_corner_hz)}
+    total = sum(lags.values())
+    return {'speed_hz': speed_hz, 'crossover_hz': f_c, 'margin_deg': gamma, 'lags_deg': lags,
+            'total_lag_deg': total, 'remaining_deg': gamma - total}
+
+
 def analyse_speed(profile: RigProfile, speed_hz: float, params: dict | None = None) -> dict:
     """Everything the paper prints for one speed: crossovers, Z without / with Table 1 gains, design."""
     p = _params(profile, params)
@@ -484,6 +523,12 @@ class FilteredCrossFeedback:
         c = np.zeros((4, 12))
         c[:, 8:] = np.eye(4)
         return a, b, c
+
+
+def profile_speed_source(profile: RigProfile) -> str:
+    """The speed the profile's cross-feedback is scheduled on: ``cross_feedback.speed_source`` (encoder or
+    estimator)."""
+    return str(_params(profile, None)['cross_feedback.speed_source'])
 
 
 def build_cross_feedback(profile: RigProfile, params: dict | None = None) -> FilteredCrossFeedback:

@@ -108,16 +108,15 @@
     # Filtered cross-feedback (eq 16, Table 1); gains in the paper's controller units, ×k_s·A_a.
     cross_feedback:
       enabled: false
-      speed_source: encoder
+      speed_source: estimator             # no speed sensor (angle_sensor below)
       xi: 0.707                           # ξ, Table 2
       omega_l_hz: 80.0                    # ω_l, Table 1
       k_l: 0.0075                         # K_L, Table 1 (K_L·Ω̃, Ω̃ in Hz)
       gain_scale_a_per_m: 1583.4          # k_s·A_a: paper controller units -> A/m
     # ---------------------------------------------------------------- the rotor-angle sensor (amb_common.angle_sensing)
-    # ASSUMED: seed 002 runs sensorless and compares with an "actual speed" of a sensor it does not
-    # name; 512 counts/rev (a small optical incremental encoder on a pump shaft; 0.18 MHz at 350 Hz); the speed over
-    # a 10 ms gate (0.2 Hz resolution, an order below the seed's 2.04 Hz estimator error)
+    # None: seed 002's pump runs without a speed sensor (title, §1: the motor's Hall sensors are disturbed by the
+    # drive's voltage and current, so the method uses none); its controller gets the speed from the adaptive
+    # estimator (eq 11-15, speed_source: estimator above), nothing else.  The "actual speed" Fig 15 compares with is
+    # a reference the paper does not name; here it is the plant's true speed, which only the analysis reads.
     angle_sensor:
-      kind: encoder
-      counts_per_rev: 512
-      speed_window_s: 0.01
+      kind: none
