@@ -38,7 +38,9 @@ def _run(est, phi):
 
 def test_tilt_runout_is_seen_as_forward_tilt(pump):
     dist = Disturbances(runout=tilt_runout(pump, 2e-5, math.pi / 3), speed=SpeedSchedule.constant(100.0))
-    plant = PlantSimulator(pump.replace(sensor_noise_m=0.0), dist, initial_state='centred')
+    # the pump has no angle sensor (seed 002): read the true angle through an ideal one, which this test is about
+    ideal = pump.replace(sensor_noise_m=0.0, **{'angle_sensor.kind': 'ideal'})
+    plant = PlantSimulator(ideal, dist, initial_state='centred')
     meas = plant.measure()
     alpha, beta = tilt_from_displacement(pump, meas.displacement_m)
     expected = 2e-5 * np.exp(1j * (meas.angle_rad + math.pi / 3))
@@ -53,12 +55,14 @@ def test_no_synchronous_signal_never_locks(pump, method):
     from amb_balancing.closed_loop import run_closed_loop
     from amb_balancing.speed_ramp import SensorlessController
     dist = Disturbances(speed=SpeedSchedule.constant(200.0))
-    plant = PlantSimulator(pump, dist, seed=3, initial_state='centred')
-    core = ControllerCore(pump)
-    core.command_plugins.append(build_cross_feedback(pump))
-    est = SpeedEstimator(pump, {'method': method})
+    # the pump has no speed sensor (seed 002); an ideal one here, so that the cross-feedback acts meanwhile
+    sensed = pump.replace(**{'angle_sensor.kind': 'ideal', 'cross_feedback.speed_source': 'encoder'})
+    plant = PlantSimulator(sensed, dist, seed=3, initial_state='centred')
+    core = ControllerCore(sensed)
+    core.command_plugins.append(build_cross_feedback(sensed))
+    est = SpeedEstimator(sensed, {'method': method})
     n = int(4.0 / pump.control_period_s)
-    # the controller on the encoder's speed, the estimator fed every sample (compiled whole loop)
+    # the controller on the sensor's speed, the estimator fed every sample (compiled whole loop)
     published = run_closed_loop(plant, SensorlessController(core, est, 'encoder'), n).estimate_hz
     print(f'balanced rotor: max SNR {est.snr:.2e}, raw estimate wandered to {est.omega / 2 / np.pi:.1f} Hz')
     assert not est.locked
