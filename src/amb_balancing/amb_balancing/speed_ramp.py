@@ -58,7 +58,8 @@ import time
 import numpy as np
 
 
-from amb_common.profiles import load_profile
+from amb_common.angle_sensing import angle_sensor_of
+from amb_common.profiles import ProfileError, load_profile
 from amb_common.disturbances import Disturbances, SpeedSchedule
 from amb_plant.simulator import PlantSimulator
 from amb_plant.truth import checked_plant_parameters
@@ -352,6 +353,9 @@ def speed_ramp(profile_name='molecular_pump', from_hz=20.0, to_hz=350.0, rate_hz
     profile = load_profile(profile_name)
     if speed_source is None:
         speed_source = profile_speed_source(profile)
+    if speed_source == 'encoder' and not angle_sensor_of(profile).has_angle:
+        raise ProfileError('--speed-source', f"encoder, but {profile.name}'s angle_sensor.kind is none (no speed to "
+                           "feed): use the estimator")
     if jump is not None:
         to_hz = float(jump[1])
     # through the scenario mapping, exactly as the graph's plant_node gets it (speed_ramp_graph)

@@ -163,3 +163,11 @@ def test_the_pump_declares_no_speed_sensor(pump):
     assert profile_speed_source(pump) == 'estimator'
     with pytest.raises(ValueError, match='speed_source'):
         build_cross_feedback(pump, {'speed_source': 'encoder'})
+
+
+def test_an_encoder_speed_source_on_the_pump_is_refused(capsys):
+    from amb_balancing import speed_ramp_cli
+    code = speed_ramp_cli.main(['--in-process', '--speed-source', 'encoder', '--from-hz', '100', '--to-hz', '100',
+                                '--hold-s', '0.1', '--window-s', '0.05'])
+    err = capsys.readouterr().err.strip().splitlines()
+    assert code == 2 and len(err) == 1 and '--speed-source' in err[0] and 'Traceback' not in err[0]
