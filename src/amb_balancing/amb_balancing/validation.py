@@ -359,12 +359,24 @@ class PumpRuns:
                           estimator_params={'method': 'notch'}, log=None,
                           plant_parameters=plant_parameters)
 
-    def rows(self, result: dict, suffix: str) -> dict[str, Any]:
+    def lag_budget(self, plant_parameters=None) -> dict:
+        """amb_controller.cross_feedback.lag_budget at the end speed for this plant's lags: the loop's 1.5 samples
+        (one-sample computation + ZOH) and the plant parameters' eddy lag and anti-alias filter."""
+        from amb_controller.cross_feedback import lag_budget
+        get = (plant_parameters or {}).get
+        return lag_budget(self.profile, float(self.ramp[1]), 1.5 * self.profile.control_period_s,
+                          float(get('imperfections.amplifier.eddy_time_constant_s', 0.0)),
+                          int(get('imperfections.sensor.lowpass_order', 0)),
+                          float(get('imperfections.sensor.lowpass_corner_hz', 0.0)))
+
+    def rows(self, result: dict, suffix: str, plant_parameters=None) -> dict[str, Any]:
         """The rows of one run; ``suffix`` 'rig' (the twin) or 'sim' (the ideal pump, the paper's simulation),
-        with what a miss lacks (``note:<id>``) from the run itself."""
+        with what a miss lacks (``note:<id>``) from the run itself and the loop models."""
         speed = float(self.ramp[1])
-        out: dict[str, Any] = {f'pump_estimator.{suffix}': float(result['full_rate_above_50hz']['max_error_hz']),
-                               f'pump_touchdowns.{suffix}': float(len(result['touchdowns']))}
+        budget = self.lag_budget(plant_parameters)
+        out: dict[str, Any] = {f'lag_budget.{suffix}': budget}
+        out.update({f'pump_estimator.{suffix}': float(result['full_rate_above_50hz']['max_error_hz']),
+                    f'pump_touchdowns.{suffix}': float(len(result['touchdowns']))})
         out[f'note:pump_estimator.{suffix}'] = (
             MISSING_PHYSICS['pump_estimator'] if suffix == 'rig' else
             'the paper\'s discrete realisation of eq 11-15 (its step and integration are not given)')
@@ -378,19 +390,21 @@ class PumpRuns:
             with_cf = result['gyroscopic']['with'][mode]
             delay = ' with the ASSUMED 10 kHz loop delay the paper does not model' if suffix == 'sim' else ''
             out[f'note:pump_level.{mode}.{suffix}'] = (
-                f'the {mode} mode\'s damping with cross-feedback (model: {with_cf["mode_hz"]:.2f} Hz decaying at '
-                f'{with_cf["mode_rate_per_s"]:.2f} 1/s{delay}) and {"the rig" if suffix == "rig" else "the simulation"}'
-                '\'s noise floor (not given)')
+                f'the {mode} mode\'s damping with cross-feedback (nominal discrete loop: {with_cf["mode_hz"]:.2f} Hz '
+                f'decaying at {with_cf["mode_rate_per_s"]:.2f} 1/s{delay}; of the design\'s {budget["margin_deg"]:.1f} '
+                f'deg nutation margin this plant\'s lags leave {budget["remaining_deg"]:.1f}) and '
+                f'{"the rig" if suffix == "rig" else "the simulation"}\'s noise floor (not given)')
             out[f'pump_change.{mode}.{suffix}'] = None
+            landed = f'; the rotor touches down {off:.2f} s after switch-off' if off is not None else ''
             out[f'note:pump_change.{mode}.{suffix}'] = (
-                f'what holds {whose} without cross-feedback at 350 Hz: the model\'s has no steady state (modes '
-                f'growing: {growth or "none"}' + (f'; the rotor touches down {off:.2f} s after switch-off)'
-                                                  if off is not None else ')'))
+                f'what holds {whose} without cross-feedback at 350 Hz: the model\'s has no steady state (nominal '
+                f'discrete loop\'s modes growing: {growth or "none"}{landed})')
         out[f'_result.{suffix}'] = result
         return out
 
     def rig(self) -> dict[str, Any]:
-        return self.rows(self.run(self.plant_parameters()), 'rig')
+        params = self.plant_parameters()
+        return self.rows(self.run(params), 'rig', params)
 
     def sim(self) -> dict[str, Any]:
         return self.rows(self.run(None), 'sim')
