@@ -15,7 +15,9 @@ imperfections:
   # g_a at the 350 Hz nutation crossover (250.3 Hz, margin 21.5 deg on eq 19) is below 21.5 deg.  The ASSUMED
   # 10 kHz loop's 1.5 samples (computation + ZOH) take 13.5 deg of it and the anti-alias filter above 5.1 deg:
   # 2.9 deg (32 us) are left, less than a 0.1 ms eddy lag's 8.9 deg (with which the pump went unstable above
-  # ~310 Hz and touched down: amb_controller.cross_feedback.lag_budget, test_pump_validation).
+  # ~305 Hz and touched down at 332-334 Hz: amb_controller.cross_feedback.lag_budget, test_pump_validation).  This
+  # bound is taken from the rig's data, so the run-up's "no touchdown" is a FITTED row of
+  # config/molecular_pump_measurements.yaml, not a prediction.
   bearing_force:
     nonlinear: true                       # over the profile's s_0 = 0.1 mm (Table 2)
   speed:

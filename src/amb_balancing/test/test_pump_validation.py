@@ -125,7 +125,8 @@ def test_validation_rows_come_from_the_runs(pump, rig_runs):
     estimator's full-rate error), the nutation level recomputed here from the recorded sensor readings with numpy,
     the change rows not computed with the growing modes named."""
     from amb_balancing import validation
-    measurements = [m for m in validation.load_measurements(str(MEASUREMENTS)) if m.role == 'predicted']
+    measurements = [m for m in validation.load_measurements(str(MEASUREMENTS)) if m.role != 'paper_sim']
+    assert [m.id for m in measurements if m.role == 'fitted'] == ['pump_touchdowns.rig']
     assert {m.group for m in measurements} == {'pump_estimator', 'pump_touchdowns', 'pump_level', 'pump_change'}
     runs = rig_runs
     rows = {r.measurement.id: r for r in validation.validate(pump, measurements, runs={validation.PumpRuns: runs})}
