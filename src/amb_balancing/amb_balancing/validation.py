@@ -389,10 +389,11 @@ class PumpRuns:
             out[f'pump_level.{mode}.{suffix}'] = levels[mode]['db']
             with_cf = result['gyroscopic']['with'][mode]
             delay = ' with the ASSUMED 10 kHz loop delay the paper does not model' if suffix == 'sim' else ''
+            left = (f'; of the design\'s {budget["margin_deg"]:.1f} deg nutation margin this plant\'s lags leave '
+                    f'{budget["remaining_deg"]:.1f}' if mode == 'nutation' else '')
             out[f'note:pump_level.{mode}.{suffix}'] = (
                 f'the {mode} mode\'s damping with cross-feedback (nominal discrete loop: {with_cf["mode_hz"]:.2f} Hz '
-                f'decaying at {with_cf["mode_rate_per_s"]:.2f} 1/s{delay}; of the design\'s {budget["margin_deg"]:.1f} '
-                f'deg nutation margin this plant\'s lags leave {budget["remaining_deg"]:.1f}) and '
+                f'decaying at {with_cf["mode_rate_per_s"]:.2f} 1/s{delay}{left}) and '
                 f'{"the rig" if suffix == "rig" else "the simulation"}\'s noise floor (not given)')
             out[f'pump_change.{mode}.{suffix}'] = None
             landed = f'; the rotor touches down {off:.2f} s after switch-off' if off is not None else ''
