@@ -59,15 +59,18 @@ RUNUP_HZ = (10.0, 250.0)
 RUNUP_RATE_HZ_S = 40.0
 # what a missing row lacks, by group (named in the table when a row misses)
 MISSING_PHYSICS = {
-    's0_band': 'the loop phase between 70 and 100 Hz beyond the latency fitted to the peak heights',
-    's0_phase': 'the latency split between channels (the thesis does not say which channel has which S0 peak)',
-    'waveform': 'the non-synchronous current (amplifier ripple, current-sensor noise) and the runout spectrum',
+    's0_band': 'the loop phase near the peak: one latency per channel sets each peak\'s height, not its frequency',
+    's0_phase': 'which channel has which S0 peak (ASSUMED in the thesis table\'s order; the shortest latency gives '
+                'the largest phase)',
+    'waveform': 'the rig\'s broadband current (probe noise through the PID\'s derivative, ASSUMED 0.3 um rms; '
+                'current-sensor noise ASSUMED 2.4 mA)',
     'crc_ixb': 'the CRC timing and low-pass as the rig realised them',
-    'zorc_ixb': 'the delay line\'s mismatch to the rotor (drive speed error, angle sensing) and the rig\'s noise '
-                'floor',
-    'orbit': 'the rotor\'s own unbalance and the correction radius (ASSUMED)',
-    'masses_current': 'the correction radius (ASSUMED) and the rotor\'s own unbalance',
-    'masses_ixb': 'the correction radius (ASSUMED) and the 1x sensor runout (ASSUMED)',
+    'zorc_ixb': 'the drive\'s speed error against the set speed of the delay line (declared 1e-4; 5x/7x follow it, '
+                'docs/RESULTS.md)',
+    'orbit': 'the correction radius (ASSUMED 25 mm; the thesis\' balancing discs, radius not given) and the '
+             'rotor\'s own unbalance',
+    'masses_current': 'the correction radius (ASSUMED 25 mm) and the rotor\'s own unbalance',
+    'masses_ixb': 'the correction radius (ASSUMED 25 mm) and the 1x sensor runout (ASSUMED)',
     'runup_current': 'the 1x sensor runout (ASSUMED 5 um; at 10 Hz the rig reads 80-120 um) and the correction '
                      'radius',
     'runup_displacement': 'the 1x sensor runout (ASSUMED 5 um; at 10 Hz the rig reads 80-120 um)',
