@@ -18,6 +18,8 @@ Rows by group (each group one set of runs, :class:`ValidationRuns`):
 * ``runup_*``: a PID run-up 10 → 250 Hz with the added masses, before and after the thesis' correction (Table 4.2's
   identified masses placed opposite, on the 10° holes), 1× amplitudes of i_xA, i_xB and x_sA, x_sB.
 
+The 250 Hz experiment's rows are the range over ``EXPERIMENT_SEEDS`` seeds: the thesis' figures are one 80 ms record
+each, one draw of the rig's noise, and at the ZORC residual's level a draw moves a harmonic by up to ~20 dB.
 The rotor's own residual unbalance (what the 250 Hz calibration fitted) sits at a phase nobody knows relative to the
 added masses.  Rows with added or correction masses are therefore computed for ``phases`` rotations of the residual
 and the model's value is the range over them; such a row passes when the rig's value is within tolerance of it.
@@ -55,6 +57,9 @@ ROLES = ('fitted', 'predicted', 'paper_sim')
 THESIS_ADDED_MASSES = (('A', 596e-6, -140.0), ('B', 559e-6, -125.0))          # Table 4.2, added
 THESIS_IDENTIFIED_MASSES = (('A', 648e-6, -148.0), ('B', 646e-6, -128.0))     # Table 4.2, identified (ZORC)
 HOLE_PITCH_DEG = 10.0                                                           # §4.4: 36 holes
+# the 250 Hz experiment's rows: one 80 ms record of a noisy rig is one draw of the noise, jitter, ripple and current
+# noise, so the model's value is the range over this many seeds (the scenario's seed and the next ones)
+EXPERIMENT_SEEDS = 6
 RUNUP_HZ = (10.0, 250.0)
 RUNUP_RATE_HZ_S = 40.0
 # what a missing row lacks, by group (named in the table when a row misses)
@@ -227,18 +232,24 @@ class ValidationRuns:
             out[f's0_phase.{ch}'] = math.degrees(math.atan2(s0.imag, s0.real))
         return out
 
+    def experiment_seeds(self) -> list[int]:
+        return [int(self.scenario.base.seed) + n for n in range(EXPERIMENT_SEEDS)]
+
     def experiment(self) -> dict[str, Any]:
-        out = {}
-        for method in ('pid', 'crc', 'zorc'):
-            rec = self._record(method)
-            tones = self._tones_db(rec, self.scenario.compare.channel)
-            for h, v in zip((1, 3, 5, 7), tones):
-                out[f'{method}_ixb.{h}x'] = v
-            out[f'waveform.{method}'] = chain.waveform_amplitude(rec.currents_a[:, CHANNELS.index('xb')])
-            if method == 'pid':
-                out['orbit.delivered'] = 1e6 * max(chain.waveform_amplitude(rec.displacement_m[:, k])
-                                                   for k in range(4))
-        return out
+        """The 250 Hz experiment, once per seed of :func:`experiment_seeds` (module docstring): the range."""
+        found: dict[str, list[float]] = {}
+        for seed in self.experiment_seeds():
+            for method in ('pid', 'crc', 'zorc'):
+                rec = self._record(method, seed=seed)
+                tones = self._tones_db(rec, self.scenario.compare.channel)
+                for h, v in zip((1, 3, 5, 7), tones):
+                    found.setdefault(f'{method}_ixb.{h}x', []).append(v)
+                found.setdefault(f'waveform.{method}', []).append(
+                    chain.waveform_amplitude(rec.currents_a[:, CHANNELS.index('xb')]))
+                if method == 'pid':
+                    found.setdefault('orbit.delivered', []).append(
+                        1e6 * max(chain.waveform_amplitude(rec.displacement_m[:, k]) for k in range(4)))
+        return {k: _span(v) for k, v in found.items()}
 
     def residual_phases(self) -> np.ndarray:
         return np.arange(self.phases) * 360.0 / self.phases

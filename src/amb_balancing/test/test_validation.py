@@ -48,22 +48,30 @@ def test_the_s0_rows_are_the_calibrated_plants_s0(rig, rows):
 
 
 def test_the_current_rows_are_the_thesis_spectrum_of_the_recorded_current(rig, rows):
-    """An independent read of the same run: numpy's FFT of the last 1000 samples of i_xB, bins 20/60/100/140 at
-    12.5 Hz spacing, on the scale 20·log10(2·A) with A = 2|X|/N; the waveform is half the peak-to-peak."""
+    """An independent read of the same runs: numpy's FFT of the last 1000 samples of i_xB, bins 20/60/100/140 at
+    12.5 Hz spacing, on the scale 20·log10(2·A) with A = 2|X|/N; the waveform is half the peak-to-peak; the row is
+    the range over the experiment's seeds."""
     scenario = cs.load_scenario(cs.profile_scenario('thesis_rig'))
+    seeds = [scenario.base.seed + n for n in range(validation.EXPERIMENT_SEEDS)]
+    assert len(seeds) > 1
     for method in ('pid', 'zorc'):
-        rec = cs.simulate(rig, scenario, cs.method_parameters(scenario, method))
-        i = rec.currents_a[-1000:, CHANNELS.index('xb')]
-        x = np.fft.rfft(i - i.mean()) * 2.0 / 1000.0
-        for h in (1, 3, 5, 7):
-            expected = 20.0 * math.log10(2.0 * abs(x[20 * h]))
-            assert rows[f'{method}_ixb.{h}x'].model == pytest.approx(expected, abs=1e-9), (method, h)
-        if method in ('pid', 'zorc'):
-            assert rows[f'waveform.{method}'].model == pytest.approx(0.5 * (i.max() - i.min()), abs=1e-12)
+        levels, waveforms = {h: [] for h in (1, 3, 5, 7)}, []
+        for seed in seeds:
+            run = scenario.replace(seed=seed)
+            rec = cs.simulate(rig, run, cs.method_parameters(run, method))
+            i = rec.currents_a[-1000:, CHANNELS.index('xb')]
+            x = np.fft.rfft(i - i.mean()) * 2.0 / 1000.0
+            for h in levels:
+                levels[h].append(20.0 * math.log10(2.0 * abs(x[20 * h])))
+            waveforms.append(0.5 * (i.max() - i.min()))
+        for h, values in levels.items():
+            assert rows[f'{method}_ixb.{h}x'].model == pytest.approx((min(values), max(values)), abs=1e-9), (method, h)
+        assert rows[f'waveform.{method}'].model == pytest.approx((min(waveforms), max(waveforms)), abs=1e-12)
 
 
 def test_a_verdict_follows_the_numbers(rows):
     row = rows['zorc_ixb.1x']
+    row = validation.Row(row.measurement, row.model[0])
     m = row.measurement
     near = dataclasses.replace(m, value=row.model + 0.9 * m.tolerance)
     far = dataclasses.replace(m, value=row.model + 1.1 * m.tolerance)
