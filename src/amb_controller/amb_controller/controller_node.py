@@ -33,7 +33,7 @@ import time
 
 import numpy as np
 
-from amb_common import ros_common
+from amb_common import realtime as rt, ros_common
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS, message_values, set_message_values
 from amb_common.profiles import ProfileError
 from amb_common.node_parameters import CONTROLLER_PARAMETERS
@@ -73,6 +73,9 @@ class ControllerNode(Node):
             self._install_plugins(params)
             self.speed_hold = SpeedHold(self.profile)     # the profile's speed_estimator.* limits
             ControllerCore(self.profile).step(np.zeros(5))   # compile the kernels before timing matters
+            rt.check_scheduling(int(params['realtime.priority']), int(params['realtime.cpu']))
+            for done in rt.apply_scheduling(int(params['realtime.priority']), int(params['realtime.cpu'])):
+                self.get_logger().info(f'real-time: {done}')
         except (ProfileError, ValueError) as error:
             fail(self, str(error))
         self.params = params
@@ -106,6 +109,8 @@ class ControllerNode(Node):
         self.pending_plugin_params = None
         self.reported_fault = ''
         self._command_msg = CurrentCommand()    # refilled every step
+        # realtime.trace_file: per-step stamps, indexed by step (grown by doubling, off the common path)
+        self.step_times = rt.StepTimes(1 << 16, rt.CONTROLLER_FIELDS) if params['realtime.trace_file'] else None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         watchdog = max(0.01, float(params['stale_timeout_s']) / 5.0)
@@ -241,6 +246,8 @@ class ControllerNode(Node):
             self.core.setpoint_m = ramp.at(k - began)
             if k - began + 1 >= ramp.steps:
                 self.setpoint_ramp = None
+        if self.step_times is not None:
+            self._stamp('controller_take_ns', k)
         displacement = self.pending_displacement.pop(k)
         angle, speed, reading = self.pending_angle.pop(k)
         angle, speed = self.core.sense(angle, speed, reading)      # the angle sensor's reader
@@ -257,12 +264,24 @@ class ControllerNode(Node):
             set_message_values(msg, CURRENT_FIELDS, command.tolist())
             msg.fault = self.core.faulted
             self.pub_cmd.publish(msg)
+        if self.step_times is not None:
+            self._stamp('command_publish_ns', k)
         if self.last_step < 0:
             self.first_step_cpu_s = time.process_time()
         self.last_step = k
         self.last_step_cpu_s = time.process_time()
         if self.core.fault_reason != self.reported_fault or k % int(self.params['status_period_steps']) == 0:
             self._publish_status()
+
+    def _stamp(self, field: str, k: int) -> None:
+        now = time.monotonic_ns()
+        times = self.step_times
+        if k >= times.n_steps:          # a longer run than the arrays: twice the size (rare, and not per step)
+            grown = rt.StepTimes(max(2 * times.n_steps, k + 1), times.fields)
+            for name in times.fields:
+                grown.times[name][:times.n_steps] = times.times[name]
+            self.step_times = times = grown
+        times.stamp(field, k, now)
 
     def _watchdog(self) -> None:
         if self.last_sample_wall is None or self.core.faulted:
@@ -296,13 +315,16 @@ class ControllerNode(Node):
         wake_once = 'wake' in GRAPH_VARIANT
         gone = ''
         try:
-            while not self.stop and not gone:
-                spinner.spin_once(0.05, self._awaited() if wake_once else None)
-                gone = master.poll()
+            with rt.GcPause(bool(self.params['realtime.no_gc'])):     # real-time mode: no GC while stepping
+                while not self.stop and not gone:
+                    spinner.spin_once(0.05, self._awaited() if wake_once else None)
+                    gone = master.poll()
         except ProfileError as clash:
             fail(self, str(clash), code=4)
         finally:
             spinner.shutdown()
+            if self.step_times is not None:
+                self.step_times.save(str(self.params['realtime.trace_file']))
         cpu = (f', {1e6 * (self.last_step_cpu_s - self.first_step_cpu_s) / self.last_step:.1f} us of CPU per step'
                if self.last_step > 0 else '')
         self.get_logger().info(f'stopping on {gone or self.stop.signal_name} after step {self.last_step}{cpu}')

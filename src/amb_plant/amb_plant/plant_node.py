@@ -41,7 +41,7 @@ import time
 
 import numpy as np
 
-from amb_common import ros_common
+from amb_common import realtime as rt, ros_common
 from amb_common.reporting import write_json
 from amb_common.run_claim import ClaimTaken, DomainClaim
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS, message_values, set_message_values
@@ -129,8 +129,15 @@ class PlantNode(Node):
         self.commands_received = 0      # command messages without a fault (the real-time watchdog's "arrived")
         try:
             self.watchdog = CommandWatchdog(params['trip_after_periods'])
+            self.rt_priority, self.rt_cpu = int(params['realtime.priority']), int(params['realtime.cpu'])
+            rt.check_scheduling(self.rt_priority, self.rt_cpu)
+            if params['realtime']:          # at start-up: the whole process, before any thread of the loop
+                for done in rt.apply_scheduling(self.rt_priority, self.rt_cpu):
+                    self.get_logger().info(f'real-time: {done}')
         except ProfileError as error:
             fail(self, str(error))
+        self.step_times = (rt.StepTimes(self.n_steps, rt.PLANT_FIELDS)
+                           if params['realtime'] and params['realtime.trace_file'] else None)
         self.recorder_window = int(params['recorder_window_steps'])
         self.acks: dict[str, int | None] = {str(t): None for t in params['progress_topics']}   # None: not heard
         progress_subs = [self.create_subscription(UInt64, t, lambda msg, t=t: self._on_progress(t, msg), EVENT_QOS)
@@ -167,6 +174,8 @@ class PlantNode(Node):
         self._command(values[0], np.array(values[1:6]), bool(values[6]))
 
     def _command(self, step: int, currents: np.ndarray, fault: bool = False) -> None:
+        if self.step_times is not None and step >= 0:
+            self.step_times.stamp('plant_take_ns', step)
         if not fault:
             self.commands_received += 1     # a faulted controller's (zero) command does not re-arm the watchdog
         if self.watchdog.tripped:
@@ -451,12 +460,24 @@ class PlantNode(Node):
         """Steps paced by the wall clock; the latest command is held, for at most ``trip_after_periods``
         periods without a new one, then the plant trips (module docstring).  Counted until the trip: deadline
         misses (no command for step k by the end of its period: the plant applies an older one), late commands
-        (arrived after their step's deadline); over the run: overruns (the loop itself a whole period behind)."""
+        (arrived after their step's deadline); over the run: overruns (the loop itself a whole period behind).
+
+        Pacing (amb_common.realtime): the deadline of step k is absolute on CLOCK_MONOTONIC, t0 + (k + 1)·T;
+        the loop waits on the command subscription until the command of step k is in or the deadline has come,
+        then sleeps to the deadline with clock_nanosleep(TIMER_ABSTIME); no garbage collection while it runs;
+        SCHED_FIFO (``realtime.priority``) and affinity (``realtime.cpu``) when asked for."""
+        with rt.GcPause():
+            return self._realtime_loop()
+
+    def _realtime_loop(self) -> int:
         period = self.profile.control_period_s
+        rate_hz = self.profile.control_rate_hz
+        period_ns = self.period_ns or int(round(1e9 / rate_hz))
         overruns = misses = 0
-        start = None
+        start_ns = None
         received = 0
         zero = np.zeros(5)
+        times = self.step_times
         for k in range(self.n_steps):
             if k >= self.n_steps:             # end_at_step set while running
                 break
@@ -465,19 +486,27 @@ class PlantNode(Node):
                 return self._finish(interrupted=True)
             self.realtime_step = k
             meas = self.plant.measure()
+            if times is not None:
+                times.stamp('plant_publish_ns', k)
             self._publish(meas)
-            if start is None:
+            if start_ns is None:
                 # the clock starts once the loop is closed: step 0 waits for its command (the first
                 # message of a freshly matched pair is slow; that is start-up, not a missed deadline)
                 if not self._spin_until(lambda: self.command_step == 0, float(self.params['command_timeout_s']),
                                         'the current command of step 0'):
                     return self._finish(interrupted=True)
-                start = time.monotonic() - period
-            deadline = start + (k + 1) * period
-            while True:
-                self.spinner.spin_once(max(0.0, deadline - time.monotonic()))
-                if time.monotonic() >= deadline:
+                start_ns = time.monotonic_ns() - period_ns
+            # absolute: a late wake-up of one step does not move the next deadline
+            deadline_ns = start_ns + (k + 1) * period_ns if self.period_ns else \
+                start_ns + int(round((k + 1) * 1e9 / rate_hz))
+            if times is not None:
+                times.stamp('deadline_ns', k, deadline_ns)
+            while self.command_step != k:
+                remaining_ns = deadline_ns - time.monotonic_ns()
+                if remaining_ns <= 0:
                     break
+                self.spinner.spin_once(remaining_ns * 1e-9)
+            rt.sleep_until_ns(deadline_ns)
             if not self.watchdog.tripped:
                 if self.command_step != k:
                     misses += 1
@@ -486,14 +515,14 @@ class PlantNode(Node):
                     limit = self.watchdog.limit_periods
                     self.plant.trip(f'no new command in {limit + 1} periods (the last one held {limit}, '
                                     f'{limit * period * 1e3:.4g} ms: trip_after_periods)')
-            if time.monotonic() > deadline + period:
+            if time.monotonic_ns() > deadline_ns + period_ns:
                 overruns += 1
             command = zero if self.watchdog.tripped else self.command
             self._record(meas, command)
             if not self._advance(command):
                 self.overruns = overruns
                 return self._finish(interrupted=False)
-        self.wall_time_s = time.monotonic() - start
+        self.wall_time_s = (time.monotonic_ns() - start_ns) * 1e-9 if start_ns is not None else None
         self.overruns, self.deadline_misses = overruns, misses
         return self._finish(interrupted=False)
 
@@ -562,6 +591,8 @@ class PlantNode(Node):
             write_json(self.params['summary_file'], summary)
         if self.trace is not None:
             np.savez(self.params['trace_file'], **{k: np.asarray(v) for k, v in self.trace.items()})
+        if self.step_times is not None:
+            self.step_times.save(self.params['realtime.trace_file'])
         outcome = ('interrupted' if interrupted else 'diverged' if summary['diverged'] else
                    'tripped' if summary.get('tripped') else 'complete')
         self.get_logger().info(f'run {outcome}: ' + json.dumps(summary))
