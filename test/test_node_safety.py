@@ -295,3 +295,84 @@ def test_a_sigkilled_controller_trips_the_realtime_graph_with_a_complete_bag(tmp
     bag = read_bag(result.bag, ['amb/displacement', 'amb/current_command'], progress=False)
     assert np.array_equal(np.sort(bag['amb/displacement']['step']), np.arange(2000))     # every step recorded
     assert int(np.max(bag['amb/current_command']['step'])) <= arrived                    # none after the kill
+
+
+@pytest.mark.parametrize('executable, package, changes', [
+    ('plant_node', 'amb_plant', {'realtime': True, 'realtime_priority': 50}),
+    ('controller_node', 'amb_controller', {'realtime_priority': 50}),
+])
+def test_sched_fifo_without_permission_stops_the_node_with_one_line(tmp_path, ros_env, ros_exe, executable, package,
+                                                                    changes):
+    """Run without CAP_SYS_NICE (and RLIMIT_RTPRIO 0): the SCHED_FIFO request is refused, one line naming
+    realtime_priority, exit 2, no traceback."""
+    import os
+    import shutil
+    prefix = []
+    if os.geteuid() == 0:
+        if not shutil.which('setpriv'):
+            pytest.skip('root without setpriv: cannot drop CAP_SYS_NICE for the node')
+        prefix = ['setpriv', '--inh-caps=-sys_nice', '--bounding-set=-sys_nice', '--']
+    params = write_params(tmp_path / 'p.yaml', profile_params(**changes))
+    proc = subprocess.run(prefix + [ros_exe(package, executable), '--ros-args', '--params-file', str(params)],
+                          env=ros_env, capture_output=True, text=True, timeout=120)
+    assert proc.returncode == 2, proc.stdout + proc.stderr
+    errors = [line for line in proc.stderr.splitlines() if line.startswith('error: ')]
+    assert len(errors) == 1 and "'realtime_priority'" in errors[0] and 'SCHED_FIFO' in errors[0], proc.stderr
+    assert 'Traceback' not in proc.stderr
+
+
+@pytest.fixture
+def slow_stale_controller(tmp_path, ros_env, ros_proc, ros_exe):
+    params = write_params(tmp_path / 'c.yaml', profile_params(stale_timeout_s=1.5))
+    proc = ros_proc([ros_exe('amb_controller', 'controller_node'), '--ros-args', '--params-file', str(params)])
+    plant = FakePlant()
+    plant.wait_for_controller()
+    yield plant, proc
+    plant.close()
+
+
+def _set(plant, *parameters):
+    from rclpy.parameter_client import AsyncParameterClient
+    client = AsyncParameterClient(plant.node, 'controller_node')
+    assert plant.spin_until(client.services_are_ready)
+    future = client.set_parameters_atomically(list(parameters))
+    assert plant.spin_until(future.done)
+    return future.result().result
+
+
+def test_reset_fault_is_refused_while_the_displacement_is_still_stale(slow_stale_controller):
+    from rclpy.parameter import Parameter
+    plant, _ = slow_stale_controller
+    for k in range(3):
+        assert not plant.send(k, 5e-6).fault
+    assert plant.spin_until(lambda: any(s.fault and 'stale' in s.reason for s in plant.statuses), timeout_s=10.0)
+    refused = _set(plant, Parameter('reset_fault', value=True))
+    assert not refused.successful and 'still stale' in refused.reason and 'reset_fault' in refused.reason
+    assert plant.send(3, 5e-6).fault                    # still latched: the refused reset changed nothing
+    accepted = _set(plant, Parameter('reset_fault', value=True))    # a fresh sample is in (< 1.5 s ago)
+    assert accepted.successful, accepted.reason
+    assert not plant.send(4, 5e-6).fault
+
+
+def test_reset_fault_is_refused_while_the_last_sample_is_not_finite(slow_stale_controller):
+    from rclpy.parameter import Parameter
+    plant, _ = slow_stale_controller
+    plant.send(0, 1e-5)
+    assert plant.send(1, math.nan).fault
+    refused = _set(plant, Parameter('reset_fault', value=True))
+    assert not refused.successful and 'not finite' in refused.reason
+
+
+def test_a_method_switch_outside_the_gain_bound_is_refused_even_with_the_check_switched_off(controller):
+    """zorc at gain 2.0 is outside thesis_compressor's closed-loop bound (test_repetitive); while running the
+    bound is checked whatever the request says about suppression.check_stability."""
+    from rclpy.parameter import Parameter
+    plant, _ = controller
+    plant.send(0, 1e-6)
+    for check in (True, False):
+        refused = _set(plant, Parameter('suppression.method', value='zorc'),
+                       Parameter('suppression.zorc.gain', value=2.0),
+                       Parameter('suppression.check_stability', value=check))
+        assert not refused.successful and 'suppression.zorc.gain' in refused.reason, refused.reason
+    accepted = _set(plant, Parameter('suppression.method', value='zorc'), Parameter('suppression.zorc.gain', value=0.3))
+    assert accepted.successful, accepted.reason

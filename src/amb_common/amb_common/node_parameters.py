@@ -68,12 +68,12 @@ PLANT_PARAMETERS: dict[str, ParameterSpec] = {
                                               'periods without a new one, then trip (coil currents to zero, the '
                                               'rotor lands on the backup bearings; >= 1)', (1, INT64_MAX),
                                         read_only=True),
-    'realtime.priority': ParameterSpec(0, 'real-time mode: run the loop under SCHED_FIFO at this priority (1..99; '
+    'realtime_priority': ParameterSpec(0, 'real-time mode: run the loop under SCHED_FIFO at this priority (1..99; '
                                           'needs CAP_SYS_NICE or RLIMIT_RTPRIO, refused otherwise); 0: the default '
                                           'scheduler', (0, 99), read_only=True),
-    'realtime.cpu': ParameterSpec(-1, 'real-time mode: pin the process to this CPU (os.sched_setaffinity); -1: any',
+    'realtime_cpu': ParameterSpec(-1, 'real-time mode: pin the process to this CPU (os.sched_setaffinity); -1: any',
                                   (-1, 4095), read_only=True),
-    'realtime.trace_file': ParameterSpec('', 'real-time mode: .npz of per-step CLOCK_MONOTONIC stamps [ns] '
+    'realtime_trace_file': ParameterSpec('', 'real-time mode: .npz of per-step CLOCK_MONOTONIC stamps [ns] '
                                              '(plant publish, plant take of the command, deadline; '
                                              'amb_common.realtime)', read_only=True),
     'startup_timeout_s': ParameterSpec(30.0, 'wait this long (wall) for the controller to appear [s]', (1e-3, 1e6),
@@ -122,13 +122,13 @@ CONTROLLER_PARAMETERS: dict[str, ParameterSpec] = {
     'reset_fault': ParameterSpec(False, 'set true to clear a latched fault (zero current) and reset the core'),
     'switch_at_step': ParameterSpec(-1, '>= 0: a plug-in change set while running takes effect at this step '
                                         '(-1: at the next step)', (-1, INT64_MAX)),
-    'realtime.no_gc': ParameterSpec(False, 'real-time mode: no garbage collection while running (gc.freeze after '
+    'realtime_no_gc': ParameterSpec(False, 'real-time mode: no garbage collection while running (gc.freeze after '
                                            'start-up, gc.disable; amb_common.realtime.GcPause)', read_only=True),
-    'realtime.priority': ParameterSpec(0, 'run under SCHED_FIFO at this priority (1..99; refused where not '
+    'realtime_priority': ParameterSpec(0, 'run under SCHED_FIFO at this priority (1..99; refused where not '
                                           'permitted); 0: the default scheduler', (0, 99), read_only=True),
-    'realtime.cpu': ParameterSpec(-1, 'pin the process to this CPU (os.sched_setaffinity); -1: any', (-1, 4095),
+    'realtime_cpu': ParameterSpec(-1, 'pin the process to this CPU (os.sched_setaffinity); -1: any', (-1, 4095),
                                   read_only=True),
-    'realtime.trace_file': ParameterSpec('', '.npz of per-step CLOCK_MONOTONIC stamps [ns]: the displacement taken, '
+    'realtime_trace_file': ParameterSpec('', '.npz of per-step CLOCK_MONOTONIC stamps [ns]: the displacement taken, '
                                              'the command published (amb_common.realtime)', read_only=True),
     'master_timeout_s': MASTER_TIMEOUT_PARAMETER,
     'run_id': RUN_ID_PARAMETER,

@@ -97,7 +97,7 @@ class GcPause:
             gc.collect()
 
 
-def check_scheduling(priority: int, cpu: int, prefix: str = 'realtime.') -> None:
+def check_scheduling(priority: int, cpu: int, prefix: str = 'realtime_') -> None:
     """What the descriptors' ranges cannot say: the priority within SCHED_FIFO's, the CPU one of this machine."""
     if priority:
         low, high = os.sched_get_priority_min(os.SCHED_FIFO), os.sched_get_priority_max(os.SCHED_FIFO)
@@ -109,7 +109,7 @@ def check_scheduling(priority: int, cpu: int, prefix: str = 'realtime.') -> None
                                            f'({sorted(os.sched_getaffinity(0))}); -1: any')
 
 
-def apply_scheduling(priority: int, cpu: int, prefix: str = 'realtime.', sched=os) -> list[str]:
+def apply_scheduling(priority: int, cpu: int, prefix: str = 'realtime_', sched=os) -> list[str]:
     """SCHED_FIFO at ``priority`` (0: leave the scheduler) and affinity to ``cpu`` (-1: leave it); what was done.
 
     ``sched`` is the seam for the os calls (``sched_setscheduler``, ``sched_param``, ``sched_setaffinity``)."""

@@ -43,7 +43,7 @@ def test_no_collection_inside_a_gc_pause_and_one_after():
         assert not gc.isenabled() and gc.get_freeze_count() > 0
         ref = weakref.ref(_Cycle())                       # garbage only a collection can free
         for _ in range(50_000):                           # far past generation 0's threshold
-            [{}]
+            _Cycle()
         assert ref() is not None                          # no collection ran in the block
     assert gc.isenabled() and gc.get_freeze_count() == 0
     assert ref() is None                                  # collected on exit, off the loop
@@ -70,7 +70,7 @@ def test_sched_fifo_refused_with_one_line_naming_the_parameter():
     with pytest.raises(ProfileError) as refused:
         rt.apply_scheduling(50, -1, sched=fake)
     assert len(calls) == 1 and calls[0][1] == os.SCHED_FIFO
-    assert refused.value.parameter == 'realtime.priority' and '\n' not in str(refused.value)
+    assert refused.value.parameter == 'realtime_priority' and '\n' not in str(refused.value)
 
 
 def test_priority_zero_leaves_the_scheduler_alone():
@@ -78,17 +78,23 @@ def test_priority_zero_leaves_the_scheduler_alone():
     assert rt.apply_scheduling(0, -1, sched=fake) == [] and calls == []
 
 
-@pytest.mark.skipif(not shutil.which('setpriv'), reason='needs setpriv to run as an unprivileged user')
-def test_sched_fifo_refused_for_a_user_without_the_capability():
+def without_cap_sys_nice() -> list[str]:
+    """A command prefix that runs a child without CAP_SYS_NICE (as root: dropped from its bounding set), so
+    SCHED_FIFO is not permitted to it (RLIMIT_RTPRIO is 0 here); [] for a user that has not got it anyway."""
+    if os.geteuid() != 0:
+        return []
+    if not shutil.which('setpriv'):
+        pytest.skip('root without setpriv: cannot drop CAP_SYS_NICE for the child')
+    return ['setpriv', '--inh-caps=-sys_nice', '--bounding-set=-sys_nice', '--']
+
+
+def test_sched_fifo_refused_for_a_process_without_the_capability():
     code = ('from amb_common import realtime as rt\n'
             'from amb_common.profiles import ProfileError\n'
             'try:\n    rt.apply_scheduling(10, -1)\nexcept ProfileError as e:\n    print("refused", e.parameter)\n')
-    proc = subprocess.run(['setpriv', '--reuid=65534', '--regid=65534', '--clear-groups', '--inh-caps=-all',
-                           sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
-                          env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)))
-    if 'Permission denied' in proc.stderr and 'refused' not in proc.stdout:
-        pytest.skip('the unprivileged user cannot read the environment: ' + proc.stderr.splitlines()[-1])
-    assert proc.stdout.strip() == 'refused realtime.priority', proc.stdout + proc.stderr
+    proc = subprocess.run(without_cap_sys_nice() + [sys.executable, '-c', code], capture_output=True, text=True,
+                          timeout=60, env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)))
+    assert proc.stdout.strip() == 'refused realtime_priority', proc.stdout + proc.stderr
 
 
 def test_affinity_is_applied():
@@ -101,9 +107,9 @@ def test_affinity_is_applied():
 
 
 def test_bad_priority_and_cpu_are_named():
-    with pytest.raises(ProfileError, match="'realtime.priority'"):
+    with pytest.raises(ProfileError, match="'realtime_priority'"):
         rt.check_scheduling(1000, -1)
-    with pytest.raises(ProfileError, match="'realtime.cpu'"):
+    with pytest.raises(ProfileError, match="'realtime_cpu'"):
         rt.check_scheduling(0, 10 ** 6)
 
 

@@ -73,8 +73,8 @@ class ControllerNode(Node):
             self._install_plugins(params)
             self.speed_hold = SpeedHold(self.profile)     # the profile's speed_estimator.* limits
             ControllerCore(self.profile).step(np.zeros(5))   # compile the kernels before timing matters
-            rt.check_scheduling(int(params['realtime.priority']), int(params['realtime.cpu']))
-            for done in rt.apply_scheduling(int(params['realtime.priority']), int(params['realtime.cpu'])):
+            rt.check_scheduling(int(params['realtime_priority']), int(params['realtime_cpu']))
+            for done in rt.apply_scheduling(int(params['realtime_priority']), int(params['realtime_cpu'])):
                 self.get_logger().info(f'real-time: {done}')
         except (ProfileError, ValueError) as error:
             fail(self, str(error))
@@ -106,11 +106,12 @@ class ControllerNode(Node):
         self.estimates: dict[int, tuple[float, float, bool]] = {}
         self.last_step = -1
         self.last_sample_wall = None
+        self.last_displacement_finite = True    # of the last displacement sample taken
         self.pending_plugin_params = None
         self.reported_fault = ''
         self._command_msg = CurrentCommand()    # refilled every step
-        # realtime.trace_file: per-step stamps, indexed by step (grown by doubling, off the common path)
-        self.step_times = rt.StepTimes(1 << 16, rt.CONTROLLER_FIELDS) if params['realtime.trace_file'] else None
+        # realtime_trace_file: per-step stamps, indexed by step (grown by doubling, off the common path)
+        self.step_times = rt.StepTimes(1 << 16, rt.CONTROLLER_FIELDS) if params['realtime_trace_file'] else None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         watchdog = max(0.01, float(params['stale_timeout_s']) / 5.0)
@@ -145,16 +146,41 @@ class ControllerNode(Node):
         self.core.command_plugins = command_plugins
 
     def _on_set_parameters(self, changes) -> SetParametersResult:
-        """Validate a request as a whole, with no side effect: a refused one leaves the core as it was."""
+        """Validate a request as a whole, with no side effect: a refused one leaves the core as it was.
+
+        Refused while unsafe, with the reason: ``reset_fault`` while the displacement is still stale or its
+        last sample not finite (the reset would re-arm a controller that has nothing valid to act on); a
+        plug-in change whose gain is outside the closed-loop bound, checked while running even when the request
+        sets ``suppression.check_stability`` false (that switch is for a start-up design study only)."""
         params = ros_common.with_changes(self.params, changes)
+        names = {p.name for p in changes}
         try:
+            if params.get('reset_fault') and 'reset_fault' in names:
+                unsafe = self._unsafe_to_reset()
+                if unsafe:
+                    raise ProfileError('reset_fault', f'refused: {unsafe}; the fault stays latched (zero current)')
             self._validate(params)
+            running_check = any(n.startswith('suppression.') for n in names)
             for defaults, build, enabled in self.registries:
                 if enabled(params):    # built here only to be checked; installed at a step boundary
-                    build(self.profile, _own_parameters(defaults, params))
+                    own = _own_parameters(defaults, params)
+                    if running_check and 'suppression.check_stability' in own:
+                        own['suppression.check_stability'] = True
+                    build(self.profile, own)
         except (ProfileError, ValueError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
+
+    def _unsafe_to_reset(self) -> str:
+        """Why a fault reset would be unsafe now ('' if it is not)."""
+        if self.last_sample_wall is not None:
+            silent = time.monotonic() - self.last_sample_wall
+            if silent > float(self.params['stale_timeout_s']):
+                return (f'the displacement is still stale (no sample for {silent:.3f} s > stale_timeout_s '
+                        f'{self.params["stale_timeout_s"]} s)')
+        if not self.last_displacement_finite:
+            return 'the last displacement sample is not finite'
+        return ''
 
     def _after_set_parameters(self, changes) -> None:
         """Act on an accepted request: clear a latched fault now, change the plug-ins at a step boundary."""
@@ -180,6 +206,7 @@ class ControllerNode(Node):
     def _on_displacement(self, msg: Displacement) -> None:
         self.last_sample_wall = time.monotonic()
         self.pending_displacement[msg.step] = message_values(msg, DISPLACEMENT_FIELDS)
+        self.last_displacement_finite = bool(np.all(np.isfinite(self.pending_displacement[msg.step])))
         self._try_steps()
 
     def _on_angle(self, msg: RotorAngle) -> None:
@@ -199,6 +226,7 @@ class ControllerNode(Node):
         if values is not None:
             self.last_sample_wall = time.monotonic()
             self.pending_displacement[values[0]] = np.array(values[1:])
+            self.last_displacement_finite = math.isfinite(sum(values[1:]))
             self._try_steps()
 
     def _on_angle_cdr(self, raw: bytes) -> None:
@@ -315,7 +343,7 @@ class ControllerNode(Node):
         wake_once = 'wake' in GRAPH_VARIANT
         gone = ''
         try:
-            with rt.GcPause(bool(self.params['realtime.no_gc'])):     # real-time mode: no GC while stepping
+            with rt.GcPause(bool(self.params['realtime_no_gc'])):     # real-time mode: no GC while stepping
                 while not self.stop and not gone:
                     spinner.spin_once(0.05, self._awaited() if wake_once else None)
                     gone = master.poll()
@@ -324,7 +352,7 @@ class ControllerNode(Node):
         finally:
             spinner.shutdown()
             if self.step_times is not None:
-                self.step_times.save(str(self.params['realtime.trace_file']))
+                self.step_times.save(str(self.params['realtime_trace_file']))
         cpu = (f', {1e6 * (self.last_step_cpu_s - self.first_step_cpu_s) / self.last_step:.1f} us of CPU per step'
                if self.last_step > 0 else '')
         self.get_logger().info(f'stopping on {gone or self.stop.signal_name} after step {self.last_step}{cpu}')

@@ -129,7 +129,7 @@ class PlantNode(Node):
         self.commands_received = 0      # command messages without a fault (the real-time watchdog's "arrived")
         try:
             self.watchdog = CommandWatchdog(params['trip_after_periods'])
-            self.rt_priority, self.rt_cpu = int(params['realtime.priority']), int(params['realtime.cpu'])
+            self.rt_priority, self.rt_cpu = int(params['realtime_priority']), int(params['realtime_cpu'])
             rt.check_scheduling(self.rt_priority, self.rt_cpu)
             if params['realtime']:          # at start-up: the whole process, before any thread of the loop
                 for done in rt.apply_scheduling(self.rt_priority, self.rt_cpu):
@@ -137,7 +137,7 @@ class PlantNode(Node):
         except ProfileError as error:
             fail(self, str(error))
         self.step_times = (rt.StepTimes(self.n_steps, rt.PLANT_FIELDS)
-                           if params['realtime'] and params['realtime.trace_file'] else None)
+                           if params['realtime'] and params['realtime_trace_file'] else None)
         self.recorder_window = int(params['recorder_window_steps'])
         self.acks: dict[str, int | None] = {str(t): None for t in params['progress_topics']}   # None: not heard
         progress_subs = [self.create_subscription(UInt64, t, lambda msg, t=t: self._on_progress(t, msg), EVENT_QOS)
@@ -465,7 +465,7 @@ class PlantNode(Node):
         Pacing (amb_common.realtime): the deadline of step k is absolute on CLOCK_MONOTONIC, t0 + (k + 1)·T;
         the loop waits on the command subscription until the command of step k is in or the deadline has come,
         then sleeps to the deadline with clock_nanosleep(TIMER_ABSTIME); no garbage collection while it runs;
-        SCHED_FIFO (``realtime.priority``) and affinity (``realtime.cpu``) when asked for."""
+        SCHED_FIFO (``realtime_priority``) and affinity (``realtime_cpu``) when asked for."""
         with rt.GcPause():
             return self._realtime_loop()
 
@@ -503,9 +503,10 @@ class PlantNode(Node):
                 times.stamp('deadline_ns', k, deadline_ns)
             while self.command_step != k:
                 remaining_ns = deadline_ns - time.monotonic_ns()
+                # at least once, even past the deadline: a loop that is behind still takes what has come
+                self.spinner.spin_once(max(0, remaining_ns) * 1e-9)
                 if remaining_ns <= 0:
                     break
-                self.spinner.spin_once(remaining_ns * 1e-9)
             rt.sleep_until_ns(deadline_ns)
             if not self.watchdog.tripped:
                 if self.command_step != k:
@@ -592,7 +593,7 @@ class PlantNode(Node):
         if self.trace is not None:
             np.savez(self.params['trace_file'], **{k: np.asarray(v) for k, v in self.trace.items()})
         if self.step_times is not None:
-            self.step_times.save(self.params['realtime.trace_file'])
+            self.step_times.save(self.params['realtime_trace_file'])
         outcome = ('interrupted' if interrupted else 'diverged' if summary['diverged'] else
                    'tripped' if summary.get('tripped') else 'complete')
         self.get_logger().info(f'run {outcome}: ' + json.dumps(summary))
