@@ -31,18 +31,19 @@ import yaml
 from amb_common import cli, realtime
 from amb_common.reporting import write_json
 
-PERCENTILES = (50.0, 99.0, 99.9)
+PERCENTILES = (0.1, 1.0, 50.0, 99.0, 99.9)     # the low ones for the slack (its bad tail is the low end)
 
 
 def _quantiles(values: np.ndarray) -> dict:
     values = values[np.isfinite(values)]
     if not len(values):
-        return {'p50': None, 'p99': None, 'p99.9': None, 'max': None, 'n': 0}
-    p50, p99, p999 = np.percentile(values, PERCENTILES)
-    return {'p50': float(p50), 'p99': float(p99), 'p99.9': float(p999), 'max': float(values.max()), 'n': len(values)}
+        return {'n': 0}
+    p01, p1, p50, p99, p999 = np.percentile(values, PERCENTILES)
+    return {'min': float(values.min()), 'p0.1': float(p01), 'p1': float(p1), 'p50': float(p50), 'p99': float(p99),
+            'p99.9': float(p999), 'max': float(values.max()), 'n': len(values)}
 
 
-def realtime_run(rate_hz: float, steps: int, env: dict, cpu: int = -1, priority: int = 0) -> dict:
+def realtime_run(rate_hz: float, steps: int, env: dict, priority: int = 0, gc_off: bool = True) -> dict:
     """One traced run at ``rate_hz``: the plant's counters, the latency figures, the load, the round trips."""
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
@@ -52,7 +53,7 @@ def realtime_run(rate_hz: float, steps: int, env: dict, cpu: int = -1, priority:
                             'duration_s': steps / rate_hz, 'seed': 0, 'initial_state': 'centred',
                             'plant': {'realtime': True, 'gravity_m_s2': 0.0, 'realtime_trace_file': str(plant_trace),
                                       'realtime_priority': priority, **rig},
-                            'controller': {'realtime_no_gc': True, 'realtime_trace_file': str(controller_trace),
+                            'controller': {'realtime_no_gc': gc_off, 'realtime_trace_file': str(controller_trace),
                                            'realtime_priority': priority, **rig}}}
         path = tmp / 'rt.yaml'
         path.write_text(yaml.safe_dump(doc))
@@ -122,6 +123,9 @@ def main(argv=None) -> int:
     parser.add_argument('--max-miss', type=float, default=0.01, help='a rate holds when every repeat misses <= this')
     parser.add_argument('--bisect', type=int, default=3, help='bisection probes between the grid rates (1 run each)')
     parser.add_argument('--priority', type=int, default=0, help='realtime_priority of both nodes (SCHED_FIFO; 0 off)')
+    parser.add_argument('--controller-gc', action='store_true', help='leave the controller its GC (a comparison)')
+    parser.add_argument('--min-rate', type=float, default=100.0,
+                        help='the bisection\'s lower end when no grid rate holds [Hz]')
     parser.add_argument('--json', help='write the figures here')
     parser.add_argument('--plot', help='write the round-trip histogram here (.png)')
     args = parser.parse_args(argv)
@@ -133,16 +137,19 @@ def main(argv=None) -> int:
     print(f'real-time mode, {args.steps} steps per run, {args.repeats} repeats (load average {load_before[0]:.1f} '
           f'on {os.cpu_count()} cores before)')
     print('| rate [Hz] | run | misses | miss rate | late | overruns | round trip p50/p99/p99.9/max [us] | '
-          'slack p50/p0.1-ish min [us] | wake p99 [us] | load |')
-    print('| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |')
+          'slack p50/p1/p0.1/min [us] | controller wake p50/p99 [us] | compute p99 | return p99 | plant lateness '
+          'p50/p99 [us] | load |')
+    print('| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |')
     by_rate: dict[float, list[dict]] = {}
 
     def measure(rate: float, label: str) -> dict:
-        r = realtime_run(rate, args.steps, env, priority=args.priority)
-        rt, sl = r['round_trip_s'], r['slack_s']
+        r = realtime_run(rate, args.steps, env, priority=args.priority, gc_off=not args.controller_gc)
+        rt, sl, wake, late = r['round_trip_s'], r['slack_s'], r['controller_wake_s'], r['plant_lateness_s']
         print(f"| {rate:g} | {label} | {r['deadline_misses']} | {100 * (r['miss_rate'] or 0):.2f} % | "
               f"{r['late_commands']} | {r['overruns']} | {_us(rt, 'p50')}/{_us(rt, 'p99')}/{_us(rt, 'p99.9')}/"
-              f"{_us(rt, 'max')} | {_us(sl, 'p50')} | {_us(r['controller_wake_s'], 'p99')} | "
+              f"{_us(rt, 'max')} | {_us(sl, 'p50')}/{_us(sl, 'p1')}/{_us(sl, 'p0.1')}/{_us(sl, 'min')} | "
+              f"{_us(wake, 'p50')}/{_us(wake, 'p99')} | {_us(r['controller_compute_s'], 'p99')} | "
+              f"{_us(r['command_return_s'], 'p99')} | {_us(late, 'p50')}/{_us(late, 'p99')} | "
               f"{r['load_1min']:.1f} |", flush=True)
         by_rate.setdefault(rate, []).append(r)
         return r
@@ -155,6 +162,10 @@ def main(argv=None) -> int:
     low = max(held) if held else None
     high = min((rate for rate in failed if low is None or rate > low), default=None)
     probes = []
+    if low is None and args.bisect > 0 and args.min_rate < rates[0]:     # nothing held: does the bottom?
+        ok = holds([measure(args.min_rate, 'bisect')], args.max_miss)
+        probes.append({'rate_hz': args.min_rate, 'holds': ok})
+        low = args.min_rate if ok else None
     if low is not None and high is not None:
         for _ in range(args.bisect):
             mid = float(round(0.5 * (low + high)))
@@ -166,7 +177,7 @@ def main(argv=None) -> int:
     summary = {
         'load_average_before': list(load_before), 'load_average_after': list(os.getloadavg()),
         'cpu_count': os.cpu_count(), 'steps': args.steps, 'repeats': args.repeats, 'max_miss_rate': args.max_miss,
-        'absolute_sleep': realtime.ABSOLUTE_SLEEP,
+        'absolute_sleep': realtime.ABSOLUTE_SLEEP, 'priority': args.priority, 'controller_gc': args.controller_gc,
         'highest_rate_holding_hz': low, 'lowest_rate_failing_hz': high, 'bisection': probes,
         'rates': [{'rate_hz': rate, 'holds': holds(runs, args.max_miss),
                    'miss_rate': spread(runs, 'miss_rate'), 'late_commands': spread(runs, 'late_commands'),

@@ -168,13 +168,20 @@ def join_traces(plant: dict, controller: dict | None) -> dict[str, np.ndarray]:
 def latency_figures(joined: dict[str, np.ndarray]) -> dict[str, np.ndarray]:
     """Per step [s] (NaN where a stamp is missing): round trip (plant publish to plant take), the wake-up of
     the controller (plant publish to its take), its compute (take to command publish), the return (command
-    publish to plant take) and the deadline slack (deadline minus plant take; < 0: the command came late)."""
+    publish to plant take), the deadline slack (deadline minus plant take; < 0: the command came late) and the
+    plant's own lateness (step k's publish minus step k−1's deadline: its wake-up from the sleep plus its step
+    work; NaN at step 0)."""
     def span(a, b):
         x, y = joined[a].astype(float), joined[b].astype(float)
         out = (y - x) * 1e-9
         out[(joined[a] < 0) | (joined[b] < 0)] = np.nan
         return out
+    lateness = np.full(len(joined['step']), np.nan)
+    publish, deadline = joined['plant_publish_ns'], joined['deadline_ns']
+    ok = (publish[1:] >= 0) & (deadline[:-1] >= 0)
+    lateness[1:][ok] = (publish[1:][ok] - deadline[:-1][ok]) * 1e-9
     return {'round_trip_s': span('plant_publish_ns', 'plant_take_ns'),
+            'plant_lateness_s': lateness,
             'controller_wake_s': span('plant_publish_ns', 'controller_take_ns'),
             'controller_compute_s': span('controller_take_ns', 'command_publish_ns'),
             'command_return_s': span('command_publish_ns', 'plant_take_ns'),

@@ -130,6 +130,7 @@ def test_traces_join_by_step_and_give_the_spans():
     assert np.allclose(spans['round_trip_s'][[0, 2]], 700e-9) and np.isnan(spans['round_trip_s'][1])
     assert np.allclose(spans['controller_wake_s'], 100e-9) and np.allclose(spans['controller_compute_s'], 200e-9)
     assert np.allclose(spans['slack_s'][[0, 2]], 300e-9)
+    assert np.isnan(spans['plant_lateness_s'][0]) and np.allclose(spans['plant_lateness_s'][1:], 9_000e-9)
 
 
 def test_step_times_saved_as_npz(tmp_path):
