@@ -109,25 +109,43 @@ def check_scheduling(priority: int, cpu: int, prefix: str = 'realtime_') -> None
                                            f'({sorted(os.sched_getaffinity(0))}); -1: any')
 
 
+def process_threads() -> list[int]:
+    """The thread ids of this process (Linux /proc/self/task; [0], this thread, elsewhere)."""
+    try:
+        return sorted(int(t) for t in os.listdir('/proc/self/task'))
+    except OSError:
+        return [0]
+
+
 def apply_scheduling(priority: int, cpu: int, prefix: str = 'realtime_', sched=os) -> list[str]:
     """SCHED_FIFO at ``priority`` (0: leave the scheduler) and affinity to ``cpu`` (-1: leave it); what was done.
 
+    Applied to every thread the process has (the DDS middleware's receive and event threads exist once the node
+    does; a message is only as early as the thread that delivers it) and so inherited by every later one.
     ``sched`` is the seam for the os calls (``sched_setscheduler``, ``sched_param``, ``sched_setaffinity``)."""
     done = []
+    threads = process_threads()
     if cpu >= 0:
         try:
-            sched.sched_setaffinity(0, {int(cpu)})
+            for tid in threads:
+                sched.sched_setaffinity(tid, {int(cpu)})
+        except ProcessLookupError:
+            pass                        # a thread that has ended meanwhile
         except (PermissionError, OSError) as error:
             raise ProfileError(f'{prefix}cpu', f'cannot pin to CPU {cpu}: {error}') from None
-        done.append(f'pinned to CPU {cpu}')
+        done.append(f'pinned to CPU {cpu} ({len(threads)} threads)')
     if priority:
         try:
-            sched.sched_setscheduler(0, sched.SCHED_FIFO, sched.sched_param(int(priority)))
+            for tid in threads:
+                try:
+                    sched.sched_setscheduler(tid, sched.SCHED_FIFO, sched.sched_param(int(priority)))
+                except ProcessLookupError:
+                    pass                # a thread that has ended meanwhile
         except PermissionError:
             raise ProfileError(f'{prefix}priority', f'SCHED_FIFO priority {priority} is not permitted for this '
                                                     f'user (needs CAP_SYS_NICE or an RLIMIT_RTPRIO >= {priority}, '
                                                     f'e.g. limits.conf rtprio); 0 runs without it') from None
-        done.append(f'SCHED_FIFO priority {priority}')
+        done.append(f'SCHED_FIFO priority {priority} ({len(threads)} threads)')
     return done
 
 

@@ -69,7 +69,7 @@ def test_sched_fifo_refused_with_one_line_naming_the_parameter():
     fake, calls = _refusing_os()
     with pytest.raises(ProfileError) as refused:
         rt.apply_scheduling(50, -1, sched=fake)
-    assert len(calls) == 1 and calls[0][1] == os.SCHED_FIFO
+    assert len(calls) == 1 and calls[0][1] == os.SCHED_FIFO          # refused at the first thread
     assert refused.value.parameter == 'realtime_priority' and '\n' not in str(refused.value)
 
 
@@ -99,11 +99,15 @@ def test_sched_fifo_refused_for_a_process_without_the_capability():
 
 def test_affinity_is_applied():
     cpu = max(os.sched_getaffinity(0))
-    code = (f'import os\nfrom amb_common import realtime as rt\nprint(rt.apply_scheduling(0, {cpu}))\n'
-            'print(sorted(os.sched_getaffinity(0)))\n')
+    code = ('import os, threading\nfrom amb_common import realtime as rt\n'
+            'stop = threading.Event()\nworker = threading.Thread(target=stop.wait)\nworker.start()\n'
+            f'print(rt.apply_scheduling(0, {cpu}))\n'
+            'print(sorted(os.sched_getaffinity(0)), sorted(os.sched_getaffinity(worker.native_id)))\n'
+            'stop.set()\n')
     proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
                           env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)))
-    assert proc.stdout.splitlines() == [f"['pinned to CPU {cpu}']", f'[{cpu}]'], proc.stderr
+    # every thread of the process, the one started before the call too
+    assert proc.stdout.splitlines() == [f"['pinned to CPU {cpu} (2 threads)']", f'[{cpu}] [{cpu}]'], proc.stderr
 
 
 def test_bad_priority_and_cpu_are_named():
@@ -140,3 +144,16 @@ def test_step_times_saved_as_npz(tmp_path):
     times.save(tmp_path / 't.npz')
     with np.load(tmp_path / 't.npz') as data:
         assert list(data['deadline_ns']) == [-1, 42, -1] and list(data['step']) == [0, 1, 2]
+
+
+def test_sched_fifo_reaches_every_thread_where_permitted():
+    code = ('import os, threading\nfrom amb_common import realtime as rt\nfrom amb_common.profiles import ProfileError\n'
+            'stop = threading.Event()\nworker = threading.Thread(target=stop.wait)\nworker.start()\n'
+            'try:\n    rt.apply_scheduling(1, -1)\nexcept ProfileError:\n    print("refused")\nelse:\n'
+            '    print(os.sched_getscheduler(0) == os.SCHED_FIFO, os.sched_getscheduler(worker.native_id) == '
+            'os.SCHED_FIFO)\nstop.set()\n')
+    proc = subprocess.run([sys.executable, '-c', code], capture_output=True, text=True, timeout=60,
+                          env=dict(os.environ, PYTHONPATH=os.pathsep.join(sys.path)))
+    if proc.stdout.strip() == 'refused':
+        pytest.skip('SCHED_FIFO is not permitted to this user (the refusal is tested above)')
+    assert proc.stdout.strip() == 'True True', proc.stdout + proc.stderr
