@@ -147,7 +147,8 @@ def test_step_times_saved_as_npz(tmp_path):
 
 
 def test_sched_fifo_reaches_every_thread_where_permitted():
-    code = ('import os, threading\nfrom amb_common import realtime as rt\nfrom amb_common.profiles import ProfileError\n'
+    code = ('import os, threading\nfrom amb_common import realtime as rt\n'
+            'from amb_common.profiles import ProfileError\n'
             'stop = threading.Event()\nworker = threading.Thread(target=stop.wait)\nworker.start()\n'
             'try:\n    rt.apply_scheduling(1, -1)\nexcept ProfileError:\n    print("refused")\nelse:\n'
             '    print(os.sched_getscheduler(0) == os.SCHED_FIFO, os.sched_getscheduler(worker.native_id) == '
