@@ -376,3 +376,39 @@ def test_a_method_switch_outside_the_gain_bound_is_refused_even_with_the_check_s
         assert not refused.successful and 'suppression.zorc.gain' in refused.reason, refused.reason
     accepted = _set(plant, Parameter('suppression.method', value='zorc'), Parameter('suppression.zorc.gain', value=0.3))
     assert accepted.successful, accepted.reason
+
+
+def test_a_speed_command_is_refused_after_a_realtime_trip(tmp_path, ros_env, ros_proc, ros_exe):
+    """The controller answers steps 0 … 10 and stops: the real-time plant trips at step p + 3 (limit 2) and
+    runs on; a speed command set after the trip event is refused, naming the trip."""
+    import rclpy
+    from rclpy.parameter import Parameter
+    from rclpy.parameter_client import AsyncParameterClient
+    from amb_interfaces.msg import PlantEvent
+    from amb_common.ros_common import EVENT_QOS
+    params = write_params(tmp_path / 'p.yaml', profile_params(
+        realtime=True, control_rate_hz=250.0, rated_speed_hz=100.0, duration_s=8.0, initial_state='centred',
+        gravity_m_s2=0.0, trip_after_periods=2))
+    controller = StoppingController(10)
+    try:
+        proc = ros_proc([ros_exe('amb_plant', 'plant_node'), '--ros-args', '--params-file', str(params)])
+        node = rclpy.create_node('operator')
+        trips = []
+        node.create_subscription(PlantEvent, 'amb/plant_events',
+                                 lambda m: trips.append(m) if m.kind == PlantEvent.TRIP else None, EVENT_QOS)
+        deadline = time.monotonic() + 60.0
+        while not trips and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        assert trips, 'no trip event'
+        client = AsyncParameterClient(node, 'plant_node')
+        while not client.services_are_ready() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        future = client.set_parameters([Parameter('speed.command_hz', value=50.0)])
+        while not future.done() and time.monotonic() < deadline:
+            rclpy.spin_once(node, timeout_sec=0.05)
+        result = future.result().results[0]
+        assert not result.successful and f'tripped at step {trips[0].step}' in result.reason, result.reason
+        node.destroy_node()
+        proc.terminate()
+    finally:
+        controller.close()

@@ -226,10 +226,14 @@ class PlantNode(Node):
                 values.get('speed.command_rate_hz_s', self.params['speed.command_rate_hz_s']))
 
     def _on_set_parameters(self, changes) -> SetParametersResult:
-        """Validate a speed command (``speed.command_hz``) with no side effect."""
+        """Validate a speed command (``speed.command_hz``) with no side effect; refused after a real-time trip."""
         command = self._speed_command(changes)
         if command is None or command[0] < 0.0:
             return SetParametersResult(successful=True)
+        if self.watchdog.tripped:       # real-time mode: the drive is off; motion is not commanded into a trip
+            return SetParametersResult(successful=False, reason=(
+                f"parameter 'speed.command_hz': refused: the plant tripped at step {self.watchdog.trip_step} "
+                f"(no command for {self.watchdog.limit_periods + 1} periods); the trip is latched for this run"))
         target, rate = command
         try:
             self.plant.disturbances.speed.ramp_from(self.plant.time_s, float(target), float(rate))  # validate
