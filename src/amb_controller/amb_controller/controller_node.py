@@ -14,7 +14,14 @@ measured alternatives.
 
 Safety: a non-finite displacement, or no new displacement for ``stale_timeout_s`` of wall time once
 samples have been flowing, makes the controller command zero current, latch the fault, log why and
-publish it on ``amb/controller_status``.  ``reset_fault: true`` (a parameter set) clears the latch.
+publish it on ``amb/controller_status``.  ``reset_fault: true`` (a parameter set) clears the latch, and is
+refused while the displacement is still stale or not finite; a plug-in switch while running is always checked
+against the gain bound (docs/SECURITY.md).
+
+Real-time mode (amb_common.realtime): ``realtime_no_gc`` (the harness sets it in real-time runs) keeps GC out of
+the run, ``realtime_priority`` / ``realtime_cpu`` ask for SCHED_FIFO and affinity (every thread), and
+``realtime_trace_file`` stamps each step's displacement take and command publish (CLOCK_MONOTONIC) for
+bench/bench_realtime.py; none of them changes a result.
 Once its plant has gone (no publisher of ``amb/displacement`` for ``master_timeout_s``) the node stops
 (exit 0); a second plant in its namespace is a run clash (exit 4).
 

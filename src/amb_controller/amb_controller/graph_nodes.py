@@ -26,6 +26,7 @@ def controller_parameters(scenario: Scenario, run_dir: Path, bag: str | None) ->
     # suits the real-time mode. A plant that really dies is seen by the harness (its process exits).
     lock_step = not scenario.plant.get('realtime', False)
     params['stale_timeout_s'] = 60.0 if lock_step else 0.5
+    params['realtime_no_gc'] = not lock_step      # real-time mode: no GC while it runs (amb_common.realtime)
     params.update(scenario.controller)
     return params
 

@@ -10,7 +10,12 @@ command (hardware-like; Python cannot keep a 12.5 kHz deadline, overruns are cou
 ``trip_after_periods`` periods without a new command (a command with ``fault`` set, the controller's zero, is
 applied but does not count as one): then the plant trips like a commercial AMB drive (coil
 currents to zero, the rotor lands on the backup bearings, a ``trip`` event, exit code TRIPPED_EXIT_CODE, outcome
-``tripped``; amb_plant.command_watchdog) and runs on to its end, commands ignored.
+``tripped``; amb_plant.command_watchdog) and runs on to its end, commands ignored (a speed command is refused).
+Real-time pacing (amb_common.realtime): absolute deadlines on CLOCK_MONOTONIC (clock_nanosleep TIMER_ABSTIME),
+no GC in the loop, optional SCHED_FIFO (``realtime_priority``) and CPU affinity (``realtime_cpu``) for every thread
+of the process, refused with one line (exit 2) where not permitted; ``realtime_trace_file``: per-step stamps of the
+plant's publish, its take of the command and the deadline (joined with the controller's by amb_common.realtime
+.join_traces; bench/bench_realtime.py).
 
 Transport: the step topics go out as CDR bytes (amb_common.step_cdr; the same bytes rclpy would write, so
 every reader sees the same messages), ``amb/rotor_angle`` and ``amb/displacement`` first (what the controller
