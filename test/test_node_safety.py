@@ -24,6 +24,8 @@ pytestmark = pytest.mark.ros
     ('plant_node', 'amb_plant', {'seed': 'abc'}, 'seed'),
     ('plant_node', 'amb_plant', {'initial_state': 'floating'}, 'initial_state'),
     ('plant_node', 'amb_plant', {'trip_after_periods': 0}, 'trip_after_periods'),
+    ('plant_node', 'amb_plant', {'realtime': True, 'control_rate_hz': 2.0e6}, 'control_rate_hz'),
+    ('plant_node', 'amb_plant', {'realtime': True, 'realtime_cpu': 4000}, 'realtime_cpu'),
     ('controller_node', 'amb_controller', {'current_stiffness_n_per_a': float('nan')}, 'current_stiffness_n_per_a'),
     ('controller_node', 'amb_controller', {'pid.kp': None}, 'pid.kp'),
     ('controller_node', 'amb_controller', {'stale_timeout_s': -1.0}, 'stale_timeout_s'),

@@ -75,6 +75,19 @@ def sleep_until_ns(deadline_ns: int) -> None:
         time.sleep(remaining / 1e9)
 
 
+MAX_REALTIME_RATE_HZ = 1.0e6      # a period of 1 us: below it CLOCK_MONOTONIC's integer ns cannot pace the steps
+
+
+def check_realtime_rate(rate_hz: float) -> None:
+    """A rate real-time mode can pace: at most :data:`MAX_REALTIME_RATE_HZ` (a period that is not a whole number
+    of ns is paced by t0 + round((k + 1)·1e9 / rate), exact on average)."""
+    if not rate_hz <= MAX_REALTIME_RATE_HZ:
+        shortest_ns = 1e9 / MAX_REALTIME_RATE_HZ
+        raise ProfileError('control_rate_hz', f'real-time mode paces periods of at least {shortest_ns:g} ns on '
+                                              f'CLOCK_MONOTONIC; {rate_hz:g} Hz is a period of '
+                                              f'{1e9 / rate_hz:.3g} ns')
+
+
 class GcPause:
     """No garbage collection inside the ``with`` block (module docstring); ``enabled=False``: does nothing."""
 

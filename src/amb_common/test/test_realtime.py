@@ -158,3 +158,10 @@ def test_sched_fifo_reaches_every_thread_where_permitted():
     if proc.stdout.strip() == 'refused':
         pytest.skip('SCHED_FIFO is not permitted to this user (the refusal is tested above)')
     assert proc.stdout.strip() == 'True True', proc.stdout + proc.stderr
+
+
+def test_a_rate_real_time_mode_cannot_pace_is_named():
+    rt.check_realtime_rate(12_500.0)
+    rt.check_realtime_rate(3_000.0)                   # not a whole number of ns: paced by rounded deadlines
+    with pytest.raises(ProfileError, match="'control_rate_hz'"):
+        rt.check_realtime_rate(2.0e6)

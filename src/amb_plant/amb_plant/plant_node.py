@@ -95,6 +95,8 @@ class PlantNode(Node):
             self.claim = self._claim_namespace(str(self.get_parameter('run_id').value))
             self.profile = ros_common.profile_from_node(self)
             params = ros_common.all_parameters(self)
+            if params['realtime']:
+                rt.check_realtime_rate(self.profile.control_rate_hz)
             disturbances = disturbances_from_parameters(params, self.profile)
             self.duration_s = float(params['duration_s'])
             if not math.isfinite(self.duration_s) or self.duration_s <= 0.0:
