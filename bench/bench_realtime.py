@@ -59,9 +59,16 @@ def realtime_run(rate_hz: float, steps: int, env: dict, priority: int = 0, gc_of
         path.write_text(yaml.safe_dump(doc))
         result = tmp / 'result.json'
         t0 = time.monotonic()
-        subprocess.run(['run_scenario', str(path), '--run-dir', str(tmp / 'run'), '--json', str(result)],
-                       env=env, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL, timeout=900)
+        proc = subprocess.run(['run_scenario', str(path), '--run-dir', str(tmp / 'run'), '--json', str(result)],
+                              env=env, capture_output=True, text=True, timeout=900)
         load = os.getloadavg()[0]
+        if not result.exists() or not plant_trace.exists():
+            # the run did not get going (a rate the profile refuses, a start-up failure): it does not hold
+            lines = (proc.stderr or proc.stdout).strip().splitlines()
+            return {'rate_hz': rate_hz, 'steps': steps, 'outcome': f'failed (exit {proc.returncode})',
+                    'error': lines[-1] if lines else '', 'deadline_misses': None, 'miss_rate': None,
+                    'late_commands': None, 'overruns': None, 'load_1min': load, 'wall_s': time.monotonic() - t0,
+                    '_round_trip_s': np.array([])}
         document = json.loads(result.read_text())
         s = document['summary']
         with np.load(plant_trace) as p:
@@ -124,7 +131,7 @@ def main(argv=None) -> int:
     parser.add_argument('--bisect', type=int, default=3, help='bisection probes between the grid rates (1 run each)')
     parser.add_argument('--priority', type=int, default=0, help='realtime_priority of both nodes (SCHED_FIFO; 0 off)')
     parser.add_argument('--controller-gc', action='store_true', help='leave the controller its GC (a comparison)')
-    parser.add_argument('--min-rate', type=float, default=100.0,
+    parser.add_argument('--min-rate', type=float, default=250.0,
                         help='the bisection\'s lower end when no grid rate holds [Hz]')
     parser.add_argument('--json', help='write the figures here')
     parser.add_argument('--plot', help='write the round-trip histogram here (.png)')
@@ -144,6 +151,11 @@ def main(argv=None) -> int:
 
     def measure(rate: float, label: str) -> dict:
         r = realtime_run(rate, args.steps, env, priority=args.priority, gc_off=not args.controller_gc)
+        by_rate.setdefault(rate, []).append(r)
+        if r['miss_rate'] is None:
+            print(f"| {rate:g} | {label} | {r['outcome']}: {r.get('error', '')} | | | | | | | | | | "
+                  f"{r['load_1min']:.1f} |", flush=True)
+            return r
         rt, sl, wake, late = r['round_trip_s'], r['slack_s'], r['controller_wake_s'], r['plant_lateness_s']
         print(f"| {rate:g} | {label} | {r['deadline_misses']} | {100 * (r['miss_rate'] or 0):.2f} % | "
               f"{r['late_commands']} | {r['overruns']} | {_us(rt, 'p50')}/{_us(rt, 'p99')}/{_us(rt, 'p99.9')}/"
@@ -151,7 +163,6 @@ def main(argv=None) -> int:
               f"{_us(wake, 'p50')}/{_us(wake, 'p99')} | {_us(r['controller_compute_s'], 'p99')} | "
               f"{_us(r['command_return_s'], 'p99')} | {_us(late, 'p50')}/{_us(late, 'p99')} | "
               f"{r['load_1min']:.1f} |", flush=True)
-        by_rate.setdefault(rate, []).append(r)
         return r
 
     for rate in rates:
@@ -186,6 +197,9 @@ def main(argv=None) -> int:
                   for rate, runs in sorted(by_rate.items())]}
     for row in summary['rates']:
         m = row['miss_rate']
+        if not m:
+            print(f"{row['rate_hz']:g} Hz: no run completed")
+            continue
         print(f"{row['rate_hz']:g} Hz: miss rate {100 * m['min']:.2f}..{100 * m['max']:.2f} % "
               f"(median {100 * m['median']:.2f} %) over {len(row['runs'])} runs, holds: {row['holds']}")
     print(f'highest rate holding <= {100 * args.max_miss:g} % misses: {low} Hz (lowest failing: {high} Hz); '
