@@ -103,9 +103,9 @@ def plot_histograms(path: str, by_rate: dict[float, list[dict]]) -> None:
         pooled = pooled[np.isfinite(pooled)]
         if len(pooled):
             bins = np.logspace(np.log10(max(pooled.min(), 1.0)), np.log10(pooled.max() * 1.01), 60)
-            ax.hist(pooled, bins=bins, histtype='step', label=f'{rate:g} Hz (period {1e6 / rate:.0f} us)')
-            ax.axvline(1e6 / rate, linestyle=':', linewidth=0.8, color=ax.lines[-1].get_color() if ax.lines
-                       else None)
+            _, _, patches = ax.hist(pooled, bins=bins, histtype='step', label=f'{rate:g} Hz (period '
+                                    f'{1e6 / rate:.0f} us, dotted)')
+            ax.axvline(1e6 / rate, linestyle=':', linewidth=0.8, color=patches[0].get_edgecolor())
     ax.set_xscale('log')
     ax.set_yscale('log')
     ax.set_xlabel('round trip, plant publish to plant take [us]')
