@@ -14,7 +14,14 @@ measured alternatives.
 
 Safety: a non-finite displacement, or no new displacement for ``stale_timeout_s`` of wall time once
 samples have been flowing, makes the controller command zero current, latch the fault, log why and
-publish it on ``amb/controller_status``.  ``reset_fault: true`` (a parameter set) clears the latch.
+publish it on ``amb/controller_status``.  ``reset_fault: true`` (a parameter set) clears the latch, and is
+refused while the displacement is still stale or not finite; a plug-in switch while running is always checked
+against the gain bound (docs/SECURITY.md).
+
+Real-time mode (amb_common.realtime): ``realtime_no_gc`` (the harness sets it in real-time runs) keeps GC out of
+the run, ``realtime_priority`` / ``realtime_cpu`` ask for SCHED_FIFO and affinity (every thread), and
+``realtime_trace_file`` stamps each step's displacement take and command publish (CLOCK_MONOTONIC) for
+bench/bench_realtime.py; none of them changes a result.
 Once its plant has gone (no publisher of ``amb/displacement`` for ``master_timeout_s``) the node stops
 (exit 0); a second plant in its namespace is a run clash (exit 4).
 
@@ -33,7 +40,7 @@ import time
 
 import numpy as np
 
-from amb_common import ros_common
+from amb_common import realtime as rt, ros_common
 from amb_common.channels import CURRENT_FIELDS, DISPLACEMENT_FIELDS, message_values, set_message_values
 from amb_common.profiles import ProfileError
 from amb_common.node_parameters import CONTROLLER_PARAMETERS
@@ -73,6 +80,9 @@ class ControllerNode(Node):
             self._install_plugins(params)
             self.speed_hold = SpeedHold(self.profile)     # the profile's speed_estimator.* limits
             ControllerCore(self.profile).step(np.zeros(5))   # compile the kernels before timing matters
+            rt.check_scheduling(int(params['realtime_priority']), int(params['realtime_cpu']))
+            for done in rt.apply_scheduling(int(params['realtime_priority']), int(params['realtime_cpu'])):
+                self.get_logger().info(f'real-time: {done}')
         except (ProfileError, ValueError) as error:
             fail(self, str(error))
         self.params = params
@@ -103,9 +113,12 @@ class ControllerNode(Node):
         self.estimates: dict[int, tuple[float, float, bool]] = {}
         self.last_step = -1
         self.last_sample_wall = None
+        self.last_displacement_finite = True    # of the last displacement sample taken
         self.pending_plugin_params = None
         self.reported_fault = ''
         self._command_msg = CurrentCommand()    # refilled every step
+        # realtime_trace_file: per-step stamps, indexed by step (grown by doubling, off the common path)
+        self.step_times = rt.StepTimes(1 << 16, rt.CONTROLLER_FIELDS) if params['realtime_trace_file'] else None
         self.add_on_set_parameters_callback(self._on_set_parameters)
         self.add_post_set_parameters_callback(self._after_set_parameters)
         watchdog = max(0.01, float(params['stale_timeout_s']) / 5.0)
@@ -140,16 +153,41 @@ class ControllerNode(Node):
         self.core.command_plugins = command_plugins
 
     def _on_set_parameters(self, changes) -> SetParametersResult:
-        """Validate a request as a whole, with no side effect: a refused one leaves the core as it was."""
+        """Validate a request as a whole, with no side effect: a refused one leaves the core as it was.
+
+        Refused while unsafe, with the reason: ``reset_fault`` while the displacement is still stale or its
+        last sample not finite (the reset would re-arm a controller that has nothing valid to act on); a
+        plug-in change whose gain is outside the closed-loop bound, checked while running even when the request
+        sets ``suppression.check_stability`` false (that switch is for a start-up design study only)."""
         params = ros_common.with_changes(self.params, changes)
+        names = {p.name for p in changes}
         try:
+            if params.get('reset_fault') and 'reset_fault' in names:
+                unsafe = self._unsafe_to_reset()
+                if unsafe:
+                    raise ProfileError('reset_fault', f'refused: {unsafe}; the fault stays latched (zero current)')
             self._validate(params)
+            running_check = any(n.startswith('suppression.') for n in names)
             for defaults, build, enabled in self.registries:
                 if enabled(params):    # built here only to be checked; installed at a step boundary
-                    build(self.profile, _own_parameters(defaults, params))
+                    own = _own_parameters(defaults, params)
+                    if running_check and 'suppression.check_stability' in own:
+                        own['suppression.check_stability'] = True
+                    build(self.profile, own)
         except (ProfileError, ValueError) as error:
             return SetParametersResult(successful=False, reason=str(error))
         return SetParametersResult(successful=True)
+
+    def _unsafe_to_reset(self) -> str:
+        """Why a fault reset would be unsafe now ('' if it is not)."""
+        if self.last_sample_wall is not None:
+            silent = time.monotonic() - self.last_sample_wall
+            if silent > float(self.params['stale_timeout_s']):
+                return (f'the displacement is still stale (no sample for {silent:.3f} s > stale_timeout_s '
+                        f'{self.params["stale_timeout_s"]} s)')
+        if not self.last_displacement_finite:
+            return 'the last displacement sample is not finite'
+        return ''
 
     def _after_set_parameters(self, changes) -> None:
         """Act on an accepted request: clear a latched fault now, change the plug-ins at a step boundary."""
@@ -175,6 +213,7 @@ class ControllerNode(Node):
     def _on_displacement(self, msg: Displacement) -> None:
         self.last_sample_wall = time.monotonic()
         self.pending_displacement[msg.step] = message_values(msg, DISPLACEMENT_FIELDS)
+        self.last_displacement_finite = bool(np.all(np.isfinite(self.pending_displacement[msg.step])))
         self._try_steps()
 
     def _on_angle(self, msg: RotorAngle) -> None:
@@ -194,6 +233,7 @@ class ControllerNode(Node):
         if values is not None:
             self.last_sample_wall = time.monotonic()
             self.pending_displacement[values[0]] = np.array(values[1:])
+            self.last_displacement_finite = math.isfinite(sum(values[1:]))
             self._try_steps()
 
     def _on_angle_cdr(self, raw: bytes) -> None:
@@ -241,6 +281,8 @@ class ControllerNode(Node):
             self.core.setpoint_m = ramp.at(k - began)
             if k - began + 1 >= ramp.steps:
                 self.setpoint_ramp = None
+        if self.step_times is not None:
+            self._stamp('controller_take_ns', k)
         displacement = self.pending_displacement.pop(k)
         angle, speed, reading = self.pending_angle.pop(k)
         angle, speed = self.core.sense(angle, speed, reading)      # the angle sensor's reader
@@ -257,12 +299,24 @@ class ControllerNode(Node):
             set_message_values(msg, CURRENT_FIELDS, command.tolist())
             msg.fault = self.core.faulted
             self.pub_cmd.publish(msg)
+        if self.step_times is not None:
+            self._stamp('command_publish_ns', k)
         if self.last_step < 0:
             self.first_step_cpu_s = time.process_time()
         self.last_step = k
         self.last_step_cpu_s = time.process_time()
         if self.core.fault_reason != self.reported_fault or k % int(self.params['status_period_steps']) == 0:
             self._publish_status()
+
+    def _stamp(self, field: str, k: int) -> None:
+        now = time.monotonic_ns()
+        times = self.step_times
+        if k >= times.n_steps:          # a longer run than the arrays: twice the size (rare, and not per step)
+            grown = rt.StepTimes(max(2 * times.n_steps, k + 1), times.fields)
+            for name in times.fields:
+                grown.times[name][:times.n_steps] = times.times[name]
+            self.step_times = times = grown
+        times.stamp(field, k, now)
 
     def _watchdog(self) -> None:
         if self.last_sample_wall is None or self.core.faulted:
@@ -296,13 +350,16 @@ class ControllerNode(Node):
         wake_once = 'wake' in GRAPH_VARIANT
         gone = ''
         try:
-            while not self.stop and not gone:
-                spinner.spin_once(0.05, self._awaited() if wake_once else None)
-                gone = master.poll()
+            with rt.GcPause(bool(self.params['realtime_no_gc'])):     # real-time mode: no GC while stepping
+                while not self.stop and not gone:
+                    spinner.spin_once(0.05, self._awaited() if wake_once else None)
+                    gone = master.poll()
         except ProfileError as clash:
             fail(self, str(clash), code=4)
         finally:
             spinner.shutdown()
+            if self.step_times is not None:
+                self.step_times.save(str(self.params['realtime_trace_file']))
         cpu = (f', {1e6 * (self.last_step_cpu_s - self.first_step_cpu_s) / self.last_step:.1f} us of CPU per step'
                if self.last_step > 0 else '')
         self.get_logger().info(f'stopping on {gone or self.stop.signal_name} after step {self.last_step}{cpu}')
