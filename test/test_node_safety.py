@@ -205,7 +205,9 @@ def test_a_controller_that_stops_trips_the_realtime_plant_after_exactly_the_decl
         assert np.all(command[arrived:trip, 0] == 1e-3 * last)
     assert np.all(command[trip:] == 0.0)                                # tripped
     assert np.all(trace['currents_a'][trip + 1:] == 0.0) and np.any(trace['currents_a'][trip] != 0.0)
-    assert summary['held_periods'] >= limit and summary['deadline_misses'] >= limit + 1
+    assert summary['held_periods'] >= limit
+    if not faulting:        # no answer in those periods: each a missed deadline (faulted answers may arrive on time)
+        assert summary['deadline_misses'] >= limit + 1
     assert f'step {trip}: tripped: no new command in {limit + 1} periods' in proc.stdout + proc.stderr
 
 
