@@ -129,16 +129,22 @@ def truth_parameters(params: Mapping[str, Any]) -> dict[str, Any]:
     return found
 
 
+def _one_magnet(raw: Mapping[str, Any], bias_key: str, stiffness_keys) -> None:
+    """A bias current sets k_x and k_i of its magnet together: refused beside either stiffness (two explanations)."""
+    for key in stiffness_keys:
+        if key in raw:
+            raise ProfileError(PREFIX + bias_key, f'sets k_x and k_i of its magnet together; give it without '
+                               f'{PREFIX + key}')
+
+
 def plant_truth(nominal: RigProfile, params: Mapping[str, Any]) -> PlantTruth:
     """Apply the ``truth.*`` parameters to the nominal profile (validated; see module docstring)."""
     raw = truth_parameters(params)
     scalars = {key: _value(PREFIX + key, raw[key], getattr(nominal, key)) for key in SCALAR_KEYS if key in raw}
     radial_magnet, axial_magnet = nominal_magnets(nominal)
     if 'axial_bias_current_a' in raw:
-        for key in ('axial_position_stiffness_n_per_m', 'axial_current_stiffness_n_per_a'):
-            if key in raw:
-                raise ProfileError(PREFIX + 'axial_bias_current_a', f'sets the axial k_x and k_i together (the '
-                                   f'magnet); give it without {PREFIX + key}')
+        _one_magnet(raw, 'axial_bias_current_a',
+                    ('axial_position_stiffness_n_per_m', 'axial_current_stiffness_n_per_a'))
         bias = _value(PREFIX + 'axial_bias_current_a', raw['axial_bias_current_a'], axial_magnet.bias_current_a)
         k_x, k_i = axial_magnet.with_bias(bias).stiffness_at()
         scalars.update(axial_position_stiffness_n_per_m=k_x, axial_current_stiffness_n_per_a=k_i)
@@ -147,10 +153,7 @@ def plant_truth(nominal: RigProfile, params: Mapping[str, Any]) -> PlantTruth:
     except ProfileError as error:
         raise ProfileError(PREFIX + error.parameter, str(error).split(': ', 1)[1]) from None
     if 'bias_current_a' in raw:
-        for key in ('position_stiffness_n_per_m', 'current_stiffness_n_per_a'):
-            if key in raw:
-                raise ProfileError(PREFIX + 'bias_current_a', f'sets k_x and k_i together (the magnet); give it '
-                                   f'without {PREFIX + key}')
+        _one_magnet(raw, 'bias_current_a', ('position_stiffness_n_per_m', 'current_stiffness_n_per_a'))
         biases = _channels(PREFIX + 'bias_current_a', raw['bias_current_a'], radial_magnet.bias_current_a)
         kx, ki = (list(v) for v in zip(*(radial_magnet.with_bias(b).stiffness_at() for b in biases)))
     else:
