@@ -365,7 +365,8 @@ def identify(capture: SyncCapture, profile, method: str = 'zero_current', runout
         if method not in ('zero_current', 'general'):
             raise ValueError(f'a measured response applies to zero_current or general, not {method!r}')
         a, ki = measured_rows
-        usc = (a @ s - (g.t_bearing @ ki @ i if method == 'general' else 0.0)) / w2
+        usc = (a @ s - (g.t_bearing @ bearing_forces(ki, capture.of(1, 'current')) if method == 'general'
+                        else 0.0)) / w2
         return Unbalance(np.linalg.solve(g.t_correction, usc), method + '/measured', speed)
     if method == 'zero_current':
         usc = zero_current_matrix(g, speed) @ q / w2
@@ -452,6 +453,44 @@ def measured_zero_current_rows(profile, response: np.ndarray, k_i_per_bearing) -
     return _geometry(profile).t_bearing @ ki @ np.linalg.inv(response), ki
 
 
+def bearing_forces(k_i, current_channel_phasors) -> np.ndarray:
+    """Forward 1× force phasors [F_A, F_B] of the bearings from the coil-current channel phasors (xa, xb, ya, yb).
+
+    ``k_i``: a 2×2 matrix (per-bearing K_i on the forward current phasors, the forward formulation), or a
+    length-4 vector of per-channel k_i (complex: times the force lag E): then each channel's own force
+    F_c = k_i,c·I_c and its forward component (F_x + j·F_y)/2, exact when the x and y magnets of a bearing
+    differ and the currents are no circle (under the PID, whose loop gains then differ per channel)."""
+    k = np.asarray(k_i, dtype=complex)
+    c = np.asarray(current_channel_phasors, dtype=complex)
+    if k.ndim == 1:
+        return forward_phasors(k * c)
+    return k @ forward_phasors(c)
+
+
+def measured_force_rows(profile, ds, di_channels, k_i_channels) -> tuple[np.ndarray, np.ndarray]:
+    """(a, k_i per channel) of the measured rows from two injections: ``ds`` (2×2, the forward sensor-phasor
+    changes, one column per injection) and ``di_channels`` (4×2, their coil-current channel phasors).  The
+    bearing-force changes ΔF = :func:`bearing_forces` of each column give the plant's measured force-to-sensor
+    map M_F = ΔS·ΔF⁻¹, and 0 = a·ΔS − T_b·ΔF for both, so a = T_b·M_F⁻¹ = T_b·ΔF·ΔS⁻¹."""
+    k = np.asarray(k_i_channels, dtype=complex).reshape(4)
+    dforce = np.column_stack([bearing_forces(k, np.asarray(di_channels)[:, j]) for j in range(2)])
+    return _geometry(profile).t_bearing @ dforce @ np.linalg.inv(np.asarray(ds, dtype=complex)), k
+
+
+SPEED_MATCH = 0.01     # measured_speed: a capture belongs to a measured map within 1 % of its speed
+
+
+def measured_speed(measured_rows, speed_hz: float) -> list:
+    """[the speed of ``measured_rows`` (keys: the commanded speeds [Hz]) a capture at ``speed_hz`` belongs to], or [].
+
+    A capture's speed is the mean of the rotor's measured speed, which a drive with speed wander keeps off the
+    commanded one (thesis_rig: 0.02 % rms, 249.98 Hz for 250 Hz): a match to 1e-6 dropped the measured rows of
+    every capture there and used the model instead, silently.  Within :data:`SPEED_MATCH` the nearest one; the
+    map itself moves by far less than its noise over 1 % of speed, and each row takes Ω² from its capture."""
+    near = [f for f in (measured_rows or {}) if abs(f - speed_hz) <= SPEED_MATCH * f]
+    return sorted(near, key=lambda f: abs(f - speed_hz))[:1]
+
+
 def identify_with_runout(captures: Sequence[SyncCapture], profile,
                          method: str = 'zero_current', measured_rows: dict | None = None,
                          loop_for=None) -> tuple[Unbalance, np.ndarray]:
@@ -462,18 +501,29 @@ def identify_with_runout(captures: Sequence[SyncCapture], profile,
     ``measured_rows``: {speed_hz: (a, K_i)} (:func:`measured_zero_current_rows`) — a zero-current capture
     at that speed uses the measured a = T_b·K_i·M⁻¹ instead of the model's A·T_s⁻¹.  ``loop_for(speed_hz)``:
     the LoopModel of the PID rows (default: the profile's).
+
+    A PID capture at a speed of ``measured_rows`` needs no loop model at all: the rotor obeys
+    Ω²·T_c·U = a·(S + R) − T_b·K_i·I under *any* controller (module docstring, the 'general' form), and M,
+    the current-to-sensor map of the plant, does not depend on the controller, so its row is
+    [Ω²·T_c, −a]·[U, R] = a·S − T_b·K_i·I with the capture's own coil current I (the PID's response to the
+    unbalance and to the runout: the loop's S0, sensor filter, delays and bending mode are in S and I).
     """
     g = _geometry(profile)
     rows, rhs = [], []
     for c in captures:
         s = c.displacement_forward
-        if c.control == 'pid':
+        near = measured_speed(measured_rows, c.speed_hz)
+        if c.control == 'pid' and near:
+            a, ki = measured_rows[near[0]]
+            w2 = (TWO_PI * c.speed_hz) ** 2
+            rows.append(np.hstack([w2 * g.t_correction, -a]))
+            rhs.append(a @ s - g.t_bearing @ bearing_forces(ki, c.of(1, 'current')))
+        elif c.control == 'pid':
             lr = pid_loop_response(profile, c.speed_hz, loop=loop_for(c.speed_hz) if loop_for else None)
             rows.append(np.hstack([lr.unbalance_to_sensor, lr.runout_to_sensor]))
             rhs.append(s)
         else:
             w2 = (TWO_PI * c.speed_hz) ** 2
-            near = [f for f in (measured_rows or {}) if abs(f - c.speed_hz) <= 1e-6 * f]
             if near:
                 a, ki = measured_rows[near[0]]
             else:
@@ -482,7 +532,7 @@ def identify_with_runout(captures: Sequence[SyncCapture], profile,
             rows.append(np.hstack([w2 * g.t_correction, -a]))
             b = a @ s
             if method == 'general':
-                b = b - g.t_bearing @ ki @ c.current_forward
+                b = b - g.t_bearing @ bearing_forces(ki, c.of(1, 'current'))
             rhs.append(b)
     m = np.vstack(rows)
     scale = np.linalg.norm(m, axis=0)
@@ -688,8 +738,62 @@ def rigid_body_modes(profile, speed_hz: float = 0.0) -> list[tuple[float, float]
     return sorted(modes)
 
 
+S0_PEAK_GRID_HZ = (2.0, 2000.0, 400)    # loop_resonances: log grid of the S0 peak search (from, to, points)
+MODE_DAMPING_MAX = 0.7                  # loop_resonances: a closed-loop pole pair above this damping is no mode
+
+
+def loop_resonances(loop: LoopModel) -> list[tuple[str, float, str]]:
+    """What a capture speed must keep clear of on the PID loop ``loop`` (the nominal profile's, or a calibrated
+    one, amb_balancing.self_calibration.loop_model): [(name, frequency [Hz], detail)], lowest first.
+
+    * the S0 peak of each radial channel (the diagonal of S0 = (I + P·G_c)⁻¹, amb_controller.loop_model; thesis
+      §5.3): the maximum on a log grid (:data:`S0_PEAK_GRID_HZ`, below Nyquist) refined by a parabola in log f;
+    * the loop's modes: the discrete closed-loop poles z of the PID loop (no plug-in), s = ln(z)/T, with
+      Im s > 0 and damping −Re s/|s| < :data:`MODE_DAMPING_MAX`, at |s|/2π.
+    Both at the loop's own rotor speed (gyroscopics)."""
+    lo, hi, n = S0_PEAK_GRID_HZ
+    hi = min(hi, 0.45 / loop.period_s)
+    f = np.geomspace(lo, hi, n)
+    s0 = loop.responses(f)['S0']
+    mag = np.abs(np.diagonal(s0, axis1=1, axis2=2))           # n × 4
+    out = []
+    for ch, name in enumerate(('xa', 'xb', 'ya', 'yb')):
+        k = int(np.argmax(mag[:, ch]))
+        fk = f[k]
+        if 0 < k < n - 1:        # vertex of the parabola through the three grid points (in log f, dB)
+            y = 20.0 * np.log10(mag[k - 1:k + 2, ch])
+            den = y[0] - 2.0 * y[1] + y[2]
+            if den < 0.0:
+                fk = float(f[k] * (f[k + 1] / f[k]) ** (0.5 * (y[0] - y[2]) / den))
+        out.append((f'S0 peak of channel {name}', float(fk), f'{20.0 * math.log10(mag[k, ch]):.1f} dB'))
+    poles = np.linalg.eigvals(loop.closed_loop_matrix(None))
+    poles = poles[np.abs(poles) > 1e-12].astype(complex)
+    seen: list[float] = []
+    for s in np.log(poles) / loop.period_s:
+        wn = abs(s)
+        if s.imag > 1.0 and -s.real / wn < MODE_DAMPING_MAX and wn / TWO_PI < hi:
+            fn = wn / TWO_PI
+            if not any(abs(fn - g) <= 1e-6 * g for g in seen):
+                seen.append(fn)
+                out.append(('loop mode', float(fn), f'damping {-s.real / wn:.2f}'))
+    return sorted(out, key=lambda r: r[1])
+
+
+def check_clear_of_loop(loop: LoopModel, speed_hz: float, margin: float = 0.2, what: str = 'speed',
+                        model: str = 'the nominal loop model') -> None:
+    """Raise :class:`BalancingRefused` (code ``resonance``) naming the first of :func:`loop_resonances` that
+    ``speed_hz`` lies within ``margin`` (a fraction of its frequency) of."""
+    for name, fn, detail in loop_resonances(loop):
+        if abs(speed_hz - fn) < margin * fn:
+            raise BalancingRefused(
+                f'{what} {speed_hz:.1f} Hz is within {margin:.0%} of the {name} at {fn:.1f} Hz ({detail}) of '
+                f'{model}: the synchronous response there is dominated by the poorly damped loop', 'resonance')
+
+
 def check_speed(profile, speed_hz: float, margin: float = 0.2) -> None:
-    """Raise :class:`BalancingRefused` if ``speed_hz`` is unsuitable for zero-current identification."""
+    """Raise :class:`BalancingRefused` if ``speed_hz`` is unsuitable for zero-current identification: the
+    zero-current rotor's resonance, the rigid-body modes of the levitated rotor, and the S0 peaks and modes of
+    the nominal PID loop (:func:`check_clear_of_loop`)."""
     if not (math.isfinite(speed_hz) and speed_hz > 0.0):
         raise BalancingRefused(f'speed {speed_hz} Hz: the rotor must spin', 'no_speed')
     g = _geometry(profile)
@@ -707,6 +811,7 @@ def check_speed(profile, speed_hz: float, margin: float = 0.2) -> None:
                 f'speed {speed_hz:.1f} Hz is within {margin:.0%} of the rigid-body resonance at {fn:.1f} Hz '
                 f'(damping {zeta:.2f}) of the levitated rotor; zero-current control and the identification '
                 f'are unreliable there (thesis §4.4: 70–100 Hz on its rig)', 'resonance')
+    check_clear_of_loop(LoopModel(profile, speed_hz), speed_hz, margin)
 
 
 # -------------------------------------------------------------------- zero-current control plug-in
@@ -725,10 +830,12 @@ def zero_current_plugins(profile, method: str, speed_hz: float = 250.0, zorc_gai
 
 __all__ = ['BalancingRefused', 'Geometry', 'SyncCapture', 'Unbalance', 'Correction', 'TrialMass',
            'LoopResponse', 'capture_from_arrays', 'capture_from_record', 'identify',
-           'identify_with_runout', 'measured_zero_current_rows',
+           'identify_with_runout', 'measured_zero_current_rows', 'measured_force_rows', 'bearing_forces',
+           'measured_speed',
            'runout_from_slow_roll', 'pid_loop_response', 'zero_current_matrix',
            'zero_current_response', 'correction_from_unbalance', 'correction_from_static_couple',
            'round_correction', 'residual_unbalance', 'influence_coefficients', 'influence_two_speed',
            'influence_with_runout',
-           'rigid_body_modes', 'check_speed', 'compare', 'forward_phasors', 'backward_phasors',
+           'rigid_body_modes', 'check_speed', 'loop_resonances', 'check_clear_of_loop', 'compare',
+           'forward_phasors', 'backward_phasors',
            'channel_phasors', 'zero_current_plugins', 'IDENT_METHODS']

@@ -19,7 +19,9 @@ from amb_balancing import balancing as bal
 from amb_balancing import capture_rule as cr
 
 DEFAULT_SWEEP_HZ = (10.0, 20.0, 40.0, 60.0, 120.0, 150.0, 200.0, 250.0, 300.0)
-CALIBRATIONS = ('nominal', 'stiffness', 'response')
+CALIBRATIONS = ('nominal', 'stiffness', 'response', 'measured')
+COMPENSATIONS = ('slow_roll', 'two_speed', 'multi_speed', 'none')
+RESPONSE_CALIBRATIONS = ('response', 'measured')     # those that inject at the balancing speed
 
 
 class CalibrationUnavailable(bal.BalancingRefused):
@@ -119,7 +121,8 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
                                   holes: int = 36, mass_step_kg: float = 10e-6, round_mode: str = 'split',
                                   margin: float = 0.2, second_control: str = 'notch',
                                   calibration: str = 'nominal',
-                                  capture_length: cr.CaptureLength | None = None) -> ZeroCurrentResult:
+                                  capture_length: cr.CaptureLength | None = None,
+                                  runout_speeds_hz=(), injection_current_a: float | None = None) -> ZeroCurrentResult:
     """Zero-current identification (thesis §4.3, Fig 4.12) and the correction masses.
 
     compensation 'slow_roll' adds a PID capture at ``slow_roll_hz``; 'two_speed' a zero-current capture at
@@ -135,28 +138,60 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     result's ``calibration_report`` holds each fit with its residual, and ``variants`` the nominal (and for
     'response' the stiffness-only) identification from the same captures.
 
+    'measured' (:mod:`amb_balancing.self_calibration`, module docstring "The measured calibration") is
+    'response' with the runout separated on measured maps only: at the slow roll the PID capture and two
+    injections under the PID give the plant's current-to-sensor map M there, and the slow roll's row is the
+    general one, Ω²·T_c·U = a·(S + R) − T_b·K_i·I (:func:`balancing.identify_with_runout`), so no loop model
+    enters; the slow-roll speed must be clear of the calibrated loop's modes and S0 peaks
+    (:func:`balancing.check_clear_of_loop`, refused naming the one it is near).  Its ``variants`` add the
+    'response' identification of the same captures.
+
+    compensation 'multi_speed': zero-current captures at ``runout_speeds_hz`` beside the balancing speed (each
+    checked like it, each with its own injections under 'response'/'measured'), the runout the one shared
+    unknown of the joint fit; at least one speed other than the balancing speed is needed (refused before the
+    run).  'two_speed' is 'multi_speed' at ``second_speed_hz``.
+
+    ``injection_current_a``: the 1× coil current of every injection (default: self_calibration's design),
+    refused before the run if it would saturate the amplifier or move the rotor by more than 20 % of the
+    clearance (:func:`self_calibration.check_injection`).
+
     Capture lengths: ``revolutions`` (and ``slow_roll_revolutions`` for the slow roll) fix them; with
     ``revolutions`` None (the default) every capture is extended until its 1× phasors meet the relative
     standard error of :mod:`amb_balancing.capture_rule` (``capture_length``: another target, pilot or
     maximum), and ``calibration_report['capture_lengths']`` / ``['warnings']`` say what each capture took.
     """
     check_calibration(calibration)
+    if compensation not in COMPENSATIONS:
+        raise ValueError(f"compensation must be one of {', '.join(COMPENSATIONS)}, got {compensation!r}")
     bal.check_speed(profile, speed_hz, margin)
+    extra_speeds = _runout_speeds(compensation, speed_hz, second_speed_hz, runout_speeds_hz)
+    for f in extra_speeds:
+        bal.check_speed(profile, f, margin)
+    if compensation == 'slow_roll':
+        bal.check_clear_of_loop(bal.LoopModel(profile, slow_roll_hz), slow_roll_hz, margin, 'slow-roll speed')
+    injecting = calibration in RESPONSE_CALIBRATIONS
+    if injecting:
+        _check_injections(profile, speed_hz, extra_speeds, slow_roll_hz if compensation == 'slow_roll' and
+                          calibration == 'measured' else None, injection_current_a)
     length = capture_length if capture_length is not None else cr.CaptureLength(revolutions)
     log: list = []
     report: dict = {}
     ident_profile, measured, loop_for = profile, {}, None
     if calibration != 'nominal':
         ident_profile, zorc_rule = _calibrate_before(rig, profile, speed_hz, method, report, slow_roll_hz)
+        if calibration == 'measured':      # the speeds against the calibrated loop (the rig's k_i per channel)
+            _check_calibrated_loop(profile, report['stiffness_object'], speed_hz, extra_speeds,
+                                   slow_roll_hz if compensation == 'slow_roll' else None, margin)
     base_error = _zero_current_error()
     cap = cr.capture(rig, length, speed_hz, method, f'{method} zero-current @ {speed_hz:g} Hz', base_error, log)
     stiffness_loop = None
     if calibration != 'nominal':
         ident_profile, stiffness_loop = _with_orbit_gain_ratio(profile, cap, report)
         loop_for = stiffness_loop
-    if calibration == 'response':
+    if injecting:
         measured[speed_hz], loop_for = _measure_response(rig, profile, speed_hz, method, cap, length, log, report,
-                                                         zorc_rule)
+                                                         zorc_rule, injection_current_a=injection_current_a,
+                                                         force_rows=calibration == 'measured')
         if report['zorc'].get('recaptured'):
             cap = cr.capture(rig, length, speed_hz, method, f'{method} zero-current @ {speed_hz:g} Hz '
                              '(calibrated gain)', base_error, log)
@@ -165,6 +200,7 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     slow = None
     runout = None
     captures = [cap]
+    model_rows = dict(measured)         # the 'response' variant: the slow roll on the calibrated loop model
     if compensation == 'slow_roll':
         runout_map = bal.pid_loop_response(profile, slow_roll_hz,
                                            loop=loop_for(slow_roll_hz) if loop_for else None).runout_to_sensor
@@ -172,16 +208,22 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
                           _runout_error(cap, runout_map), log, pilot=slow_roll_revolutions,
                           fixed=slow_roll_revolutions)
         captures = [slow, cap]
-    elif compensation == 'two_speed':
-        bal.check_speed(profile, second_speed_hz, margin)
-        cap2 = cr.capture(rig, length, second_speed_hz, second_control, f'{second_control} @ {second_speed_hz:g} Hz',
-                          _zero_current_error(reference=cap), log)
-        if calibration == 'response':
-            measured[second_speed_hz], _ = _measure_response(rig, profile, second_speed_hz, second_control, cap2,
-                                                             length, log, report, None, key='response_second')
-        captures = [cap2, cap]
-    elif compensation != 'none':
-        raise ValueError(f"compensation must be 'slow_roll', 'two_speed' or 'none', got {compensation!r}")
+        if calibration == 'measured':
+            measured[slow_roll_hz] = _measure_pid_response(rig, profile, slow_roll_hz, slow, length, log, report,
+                                                           loop_for(slow_roll_hz), injection_current_a)
+    elif extra_speeds:
+        captures = []
+        for k, f in enumerate(extra_speeds):
+            cap2 = cr.capture(rig, length, f, second_control, f'{second_control} @ {f:g} Hz',
+                              _zero_current_error(reference=cap), log)
+            if injecting:
+                key = 'response_second' if k == 0 else f'response_speed_{k + 1}'
+                measured[f], _ = _measure_response(rig, profile, f, second_control, cap2, length, log, report, None,
+                                                   key=key, injection_current_a=injection_current_a,
+                                                   force_rows=calibration == 'measured')
+                model_rows[f] = measured[f]
+            captures.append(cap2)
+        captures.append(cap)
     if compensation == 'none':
         ident_u = raw
     else:
@@ -191,21 +233,73 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
             bal.identify(cap, profile, ident)
         nominal_u.method = f'{method}/{ident}/{compensation}/nominal'
         variants['nominal'] = nominal_u
-    if calibration == 'response':     # the stiffness calibration alone, on the same captures
+    if injecting:     # the stiffness calibration alone, on the same captures
         stiff_u = bal.identify_with_runout(captures, ident_profile, ident, loop_for=stiffness_loop)[0] \
             if compensation != 'none' else \
             bal.identify(cap, ident_profile, ident)
         stiff_u.method = f'{method}/{ident}/{compensation}/stiffness'
         variants['stiffness'] = stiff_u
+    if calibration == 'measured':     # 'response' on the same captures: the slow roll through the loop model
+        resp_u = bal.identify_with_runout(captures, ident_profile, ident, model_rows, loop_for)[0] \
+            if compensation != 'none' else raw
+        resp_u = bal.Unbalance(resp_u.plane_kgm.copy(), f'{method}/{ident}/{compensation}/response', resp_u.speed_hz)
+        variants['response'] = resp_u
     ident_u.method = f'{method}/{ident}/{compensation}' + ('' if calibration == 'nominal' else f'/{calibration}')
     corr = bal.correction_from_unbalance(ident_u, profile)
     rounded = bal.round_correction(corr, holes, mass_step_kg, round_mode)
     report.pop('stiffness_object', None)
+    report.pop('stiffness_calibrated', None)
     if length.adaptive:
         report['capture_lengths'] = log
         report['warnings'] = [e['warning'] for e in log if 'warning' in e]
     return ZeroCurrentResult(method, speed_hz, cap, raw, ident_u, runout, corr, rounded, compensation, slow,
                              variants, calibration, report)
+
+
+MIN_RUNOUT_SPEEDS = 2     # multi_speed: the balancing speed and at least one more (U and R: 4 complex unknowns)
+
+
+def _runout_speeds(compensation: str, speed_hz: float, second_speed_hz: float, runout_speeds_hz) -> list:
+    """The zero-current speeds of a two- or multi-speed runout fit besides ``speed_hz`` (refused if too few)."""
+    if compensation == 'two_speed':
+        return [float(second_speed_hz)]
+    if compensation != 'multi_speed':
+        return []
+    speeds = []
+    for f in runout_speeds_hz or ():
+        f = float(f)
+        if abs(f - speed_hz) > 1e-6 * speed_hz and not any(abs(f - g) <= 1e-6 * g for g in speeds):
+            speeds.append(f)
+    if len(speeds) + 1 < MIN_RUNOUT_SPEEDS:
+        raise bal.BalancingRefused(
+            f'the multi-speed runout fit needs at least {MIN_RUNOUT_SPEEDS} distinct speeds (the balancing speed '
+            f'{speed_hz:g} Hz and {MIN_RUNOUT_SPEEDS - 1} more; the unbalance and the runout are 4 complex '
+            f'unknowns, each speed gives 2 equations), got {len(speeds) + 1}', 'runout_speeds')
+    return speeds
+
+
+def _check_injections(profile, speed_hz, extra_speeds, pid_speed, current_a) -> None:
+    """self_calibration.check_injection at every speed the run will inject at, before the run."""
+    from amb_balancing import self_calibration as sc
+
+    for f in [speed_hz] + list(extra_speeds):
+        sc.check_injection(profile, f, sc.injection_current_a(profile, f) if current_a is None else current_a,
+                           what=f'the injection at {f:g} Hz')
+    if pid_speed is not None:
+        amp = sc.injection_amplitude_m(profile, pid_speed, 'pid', current_a=current_a)
+        cur, _ = sc.pid_injection_response(bal.LoopModel(profile, pid_speed), pid_speed)
+        sc.check_injection(profile, pid_speed, amp * float(np.max(np.abs(cur))), 'pid',
+                           what=f'the slow-roll injection at {pid_speed:g} Hz')
+
+
+def _check_calibrated_loop(profile, stiffness, speed_hz, extra_speeds, slow_roll_hz, margin) -> None:
+    """The speeds of a measured calibration against the stiffness-calibrated loop's modes and S0 peaks."""
+    from amb_balancing import self_calibration as sc
+
+    model = 'the stiffness-calibrated loop model (k_i per channel, k_x per bearing)'
+    for f, what in [(speed_hz, 'balancing speed')] + [(g, 'runout speed') for g in extra_speeds] + (
+            [(slow_roll_hz, 'slow-roll speed')] if slow_roll_hz is not None else []):
+        bal.check_clear_of_loop(sc.loop_model(profile, f, stiffness=stiffness), f, margin, what, model)
 
 
 def _zero_current_error(reference=None):
@@ -266,7 +360,8 @@ def _with_orbit_gain_ratio(profile, capture, report):
     return sc.stiffness_profile(profile, stiffness), (lambda f: sc.loop_model(profile, f, stiffness=stiffness))
 
 
-def _measure_response(rig, profile, speed_hz, method, base, length, log, report, zorc_rule, key='response'):
+def _measure_response(rig, profile, speed_hz, method, base, length, log, report, zorc_rule, key='response',
+                      injection_current_a=None, force_rows=False):
     """Injection captures at ``speed_hz`` -> (measured rows, loop_for); re-checks the ZORC gain with ĝ."""
     from amb_balancing import self_calibration as sc
 
@@ -274,11 +369,16 @@ def _measure_response(rig, profile, speed_hz, method, base, length, log, report,
         raise CalibrationUnavailable(f'{type(rig).__name__} cannot inject: no response calibration on it',
                                      'calibration')
     stiffness = report['stiffness_object']
-    resp = sc.calibrate_response(rig, profile, speed_hz, method, stiffness, base, length.revolutions, log, length)
+    resp = sc.calibrate_response(rig, profile, speed_hz, method, stiffness, base, length.revolutions, log, length,
+                                 injection_current_a)
     report[key] = resp.as_dict()
     report['stiffness' if key == 'response' else f'stiffness_{key}'] = resp.stiffness.as_dict()
     ident_profile = sc.stiffness_profile(profile, resp.stiffness)
-    rows = bal.measured_zero_current_rows(ident_profile, resp.measured, resp.current_stiffness_per_bearing)
+    if force_rows:     # the measured calibration: per-channel forces (balancing.measured_force_rows)
+        rows = bal.measured_force_rows(profile, resp.injections.ds, resp.injections.di_channels,
+                                       resp.stiffness.current_stiffness_n_per_a * sc.force_lag(profile, speed_hz))
+    else:
+        rows = bal.measured_zero_current_rows(ident_profile, resp.measured, resp.current_stiffness_per_bearing)
     if zorc_rule is not None:
         final = sc.zorc_gain(ident_profile, speed_hz, stiffness=resp.stiffness)
         recapture = final['gain'] < zorc_rule['gain'] * (1.0 - 1e-6)
@@ -286,7 +386,23 @@ def _measure_response(rig, profile, speed_hz, method, base, length, log, report,
                               recaptured=recapture)
         if recapture:
             rig.zero_current_gain = final['gain']
+    report['stiffness_calibrated'] = resp.stiffness      # the last refit (absolute gains): the measured slow roll
     return rows, (lambda f: sc.loop_model(profile, f, stiffness=resp.stiffness))
+
+
+def _measure_pid_response(rig, profile, speed_hz, base, length, log, report, loop, injection_current_a):
+    """The measured calibration's slow roll: two injections under the PID at ``speed_hz`` against the slow-roll
+    capture ``base`` -> the measured rows (a, K_i·E) of the general PID row (balancing.identify_with_runout)."""
+    from amb_balancing import self_calibration as sc
+
+    stiffness = report.pop('stiffness_calibrated')
+    amp = sc.injection_amplitude_m(profile, speed_hz, 'pid', loop=loop, current_a=injection_current_a)
+    inj = sc.measure_current_response(rig, speed_hz, 'pid', base, amp, length, log, 'slow roll')
+    report['slow_roll_response'] = {'speed_hz': speed_hz, 'injected_current_a': float(np.max(np.abs(inj.di))),
+                                    'amplitude_m': amp, 'measured_um_per_a': [[bal._polar(v * 1e6) for v in row]
+                                                                              for row in inj.current_map]}
+    return bal.measured_force_rows(profile, inj.ds, inj.di_channels,
+                                   stiffness.current_stiffness_n_per_a * sc.force_lag(profile, speed_hz))
 
 
 @dataclass

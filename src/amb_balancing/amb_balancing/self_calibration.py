@@ -249,6 +249,7 @@ class ResponseCalibration:
     injected_current_a: float
     captures: list = field(default_factory=list)
     stiffness: StiffnessCalibration | None = None   # the static means refitted with the absolute channel gains
+    injections: 'Injections | None' = None
 
     def as_dict(self) -> dict:
         return {'speed_hz': self.speed_hz, 'sensor_gain': dict(zip('AB', self.sensor_gain)),
@@ -298,43 +299,152 @@ def injection_current_a(profile, speed_hz: float) -> float:
     return min(current, INJECTION_CLEARANCE_FRACTION * profile.backup_clearance_m / disp_per_a)
 
 
-def injection_amplitude_m(profile, speed_hz: float) -> float:
-    """Peak d [m] of the injection: :func:`injection_current_a` over the PID's gain |G_c| at 1×."""
+def pid_injection_response(loop, speed_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Under the PID alone, per unit forward circle d at plane A, then B (columns): the 1× coil-current and
+    the 1× measured-displacement channel phasors (4 × 2 each) of ``loop`` (amb_controller.loop_model: d enters
+    the error like the runout, e = d − y; the coil current is L0·d, the measured signal T·d = (I − S0)·d)."""
+    r = loop.responses([speed_hz])
+    d = np.column_stack([bal.channel_phasors(np.eye(2)[p]) for p in (0, 1)])
+    return r['L0'][0] @ d, (np.eye(4) - r['S0'][0]) @ d
+
+
+def injection_amplitude_m(profile, speed_hz: float, control: str = 'zero_current', loop=None,
+                          current_a: float | None = None) -> float:
+    """Peak d [m] of the injection at ``speed_hz``.  Zero-current control (the loop is open at 1×): the coil
+    current is G_c·d, so d = :func:`injection_current_a` (or ``current_a``) over the PID's |G_c| at 1×.  PID
+    (``control`` 'pid', e.g. the slow roll of the measured calibration): d gives L0·d and T·d
+    (:func:`pid_injection_response` on ``loop``, default the profile's), so d is the largest with
+    max|L0·d| ≤ 10 % of the current limit (or = ``current_a``) and max|T·d| ≤ 5 % of the clearance."""
     from amb_controller.loop_model import LoopModel, filter_response
-    loop = LoopModel(profile, speed_hz)
-    gc = abs(filter_response(*loop.pid, loop.z_of([speed_hz]))[0])
-    return injection_current_a(profile, speed_hz) / gc
+    loop = LoopModel(profile, speed_hz) if loop is None else loop
+    if control != 'pid':
+        gc = abs(filter_response(*loop.pid, loop.z_of([speed_hz]))[0])
+        return (injection_current_a(profile, speed_hz) if current_a is None else current_a) / gc
+    cur, disp = pid_injection_response(loop, speed_hz)
+    per_m = float(np.max(np.abs(cur)))
+    if current_a is not None:
+        return current_a / per_m
+    return min(INJECTION_CURRENT_FRACTION * profile.current_limit_a / per_m,
+               INJECTION_CLEARANCE_FRACTION * profile.backup_clearance_m / float(np.max(np.abs(disp))))
 
 
-def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: StiffnessCalibration,
-                       base: bal.SyncCapture, revolutions: int | None = 20, log: list | None = None,
-                       length=None) -> ResponseCalibration:
-    """Two injection captures (forward circular d at plane A, then B) against ``base`` -> M, ĝ.
+INJECTION_REFUSE_CLEARANCE_FRACTION = 0.2    # check_injection: a 1× displacement above this fraction is refused
 
-    Their length: ``revolutions``, or with ``revolutions`` None the adaptive rule of
-    :mod:`amb_balancing.capture_rule` (``length``: its CaptureLength, default the declared one) on ΔS, each
-    entry appended to ``log``."""
+
+def check_injection(profile, speed_hz: float, current_a: float, control: str = 'zero_current',
+                    what: str = 'injection') -> dict:
+    """Refuse (BalancingRefused, code ``injection``) before the run an injection of peak 1× coil current
+    ``current_a`` [A] at ``speed_hz`` that the nominal model says would
+
+    * saturate the amplifier: the weight's static current of the most loaded channel (its bearing's share of
+      m·g over k_i) plus ``current_a`` above the current limit, or, where the profile declares the coil
+      (``imperfections.amplifier.inductance_h`` and ``supply_voltage_v``), a voltage |R + jΩL|·I + R·i_static
+      above the supply (the slew a 1× current needs);
+    * move the rotor by more than :data:`INJECTION_REFUSE_CLEARANCE_FRACTION` of the backup clearance: the
+      predicted 1× measured displacement (zero-current: the model map M·I; PID: T·d for that current).
+    Returns the predicted {'current_a', 'static_current_a', 'displacement_m', 'voltage_v'}."""
+    from amb_controller.loop_model import LoopModel
+    if not (math.isfinite(current_a) and current_a > 0.0):
+        raise bal.BalancingRefused(f'{what}: the injected 1× current must be > 0 A, got {current_a!r}', 'injection')
+    static = float(np.max(bearing_weights_n(profile))) / profile.current_stiffness_n_per_a \
+        if profile.gravity_m_s2 > 0 else 0.0
+    if control == 'pid':
+        loop = LoopModel(profile, speed_hz)
+        cur, disp = pid_injection_response(loop, speed_hz)
+        displacement = current_a * float(np.max(np.abs(disp))) / float(np.max(np.abs(cur)))
+    else:
+        displacement = current_a * float(np.max(np.abs(zero_current_current_response(profile, speed_hz))))
+    limit = profile.current_limit_a
+    if static + current_a > limit:
+        raise bal.BalancingRefused(
+            f'{what} of {current_a:.3g} A at {speed_hz:g} Hz would saturate the amplifier: with the weight\'s '
+            f'{static:.3g} A it needs {static + current_a:.3g} A of the {limit:g} A current limit', 'injection')
+    extra = profile.extra
+    inductance = extra.get('imperfections.amplifier.inductance_h')
+    supply = extra.get('imperfections.amplifier.supply_voltage_v')
+    voltage = float('nan')
+    if inductance and supply:
+        resistance = float(getattr(profile, 'coil_resistance_ohm', 0.0) or 0.0)
+        voltage = abs(resistance + 2j * math.pi * speed_hz * float(inductance)) * current_a + resistance * static
+        if voltage > float(supply):
+            raise bal.BalancingRefused(
+                f'{what} of {current_a:.3g} A at {speed_hz:g} Hz would saturate the amplifier: it needs '
+                f'{voltage:.3g} V of the {float(supply):g} V supply (coil {float(inductance) * 1e3:.3g} mH)',
+                'injection')
+    bound = INJECTION_REFUSE_CLEARANCE_FRACTION * profile.backup_clearance_m
+    if displacement > bound:
+        raise bal.BalancingRefused(
+            f'{what} of {current_a:.3g} A at {speed_hz:g} Hz would move the rotor by {displacement * 1e6:.3g} µm, '
+            f'more than {INJECTION_REFUSE_CLEARANCE_FRACTION:.0%} of the {profile.backup_clearance_m * 1e6:g} µm '
+            'clearance', 'injection')
+    return {'current_a': current_a, 'static_current_a': static, 'displacement_m': displacement,
+            'voltage_v': voltage}
+
+
+def measure_current_response(rig, speed_hz: float, control: str, base: bal.SyncCapture, amplitude_m: float,
+                             length, log: list | None = None, label: str = '') -> tuple:
+    """Two injection captures under ``control`` (a forward circle of peak ``amplitude_m`` at plane A, then B)
+    against ``base`` (the same control, no injection): the plant's measured current-to-sensor map
+    M = ΔS·ΔI⁻¹ (2×2, coil-current forward phasors -> measured sensor forward phasors) -> (M, ΔI, captures).
+
+    M is the plant's own (sensor gain and filter, k_x, eddy lag, bending mode between the bearing forces and
+    the sensors), whatever the controller: under zero-current control ΔI = G_c·d, under the PID the loop's
+    L0·d, and ΔS = M·ΔI either way.  Capture lengths: :mod:`amb_balancing.capture_rule` on ΔS."""
     from amb_balancing import capture_rule as cr
-
-    if length is None:
-        length = cr.CaptureLength(revolutions)
-    amp = injection_amplitude_m(profile, speed_hz)
 
     def error_of(cap):     # ΔS against its own standard error (the reference's and the currents': capture_rule)
         return cr.relative_stderr(cap, 'displacement', base)
 
-    ds, di, caps = [], [], []
+    ds, dc, caps = [], [], []
     for plane in (0, 1):
-        cap = cr.capture(rig, length, speed_hz, method, f'{method} injection {"AB"[plane]} @ {speed_hz:g} Hz',
-                         error_of, log, injection={'plane': plane, 'amplitude_m': amp})
+        cap = cr.capture(rig, length, speed_hz, control,
+                         f'{label or control} injection {"AB"[plane]} @ {speed_hz:g} Hz', error_of, log,
+                         injection={'plane': plane, 'amplitude_m': amplitude_m})
         caps.append(cap)
         ds.append(cap.displacement_forward - base.displacement_forward)
-        di.append(cap.current_forward - base.current_forward)
-    ds, di = np.column_stack(ds), np.column_stack(di)
+        dc.append(cap.of(1, 'current')[:4] - base.of(1, 'current')[:4])
+    ds, dc = np.column_stack(ds), np.column_stack(dc)
+    di = np.vstack([bal.forward_phasors(dc[:, j]) for j in range(2)]).T
     if np.linalg.cond(di) > 1e3:
         raise bal.BalancingRefused(f'the injections at {speed_hz:g} Hz did not move the coil currents '
                                    f'independently (condition {np.linalg.cond(di):.3g})', 'calibration')
-    measured = ds @ np.linalg.inv(di)
+    return Injections(speed_hz, control, ds, di, dc, amplitude_m, caps)
+
+
+@dataclass
+class Injections:
+    """Two injections against their base capture (:func:`measure_current_response`)."""
+
+    speed_hz: float
+    control: str
+    ds: np.ndarray           # 2×2 forward sensor-phasor changes, one column per injection (A, B) [m]
+    di: np.ndarray           # 2×2 forward coil-current changes [A]
+    di_channels: np.ndarray  # 4×2 coil-current channel-phasor changes (xa, xb, ya, yb) [A]
+    amplitude_m: float
+    captures: list
+
+    @property
+    def current_map(self) -> np.ndarray:
+        """M = ΔS·ΔI⁻¹: coil-current forward phasors -> sensor forward phasors [m/A]."""
+        return self.ds @ np.linalg.inv(self.di)
+
+
+def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: StiffnessCalibration,
+                       base: bal.SyncCapture, revolutions: int | None = 20, log: list | None = None,
+                       length=None, current_a: float | None = None) -> ResponseCalibration:
+    """Two injection captures (forward circular d at plane A, then B) against ``base`` -> M, ĝ.
+
+    Their length: ``revolutions``, or with ``revolutions`` None the adaptive rule of
+    :mod:`amb_balancing.capture_rule` (``length``: its CaptureLength, default the declared one) on ΔS, each
+    entry appended to ``log``.  ``current_a``: the injected 1× coil current (default
+    :func:`injection_current_a`)."""
+    from amb_balancing import capture_rule as cr
+
+    if length is None:
+        length = cr.CaptureLength(revolutions)
+    amp = injection_amplitude_m(profile, speed_hz, current_a=current_a)
+    inj = measure_current_response(rig, speed_hz, method, base, amp, length, log, method)
+    measured, di, caps = inj.current_map, inj.di, inj.captures
     lag = force_lag(profile, speed_hz)
     rho = stiffness.orbit_gain_ratio
     for _ in range(GAIN_PASSES):       # ĝ on the model of the last fit, then the static means with those gains
@@ -346,7 +456,7 @@ def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: St
     residual = float(np.linalg.norm(measured - np.diag(gain) @ model) / np.linalg.norm(measured))
     return ResponseCalibration(speed_hz, measured, model, gain, residual,
                                stiffness.current_stiffness_per_bearing * lag, float(np.max(np.abs(di))), caps,
-                               stiffness)
+                               stiffness, inj)
 
 
 # -------------------------------------------------------------------------------------- ZORC gain
