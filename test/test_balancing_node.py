@@ -30,7 +30,9 @@ def _scenario(tmp_path: Path, result_file: Path, method: str = 'zorc', duration_
     from amb_common.profiles import load_profile, profile_to_parameters, resolve_profile_path
 
     params = profile_to_parameters(load_profile(resolve_profile_path('thesis_compressor')))
-    params.update({'method': method, 'revolutions': 20, 'settle_s': 0.15, 'attach': True,
+    # the nominal model: these runs test the node's mechanics in a short graph (the default, measured,
+    # calibrates first: test_balance_scenario_graph_mode)
+    params.update({'method': method, 'revolutions': 20, 'settle_s': 0.15, 'attach': True, 'calibration': 'nominal',
                    'auto_start_s': 0.1, 'result_file': str(result_file), 'timeout_s': 60.0})
     params.update(node_params)
     doc = {'scenario': {
@@ -225,7 +227,8 @@ def _refusal_scenario(tmp_path: Path, result_file: Path, *, speed_hz=250.0, mass
 
     params = profile_to_parameters(load_profile(resolve_profile_path('thesis_compressor')))
     params.update({'method': 'zorc', 'revolutions': 20, 'settle_s': 0.02, 'auto_start_s': 0.02,
-                   'switch_lead_steps': 100, 'result_file': str(result_file), 'timeout_s': 60.0})
+                   'calibration': 'nominal', 'switch_lead_steps': 100, 'result_file': str(result_file),
+                   'timeout_s': 60.0})
     params.update(node_params or {})
     doc = {'scenario': {
         'name': 'balancing_refusal_test', 'profile': 'thesis_compressor', 'duration_s': duration_s, 'seed': 0,

@@ -40,7 +40,7 @@ from amb_plant.truth import add_truth_arguments
 
 from amb_balancing import balancing as bal
 from amb_balancing.procedure import parse_mass as procedure_parse_mass
-from amb_balancing.procedure import (CALIBRATIONS, DEFAULT_SWEEP_HZ, balance_influence,
+from amb_balancing.procedure import (CALIBRATIONS, COMPENSATIONS, DEFAULT_SWEEP_HZ, balance_influence,
                                      balance_without_trial_weights, procedure_disturbances, speed_sweep,
                                      sweep_reduction)
 from amb_balancing.rigs import InProcessRig
@@ -111,8 +111,14 @@ def _fmt(u: complex, radius: float) -> str:
     return f'{abs(u) / radius * 1e6:8.1f} mg ∠ {math.degrees(np.angle(u)):7.1f}°'
 
 
+DEFAULT_CALIBRATION = 'measured'     # the zero-current methods' default; the influence method: nominal
+
+
 def check_calibration_argument(args) -> None:
-    """--calibration other than nominal: only for the zero-current methods (influence needs no loop model)."""
+    """--calibration other than nominal: only for the zero-current methods (influence needs no loop model).
+    Without --calibration: :data:`DEFAULT_CALIBRATION` for zorc / notch, nominal for influence."""
+    if args.calibration is None:
+        args.calibration = 'nominal' if args.method == 'influence' else DEFAULT_CALIBRATION
     if args.calibration != 'nominal' and args.method == 'influence':
         raise bal.BalancingRefused(f'--calibration {args.calibration} applies to --method zorc or notch '
                                    '(the influence method measures its coefficients)', 'calibration')
@@ -146,7 +152,8 @@ def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:
     if args.method in ('zorc', 'notch'):
         res = balance_without_trial_weights(rig, profile, args.speed_hz, args.method, args.compensation,
                                             args.slow_roll_hz, args.second_speed_hz, revolutions=args.revolutions,
-                                            calibration=args.calibration)
+                                            calibration=args.calibration, runout_speeds_hz=args.runout_speeds_hz,
+                                            injection_current_a=args.injection_current_a)
         corr = res.correction
         out['calibration'] = res.calibration
         out['calibration_report'] = res.calibration_report
@@ -287,8 +294,10 @@ def graph_duration_s(args, profile, start_s: float, settle_s: float, rate_hz_s: 
         per_offset = lead + RAMP_S + (n_settle + n_avg) / profile.control_rate_hz
         total += (2 * (lead + abs(args.speed_hz - roll) / rate_hz_s) + len(sc.static_offsets(profile)) * per_offset
                   + lead + RAMP_S)
-    if args.calibration == 'response':     # two injection captures and the possible recapture at the new gain
+    if args.calibration in ('response', 'measured'):  # two injection captures and the possible recapture
         total += 3 * capture_s(args.speed_hz)
+    if args.calibration == 'measured' and graph_compensation(args) == 'slow_roll':   # two PID injections there
+        total += 2 * capture_s(roll)
     return total + lead + 0.1
 
 
@@ -375,8 +384,11 @@ def report_correction(out: dict, truth, corr, rounded) -> None:
 
 def graph_compensation(args) -> str:
     """The graph's runout compensation: slow roll or none (two-speed needs a second zero-current run)."""
-    if args.compensation == 'two_speed':
+    if args.compensation in ('two_speed', 'multi_speed'):
         raise bal.BalancingRefused('--graph supports --compensation slow_roll or none', 'graph_compensation')
+    if getattr(args, 'injection_current_a', None) is not None:
+        raise bal.BalancingRefused('--graph: --injection-current-a is in-process only (balancing_node designs its '
+                                   'injections)', 'graph_injection')
     return args.compensation
 
 
@@ -429,10 +441,20 @@ def build_parser() -> argparse.ArgumentParser:
                     help="initial mass on plane A, e.g. '596mg@-140' ('' for none)")
     ap.add_argument('--mass-b', type=mass_argument, default='559mg@-125')
     ap.add_argument('--method', choices=('zorc', 'notch', 'influence'), default='zorc')
-    ap.add_argument('--compensation', choices=('slow_roll', 'two_speed', 'none'), default='slow_roll')
-    ap.add_argument('--calibration', choices=CALIBRATIONS, default='nominal',
+    ap.add_argument('--compensation', choices=COMPENSATIONS, default='slow_roll',
+                    help='runout: a PID slow roll, a second zero-current speed (two_speed), the zero-current '
+                         'speeds of --runout-speeds-hz (multi_speed) or none')
+    ap.add_argument('--runout-speeds-hz', type=sweep_argument, default=[],
+                    help="--compensation multi_speed: comma-separated zero-current speeds [Hz] besides --speed-hz "
+                         "(at least one)")
+    ap.add_argument('--calibration', choices=CALIBRATIONS, default=None,
                     help='zero-current methods: identify with the nominal loop model, with k_i/k_x identified on '
-                         'the rig first (stiffness), or with the loop response measured by injection (response)')
+                         'the rig first (stiffness), with the loop response measured by injection (response), or '
+                         'with the runout separated on measured maps too (measured: the default for zorc and '
+                         'notch; influence: nominal)')
+    ap.add_argument('--injection-current-a', type=cli.positive_float, default=None,
+                    help='response / measured: the 1× coil current of each injection [A] (default: 10 %% of the '
+                         'limit, at most 5 %% of the clearance; refused above saturation or 20 %% of the clearance)')
     ap.add_argument('--two-speed', action='store_true', help='influence method: use two speeds (§4.1.2)')
     ap.add_argument('--slow-roll-hz', type=cli.positive_float, default=30.0, help='slow roll / second IC speed [Hz]')
     ap.add_argument('--second-speed-hz', type=cli.positive_float, default=40.0,

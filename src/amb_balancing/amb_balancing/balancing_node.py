@@ -32,8 +32,11 @@ Runout compensation (``compensation``): ``none`` (thesis eq 4.38, runout neglect
 node commands the plant's motor (its ``speed.command_hz`` parameter) down to ``slow_roll_hz`` for a PID
 capture, then back (the same procedure as in-process ``balance_scenario``).
 
-Identification model (``calibration``, amb_balancing.self_calibration): ``nominal``, ``stiffness`` or
-``response``, the same procedure as in-process.  For ``stiffness`` the node first commands the plant's motor
+Identification model (``calibration``, amb_balancing.self_calibration): ``nominal``, ``stiffness``,
+``response`` or ``measured``, the same procedure as in-process; the default ``auto`` is ``measured`` on the
+graph and ``nominal`` on a bag (a recording cannot inject).  ``measured`` with ``compensation: slow_roll``
+also injects under the PID at the slow-roll speed (``excitation.mode: forward_circle`` with
+``suppression.method: none``).  For ``stiffness`` the node first commands the plant's motor
 to ``slow_roll_hz`` (``speed.command_hz``, as for the slow roll), sets the static offsets one after the other
 on the controller (``setpoint_m``, ramped over ``setpoint_ramp_s`` = rigs.RAMP_S), averages the measured
 displacement and coil current of each over whole revolutions (the sensor runout averages out:
@@ -113,9 +116,10 @@ BALANCING_PARAMETERS = {
     'compensation': ParameterSpec('none', f'runout compensation: {" | ".join(COMPENSATIONS)} (slow_roll: a PID '
                                           'capture at slow_roll_hz)'),
     'slow_roll_hz': ParameterSpec(30.0, 'speed of the slow-roll capture [Hz]', (0.0, 1e6)),
-    'calibration': ParameterSpec('nominal', f'identification model: {" | ".join(procedure.CALIBRATIONS)} '
-                                            '(amb_balancing.self_calibration: static offsets on the rotor at '
-                                            'rest, then injections at speed; not from a bag)'),
+    'calibration': ParameterSpec('auto', f'identification model: auto | {" | ".join(procedure.CALIBRATIONS)} '
+                                         '(amb_balancing.self_calibration: static offsets on the slowly turning '
+                                         'rotor, then injections at speed; not from a bag; auto: measured on the '
+                                         'graph, nominal on a bag)'),
     'rotor_angle_topic': ParameterSpec('amb/rotor_angle', 'where the rotor angle arrives', read_only=True),
     'timeout_s': ParameterSpec(20.0, 'wall time without graph progress (or a service answer) before refusing [s]',
                                (0.0, 1e6)),
@@ -241,9 +245,9 @@ class GraphRig:
         """(BalancingRig.capture; ``injection`` as InProcessRig.capture: the controller's
         ``excitation.mode: forward_circle`` on that plane at ``speed_hz``, behind the zero-current plug-in.)"""
         node = self.node
-        if injection is not None and control not in ('notch', 'zorc'):
-            raise bal.BalancingRefused(f'the graph rig injects under zero-current control only, not {control!r}',
-                                       'calibration')
+        if injection is not None and control not in ('notch', 'zorc', 'pid'):
+            raise bal.BalancingRefused(f'the graph rig injects under zero-current control or the PID, not '
+                                       f'{control!r}', 'calibration')
         rate = node.profile.control_rate_hz
         current = node.speed_hz
         tol = node.params['speed_tolerance']
@@ -254,6 +258,8 @@ class GraphRig:
         zero_current = control in ('notch', 'zorc')
         if zero_current:
             switch_step = node.switch_controller(control, speed_hz, self.zero_current_gain, injection)
+        elif injection is not None:                        # the measured calibration's slow roll: PID + injection
+            switch_step = node.switch_controller('none', speed_hz, None, injection)
         else:
             switch_step = node.restore_controller()      # a PID capture (slow roll) after a zero-current one
         if switch_step is None:                            # nothing to switch: settle from a scheduled step
@@ -400,8 +406,8 @@ class BalancingNode(Node):
             raise ProfileError('method', f"must be 'zorc' or 'notch', got {params['method']!r}")
         if params['ident'] not in bal.IDENT_METHODS:
             raise ProfileError('ident', f'must be one of {bal.IDENT_METHODS}, got {params["ident"]!r}')
-        if params['calibration'] not in procedure.CALIBRATIONS:
-            raise ProfileError('calibration', f"must be one of {', '.join(procedure.CALIBRATIONS)}, "
+        if params['calibration'] not in ('auto',) + procedure.CALIBRATIONS:
+            raise ProfileError('calibration', f"must be auto or one of {', '.join(procedure.CALIBRATIONS)}, "
                                               f"got {params['calibration']!r}")
         if params['compensation'] not in COMPENSATIONS:
             raise ProfileError('compensation',
@@ -720,7 +726,7 @@ class BalancingNode(Node):
                 rig, p, speed, method, compensation=str(params['compensation']),
                 slow_roll_hz=float(params['slow_roll_hz']), revolutions=self.capture_revolutions(),
                 ident=str(params['ident']), holes=int(params['holes']), mass_step_kg=float(params['mass_step_kg']),
-                margin=float(params['margin']), calibration=str(params['calibration']))
+                margin=float(params['margin']), calibration=self.calibration())
             out.update(procedure.zero_current_summary(res, rig))
             self.pub_result.publish(self._result_message(res, method))
             self._log_summary(res)
@@ -742,6 +748,13 @@ class BalancingNode(Node):
         self._write(out)
         self.runs += 1
         return out, res
+
+    def calibration(self) -> str:
+        """The ``calibration`` parameter, ``auto`` resolved: measured on the graph, nominal on a bag."""
+        value = str(self.params['calibration'])
+        if value == 'auto':
+            return 'nominal' if self.params['bag'] else 'measured'
+        return value
 
     def capture_revolutions(self) -> int | None:
         """The procedure's ``revolutions``: the parameter, 0 -> None (capture_rule); a bag, which cannot be

@@ -10,7 +10,9 @@ in-process loop speeds every campaign up:
   Figures: ``error_pct`` = max over planes of |Û − U|/|U|·100, ``error_deg`` = max over planes of
   |arg(Û/U)|, ``residual_pct`` = max over planes of the residual |U + C|/|U|·100 after the exact
   correction (``residual_rounded_pct`` with the disc-rounded one).  A self-calibrated run adds the nominal
-  (and for ``response`` the stiffness-only) identification of the same captures (``nominal_error_pct``, ...),
+  (for ``response`` and ``measured`` the stiffness-only, for ``measured`` the ``response``) identification of
+  the same captures (``nominal_error_pct``, ``response_error_pct``, ...); ``calibration`` defaults to
+  ``measured``,
   the ZORC gain its rule chose with the margin, and each calibration fit's residual.  Capture lengths:
   ``revolutions``, or by default :mod:`capture_rule`'s adaptive length, whose figures are
   ``capture_revolutions_max`` (the longest capture), ``capture_seconds_total`` (of rotation, all captures
@@ -123,7 +125,7 @@ class CampaignSpec:
     tolerances: tuple[Tolerance, ...] = ()
     noise_m: float | None = None
     speed_hz: float | None = None
-    calibration: str = 'nominal'
+    calibration: str = 'measured'
     seed: int = 0
     revolutions: int | None = None      # balancing: revolutions per capture (None: capture_rule's adaptive length)
     methods: tuple[str, ...] = ()       # suppression: methods (default: the scenario's)
@@ -266,7 +268,7 @@ def _balancing(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
     figures['error_deg'] = max(abs(e['deg_err']) for e in errors.values())
     figures['residual_pct'] = 100.0 * max(bal.residual_unbalance(truth, res.correction)['ratio'].values())
     figures['residual_rounded_pct'] = 100.0 * max(bal.residual_unbalance(truth, res.rounded)['ratio'].values())
-    for name in ('nominal', 'stiffness'):       # a calibrated run's other identifications from the same captures
+    for name in ('nominal', 'stiffness', 'response'):     # a calibrated run's others from the same captures
         if name in res.variants and name != spec.calibration:
             other = bal.compare(res.variants[name], truth)
             figures[f'{name}_error_pct'] = 100.0 * max(e['vec_err'] for e in other.values())

@@ -2,7 +2,7 @@
 
     campaign balancing|suppression|speed|sensitivity --profile P --cases N --tolerance k_i=10% \\
         --tolerance k_x=10% --tolerance sensor_gain=5% --noise-m 1e-6 [--speed-hz F] \\
-        [--calibration nominal|stiffness|response] --seed S --json out.json [--plots DIR] \\
+        [--calibration nominal|stiffness|response|measured] --seed S --json out.json [--plots DIR] \\
         [--scheduler tcp://HOST:PORT] [--workers N]
 
 Default: a ``distributed.LocalCluster`` with one worker process per core (one thread each); ``--scheduler``
@@ -41,7 +41,7 @@ def build_parser() -> cli.ArgumentParser:
     ap.add_argument('--speed-hz', type=cli.positive_float, default=None,
                     help='balancing 250 Hz, suppression the scenario\'s, speed the rated speed (ramp end), '
                          'sensitivity 0 (default)')
-    ap.add_argument('--calibration', choices=cp.CALIBRATIONS, default='nominal',
+    ap.add_argument('--calibration', choices=cp.CALIBRATIONS, default='measured',
                     help='balancing: what the identification uses (the nominal model or a measured one)')
     ap.add_argument('--seed', type=cli.non_negative_int, default=0)
     ap.add_argument('--json', default=None, help='write every case and the summary here')
