@@ -40,7 +40,7 @@ from amb_plant.truth import add_truth_arguments
 
 from amb_balancing import balancing as bal
 from amb_balancing.procedure import parse_mass as procedure_parse_mass
-from amb_balancing.procedure import (CALIBRATIONS, COMPENSATIONS, DEFAULT_SWEEP_HZ, balance_influence,
+from amb_balancing.procedure import (CALIBRATIONS, COMPENSATIONS, DEFAULT_SWEEP_HZ, SLOW_ROLL_HZ, balance_influence,
                                      balance_without_trial_weights, procedure_disturbances, speed_sweep,
                                      sweep_reduction)
 from amb_balancing.rigs import InProcessRig
@@ -227,7 +227,7 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     params.update({'method': args.method, 'revolutions': int(args.revolutions or 0), 'settle_s': settle_s,
                    'attach': True, 'auto_start_s': start_s, 'result_file': result_file, 'timeout_s': 60.0,
                    'exit_after_run': True, 'end_graph_after_run': True, 'compensation': compensation,
-                   'slow_roll_hz': float(args.slow_roll_hz), 'calibration': args.calibration,
+                   'slow_roll_hz': float(args.slow_roll_hz or 0.0), 'calibration': args.calibration,
                    'speed_rate_hz_s': rate_hz_s})
     duration = graph_duration_s(args, profile, start_s, settle_s, rate_hz_s)
     doc = {'scenario': {
@@ -282,7 +282,8 @@ def graph_duration_s(args, profile, start_s: float, settle_s: float, rate_hz_s: 
         first = lead + settle_s + ((pilot or length.pilot) + 1) / speed_hz
         return first + 2 * (lead + settle_s + (length.max_revolutions(speed_hz, pilot) + 1) / speed_hz) + 0.5
 
-    roll = float(args.slow_roll_hz)
+    # the automatic slow roll (procedure.auto_slow_roll_hz) may be below 30 Hz: bound it at half of that
+    roll = float(args.slow_roll_hz or 0.5 * SLOW_ROLL_HZ)
     total = start_s + capture_s(args.speed_hz)
     if graph_compensation(args) == 'slow_roll':     # down to the slow roll, its PID capture, and back up
         total += 2 * (lead + abs(args.speed_hz - roll) / rate_hz_s) + capture_s(roll, 10, 10)
@@ -456,7 +457,9 @@ def build_parser() -> argparse.ArgumentParser:
                     help='response / measured: the 1× coil current of each injection [A] (default: 10 %% of the '
                          'limit, at most 5 %% of the clearance; refused above saturation or 20 %% of the clearance)')
     ap.add_argument('--two-speed', action='store_true', help='influence method: use two speeds (§4.1.2)')
-    ap.add_argument('--slow-roll-hz', type=cli.positive_float, default=30.0, help='slow roll / second IC speed [Hz]')
+    ap.add_argument('--slow-roll-hz', type=cli.positive_float, default=None,
+                    help='slow roll / second IC speed [Hz] (default: 30 Hz if clear of the loop\'s modes and S0 '
+                         'peaks, else 0.75 of the lowest; a speed given is checked and refused near one)')
     ap.add_argument('--second-speed-hz', type=cli.positive_float, default=40.0,
                     help='second speed of the two-speed variants')
     ap.add_argument('--ic-control', choices=('pid', 'zorc', 'notch'), default='pid',

@@ -115,7 +115,9 @@ BALANCING_PARAMETERS = {
                                        (0, INT64_MAX)),
     'compensation': ParameterSpec('none', f'runout compensation: {" | ".join(COMPENSATIONS)} (slow_roll: a PID '
                                           'capture at slow_roll_hz)'),
-    'slow_roll_hz': ParameterSpec(30.0, 'speed of the slow-roll capture [Hz]', (0.0, 1e6)),
+    'slow_roll_hz': ParameterSpec(0.0, 'speed of the slow-roll capture [Hz]; 0: 30 Hz if clear of the loop\'s modes '
+                                       'and S0 peaks, else 0.75 of the lowest (procedure.auto_slow_roll_hz)',
+                                  (0.0, 1e6)),
     'calibration': ParameterSpec('auto', f'identification model: auto | {" | ".join(procedure.CALIBRATIONS)} '
                                          '(amb_balancing.self_calibration: static offsets on the slowly turning '
                                          'rotor, then injections at speed; not from a bag; auto: measured on the '
@@ -724,7 +726,7 @@ class BalancingNode(Node):
             speed = rig.ready(float(params['margin']))
             res = procedure.balance_without_trial_weights(
                 rig, p, speed, method, compensation=str(params['compensation']),
-                slow_roll_hz=float(params['slow_roll_hz']), revolutions=self.capture_revolutions(),
+                slow_roll_hz=float(params['slow_roll_hz']) or None, revolutions=self.capture_revolutions(),
                 ident=str(params['ident']), holes=int(params['holes']), mass_step_kg=float(params['mass_step_kg']),
                 margin=float(params['margin']), calibration=self.calibration())
             out.update(procedure.zero_current_summary(res, rig))

@@ -261,7 +261,7 @@ def _balancing(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
     masses, runout = procedure_disturbances('596mg@-140', '559mg@-125', 0.5, 3.0, r, case.seed)
     truth = bal.Unbalance.from_masses(masses)
     rig = InProcessRig(profile, masses, runout, seed=case.seed, plant_parameters=case.plant_parameters)
-    res = balance_without_trial_weights(rig, profile, speed, 'zorc', 'slow_roll', revolutions=spec.revolutions,
+    res = balance_without_trial_weights(rig, profile, speed, 'zorc', 'slow_roll', None, revolutions=spec.revolutions,
                                         calibration=spec.calibration)
     errors = bal.compare(res.identified, truth)
     figures['error_pct'] = 100.0 * max(e['vec_err'] for e in errors.values())

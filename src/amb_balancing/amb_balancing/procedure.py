@@ -115,7 +115,7 @@ class ZeroCurrentResult:
 
 
 def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = 'zorc',
-                                  compensation: str = 'slow_roll', slow_roll_hz: float = 30.0,
+                                  compensation: str = 'slow_roll', slow_roll_hz: float | None = 30.0,
                                   second_speed_hz: float = 40.0, revolutions: int | None = None,
                                   slow_roll_revolutions: int = 10, ident: str = 'zero_current',
                                   holes: int = 36, mass_step_kg: float = 10e-6, round_mode: str = 'split',
@@ -137,6 +137,11 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     synchronous injection and identifies with it.  Both choose the ZORC gain on the calibrated loop; the
     result's ``calibration_report`` holds each fit with its residual, and ``variants`` the nominal (and for
     'response' the stiffness-only) identification from the same captures.
+
+    ``slow_roll_hz`` None: :data:`SLOW_ROLL_HZ` for the static means, and for the slow-roll capture that speed
+    if it is clear of the loop's modes and S0 peaks (under 'measured' the calibrated loop's, else the nominal
+    one's), else :data:`AUTO_SLOW_ROLL_FRACTION` of the lowest of them (:func:`auto_slow_roll_hz`); a speed
+    given is checked and refused instead.
 
     'measured' (:mod:`amb_balancing.self_calibration`, module docstring "The measured calibration") is
     'response' with the runout separated on measured maps only: at the slow roll the PID capture and two
@@ -167,6 +172,9 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     extra_speeds = _runout_speeds(compensation, speed_hz, second_speed_hz, runout_speeds_hz)
     for f in extra_speeds:
         bal.check_speed(profile, f, margin)
+    auto_roll = slow_roll_hz is None
+    if auto_roll:
+        slow_roll_hz = auto_slow_roll_hz(bal.LoopModel(profile, SLOW_ROLL_HZ), margin)
     if compensation == 'slow_roll':
         bal.check_clear_of_loop(bal.LoopModel(profile, slow_roll_hz), slow_roll_hz, margin, 'slow-roll speed')
     injecting = calibration in RESPONSE_CALIBRATIONS
@@ -179,6 +187,11 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     ident_profile, measured, loop_for = profile, {}, None
     if calibration != 'nominal':
         ident_profile, zorc_rule = _calibrate_before(rig, profile, speed_hz, method, report, slow_roll_hz)
+        if calibration == 'measured' and auto_roll:     # the slow roll clear of the calibrated loop
+            from amb_balancing import self_calibration as sc
+            slow_roll_hz = auto_slow_roll_hz(sc.loop_model(profile, SLOW_ROLL_HZ,
+                                                           stiffness=report['stiffness_object']), margin)
+            report['slow_roll_hz'] = slow_roll_hz
         if calibration == 'measured':      # the speeds against the calibrated loop (the rig's k_i per channel)
             _check_calibrated_loop(profile, report['stiffness_object'], speed_hz, extra_speeds,
                                    slow_roll_hz if compensation == 'slow_roll' else None, margin)
@@ -254,6 +267,21 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
         report['warnings'] = [e['warning'] for e in log if 'warning' in e]
     return ZeroCurrentResult(method, speed_hz, cap, raw, ident_u, runout, corr, rounded, compensation, slow,
                              variants, calibration, report)
+
+
+SLOW_ROLL_HZ = 30.0               # the slow roll (and the static means) when the speed is not given
+AUTO_SLOW_ROLL_FRACTION = 0.75    # auto_slow_roll_hz: this fraction of the lowest mode or S0 peak
+
+
+def auto_slow_roll_hz(loop, margin: float = 0.2, preferred_hz: float = SLOW_ROLL_HZ) -> float:
+    """The slow-roll speed on ``loop`` (a LoopModel): ``preferred_hz`` if it lies outside ``margin`` of every
+    mode and S0 peak (balancing.loop_resonances), else :data:`AUTO_SLOW_ROLL_FRACTION` (< 1 − margin for the
+    default margin) of the lowest of them: below all, where the unbalance response (∝ Ω²) is small and the
+    loop tracks the runout without resonating."""
+    res = bal.loop_resonances(loop)
+    if all(abs(preferred_hz - fn) >= margin * fn for _, fn, _ in res):
+        return float(preferred_hz)
+    return float(min(AUTO_SLOW_ROLL_FRACTION, 1.0 - margin) * min(fn for _, fn, _ in res))
 
 
 MIN_RUNOUT_SPEEDS = 2     # multi_speed: the balancing speed and at least one more (U and R: 4 complex unknowns)
