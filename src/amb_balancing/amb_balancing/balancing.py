@@ -467,14 +467,49 @@ def bearing_forces(k_i, current_channel_phasors) -> np.ndarray:
     return k @ forward_phasors(c)
 
 
-def measured_force_rows(profile, ds, di_channels, k_i_channels) -> tuple[np.ndarray, np.ndarray]:
+def measured_force_rows(profile, ds, di_channels, k_i_channels, modal=None) -> tuple[np.ndarray, np.ndarray]:
     """(a, k_i per channel) of the measured rows from two injections: ``ds`` (2×2, the forward sensor-phasor
     changes, one column per injection) and ``di_channels`` (4×2, their coil-current channel phasors).  The
     bearing-force changes ΔF = :func:`bearing_forces` of each column give the plant's measured force-to-sensor
-    map M_F = ΔS·ΔF⁻¹, and 0 = a·ΔS − T_b·ΔF for both, so a = T_b·M_F⁻¹ = T_b·ΔF·ΔS⁻¹."""
+    map M_F = ΔS·ΔF⁻¹, and 0 = a·ΔS − T_b·ΔF for both, so a = T_b·M_F⁻¹ = T_b·ΔF·ΔS⁻¹.  ``modal``
+    (:func:`modal_correction`, 2×2): what the unbalance does to the sensors beyond the bearing forces of the
+    same rigid generalised force, a = T_b·(M_F + modal)⁻¹."""
     k = np.asarray(k_i_channels, dtype=complex).reshape(4)
     dforce = np.column_stack([bearing_forces(k, np.asarray(di_channels)[:, j]) for j in range(2)])
-    return _geometry(profile).t_bearing @ dforce @ np.linalg.inv(np.asarray(ds, dtype=complex)), k
+    m_f = np.asarray(ds, dtype=complex) @ np.linalg.inv(dforce)
+    if modal is not None:
+        m_f = m_f + np.asarray(modal, dtype=complex)
+    return _geometry(profile).t_bearing @ np.linalg.inv(m_f), k
+
+
+def modal_correction(profile, speed_hz: float) -> np.ndarray:
+    """D (2×2): the sensor forward phasors the profile's declared bending modes (``modes.*``, mass-normalised,
+    amb_plant.modal) add per bearing-force-equivalent F_eq of an unbalance, beyond what bearing forces F_eq
+    themselves do.  An injection measures the map from *bearing* forces; the unbalance acts at the correction
+    planes.  For the rigid rotor both are the same generalised force (T_b·F_eq = T_c·Ω²U), for a mode k
+    (η̈ = −ω_k²η − 2ζ_kω_kη̇ + φ_bᵀF_b + φ_cᵀF_u) they are not: the unbalance drives it with φ_cᵀ·T_c⁻¹·T_b·F_eq,
+    the bearing forces with φ_bᵀ·F_eq, so
+        D = Σ_k φ_s,k·(φ_c,kᵀ·T_c⁻¹·T_b − φ_b,kᵀ) / (ω_k² − Ω² + 2jζ_kω_kΩ)
+    (the mode's own k_x coupling through φ_b, ≪ 1, left out).  Zero without declared modes.  On thesis_rig at
+    250 Hz the 2192 Hz mode, its bearings near the nodes (0.03) and the correction planes far from them
+    (−0.82), makes |D| ≈ 2 % of the measured map: what the bearing-force map alone misses."""
+    from amb_plant.modal import modes_from_parameters
+
+    modes = modes_from_parameters({k: v for k, v in profile.extra.items() if k.startswith('modes.')}, profile)
+    d = np.zeros((2, 2), dtype=complex)
+    if modes is None:
+        return d
+    g = _geometry(profile)
+    w = TWO_PI * speed_hz
+    to_correction = np.linalg.solve(g.t_correction, g.t_bearing)
+    for k in range(modes.count):
+        wk = TWO_PI * modes.frequencies_hz[k]
+        h = 1.0 / (wk * wk - w * w + 2j * modes.damping_ratios[k] * wk * w)
+        phi_s = np.array([modes.shapes['sensor_a'][k], modes.shapes['sensor_b'][k]])
+        phi_c = np.array([modes.shapes['correction_a'][k], modes.shapes['correction_b'][k]])
+        phi_b = np.array([modes.shapes['bearing_a'][k], modes.shapes['bearing_b'][k]])
+        d += h * np.outer(phi_s, phi_c @ to_correction - phi_b)
+    return d
 
 
 SPEED_MATCH = 0.01     # measured_speed: a capture belongs to a measured map within 1 % of its speed
@@ -831,6 +866,7 @@ def zero_current_plugins(profile, method: str, speed_hz: float = 250.0, zorc_gai
 __all__ = ['BalancingRefused', 'Geometry', 'SyncCapture', 'Unbalance', 'Correction', 'TrialMass',
            'LoopResponse', 'capture_from_arrays', 'capture_from_record', 'identify',
            'identify_with_runout', 'measured_zero_current_rows', 'measured_force_rows', 'bearing_forces',
+           'modal_correction',
            'measured_speed',
            'runout_from_slow_roll', 'pid_loop_response', 'zero_current_matrix',
            'zero_current_response', 'correction_from_unbalance', 'correction_from_static_couple',

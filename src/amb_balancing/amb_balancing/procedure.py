@@ -262,6 +262,8 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     rounded = bal.round_correction(corr, holes, mass_step_kg, round_mode)
     report.pop('stiffness_object', None)
     report.pop('stiffness_calibrated', None)
+    report.pop('measured_k_channels', None)
+    report.pop('measured_sensor_gain', None)
     if length.adaptive:
         report['capture_lengths'] = log
         report['warnings'] = [e['warning'] for e in log if 'warning' in e]
@@ -403,8 +405,16 @@ def _measure_response(rig, profile, speed_hz, method, base, length, log, report,
     report['stiffness' if key == 'response' else f'stiffness_{key}'] = resp.stiffness.as_dict()
     ident_profile = sc.stiffness_profile(profile, resp.stiffness)
     if force_rows:     # the measured calibration: per-channel forces (balancing.measured_force_rows)
+        k_channels = sc.measured_channel_stiffness(resp.stiffness, resp.injections)
+        report.setdefault('measured_k_i', {})[f'{speed_hz:g}'] = {
+            'current_stiffness_n_per_a': dict(zip(('xa', 'xb', 'ya', 'yb'), k_channels)),
+            'axis_ratio': dict(zip('AB', resp.injections.axis_ratio(resp.stiffness.orbit_gain_ratio))),
+            'axis_ratio_misfit': resp.injections.axis_ratio_misfit(resp.stiffness.orbit_gain_ratio)}
+        report['measured_k_channels'] = k_channels
+        report['measured_sensor_gain'] = resp.sensor_gain
         rows = bal.measured_force_rows(profile, resp.injections.ds, resp.injections.di_channels,
-                                       resp.stiffness.current_stiffness_n_per_a * sc.force_lag(profile, speed_hz))
+                                       k_channels * sc.force_lag(profile, speed_hz),
+                                       np.diag(resp.sensor_gain) @ bal.modal_correction(profile, speed_hz))
     else:
         rows = bal.measured_zero_current_rows(ident_profile, resp.measured, resp.current_stiffness_per_bearing)
     if zorc_rule is not None:
@@ -429,8 +439,10 @@ def _measure_pid_response(rig, profile, speed_hz, base, length, log, report, loo
     report['slow_roll_response'] = {'speed_hz': speed_hz, 'injected_current_a': float(np.max(np.abs(inj.di))),
                                     'amplitude_m': amp, 'measured_um_per_a': [[bal._polar(v * 1e6) for v in row]
                                                                               for row in inj.current_map]}
-    return bal.measured_force_rows(profile, inj.ds, inj.di_channels,
-                                   stiffness.current_stiffness_n_per_a * sc.force_lag(profile, speed_hz))
+    k_channels = report.get('measured_k_channels', stiffness.current_stiffness_n_per_a)
+    gain = np.diag(report.get('measured_sensor_gain', np.ones(2)))
+    return bal.measured_force_rows(profile, inj.ds, inj.di_channels, k_channels * sc.force_lag(profile, speed_hz),
+                                   gain @ bal.modal_correction(profile, speed_hz))
 
 
 @dataclass

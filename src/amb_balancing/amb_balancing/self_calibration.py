@@ -395,7 +395,7 @@ def measure_current_response(rig, speed_hz: float, control: str, base: bal.SyncC
     def error_of(cap):     # ΔS against its own standard error (the reference's and the currents': capture_rule)
         return cr.relative_stderr(cap, 'displacement', base)
 
-    ds, dc, caps = [], [], []
+    ds, dc, dsc, caps = [], [], [], []
     for plane in (0, 1):
         cap = cr.capture(rig, length, speed_hz, control,
                          f'{label or control} injection {"AB"[plane]} @ {speed_hz:g} Hz', error_of, log,
@@ -403,12 +403,13 @@ def measure_current_response(rig, speed_hz: float, control: str, base: bal.SyncC
         caps.append(cap)
         ds.append(cap.displacement_forward - base.displacement_forward)
         dc.append(cap.of(1, 'current')[:4] - base.of(1, 'current')[:4])
-    ds, dc = np.column_stack(ds), np.column_stack(dc)
+        dsc.append(cap.of(1, 'displacement')[:4] - base.of(1, 'displacement')[:4])
+    ds, dc, dsc = np.column_stack(ds), np.column_stack(dc), np.column_stack(dsc)
     di = np.vstack([bal.forward_phasors(dc[:, j]) for j in range(2)]).T
     if np.linalg.cond(di) > 1e3:
         raise bal.BalancingRefused(f'the injections at {speed_hz:g} Hz did not move the coil currents '
                                    f'independently (condition {np.linalg.cond(di):.3g})', 'calibration')
-    return Injections(speed_hz, control, ds, di, dc, amplitude_m, caps)
+    return Injections(speed_hz, control, ds, di, dc, amplitude_m, caps, dsc)
 
 
 @dataclass
@@ -422,11 +423,50 @@ class Injections:
     di_channels: np.ndarray  # 4×2 coil-current channel-phasor changes (xa, xb, ya, yb) [A]
     amplitude_m: float
     captures: list
+    ds_channels: np.ndarray | None = None   # 4×2 measured-displacement channel-phasor changes [m]
 
     @property
     def current_map(self) -> np.ndarray:
         """M = ΔS·ΔI⁻¹: coil-current forward phasors -> sensor forward phasors [m/A]."""
         return self.ds @ np.linalg.inv(self.di)
+
+    def axis_ratio(self, rho) -> np.ndarray:
+        """k_i,x / k_i,y per bearing A, B from the two injections (module docstring, "The measured
+        calibration"): per axis the map from that axis' coil currents to that axis' sensors,
+        H_x = ρ·ΔX·ΔI_x⁻¹ and H_y = ΔY·ΔI_y⁻¹ (ρ = g_y/g_x per plane brings x to the y sensors' units), is
+        g_y·H·K_axis for one and the same rotor map H of both axes, so H_y⁻¹·H_x = K_y⁻¹·K_x, whose diagonal
+        is the ratio (its real part; the off-diagonal and imaginary parts measure how far the premise holds,
+        :attr:`axis_ratio_misfit`)."""
+        q = self._axis_quotient(rho)
+        return np.real(np.diag(q))
+
+    def axis_ratio_misfit(self, rho) -> float:
+        """‖H_y⁻¹·H_x − diag(ratio)‖ / ‖diag(ratio)‖ of :meth:`axis_ratio`."""
+        q = self._axis_quotient(rho)
+        return float(np.linalg.norm(q - np.diag(np.real(np.diag(q)))) / np.linalg.norm(np.real(np.diag(q))))
+
+    def _axis_quotient(self, rho) -> np.ndarray:
+        rho = np.asarray(rho, dtype=float).reshape(2)
+        hx = (rho[:, None] * self.ds_channels[:2]) @ np.linalg.inv(self.di_channels[:2])
+        hy = self.ds_channels[2:] @ np.linalg.inv(self.di_channels[2:])
+        return np.linalg.solve(hy, hx)
+
+
+def measured_channel_stiffness(stiffness: StiffnessCalibration, injections: 'Injections') -> np.ndarray:
+    """k_i per channel (xa, xb, ya, yb) of the measured calibration: the weight-loaded channels' own k_i from
+    the static means (seed 001 eq 6/10: the weight is the one known force, no sensor gain in it), the
+    other axis of the same bearing through the injections' axis ratio (:meth:`Injections.axis_ratio`, with
+    the zero-current orbit's ρ).  A bearing whose both channels carry weight keeps both static values."""
+    k = np.array(stiffness.current_stiffness_n_per_a, dtype=float)
+    loaded = np.isfinite(stiffness.residual_rms_n)
+    ratio = injections.axis_ratio(stiffness.orbit_gain_ratio)        # k_x-axis / k_y-axis per bearing
+    for b in (0, 1):
+        x, y = b, b + 2
+        if loaded[y] and not loaded[x]:
+            k[x] = k[y] * ratio[b]
+        elif loaded[x] and not loaded[y]:
+            k[y] = k[x] / ratio[b]
+    return k
 
 
 def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: StiffnessCalibration,
