@@ -816,13 +816,15 @@ def loop_resonances(loop: LoopModel) -> list[tuple[str, float, str]]:
 
 def check_clear_of_loop(loop: LoopModel, speed_hz: float, margin: float = 0.2, what: str = 'speed',
                         model: str = 'the nominal loop model') -> None:
-    """Raise :class:`BalancingRefused` (code ``resonance``) naming the first of :func:`loop_resonances` that
-    ``speed_hz`` lies within ``margin`` (a fraction of its frequency) of."""
-    for name, fn, detail in loop_resonances(loop):
-        if abs(speed_hz - fn) < margin * fn:
-            raise BalancingRefused(
-                f'{what} {speed_hz:.1f} Hz is within {margin:.0%} of the {name} at {fn:.1f} Hz ({detail}) of '
-                f'{model}: the synchronous response there is dominated by the poorly damped loop', 'resonance')
+    """Raise :class:`BalancingRefused` (code ``resonance``) naming the nearest (relative to its frequency) of
+    the :func:`loop_resonances` that ``speed_hz`` lies within ``margin`` (a fraction of its frequency) of."""
+    near = [(abs(speed_hz - fn) / fn, name, fn, detail) for name, fn, detail in loop_resonances(loop)
+            if abs(speed_hz - fn) < margin * fn]
+    if near:
+        _, name, fn, detail = min(near)
+        raise BalancingRefused(
+            f'{what} {speed_hz:.1f} Hz is within {margin:.0%} of the {name} at {fn:.1f} Hz ({detail}) of '
+            f'{model}: the synchronous response there is dominated by the poorly damped loop', 'resonance')
 
 
 def check_speed(profile, speed_hz: float, margin: float = 0.2) -> None:

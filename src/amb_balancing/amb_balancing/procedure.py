@@ -314,12 +314,12 @@ def _check_injections(profile, speed_hz, extra_speeds, pid_speed, current_a) -> 
 
     for f in [speed_hz] + list(extra_speeds):
         sc.check_injection(profile, f, sc.injection_current_a(profile, f) if current_a is None else current_a,
-                           what=f'the injection at {f:g} Hz')
+                           what='the injection')
     if pid_speed is not None:
         amp = sc.injection_amplitude_m(profile, pid_speed, 'pid', current_a=current_a)
         cur, _ = sc.pid_injection_response(bal.LoopModel(profile, pid_speed), pid_speed)
         sc.check_injection(profile, pid_speed, amp * float(np.max(np.abs(cur))), 'pid',
-                           what=f'the slow-roll injection at {pid_speed:g} Hz')
+                           what='the slow-roll injection')
 
 
 def _check_calibrated_loop(profile, stiffness, speed_hz, extra_speeds, slow_roll_hz, margin) -> None:

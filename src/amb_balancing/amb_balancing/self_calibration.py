@@ -50,6 +50,38 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   the static means are then refitted with these absolute gains (true k_x, exact bearing displacements) and
   ĝ fitted again on that model (:data:`GAIN_PASSES` passes; the dependence is weak, two suffice).
 
+The measured calibration (``measured``: procedure.balance_without_trial_weights)
+-----------------------------------------------------------------------------
+What ``response`` still took from models, found by experiment on thesis_rig (250 Hz, Table 4.2 masses, 0.5 µm 1×
+runout, no noise, one draw): ``response`` with the slow roll 7.1 % (worst plane), without runout 0.4 %.  Two
+pieces carried the 7 %: (1) the measured rows were matched to a capture's *measured* mean speed to 1e-6, and
+thesis_rig's drive wanders (249.98 Hz for 250), so with a runout fit they were silently dropped and the
+stiffness-calibrated model used (3.2 % once matched within 1 %: balancing.measured_speed); (2) the slow roll's
+PID rows, the rigid loop model at 30 Hz, just below the calibrated loop's S0 peaks at 33–49 Hz.  ``measured``
+replaces every one of those pieces by a measurement:
+
+* the slow roll: the PID capture and two forward-circle injections under the PID at the slow-roll speed give
+  the plant's current-to-sensor map there (:func:`measure_current_response`: ΔS = M·ΔI under any controller),
+  and its row is the general one (balancing.identify_with_runout): no S0, no loop model, the sensor filter,
+  delay, eddy lag, bending mode and angle sensor are in S, I and M by construction;
+* forces per channel: F_P = (k_i,x·I_x + j·k_i,y·I_y)/2 (balancing.bearing_forces) rather than a mean k_i on the
+  forward current, which under the PID (loop gains differing per channel, non-circular currents) is not the
+  force;
+* k_i of the unloaded axis without the sensor gain: per axis the injections' map H_axis = ΔS_axis·ΔI_axis⁻¹
+  (x scaled by the orbit's ρ) is g_y·H·K_axis with one rotor map H (the rotor is axisymmetric and, the
+  currents being nearly forward circles, both axes see the same forward dynamics), so
+  H_y⁻¹·H_x = K_y⁻¹·K_x: k_i,x = k_i,y·ratio, k_i,y the weight's (:func:`measured_channel_stiffness`).  The
+  static fit's x channels went through k_x and the model-fitted ĝ (±11 % on the campaign's draws);
+* the bending mode between the correction planes and the bearings: the injections measure the map from
+  bearing forces, the unbalance acts at the correction planes; the declared modes give the difference
+  (balancing.modal_correction, −2.2 % on thesis_rig at 250 Hz).
+What stays declared: the force lag E(Ω) (:func:`force_lag`, no measurement separates it), the geometry T_b,
+T_c, the modes' shapes for that last correction.  Measured on the same draw, no noise: 0.4–1.4 % on the
+campaign's first draws (its p50/p95 in the README).  The slow-roll speed must be clear of the calibrated
+loop's modes and S0 peaks (balancing.check_clear_of_loop; ``None``: chosen, procedure.auto_slow_roll_hz).
+Injections are checked before the run (:func:`check_injection`: amplifier current and voltage, ≤ 20 % of
+the clearance).
+
 The calibrated loop (:func:`loop_model`): the PID slow-roll rows need the PID loop at the slow-roll
 speed, where the runout map −S0 and the unbalance map depend on each channel's loop gain g_c·k_i,c and on
 each bearing's k_x.  The loop model (amb_controller.loop_model.LoopModel) therefore carries k_i per
