@@ -341,7 +341,7 @@ def report_calibration(res, truth, radius_m: float, out: dict) -> None:
     if truth is None:
         return
     out['error_variants'] = {}
-    for name in ('nominal', 'stiffness'):
+    for name in ('nominal', 'stiffness', 'response'):
         if name in res.variants:
             err = bal.compare(res.variants[name], truth)
             out['error_variants'][name] = err
