@@ -31,6 +31,19 @@ in-process loop speeds every campaign up:
   an estimator that never locks fails the case.
 * ``sensitivity``: the in-process stepped-sine S0 of each channel (:func:`sensitivity.measure_in_process`).
   Figures: ``s0_peak_db_<ch>`` and ``zone_<ch>`` (ISO 14839-3).
+* ``thesis``: the thesis experiment (seed 000 §4.3, Table 4.2) over what nobody knows, the rotor's own residual
+  unbalance: per case a residual on each correction plane at phases drawn uniformly (from the case's seed),
+  equal magnitudes scaled so that its 1× displacement under the PID at the speed (the largest measured radial
+  channel, measured on the case's rig) is ``residual_ratio`` of that with the Table 4.2 masses added (Fig 4.5:
+  about 30 µm as delivered, about 90 µm with the masses, at 250 Hz: 1/3.  The ratio, not the µm: the model's
+  1× displacement per mg is about 3× below the rig's at the ASSUMED 25 mm radius, thesis_rig.yaml); then the
+  masses added and the thesis' procedure: zero-current (ZORC) capture, no
+  runout compensation, the nominal model, eq 4.40 (``ident`` zero_current_thesis; eq 4.38's premise: the
+  runout neglected) and, beside it, the exact 2×2 form (zero_current).  Figures, signed, against the *added*
+  masses as the thesis compares them: ``<ident>_mag_<P>_pct`` = (|Û_P|/|m_P| − 1)·100 and ``<ident>_deg_<P>``
+  = arg(Û_P/m_P) [deg]; and the 1× current and displacement (largest radial channel) under the PID at the
+  speed and at 120 Hz before and after the correction placed on 36 holes (the nearest hole, 10 mg steps: the
+  rig's holes every 10°), ``before_/after_current_<f>hz_a``, ``..._displacement_<f>hz_um`` (Fig 4.10/4.11).
 
 Tolerances (``--tolerance KEY=S%``): the plant's value is the one it would have without the tolerance (the
 nominal profile, or the profile's own truth file, e.g. ``thesis_rig``) times (1 + δ), δ uniform on
@@ -42,10 +55,10 @@ Determinism: case i draws from ``numpy.random.SeedSequence(seed).spawn(N)[i]`` (
 32-bit simulation seed for the plant's noise and the runout phases), all in the client; a worker only runs
 the case.  So the results are identical whatever the number of workers or the cluster.
 
-Summary: per numeric figure ``{n, p50, p95, max}`` over the cases that ran ok (``attenuation_*`` also
-``p5``: the attenuation 95 % of the rigs reach); per text figure the count of each value; ``failed``
-counts the cases that failed, each with its ``reason`` (a refused identification, a touchdown, an unstable
-loop, an exception in the case, a lost worker).
+Summary: per numeric figure ``{n, p50, p95, max}`` over the cases that ran ok (``attenuation_*`` also ``p5``: the
+attenuation 95 % of the rigs reach; the thesis kind's signed errors ``p5`` and ``min``); per text figure the count
+of each value; ``failed`` counts the cases that failed, each with its ``reason`` (a refused identification, a
+touchdown, an unstable loop, an exception in the case, a lost worker).
 """
 from __future__ import annotations
 
@@ -64,7 +77,7 @@ from amb_balancing.procedure import CALIBRATIONS
 from amb_plant.truth import (PER_BEARING_KEYS, PER_CHANNEL_KEYS, PREFIX, SCALAR_KEYS, SHORT_NAMES,
                              checked_plant_parameters, plant_parameters_of, plant_truth)
 
-KINDS = ('balancing', 'suppression', 'speed', 'sensitivity')
+KINDS = ('balancing', 'suppression', 'speed', 'sensitivity', 'thesis')
 # thread pools of numerical libraries inside a worker process: one worker per core, one thread each
 THREAD_VARIABLES = ('OMP_NUM_THREADS', 'OPENBLAS_NUM_THREADS', 'MKL_NUM_THREADS', 'NUMBA_NUM_THREADS')
 _TOLERANCE = re.compile(r'^\s*([A-Za-z_]+)\s*=\s*([-+]?\d+(?:\.\d*)?(?:[eE][-+]?\d+)?|[-+]?\.\d+)\s*%\s*$')
@@ -135,6 +148,7 @@ class CampaignSpec:
     hold_s: float = 0.2                 # speed: hold at speed_hz (also the end window)
     lead_s: float = 1.5                 # speed: hold from_hz this long first (the estimator locks)
     points: int = 12                    # sensitivity: frequencies per channel
+    residual_ratio: float = 30.0 / 90.0  # thesis: the rotor's own unbalance: its PID 1× over that with the masses
     channels: tuple[str, ...] = CHANNELS
 
     def __post_init__(self):
@@ -372,8 +386,69 @@ def _sensitivity(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
         raise CaseFailed('; '.join(notes))
 
 
+THESIS_SWEEP_HZ = (120.0,)       # thesis: the run-up speeds besides the balancing speed (Fig 4.10: above 90 Hz)
+
+
+def _thesis(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
+    from amb_balancing import balancing as bal
+    from amb_balancing.procedure import balance_without_trial_weights, procedure_disturbances
+    from amb_balancing.rigs import InProcessRig
+    import scipy.optimize
+
+    from amb_common.disturbances import UnbalanceMass
+
+    profile = load_profile(spec.profile)
+    speed = spec.speed_hz or 250.0
+    if not 0.0 <= spec.residual_ratio < 1.0:
+        raise CampaignError(f'--residual-ratio must be in [0, 1), got {spec.residual_ratio!r}')
+    r = profile.correction_radius_m
+    added, runout = procedure_disturbances('596mg@-140', '559mg@-125', 0.5, 3.0, r, case.seed)
+    phases = np.random.default_rng([case.seed, 24]).uniform(-math.pi, math.pi, 2)
+    unit = [UnbalanceMass(p, 100e-6, float(a), r) for p, a in zip('AB', phases)]     # 100 mg, then scaled
+
+    def pid_1x(masses):       # the 1× displacement channel phasors under the PID (linear in the unbalance)
+        probe = InProcessRig(profile, masses, [], seed=case.seed, plant_parameters=case.plant_parameters)
+        return probe.capture(speed, 'pid', 20, label='probe').true_displacement_phasors[0, :4]
+    x_r, x_a = pid_1x(unit), pid_1x(added)
+    ratio = spec.residual_ratio
+
+    def excess(s):            # its 1× over ratio × that with the masses; < 0 at 0, > 0 for large s (ratio < 1)
+        return s * np.max(np.abs(x_r)) - ratio * np.max(np.abs(s * x_r + x_a))
+    hi = 1.0
+    while excess(hi) < 0.0:
+        hi *= 2.0
+    scale = float(scipy.optimize.brentq(excess, 0.0, hi, xtol=1e-9)) if ratio > 0.0 else 0.0
+    residual = [UnbalanceMass(m.plane, m.mass_kg * scale, m.angle_rad, r) for m in unit]
+    figures['residual_mg'] = 100.0 * scale
+    rig = InProcessRig(profile, residual + list(added), runout, seed=case.seed, plant_parameters=case.plant_parameters)
+    res = balance_without_trial_weights(rig, profile, speed, 'zorc', 'none', revolutions=spec.revolutions,
+                                        calibration='nominal')
+    truth = bal.Unbalance.from_masses(added)
+    for ident in ('zero_current_thesis', 'zero_current'):
+        u = res.variants[ident].plane_kgm
+        for j, p in enumerate('AB'):
+            figures[f'{ident}_mag_{p}_pct'] = 100.0 * (abs(u[j]) / abs(truth.plane_kgm[j]) - 1.0)
+            figures[f'{ident}_deg_{p}'] = math.degrees(np.angle(u[j] / truth.plane_kgm[j]))
+    thesis = bal.Unbalance(res.variants['zero_current_thesis'].plane_kgm, 'thesis', speed)
+    placed = bal.round_correction(bal.correction_from_unbalance(thesis, profile), 36, 10e-6, 'nearest')
+    speeds = (speed,) + tuple(f for f in THESIS_SWEEP_HZ if f != speed)
+
+    def run_up(when: str) -> None:
+        for f in speeds:
+            cap = rig.capture(f, 'pid', 20, label=f'{when} @ {f:g} Hz')
+            figures[f'{when}_current_{f:g}hz_a'] = float(np.max(np.abs(cap.of(1, 'current')[:4])))
+            figures[f'{when}_displacement_{f:g}hz_um'] = 1e6 * float(np.max(np.abs(cap.of(1)[:4])))
+    run_up('before')
+    for plane, m, a in placed.masses:
+        rig.attach(plane, m, a)
+    run_up('after')
+    if rig.touched_down:
+        raise CaseFailed('touchdown during a capture')
+
+
 CASE_RUNNERS: dict[str, Callable[[CampaignSpec, CaseInput, dict], None]] = {
-    'balancing': _balancing, 'suppression': _suppression, 'speed': _speed, 'sensitivity': _sensitivity}
+    'balancing': _balancing, 'suppression': _suppression, 'speed': _speed, 'sensitivity': _sensitivity,
+    'thesis': _thesis}
 
 
 # --------------------------------------------------------------------------------------- the summary
@@ -394,8 +469,9 @@ def summarise(records: Sequence[Mapping[str, Any]]) -> dict[str, Any]:
         stats: dict[str, Any] = {'n': int(x.size)}
         if x.size:
             stats.update(p50=float(np.percentile(x, 50)), p95=float(np.percentile(x, 95)), max=float(np.max(x)))
-            if name.startswith('attenuation_'):
+            if name.startswith('attenuation_') or name.startswith('zero_current'):   # (signed: thesis)
                 stats['p5'] = float(np.percentile(x, 5))
+                stats['min'] = float(np.min(x))
         out[name] = stats
     return out
 
@@ -588,7 +664,8 @@ def summary_lines(doc: Mapping[str, Any]) -> list[str]:
         lines.append(f"  unstable cases: {doc['unstable']}")
     for name, stats in doc['summary'].items():
         if 'p50' in stats:
-            p5 = f"p5 {stats['p5']:.3g}  " if 'p5' in stats else ''
+            p5 = (f"min {stats['min']:.3g}  " if 'min' in stats else '') + (f"p5 {stats['p5']:.3g}  " if 'p5' in stats
+                                                                         else '')
             lines.append(f"  {name:34s} {p5}p50 {stats['p50']:.3g}  p95 {stats['p95']:.3g}  max {stats['max']:.3g}"
                          f"  (n {stats['n']})")
         elif 'n' not in stats:

@@ -1,6 +1,6 @@
 """campaign: Monte-Carlo campaign over a rig's tolerances on Dask distributed (the command line).
 
-    campaign balancing|suppression|speed|sensitivity --profile P --cases N --tolerance k_i=10% \\
+    campaign balancing|suppression|speed|sensitivity|thesis --profile P --cases N --tolerance k_i=10% \\
         --tolerance k_x=10% --tolerance sensor_gain=5% --noise-m 1e-6 [--speed-hz F] \\
         [--calibration nominal|stiffness|response|measured] --seed S --json out.json [--plots DIR] \\
         [--scheduler tcp://HOST:PORT] [--workers N]
@@ -43,6 +43,9 @@ def build_parser() -> cli.ArgumentParser:
                          'sensitivity 0 (default)')
     ap.add_argument('--calibration', choices=cp.CALIBRATIONS, default='measured',
                     help='balancing: what the identification uses (the nominal model or a measured one)')
+    ap.add_argument('--residual-ratio', type=cli.non_negative_float, default=30.0 / 90.0,
+                    help="thesis: the rotor's own unbalance, its 1× displacement under the PID over that with the "
+                         "Table 4.2 masses added (Fig 4.5: 30 µm / 90 µm)")
     ap.add_argument('--seed', type=cli.non_negative_int, default=0)
     ap.add_argument('--json', default=None, help='write every case and the summary here')
     ap.add_argument('--plots', default=None, help='write a histogram per figure into this directory')
@@ -77,7 +80,8 @@ def spec_from_args(args) -> cp.CampaignSpec:
                            noise_m=args.noise_m, speed_hz=args.speed_hz, calibration=args.calibration,
                            seed=args.seed, revolutions=args.revolutions, methods=methods,
                            duration_s=args.duration_s, from_hz=args.from_hz, rate_hz_s=args.rate_hz_s,
-                           hold_s=args.hold_s, lead_s=args.lead_s, points=args.points, channels=channels)
+                           hold_s=args.hold_s, lead_s=args.lead_s, points=args.points, channels=channels,
+                           residual_ratio=args.residual_ratio)
     cp.check_spec(spec)
     return spec
 

@@ -215,10 +215,13 @@ def test_calibration_option_is_checked_and_reported(tmp_path, capsys):
     assert 'applies to --method zorc or notch' in capsys.readouterr().err
     assert bs.main(['--graph', '--method', 'influence', '--calibration', 'stiffness']) == 2   # before any node
     assert 'applies to --method zorc or notch' in capsys.readouterr().err
-    out = tmp_path / 'nominal.json'
+    out = tmp_path / 'default.json'
     assert bs.main(['--method', 'zorc', '--compensation', 'none', '--sweep', '', '--revolutions', '10',
                     '--json', str(out)]) == 0
-    assert json.loads(out.read_text())['calibration'] == 'nominal'
+    assert json.loads(out.read_text())['calibration'] == 'measured'      # the default (issue #24)
+    args = bs.build_parser().parse_args(['--method', 'influence'])
+    bs.check_calibration_argument(args)
+    assert args.calibration == 'nominal'           # the influence method measures its own coefficients
 
 
 def test_cli_self_calibration_reports_each_fit_with_its_residual(tmp_path, capsys):
