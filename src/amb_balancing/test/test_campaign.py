@@ -24,7 +24,8 @@ THESIS_TOLERANCES = ('k_i=10%', 'k_x=10%', 'sensor_gain=5%')
 
 
 def _spec(kind='balancing', cases=2, tolerances=THESIS_TOLERANCES, **changes):
-    options = dict(noise_m=1e-6, seed=7, revolutions=4)
+    # the nominal model: these test the runner (the default, measured, calibrates first: test_campaign_thesis_rig)
+    options = dict(noise_m=1e-6, seed=7, revolutions=4, calibration='nominal')
     options.update(changes)
     return cp.CampaignSpec(kind, 'thesis_compressor', cases, tuple(cp.parse_tolerance(t) for t in tolerances),
                            **options)
@@ -333,3 +334,28 @@ def test_a_speed_case_reports_the_estimators_error():
     assert 0.0 < f['first_lock_s'] < 1.0 and f['touchdowns'] == 0
     assert 0.0 < f['max_locked_error_hz'] < 2.0
     assert f['max_error_hz'] >= f['max_locked_error_hz']
+
+
+def test_the_default_calibration_is_measured():
+    assert cp.CampaignSpec('balancing', 'thesis_compressor', 1).calibration == 'measured'
+
+
+def test_summary_of_the_thesis_kinds_signed_errors_has_p5_and_min():
+    records = [{'figures': {'zero_current_thesis_mag_A_pct': float(v) - 50.0}} for v in range(101)]
+    s = cp.summarise(records)['zero_current_thesis_mag_A_pct']
+    assert s['min'] == -50.0 and s['p5'] == pytest.approx(-45.0) and s['max'] == 50.0
+
+
+@pytest.mark.slow
+def test_a_thesis_case_reports_the_thesis_comparison():
+    """kind thesis (the §4.3 experiment): the residual is scaled to a third of the displacement with the masses
+    (measured on the case's rig, as the thesis' Fig 4.5), the identification is compared with the added masses,
+    and the correction on 36 holes lowers the 1× current at the speed."""
+    spec = cp.CampaignSpec('thesis', 'thesis_rig', 1, speed_hz=250.0, revolutions=20)
+    rec = cp.run_case(spec, cp.draw_cases(spec)[0])
+    assert rec['status'] == 'ok', rec['reason']
+    f = rec['figures']
+    assert f['residual_mg'] > 0.0 and f['before_displacement_250hz_um'] > 0.0
+    for p in 'AB':
+        assert abs(f[f'zero_current_thesis_mag_{p}_pct']) < 100.0 and abs(f[f'zero_current_thesis_deg_{p}']) < 90.0
+    assert f['after_current_250hz_a'] < 0.3 * f['before_current_250hz_a']
