@@ -17,11 +17,17 @@ the runout, a constant speed) is written to a temporary run directory and run by
 (amb_common.harness) with ``balancing_node`` as an extra node (auto-started, ``attach`` true); the
 node's result file is read back and the same report printed.  ``--compensation slow_roll`` works there too
 (balancing_node commands the plant's motor down to the slow-roll speed and back), and so does
-``--calibration stiffness|response`` (the motor down to the slow-roll speed for the static offsets, which the
-controller's ``setpoint_m`` holds, averaged over whole revolutions, and the injections through its
-``excitation.mode: forward_circle``); no sweep in the graph.  The capture lengths follow
-amb_balancing.capture_rule as in-process unless ``--revolutions`` fixes them; the scenario's duration then only
-bounds them and balancing_node ends the graph when its run is done (:func:`graph_duration_s`).
+``--calibration stiffness|response|measured`` (the motor down to the slow-roll speed for the static offsets, which
+the controller's ``setpoint_m`` holds, averaged over whole revolutions, and the injections through its
+``excitation.mode: forward_circle``, under ``measured`` also under the PID at the slow roll); no sweep in the graph.
+
+``--calibration`` defaults to ``measured`` for the zero-current methods (amb_balancing.self_calibration, "The
+measured calibration": the runout separated on measured maps only) and to ``nominal`` for the influence
+method; ``--slow-roll-hz`` to a speed clear of the loop's modes and S0 peaks (procedure.auto_slow_roll_hz).
+
+On the graph the capture lengths follow amb_balancing.capture_rule as in-process unless ``--revolutions`` fixes
+them; the scenario's duration then only bounds them and balancing_node ends the graph when its run is done
+(:func:`graph_duration_s`).
 """
 from __future__ import annotations
 
