@@ -124,6 +124,23 @@ def test_every_publisher_waits_for_exactly_its_runs_subscriptions(tmp_path):
     assert without_bag.node_parameters('plant_node')['progress_topics'] == ['amb/balancing_progress']
 
 
+def test_the_node_registry_is_what_each_package_declares():
+    """known_nodes() comes from the ament index (resource amb_graph_nodes), one graph_nodes module per package;
+    the plant is the one time master, the recorder the recorder.  Without the declarations there are no nodes."""
+    from amb_balancing import graph_nodes as balancing
+    from amb_controller import graph_nodes as controller
+    from amb_plant import graph_nodes as plant
+
+    declared = {spec.executable: spec for module in (plant, controller, balancing) for spec in module.GRAPH_NODES}
+    assert harness.known_nodes() == declared
+    assert sorted(declared) == ['balancing_node', 'controller_node', 'plant_node', 'recorder_node',
+                                'speed_estimator_node']
+    assert all(spec.package == module.__name__.split('.')[0] for module in (plant, controller, balancing)
+               for spec in module.GRAPH_NODES)
+    assert harness.node_with_role(harness.TIME_MASTER).executable == 'plant_node'
+    assert harness.node_with_role(harness.RECORDER).executable == 'recorder_node'
+
+
 def test_an_incomplete_bag_is_a_failed_run():
     whole = {'gaps': [], 'last_step': {t: 99 for t in harness.STEP_TOPICS}}
     assert harness._bag_problem(whole, 100) is None
@@ -219,6 +236,14 @@ def test_a_signal_to_run_scenario_stops_every_node_and_closes_the_bag(tmp_path, 
     assert summary['interrupted'] and summary['steps'] < 30 * 12500
     recorder = json.loads((tmp_path / 'run' / 'recorder_summary.json').read_text())
     assert recorder['complete'] and recorder['run_id'] == run_id
+    # the Foxglove layout (docs/foxglove/amb.json) finds every topic and field it reads in the bag (a lift-off,
+    # so plant events too), read as Foxglove reads it
+    import foxglove_layout as fx
+    layout = fx.load()
+    assert fx.missing_in_bag(layout, bag) == []
+    layout['configById']['Plot!speed']['paths'][0]['value'] = 'amb/rotor_angle.speed'        # a planted typo
+    assert fx.missing_in_bag(layout, bag) == ["amb/rotor_angle.speed: amb_interfaces/msg/RotorAngle has no field "
+                                              "'speed'"]
 
 
 @pytest.mark.ros
@@ -292,7 +317,7 @@ def test_a_second_plant_in_a_namespace_is_refused_as_a_clash(tmp_path, ros_env, 
     """The second plant is refused at once by the namespace's claim, not by what discovery has shown it so
     far (in the loaded full suite it once did not see the first within its 60 s start-up), and the first
     run goes on unharmed: with a controller it levitates its 0.1 s and exits 0."""
-    from conftest import profile_params
+    from amb_fixtures import profile_params
 
     def argv(executable, name, **params):
         package = 'amb_plant' if executable == 'plant_node' else 'amb_controller'
@@ -332,7 +357,7 @@ def test_the_plant_keeps_the_awaited_command_when_a_later_one_follows_in_the_sam
     from amb_common.ros_common import StopFlag
     from amb_interfaces.msg import CurrentCommand
     from amb_plant.plant_node import PlantNode
-    from conftest import profile_params
+    from amb_fixtures import profile_params
 
     path = harness.write_params(tmp_path / 'p.yaml', profile_params())
     rclpy.init(args=['--ros-args', '--params-file', str(path)])
@@ -437,7 +462,7 @@ def test_a_node_whose_teardown_hangs_still_exits_after_the_stated_timeout(ros_en
 
 @pytest.mark.ros
 def test_nodes_started_by_hand_exit_once_their_plant_has_gone(tmp_path, ros_proc, ros_exe, proc_log):
-    from conftest import profile_params
+    from amb_fixtures import profile_params
     watch = {'master_timeout_s': 1.0}
     controller = ros_proc([ros_exe('amb_controller', 'controller_node'), '--ros-args', '--params-file',
                            harness.write_params(tmp_path / 'c.yaml', profile_params(**watch))])

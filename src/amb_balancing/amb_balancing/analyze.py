@@ -33,7 +33,6 @@ Conventions
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 import time
@@ -43,9 +42,9 @@ from typing import Any, Sequence
 import numpy as np
 
 from amb_common.profiles import ProfileError
-from amb_common.reporting import jsonable
 
 from amb_common import bag_io
+from amb_common.angle_sensing import sensed_from_columns
 from amb_common.channels import CHANNELS, CURRENT_FIELDS, DISPLACEMENT_FIELDS
 from amb_common import cli
 from amb_balancing import harmonics as hm
@@ -111,7 +110,13 @@ def default_window(data: dict[str, bag_io.TopicData], control_rate_hz: float | N
     steps = ra['step'].astype(np.int64)[order]
     fs = control_rate_hz or _control_rate(steps, ra['stamp'][order])
     t = steps / fs
-    steady = views.steady_window(t, ra['speed_hz'][order], event_times(data, fs))
+    speed = sensed_from_columns(ra, order, fs)[1]
+    # a sensed speed steps by its quantum (amb_common.angle_sensing): 1.5 x the largest step in the last 0.1 s
+    # (a sensor's resolution; 0 for the ideal sensor, whose speed is the plant's)
+    tail = speed[t >= t[-1] - 0.1] if t.size else speed
+    resolution = 1.5 * float(np.max(np.abs(np.diff(tail)))) if tail.size > 1 and 'sensor_kind' in ra and \
+        np.any(np.asarray(ra['sensor_kind']) != 0) else 0.0
+    steady = views.steady_window(t, speed, event_times(data, fs), resolution_hz=resolution)
     if steady is None:
         return None, 'whole bag (the speed is never steady: read the waterfall)'
     return steady, f'steady part {steady[0]:.4f}–{steady[1]:.4f} s (constant speed, after the last event)'
@@ -127,8 +132,9 @@ def analyze_data(data: dict[str, bag_io.TopicData], window: tuple[float | None, 
     steps_all = ra['step'].astype(np.int64)
     order = np.argsort(steps_all, kind='stable')
     steps_all = steps_all[order]
-    theta_all = hm.unwrapped_angle(ra['angle_rad'][order], ra['revolutions'][order])
     fs = control_rate_hz or _control_rate(steps_all, ra['stamp'][order])
+    # the angle as the rig's sensor gives it (amb_common.angle_sensing), not the plant's
+    theta_all, speed_all = sensed_from_columns(ra, order, fs)
     t_all = steps_all / fs
     t0, t1 = window if window is not None else (None, None)
     i0 = 0 if t0 is None else int(np.searchsorted(t_all, t0, side='left'))
@@ -140,7 +146,7 @@ def analyze_data(data: dict[str, bag_io.TopicData], window: tuple[float | None, 
     steps = steps_all[sl]
     theta = theta_all[sl]
     t = t_all[sl]
-    speed = ra['speed_hz'][order][sl]
+    speed = speed_all[sl]
     res: dict[str, Any] = {
         'bag': source, 'harmonics': list(orders), 'control_rate_hz': fs,
         'window_s': [float(t[0]), float(t[-1] + 1.0 / fs)], 'requested_window_s': [t0, t1],
@@ -360,11 +366,7 @@ def plots(results: Sequence[dict[str, Any]], labels: Sequence[str], outdir: str 
     speed varies in the first result's window. ``profile`` adds the backup-clearance circle and the
     nominal model's modes.
     """
-    import matplotlib
-
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
-
+    plt = cli.pyplot()
     out = Path(outdir)
     out.mkdir(parents=True, exist_ok=True)
     files = []
@@ -582,6 +584,7 @@ def _public_fields(res: dict[str, Any]) -> dict[str, Any]:
     return {k: v for k, v in res.items() if not k.startswith('_')}
 
 
+@cli.command('analyze', bag_io.BagError, argparse.ArgumentTypeError)
 def main(argv: Sequence[str] | None = None) -> int:
     ap = cli.ArgumentParser(prog='analyze', description=__doc__.split('\n')[0])
     ap.add_argument('bag')
@@ -613,25 +616,21 @@ def main(argv: Sequence[str] | None = None) -> int:
     plot_dir = a.plots or (str(Path(a.report).parent / (Path(a.report).stem + '_plots')) if a.report else None)
     keep = plot_dir is not None
     t_start = time.monotonic()
-    try:
-        profile = profile_for_bag(a.bag, a.profile) if keep else None
-        data = load(a.bag)
-        if a.window is None:
-            window, kind = default_window(data, a.control_rate)
-        else:
-            window = parse_window(a.window)
-            kind = 'whole bag' if window is None else 'requested'
-        before = analyze_bag(a.bag, window, orders, a.resistance, a.control_rate, keep, data=data)
-        before['window_kind'] = kind
-        after = None
-        if a.compare:
-            after = analyze_bag(a.compare, window, orders, a.resistance, a.control_rate, keep)
-        elif a.compare_window:
-            after = analyze_bag(a.bag, a.compare_window, orders, a.resistance, a.control_rate, keep,
-                                data=data)
-    except (bag_io.BagError, argparse.ArgumentTypeError, ProfileError) as exc:
-        print(f'analyze: error: {exc}', file=sys.stderr)
-        return 2
+    profile = profile_for_bag(a.bag, a.profile) if keep else None
+    data = load(a.bag)
+    if a.window is None:
+        window, kind = default_window(data, a.control_rate)
+    else:
+        window = parse_window(a.window)
+        kind = 'whole bag' if window is None else 'requested'
+    before = analyze_bag(a.bag, window, orders, a.resistance, a.control_rate, keep, data=data)
+    before['window_kind'] = kind
+    after = None
+    if a.compare:
+        after = analyze_bag(a.compare, window, orders, a.resistance, a.control_rate, keep)
+    elif a.compare_window:
+        after = analyze_bag(a.bag, a.compare_window, orders, a.resistance, a.control_rate, keep,
+                            data=data)
     texts = [markdown(before)]
     out: dict[str, Any] = {'result': _public_fields(before)}
     if after is not None:
@@ -644,7 +643,7 @@ def main(argv: Sequence[str] | None = None) -> int:
     out['analysis_s'] = time.monotonic() - t_start
     print(f'analysed {n_msgs} messages in {out["analysis_s"]:.2f} s', file=sys.stderr)
     if a.json:
-        Path(a.json).write_text(json.dumps(jsonable(out), indent=1, allow_nan=False))
+        cli.write_json(a.json, out)
     plot_files: list[Path] = []
     if plot_dir:
         res = [before] + ([after] if after is not None else [])

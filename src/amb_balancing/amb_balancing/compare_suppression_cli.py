@@ -4,15 +4,14 @@ The runs, the scenario schema and the metrics: :mod:`amb_balancing.compare_suppr
 """
 from __future__ import annotations
 
-import json
+import math
 import os
 import sys
 
 import numpy as np
 
 from amb_common import cli
-from amb_common.profiles import ProfileError, RigProfile, load_profile, load_yaml
-from amb_common.reporting import jsonable
+from amb_common.profiles import RigProfile, load_profile, load_yaml
 from amb_plant.truth import add_truth_arguments, checked_plant_parameters, plant_overrides
 
 from amb_balancing import compare_suppression as core
@@ -34,15 +33,19 @@ def markdown_table(results: dict[str, dict], profile: RigProfile, speed_hz: floa
     head = (['method'] + [f'{h}× [dB]' for h in harmonics] + [f'att {h}× [dB]' for h in harmonics]
             + ['peak AC [A]', 'loss proxy [W]', 'loss cut', 'orbit A [µm]', 'orbit B [µm]', 'converge [s]'])
     title = f'i_xB harmonics, {profile.name} at {speed_hz:g} Hz'
+    # beside the thesis, our dB (re 1 A amplitude) on its scale 20·log10(2·A) (amb_balancing.thesis_chain)
+    scale_db = 20.0 * math.log10(2.0) if thesis else 0.0
     if thesis:
-        title += ' — ours (thesis Fig 3.10 / Table 3.1 / Fig 3.11 in brackets, measured at 250 Hz)'
+        title += (' — ours (thesis Fig 3.10 / Table 3.1 / Fig 3.11 in brackets, measured at 250 Hz); dB on the '
+                  "thesis' scale 20·log10(2·A)")
     lines = [title, '', '| ' + ' | '.join(head) + ' |', '|' + '---|' * len(head)]
     pid_thesis = THESIS_FIG_3_10['pid']
     for m, r in results.items():
         th = THESIS_FIG_3_10.get(m) if thesis else None
         th_att = [a - b for a, b in zip(pid_thesis, th)] if th else None
         cells = [m]
-        cells += [_cell(v, th[k] if th and len(th) > k else None) for k, v in enumerate(r['amplitude_db'])]
+        cells += [_cell(v + scale_db, th[k] if th and len(th) > k else None)
+                  for k, v in enumerate(r['amplitude_db'])]
         cells += [_cell(v, th_att[k] if th_att and len(th_att) > k else None)
                   for k, v in enumerate(r['attenuation_db'])]
         cells.append(_cell(r['peak_ac_a'], THESIS_PEAK_A.get(m) if thesis else None, '{:.3f}'))
@@ -59,14 +62,13 @@ def markdown_table(results: dict[str, dict], profile: RigProfile, speed_hz: floa
     if thesis:
         lines += ['', 'Thesis figures in brackets; its power (Table 3.1) is the whole system\'s, so only the relative '
                   'cut compares with our Σ R·i_ac² proxy.  Thesis ZORC attenuation: 42.8, 44.2, 32.6, 34.1 dB.  '
-                  'Its 0.7 A peak does not square with its own 2.8 dB (1.38 A) 1st harmonic.']
+                  'Its dB are 20·log10(2·A): its 2.8 dB 1st harmonic is 0.69 A, beside its 0.7 A waveform '
+                  '(seeds README).']
     return '\n'.join(lines)
 
 
 def _plots(results, scenario, profile, directory):
-    import matplotlib
-    matplotlib.use('Agg')
-    import matplotlib.pyplot as plt
+    plt = cli.pyplot()
     from amb_controller.suppression_analysis import analyse
 
     os.makedirs(directory, exist_ok=True)
@@ -101,6 +103,7 @@ def _write_scenario(path: str, scenario: CompareScenario, source: str) -> None:
         yaml.safe_dump(doc, stream, sort_keys=False)
 
 
+@cli.command('compare_suppression')
 def main(argv=None) -> int:
     parser = cli.ArgumentParser(prog='compare_suppression', description=core.__doc__.split('\n')[0])
     parser.add_argument('--profile', default=None, help='profile name or path (default: the scenario\'s)')
@@ -120,15 +123,11 @@ def main(argv=None) -> int:
     args = parser.parse_args(argv)
     if args.graph and args.in_process:
         parser.error('--graph and --in-process exclude each other')
-    try:
-        scenario = load_scenario(args.scenario or profile_scenario(args.profile))
-        profile = load_profile(args.profile or scenario.base.profile)
-        plant = {**scenario.base.plant, **plant_overrides(args.truth, args.mismatch)}
-        checked_plant_parameters(profile, plant)
-        scenario = scenario.replace(plant=plant)
-    except ProfileError as error:
-        print(f'compare_suppression: {error}', file=sys.stderr)
-        return 2
+    scenario = load_scenario(args.scenario or profile_scenario(args.profile))
+    profile = load_profile(args.profile or scenario.base.profile)
+    plant = {**scenario.base.plant, **plant_overrides(args.truth, args.mismatch)}
+    checked_plant_parameters(profile, plant)
+    scenario = scenario.replace(plant=plant)
     if args.speed_hz is not None:
         scenario = scenario.with_speed(args.speed_hz)
     if args.calibrate:
@@ -152,9 +151,7 @@ def main(argv=None) -> int:
     speed = float(scenario.speed['speeds_hz'][-1])
     print(markdown_table(results, profile, speed))
     if args.json:
-        with open(args.json, 'w', encoding='utf-8') as stream:
-            json.dump(jsonable({'profile': profile.name, 'speed_hz': speed, 'results': results}), stream, indent=2,
-                      allow_nan=False)
+        cli.write_json(args.json, {'profile': profile.name, 'speed_hz': speed, 'results': results})
     if args.plots:
         _plots(results, scenario, profile, args.plots)
     return 0

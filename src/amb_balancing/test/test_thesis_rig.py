@@ -9,6 +9,7 @@ from amb_balancing import calibrate_rig
 from amb_balancing import compare_suppression as cs
 from amb_balancing import rig_calibration as rc
 from amb_balancing import sensitivity as sens
+from amb_balancing.thesis_chain import thesis_db
 from amb_common.profiles import load_profile
 
 
@@ -76,7 +77,8 @@ def test_every_method_still_works_on_thesis_rig(rig):
     for method, r in results.items():
         assert r['finite'] and r['max_abs_current_a'] < rig.current_limit_a, method
         assert max(r['orbit_a_m'], r['orbit_b_m']) < rig.backup_clearance_m, method
-    assert results['pid']['amplitude_db'][0] == pytest.approx(2.8, abs=0.5)     # calibrated (Fig 3.10a)
+    # calibrated (Fig 3.10a, on the thesis' scale 20·log10(2·A); amplitude_db is re 1 A amplitude)
+    assert thesis_db(10.0 ** (results['pid']['amplitude_db'][0] / 20.0)) == pytest.approx(2.8, abs=0.5)
     assert all(a > 1.0 for a in results['crc']['attenuation_db'][:2])
     assert all(a > 20.0 for a in results['zorc']['attenuation_db'])
 
@@ -98,8 +100,9 @@ def test_crc_and_zorc_gains_keep_their_stated_margin_on_the_rig(rig):
     for method, b in bounds.items():
         assert b['gain'] <= 0.5 * b['nominal_bound'] + 1e-9, method
         assert b['rig_bound'] > b['gain'] and b['rig_spectral_radius'] < 1.0, method
-    # the design margin is needed: the default CRC gain (0.2, within the nominal bound) is not stable on the rig
-    assert rc.stability_bounds(rig, None, 250.0, {'crc': 0.2})['crc']['rig_spectral_radius'] > 1.0
+    # the design margin is needed: a ZORC gain within the nominal model's bound is not stable on the rig (its latency)
+    nominal_ok = 0.9 * bounds['zorc']['nominal_bound']
+    assert rc.stability_bounds(rig, None, 250.0, {'zorc': nominal_ok})['zorc']['rig_spectral_radius'] > 1.0
 
 
 def test_the_delay_register_is_the_delay_response():

@@ -7,7 +7,9 @@ t_k = k·T, T = 1/control_rate_hz:
    (thesis eq 2.8, q̂_s = q_s − Θq_s), plus noise, quantised to ``displacement_counts_per_m`` and clipped to
    the ADC range (thesis §5.1, eq 5.1/5.2); the measured coil currents, quantised the same way (an ADC
    at the end of its range is an ``adc_clip`` event: the reading is no longer the current); the true
-   coil currents; the rotor angle and speed from the encoder.
+   coil currents; the rotor angle and speed as the declared angle sensor gives them (amb_plant.angle_sensor:
+   an encoder's count, a keyphasor's pulses, nothing; the ideal sensor by default), and the rotor's own speed as
+   analysis ground truth.
 2. :meth:`PlantSimulator.advance` takes the current command for step k, clips it to ±current_limit_a,
    holds it over the step (zero-order hold), and advances the exact discretisation.  A command or a coil
    current AT the limit is a ``saturation`` event, whoever clipped it (the PID clips its own output).
@@ -34,14 +36,15 @@ t_k = k·T, T = 1/control_rate_hz:
 Imperfections and plant truth (both OFF by default, so the ideal rig is unchanged): the plant reads
 ``imperfections.*`` and ``modes.*`` from the profile (or the ``plant_parameters`` given to it, which win)
 and ``truth.*`` from ``plant_parameters`` only.  Sensor noise (white + 1/f), the anti-alias filter, the
-true sensor gain and offset act in :meth:`measure`; the voltage-limited amplifier, the nonlinear bearing
-force, disturbance forces and the modal part of the unbalance in :meth:`advance`
-(``kernels.imperfection_kernel``, before the linear step); eddy-current lag, flexible modes and the true
-per-bearing stiffness are states and inputs of :class:`amb_plant.plant_model.PlantModel`; drive-speed
-ripple and jitter perturb the speed schedule (amb_plant.imperfections).  Random streams: the white noise
-draws from ``default_rng(seed)`` as the ideal plant always has; 1/f noise, jitter and broadband forces
-from ``default_rng([seed, 1|2|3])``, so one seed gives one run.  ASSUMED: backup-bearing contact and the
-divergence checks see the rigid-body displacement (an elastic deflection at the bearing of a mode well
+true sensor gain and offset act in :meth:`measure`, and so do the current sensor's low-pass and noise and the
+hysteresis ripple on the sampled current; the voltage-limited amplifier with its command latency (a FIFO of
+commands), back-EMF and ripple state, the nonlinear bearing force, disturbance forces and the modal part of the
+unbalance in :meth:`advance` (``kernels.imperfection_kernel``, before the linear step); eddy-current lag,
+flexible modes and the true per-bearing stiffness are states and inputs of :class:`amb_plant.plant_model.PlantModel`;
+drive-speed ripple and jitter perturb the speed schedule (amb_plant.imperfections).  Random streams: the white
+noise draws from ``default_rng(seed)`` as the ideal plant always has; 1/f noise, jitter, broadband forces and the
+current-sensor noise from ``default_rng([seed, 1|2|3|4])``, so one seed gives one run.  ASSUMED: backup-bearing
+contact and the divergence checks see the rigid-body displacement (an elastic deflection at the bearing of a mode well
 above the running speed is ≪ the clearance); gravity does not load the free-free modes (it is uniform).
 
 Conventions (axes, phasors, channel order) are those of ``docs/CONVENTIONS.md``.
@@ -67,12 +70,14 @@ from scipy.optimize import brentq
 from scipy.special import beta as beta_function
 
 from amb_plant import kernels
+from amb_plant.angle_sensor import OUT_LAST_PULSE, OUT_PULSES, PlantAngleSensor
 from amb_plant.imperfections import (BearingForce, NoiseGenerator, command_delay_weights, imperfections_from_parameters,
                                     split_delay)
 from amb_plant.kernels import advance_kernel, contact_kernel, guard_kernel, imperfection_kernel, measure_kernel
 from amb_plant.modal import modes_from_parameters
 from amb_plant.plant_model import PlantModel
 from amb_plant.truth import plant_parameters_of, plant_truth
+from amb_common.angle_sensing import angle_sensor_of
 from amb_common.channels import CHANNELS
 from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule, UnbalanceMass
 from amb_common.profiles import ProfileError, RigProfile
@@ -169,11 +174,22 @@ class Measurement:
     displacement_m: np.ndarray      # 5, as the ADC sees it (runout, noise, quantisation)
     true_displacement_m: np.ndarray  # 5, true position at the sensor planes
     currents_a: np.ndarray          # 5, measured coil currents (quantised, clipped at the ADC's range)
-    angle_rad: float                # wrapped to [0, 2π)
+    angle_rad: float                # what the angle sensor gives (amb_common.angle_sensing), wrapped to [0, 2π)
     revolutions: int
     speed_hz: float
     true_currents_a: np.ndarray | None = None   # 5, the coil currents themselves
     adc_clipped: int = 0            # bits 0-4: displacement ADC at its range end; bits 5-9: current ADC
+    sensor_kind: int = 0            # amb_common.angle_sensing.KIND_*
+    pulse_count: int = 0            # index / keyphasor pulses seen
+    last_pulse_step: int = 0        # the step of the last one
+    true_speed_hz: float = 0.0      # the rotor's own speed: analysis ground truth (like true_displacement_m), never
+    #                                 a controller's input
+
+    @property
+    def reading(self) -> tuple[int, int, int, int]:
+        """(step, revolutions, pulse_count, last_pulse_step): what a reader decodes besides angle and speed
+        (amb_common.angle_sensing.decode_kernel)."""
+        return self.step, self.revolutions, self.pulse_count, self.last_pulse_step
 
 
 @dataclass
@@ -222,6 +238,9 @@ class PlantSimulator:
         self._noise_source = NoiseGenerator(imp.noise, self.rng, np.random.default_rng([seed, 1]))
         self._jitter_rng = np.random.default_rng([seed, 2])
         self._force_rng = np.random.default_rng([seed, 3])
+        self._current_rng = np.random.default_rng([seed, 4])
+        # the declared rotor-angle sensor (the nominal profile's: the controllers decode with the same one)
+        self.angle_sensor = PlantAngleSensor(angle_sensor_of(self.nominal), np.random.default_rng([seed, 5]))
         self.step_index = 0
         self.period_s = profile.control_period_s
         self.state = np.zeros(self.model.n_states)
@@ -316,7 +335,16 @@ class PlantSimulator:
                if amp is not None and amp.voltage_limited else (0.0, 0.0, 0.0))
         delayed = amp is not None and amp.delayed
         omega_a = 2.0 * math.pi * p.amplifier_bandwidth_hz
-        self._amp = np.array([p.current_limit_a, self.period_s, omega_a, *lrv, float(delayed)])
+        emf = amp is not None and amp.back_emf
+        band = amp.hysteresis_band_a if amp is not None else 0.0
+        self._amp = np.array([p.current_limit_a, self.period_s, omega_a, *lrv, float(delayed), float(emf), band])
+        # the hysteresis ripple per channel: value [A], direction (+1 rising); 0, rising at the start (kernels)
+        self._rippled = band > 0.0
+        self._ripple = np.zeros((2, 5))
+        self._ripple[1] = 1.0
+        # ẋ_b = C_b·A·s: the bearing-plane rows pick positions only, whose derivatives A takes from the velocity
+        # states alone (C_b·B = 0), at any speed (the gyroscopic terms sit in the velocity rows)
+        self._bearing_velocity = np.ascontiguousarray(model.bearing_output @ model.continuous_matrices(0.0)[0])
         # command latency (imperfections docstring): per channel d, α, f·T, T − f·T and the decays over both parts
         self._delay = np.zeros((6, 5))
         lags = [0] * 5
@@ -354,15 +382,23 @@ class PlantSimulator:
         # [Δθ at t_k from ripple and jitter [rad], ε_j over the current step, Ω_s·ε at t_mid] (kernels.drive_motion)
         self._wander = np.zeros(3)
         wander = self._speed_wander
-        self._wander_params = (np.array([1.0, wander.ripple_fraction, wander.ripple_hz, wander.ripple_phase_rad])
-                               if wander is not None else np.zeros(4))
+        self._wander_params = (np.array([1.0, wander.ripple_fraction, wander.ripple_hz, wander.ripple_phase_rad,
+                                         wander.steady_error_fraction])
+                               if wander is not None else np.zeros(5))
         self._jittered = bool(wander is not None and wander.jitter_fraction_rms > 0.0)
         self._jitter_decay = self._jitter_drive = 0.0
         self._jitter_block = np.zeros(0)
         self._jitter_pos = 0
         self._broadband_block = np.zeros((0, 5))
         self._broadband_pos = 0
-        self._noisy = bool(imp.noise.has_pink or np.any(imp.noise.white_rms_m))
+        sensor = imp.current_sensor
+        self._current_noisy = bool(sensor is not None and sensor.noisy)
+        self._current_pole = float(sensor.pole) if sensor is not None else 0.0
+        self._current_shaped = bool(self._current_noisy or self._current_pole != 0.0)
+        self._current_state = np.zeros(5)
+        self._current_noise_rms = (np.ascontiguousarray(sensor.noise_rms_a, dtype=float) if sensor is not None
+                                   else np.zeros(5))
+        self._noisy = bool(imp.noise.has_pink or np.any(imp.noise.white_rms_m) or self._current_noisy)
         if self._speed_wander is not None and self._speed_wander.jitter_fraction_rms > 0.0:
             w = self._speed_wander
             self._jitter_decay = math.exp(-self.period_s / w.jitter_correlation_s)
@@ -420,8 +456,13 @@ class PlantSimulator:
         return (self._runout_coeff @ np.exp(1j * self._runout_orders * angle_rad)).real
 
     def refill_noise(self) -> None:
-        """The next block of sensor noise rows (when the current one is used up)."""
-        self._noise = self._noise_source.block(self.NOISE_BLOCK)
+        """The next block of sensor noise rows (when the current one is used up): displacement (5) and, with a noisy
+        current sensor, current (5 more, from its own stream)."""
+        block = self._noise_source.block(self.NOISE_BLOCK)
+        if self._current_noisy:
+            current = self._current_rng.standard_normal((self.NOISE_BLOCK, 5)) * self._current_noise_rms
+            block = np.hstack([block, current])
+        self._noise = block
         self._noise_pos = 0
 
     def refill_broadband(self) -> None:
@@ -449,12 +490,15 @@ class PlantSimulator:
                                  self._runout_orders, angle, self._next_noise(), self._displacement_scale,
                                  self._current_scale, self._adc_min, self._adc_max, displacement, true, currents,
                                  true_currents, self._sensor_shaped, self._sensor, *self._filt, self._filt_state,
-                                 self._filt_scratch)
+                                 self._filt_scratch, self._current_shaped, self._current_noisy, self._current_pole,
+                                 self._current_state, self._rippled, self._ripple)
         if clipped != self._adc_clipped:
             self._record_adc_transitions(clipped, displacement, currents)
-        revolutions = math.floor(angle / TWO_PI)
-        return Measurement(self.step_index, t, displacement, true, currents,
-                           angle - revolutions * TWO_PI, revolutions, omega / TWO_PI, true_currents, clipped)
+        sensor = self.angle_sensor
+        out = sensor.read(self.step_index, angle, omega)
+        return Measurement(self.step_index, t, displacement, true, currents, float(out[0]), int(out[1]),
+                           float(out[2]), true_currents, clipped, sensor.kind, int(out[OUT_PULSES]),
+                           int(out[OUT_LAST_PULSE]), omega / TWO_PI)
 
     def _record_adc_transitions(self, clipped: int, displacement: np.ndarray, currents: np.ndarray) -> None:
         changed = clipped ^ self._adc_clipped
@@ -572,9 +616,10 @@ class PlantSimulator:
             motion = self._motion
             motion[0], motion[1], motion[2] = angle_mid, omega_mid, alpha_mid
             command_flags = imperfection_kernel(
-                self.state, command, self._amp, self._delay, self._fifo, self._fifo_pos, self._channel, self._tones,
-                t_mid, self._broadband_forces(), self.model.bearing_output, self._force_current, self._unbalance_planes,
-                self._correction_shapes, motion, self._inputs, self._command_eff, self._work)
+                self.state, command, self._amp, self._delay, self._fifo, self._fifo_pos, self._bearing_velocity,
+                self._ripple, self._channel, self._tones, t_mid, self._broadband_forces(), self.model.bearing_output,
+                self._force_current, self._unbalance_planes, self._correction_shapes, motion, self._inputs,
+                self._command_eff, self._work)
             applied = self._command_eff
         flags = advance_kernel(self.state, ad0, bd0, ad1, bd1, blend, applied, p.current_limit_a,
                                self._gravity_q, self._unbalance_force, self._unbalance_moment,
@@ -674,18 +719,21 @@ class PlantSimulator:
 
         The kernel steps ``measure``/``advance`` with exactly their kernels (measure_kernel, drive_motion,
         imperfection_kernel, advance_kernel, contact_kernel, guard_kernel, wander_advance) on these arrays, in
-        place; the counters come back through :meth:`loop_commit`.  Returns (measure, drive, advance, blocks).
+        place; the counters come back through :meth:`loop_commit`.  Returns (measure, drive, advance, blocks,
+        counters, angle sensor: amb_plant.angle_sensor.sensor_kernel's arguments).
         """
         p = self.profile
         measure = (self.state, self.model.sensor_output, self._runout_amp, self._runout_phase, self._runout_orders,
                    float(self._displacement_scale), float(self._current_scale), int(self._adc_min),
                    int(self._adc_max), self._sensor_shaped, self._sensor, self._filt[0], self._filt[1],
-                   self._filt_state, self._filt_scratch, self._noisy)
+                   self._filt_state, self._filt_scratch, self._noisy, self._current_shaped, self._current_noisy,
+                   self._current_pole, self._current_state, self._rippled, self._ripple)
         drive = self.schedule_arrays() + (self._wander_params, self._wander, self._speed_wander is not None,
                                           self._jittered, float(self._jitter_decay), float(self._jitter_drive))
-        advance = (self._imperfect_advance, self._amp, self._delay, self._fifo, self._fifo_pos, self._channel,
-                   self._tones, self.imperfections.forces.broadband_rms_n != 0.0, self.model.bearing_output,
-                   self._force_current, self._unbalance_planes, self._correction_shapes, self._motion, self._inputs,
+        advance = (self._imperfect_advance, self._amp, self._delay, self._fifo, self._fifo_pos,
+                   self._bearing_velocity, self._ripple, self._channel, self._tones,
+                   self.imperfections.forces.broadband_rms_n != 0.0, self.model.bearing_output, self._force_current,
+                   self._unbalance_planes, self._correction_shapes, self._motion, self._inputs,
                    self._command_eff, self._work, float(p.current_limit_a), self._gravity_q, self._unbalance_force,
                    self._unbalance_moment, self._z_backup, float(p.backup_clearance_m),
                    float(p.axial_backup_clearance_m), float(self.period_s), self._free, int(self.contact_substeps),
@@ -693,10 +741,14 @@ class PlantSimulator:
                    float(p.contact_friction),
                    self._depth, self.max_penetration_m, float(p.air_gap_m), float(p.axial_air_gap_m),
                    float(TWO_PI * self.RAMP_GRID_HZ))
-        blocks = (self._noise, self._jitter_block, self._broadband_block)
+        sensor = self.angle_sensor
+        if sensor.needs_refill:
+            sensor.refill()
+        blocks = (self._noise, self._jitter_block, self._broadband_block, sensor.block)
         counters = np.array([self.step_index, self._noise_pos, self._jitter_pos, self._broadband_pos, self._flags,
-                             self._adc_clipped], dtype=np.int64)
-        return measure, drive, advance, blocks, counters
+                             self._adc_clipped, sensor.pos], dtype=np.int64)
+        angle = (sensor.kind, sensor.fp, sensor.st, sensor.ring, sensor.pending, sensor.out, sensor.jittered)
+        return measure, drive, advance, blocks, counters, angle
 
     def loop_discretisations(self):
         """The constant-speed discretisations loaded now (transposed), for the kernel: (Ω, Adᵀ, Bdᵀ, sub-step Ω,
@@ -733,8 +785,9 @@ class PlantSimulator:
         self._substep_discretisations(omega, ramping)
 
     def loop_refill(self, which: int) -> None:
-        """Refill the noise (0), jitter (1) or broadband-force (2) block the kernel has used up."""
-        (self.refill_noise, self.refill_jitter, self.refill_broadband)[which]()
+        """Refill the noise (0), jitter (1), broadband-force (2) or angle-sensor jitter (3) block the kernel has used
+        up."""
+        (self.refill_noise, self.refill_jitter, self.refill_broadband, self.angle_sensor.refill)[which]()
 
     def loop_commit(self, counters) -> None:
         """Take back the step index and block positions the kernel advanced."""
@@ -742,6 +795,7 @@ class PlantSimulator:
         self._noise_pos = int(counters[1])
         self._jitter_pos = int(counters[2])
         self._broadband_pos = int(counters[3])
+        self.angle_sensor.pos = int(counters[6])
 
     def loop_events(self, step: int, flags: int, clipped: int, displacement, currents, command) -> None:
         """Record the events of kernel step ``step`` (ADC, then contact and saturation transitions)."""

@@ -96,6 +96,26 @@
         inductance_h: 9.4e-3
         # ASSUMED: 0.1 ms lag of the force behind the coil current (eddy currents in a laminated stator).
         eddy_time_constant_s: 1.0e-4
+        # Controller computation + PWM-update latency: left 0 here, to be fitted by the calibration (issue 23).
+        command_delay_s: 0.0
+        # The moving rotor's motional EMF k_i x_b' in the coils (physics, nothing to choose: k_i is the plant's true
+        # current stiffness); about 2 V at 20 um and 250 Hz with k_i = 67 N/A (amb_plant.imperfections).
+        back_emf: true
+        # ASSUMED 0.15 A band: the thesis names hysteresis control of the full bridges (§5.1) but not its band. With
+        # the 50 V bus and 9.4 mH it switches at f_sw = V_s/(2 h L) = 17.7 kHz unloaded, the 10-20 kHz usual for
+        # such bridges, with 0.15 A peak-to-peak of ripple (4 % of the current ADC's 3.9 A range).
+        hysteresis_band_a: 0.15
+      current_sensor:
+        # §5.1, eq 5.2: 31 mOhm shunt, isolation amplifier x 8.2, op-amp x 10, 16-bit ADC on +-10 V: 8329.4 counts/A,
+        # 0.12 mA per count (checked against current_counts_per_a above).
+        shunt_ohm: 0.031
+        gain: [8.2, 10.0]
+        adc_range_v: 10.0
+        # ASSUMED 2.4 mA rms: the same 6 mV rms of PWM pick-up at the ADC input as the displacement channel's
+        # assumption above, over the chain's 2.54 V/A (31 mOhm x 82); the thesis gives no current noise.
+        noise_rms_a: [2.4e-3, 2.4e-3, 2.4e-3, 2.4e-3, 2.4e-3]
+        # ASSUMED none: the thesis names no filter in the current path.
+        lowpass_corner_hz: 0.0
       bearing_force:
         nonlinear: true                     # F = k[(i0+i)^2/(g0-x)^2 - (i0-i)^2/(g0+x)^2] over air_gap_m
         axial_nonlinear: true
@@ -106,6 +126,13 @@
         ripple_hz: 50.0
         jitter_fraction_rms: 2.0e-4
         jitter_correlation_s: 0.05
+        # ASSUMED: the drive's steady speed error against the set speed the controller's delay line is built
+        # for (thesis ~475: N = w_s/w_d from the set speed).  The thesis gives no drive data; a general-purpose
+        # inverter states an output-frequency accuracy of +-0.01 % for a digital set speed (e.g. the Yaskawa
+        # A1000 / Mitsubishi FR-A800 catalogue specifications: "digital setting: within +-0.01 %"), taken
+        # here as delta = 1e-4.  Declared, not fitted (compare_suppression's ZORC levels against delta are in
+        # the lead's notes; the value was not chosen from them).
+        steady_error_fraction: 1.0e-4
     # First free-free bending mode of the assumed uniform shaft (python -m amb_plant.modal
     # src/amb_plant/shafts/thesis_rig.yaml thesis_compressor); damping ASSUMED 0.5 % (steel, shrink fits).
     # The bearings sit near its nodes (0.032) and the sensors well outside them (-0.53): non-collocated.
@@ -119,3 +146,19 @@
       correction_a: [-0.82488]
       correction_b: [-0.82488]
     truth_file: truth/thesis_rig.yaml       # calibrate_rig's fit (plant only)
+    # ---------------------------------------------------------------- the rotor-angle sensor (amb_common.angle_sensing)
+    # ASSUMED: for balancing the rig records a "rotor-angle signal" (thesis ~1066) of a kind the text does not
+    # name; a once-per-revolution keyphasor is the least a balancing rig needs and what such a signal usually is.
+    # Its mark at 0 deg (the angle origin of the correction holes), no jitter (no data), the period over one
+    # revolution; it is interpolated from 5 Hz (below the 10 Hz where the thesis' run-up of Fig 4.10 starts).
+    angle_sensor:
+      kind: keyphasor
+      pulse_angle_deg: 0.0
+      average_revolutions: 1
+      min_speed_hz: 5.0
+    # The thesis' own timing of CRC and ZORC (thesis ~475: N = w_s/w_d, from the sampling rate and the set
+    # speed): the delay line is fixed at N = f_s/f_set samples, not indexed by a measured angle; f_set is the
+    # run's set speed (set_speed_hz 0: the one design speed of the run, amb_controller.plugins).
+    suppression:
+      timing: set_speed
+      set_speed_hz: 0.0

@@ -6,6 +6,7 @@ import pytest
 import scipy.signal
 import scipy.special
 
+from amb_common.angle_sensing import with_angle_sensor
 from amb_common.disturbances import Disturbances, RunoutHarmonic, SpeedSchedule
 from amb_common.profiles import ProfileError, load_profile
 from amb_common.rotor_model import RotorModel
@@ -20,9 +21,10 @@ TWO_PI = 2 * math.pi
 
 @pytest.fixture(scope='module')
 def ideal():
-    """Thesis compressor with an ADC too fine to matter and no gravity."""
-    return load_profile('thesis_compressor').replace(displacement_counts_per_m=1e12, current_counts_per_a=1e8,
-                                                     adc_bits=32, gravity_m_s2=0.0)
+    """Thesis compressor with an ADC too fine to matter, no gravity and the ideal angle sensor (the plant's own
+    angle and speed)."""
+    return with_angle_sensor(load_profile('thesis_compressor')).replace(
+        displacement_counts_per_m=1e12, current_counts_per_a=1e8, adc_bits=32, gravity_m_s2=0.0)
 
 
 def imp(**values):
@@ -101,6 +103,7 @@ def test_nonlinear_residual_kernel_gives_the_full_force(ideal):
     plant.state[8] = 1.5           # i_xa
     out = np.zeros(5)
     imperfection_kernel(plant.state, np.zeros(5), plant._amp, plant._delay, plant._fifo, plant._fifo_pos,
+                        plant._bearing_velocity, plant._ripple,
                         plant._channel, plant._tones, 0.0, np.zeros(5),
                         plant.model.bearing_output, plant._force_current, plant._unbalance_planes,
                         plant._correction_shapes, np.zeros(3), plant._inputs, out, plant._work)
