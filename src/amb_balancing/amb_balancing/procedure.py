@@ -208,7 +208,14 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
         if report['zorc'].get('recaptured'):
             cap = cr.capture(rig, length, speed_hz, method, f'{method} zero-current @ {speed_hz:g} Hz '
                              '(calibrated gain)', base_error, log)
-    raw = bal.identify(cap, ident_profile, ident, measured_rows=measured.get(speed_hz))
+    if calibration == 'measured':
+        # the rows in the rotor's frame (self_calibration.in_rotor_frame: the declared angle sensor's 1× reference)
+        # and in the general form (the zero-current plug-in's residual 1× current is a force too)
+        from amb_balancing import self_calibration as sc
+        frame, rows_ident = (lambda c: sc.in_rotor_frame(c, profile)), 'general'
+    else:
+        frame, rows_ident = (lambda c: c), ident
+    raw = bal.identify(frame(cap), ident_profile, rows_ident, measured_rows=measured.get(speed_hz))
     variants = {m: bal.identify(cap, profile, m) for m in ('zero_current', 'zero_current_thesis', 'general')}
     slow = None
     runout = None
@@ -240,7 +247,8 @@ def balance_without_trial_weights(rig, profile, speed_hz: float, method: str = '
     if compensation == 'none':
         ident_u = raw
     else:
-        ident_u, runout = bal.identify_with_runout(captures, ident_profile, ident, measured, loop_for)
+        ident_u, runout = bal.identify_with_runout([frame(c) for c in captures], ident_profile, rows_ident, measured,
+                                                   loop_for)
     if calibration != 'nominal':
         nominal_u = bal.identify_with_runout(captures, profile, ident)[0] if compensation != 'none' else \
             bal.identify(cap, profile, ident)

@@ -105,6 +105,7 @@ SI units throughout; channels xa, xb, ya, yb; planes/bearings A, B.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -321,6 +322,67 @@ def force_lag(profile, speed_hz: float) -> complex:
     s, z, a = 1j * w, np.exp(1j * w * t), math.exp(-wa * t)
     sampling = (wa / (s + wa)) * ((1.0 - np.exp(-s * t)) / (s * t)) / ((1.0 - a) / (z - a))
     return complex(sampling / (1.0 + s * tau))
+
+
+ANGLE_REFERENCE_REVOLUTIONS = 200   # angle_reference: revolutions simulated per start phase
+ANGLE_REFERENCE_PHASES = 8          # angle_reference: start phases, evenly over one control step
+
+
+@functools.lru_cache(maxsize=64)
+def _angle_reference(sensor, period_s: float, speed_hz: float) -> complex:
+    from amb_common.angle_sensing import AngleReader
+    from amb_plant.angle_sensor import OUT_ANGLE, OUT_LAST_PULSE, OUT_PULSES, OUT_REVS, OUT_SPEED, PlantAngleSensor
+
+    w = 2.0 * math.pi * speed_hz
+    n = int(math.ceil(ANGLE_REFERENCE_REVOLUTIONS / (speed_hz * period_s)))
+    warm = int(math.ceil(3.0 / (speed_hz * period_s)))          # the reader's first intervals
+    acc, count = 0j, 0
+    for k in range(ANGLE_REFERENCE_PHASES):
+        theta0 = w * period_s * (k + 0.5) / ANGLE_REFERENCE_PHASES
+        plant, reader = PlantAngleSensor(sensor, np.random.default_rng(k)), AngleReader(sensor)
+        for step in range(n):
+            theta = theta0 + w * period_s * step
+            out = plant.read(step, theta, w)
+            angle, revs, _ = reader(out[OUT_ANGLE], int(out[OUT_REVS]), out[OUT_SPEED], step, int(out[OUT_PULSES]),
+                                    int(out[OUT_LAST_PULSE]))
+            if step >= warm and math.isfinite(angle):
+                acc += complex(math.cos(theta - angle), math.sin(theta - angle))
+                count += 1
+    return acc / count if count else 1.0 + 0j
+
+
+def angle_reference(profile, speed_hz: float) -> complex:
+    """c(Ω) = E[e^{j(θ − θ̂)}]: what the declared rotor-angle sensor (``angle_sensor.*``,
+    amb_common.angle_sensing) does to every 1× phasor fitted on its reading θ̂ at a steady ``speed_hz``: a
+    rotor-fixed X·cos(θ + φ) fits as X̂ = X·c (its 1× against e^{−jθ̂}).  A keyphasor seen on the control clock
+    is late by a fraction λ of a step and its interpolation runs on the last interval counted in steps, so c has
+    the phase of about Ω·T/2 (3.6° at 250 Hz, 12.5 kHz); the encoder's quantisation gives π/N.  No measurement
+    at one speed separates it from the unbalance's own phase (a rotor-fixed reference of known phase would be
+    a calibration mass), so it is the declared sensor's, like :func:`force_lag`: the plant's sensor and the
+    reader (amb_plant.angle_sensor, amb_common.angle_sensing) run on a rotor at exactly ``speed_hz`` for
+    :data:`ANGLE_REFERENCE_REVOLUTIONS` revolutions from :data:`ANGLE_REFERENCE_PHASES` start phases spread
+    over one step (the lateness of a real start, or of a drive whose speed drifts, is anywhere in it).
+    1 for the ideal sensor."""
+    from amb_common.angle_sensing import angle_sensor_of
+
+    sensor = angle_sensor_of(profile)
+    if sensor.kind in ('ideal', 'none'):
+        return 1.0 + 0j
+    return _angle_reference(sensor, float(profile.control_period_s), float(speed_hz))
+
+
+def in_rotor_frame(capture: bal.SyncCapture, profile) -> bal.SyncCapture:
+    """``capture`` with its 1× displacement and current phasors divided by :func:`angle_reference` at its speed:
+    the phasors against the true rotor angle (what the unbalance and the runout are fixed to)."""
+    import dataclasses
+    c = angle_reference(profile, capture.speed_hz)
+    if c == 1.0:
+        return capture
+    j = capture.orders.index(1)
+    disp, cur = capture.displacement_phasors.copy(), capture.current_phasors.copy()
+    disp[j] /= c
+    cur[j] /= c
+    return dataclasses.replace(capture, displacement_phasors=disp, current_phasors=cur)
 
 
 def injection_current_a(profile, speed_hz: float) -> float:
