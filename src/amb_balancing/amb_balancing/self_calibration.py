@@ -316,12 +316,17 @@ def force_lag(profile, speed_hz: float) -> complex:
 
     # the profile's own declaration only, never its truth file: what the rig's maker states, not what it is
     params = {k: v for k, v in profile.extra.items() if k.startswith('imperfections.')}
-    tau = imperfections_from_parameters(params, profile).eddy_time_constant_s if params else 0.0
+    declared = imperfections_from_parameters(params, profile) if params else None
+    tau = declared.eddy_time_constant_s if declared is not None else 0.0
     w, t = 2.0 * math.pi * speed_hz, profile.control_period_s
     wa = 2.0 * math.pi * profile.amplifier_bandwidth_hz
     s, z, a = 1j * w, np.exp(1j * w * t), math.exp(-wa * t)
     sampling = (wa / (s + wa)) * ((1.0 - np.exp(-s * t)) / (s * t)) / ((1.0 - a) / (z - a))
-    return complex(sampling / (1.0 + s * tau))
+    # a declared first-order low-pass of the current reading (imperfections.current_sensor.lowpass_corner_hz):
+    # the force is k_i times the coil current, the reading H·i, so per reading 1/H
+    sensor = getattr(declared, 'current_sensor', None)
+    reading = 1.0 if sensor is None or sensor.pole == 0.0 else (1.0 - sensor.pole) / (1.0 - sensor.pole / z)
+    return complex(sampling / (1.0 + s * tau) / reading)
 
 
 ANGLE_REFERENCE_REVOLUTIONS = 200   # angle_reference: revolutions simulated per start phase
