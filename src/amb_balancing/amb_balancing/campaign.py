@@ -6,7 +6,8 @@ within their tolerances.  Each case is one in-process run of an existing tool's 
 in-process loop speeds every campaign up:
 
 * ``balancing``: zero-current identification and correction (:func:`procedure.balance_without_trial_weights`
-  on :class:`rigs.InProcessRig`, the thesis masses and runout of balance_scenario), with ``calibration``.
+  on :class:`rigs.InProcessRig`, the thesis masses and runout of balance_scenario), with ``calibration`` and the
+  zero-current plug-in ``method`` (zorc, or notch: only the 1× matters to the identification).
   Figures: ``error_pct`` = max over planes of |Û − U|/|U|·100, ``error_deg`` = max over planes of
   |arg(Û/U)|, ``residual_pct`` = max over planes of the residual |U + C|/|U|·100 after the exact
   correction (``residual_rounded_pct`` with the disc-rounded one).  A self-calibrated run adds the nominal
@@ -149,6 +150,7 @@ class CampaignSpec:
     lead_s: float = 1.5                 # speed: hold from_hz this long first (the estimator locks)
     points: int = 12                    # sensitivity: frequencies per channel
     residual_ratio: float = 30.0 / 90.0  # thesis: the rotor's own unbalance: its PID 1× over that with the masses
+    method: str = 'zorc'                # balancing: the zero-current plug-in (zorc | notch)
     channels: tuple[str, ...] = CHANNELS
 
     def __post_init__(self):
@@ -156,6 +158,8 @@ class CampaignSpec:
             raise CampaignError(f'kind must be one of {", ".join(KINDS)}, got {self.kind!r}')
         if isinstance(self.cases, bool) or not isinstance(self.cases, int) or self.cases <= 0:
             raise CampaignError(f'--cases must be a whole number > 0, got {self.cases!r}')
+        if self.method not in ('zorc', 'notch'):
+            raise CampaignError(f"--method must be 'zorc' or 'notch', got {self.method!r}")
         if self.calibration not in CALIBRATIONS:
             raise CampaignError(f'--calibration must be one of {", ".join(CALIBRATIONS)}, got {self.calibration!r}')
         if self.noise_m is not None and not (math.isfinite(self.noise_m) and self.noise_m >= 0.0):
@@ -276,8 +280,8 @@ def _balancing(spec: CampaignSpec, case: CaseInput, figures: dict) -> None:
     masses, runout = procedure_disturbances('596mg@-140', '559mg@-125', 0.5, 3.0, r, case.seed)
     truth = bal.Unbalance.from_masses(masses)
     rig = InProcessRig(profile, masses, runout, seed=case.seed, plant_parameters=case.plant_parameters)
-    res = balance_without_trial_weights(rig, profile, speed, 'zorc', 'slow_roll', None, revolutions=spec.revolutions,
-                                        calibration=spec.calibration)
+    res = balance_without_trial_weights(rig, profile, speed, spec.method, 'slow_roll', None,
+                                        revolutions=spec.revolutions, calibration=spec.calibration)
     errors = bal.compare(res.identified, truth)
     figures['error_pct'] = 100.0 * max(e['vec_err'] for e in errors.values())
     figures['error_deg'] = max(abs(e['deg_err']) for e in errors.values())

@@ -39,6 +39,8 @@ def build_parser() -> cli.ArgumentParser:
                          'sensitivity 0 (default)')
     ap.add_argument('--calibration', choices=cp.CALIBRATIONS, default='measured',
                     help='balancing: what the identification uses (the nominal model or a measured one)')
+    ap.add_argument('--method', choices=('zorc', 'notch'), default='zorc',
+                    help='balancing: the zero-current plug-in of the identification (notch: the 1× alone)')
     ap.add_argument('--residual-ratio', type=cli.non_negative_float, default=30.0 / 90.0,
                     help="thesis: the rotor's own unbalance, its 1× displacement under the PID over that with the "
                          "Table 4.2 masses added (Fig 4.5: 30 µm / 90 µm)")
@@ -77,7 +79,7 @@ def spec_from_args(args) -> cp.CampaignSpec:
                            seed=args.seed, revolutions=args.revolutions, methods=methods,
                            duration_s=args.duration_s, from_hz=args.from_hz, rate_hz_s=args.rate_hz_s,
                            hold_s=args.hold_s, lead_s=args.lead_s, points=args.points, channels=channels,
-                           residual_ratio=args.residual_ratio)
+                           residual_ratio=args.residual_ratio, method=args.method)
     cp.check_spec(spec)
     return spec
 
