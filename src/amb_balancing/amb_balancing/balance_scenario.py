@@ -17,11 +17,17 @@ the runout, a constant speed) is written to a temporary run directory and run by
 (amb_common.harness) with ``balancing_node`` as an extra node (auto-started, ``attach`` true); the
 node's result file is read back and the same report printed.  ``--compensation slow_roll`` works there too
 (balancing_node commands the plant's motor down to the slow-roll speed and back), and so does
-``--calibration stiffness|response`` (the motor down to the slow-roll speed for the static offsets, which the
-controller's ``setpoint_m`` holds, averaged over whole revolutions, and the injections through its
-``excitation.mode: forward_circle``); no sweep in the graph.  The capture lengths follow
-amb_balancing.capture_rule as in-process unless ``--revolutions`` fixes them; the scenario's duration then only
-bounds them and balancing_node ends the graph when its run is done (:func:`graph_duration_s`).
+``--calibration stiffness|response|measured`` (the motor down to the slow-roll speed for the static offsets, which
+the controller's ``setpoint_m`` holds, averaged over whole revolutions, and the injections through its
+``excitation.mode: forward_circle``, under ``measured`` also under the PID at the slow roll); no sweep in the graph.
+
+``--calibration`` defaults to ``measured`` for the zero-current methods (amb_balancing.self_calibration, "The
+measured calibration": the runout separated on measured maps only) and to ``nominal`` for the influence
+method; ``--slow-roll-hz`` to a speed clear of the loop's modes and S0 peaks (procedure.auto_slow_roll_hz).
+
+On the graph the capture lengths follow amb_balancing.capture_rule as in-process unless ``--revolutions`` fixes
+them; the scenario's duration then only bounds them and balancing_node ends the graph when its run is done
+(:func:`graph_duration_s`).
 """
 from __future__ import annotations
 
@@ -38,7 +44,7 @@ from amb_plant.truth import add_truth_arguments
 
 from amb_balancing import balancing as bal
 from amb_balancing.procedure import parse_mass as procedure_parse_mass
-from amb_balancing.procedure import (CALIBRATIONS, DEFAULT_SWEEP_HZ, balance_influence,
+from amb_balancing.procedure import (CALIBRATIONS, COMPENSATIONS, DEFAULT_SWEEP_HZ, SLOW_ROLL_HZ, balance_influence,
                                      balance_without_trial_weights, procedure_disturbances, speed_sweep,
                                      sweep_reduction)
 from amb_balancing.rigs import InProcessRig
@@ -106,8 +112,14 @@ def _fmt(u: complex, radius: float) -> str:
     return f'{abs(u) / radius * 1e6:8.1f} mg ∠ {math.degrees(np.angle(u)):7.1f}°'
 
 
+DEFAULT_CALIBRATION = 'measured'     # the zero-current methods' default; the influence method: nominal
+
+
 def check_calibration_argument(args) -> None:
-    """--calibration other than nominal: only for the zero-current methods (influence needs no loop model)."""
+    """--calibration other than nominal: only for the zero-current methods (influence needs no loop model).
+    Without --calibration: :data:`DEFAULT_CALIBRATION` for zorc / notch, nominal for influence."""
+    if args.calibration is None:
+        args.calibration = 'nominal' if args.method == 'influence' else DEFAULT_CALIBRATION
     if args.calibration != 'nominal' and args.method == 'influence':
         raise bal.BalancingRefused(f'--calibration {args.calibration} applies to --method zorc or notch '
                                    '(the influence method measures its coefficients)', 'calibration')
@@ -141,7 +153,8 @@ def _run_in_process(args, profile, r, masses, runout, truth, rig) -> dict:
     if args.method in ('zorc', 'notch'):
         res = balance_without_trial_weights(rig, profile, args.speed_hz, args.method, args.compensation,
                                             args.slow_roll_hz, args.second_speed_hz, revolutions=args.revolutions,
-                                            calibration=args.calibration)
+                                            calibration=args.calibration, runout_speeds_hz=args.runout_speeds_hz,
+                                            injection_current_a=args.injection_current_a)
         corr = res.correction
         out['calibration'] = res.calibration
         out['calibration_report'] = res.calibration_report
@@ -215,7 +228,7 @@ def _graph_run(args, profile, masses, runout, truth) -> dict:
     params.update({'method': args.method, 'revolutions': int(args.revolutions or 0), 'settle_s': settle_s,
                    'attach': True, 'auto_start_s': start_s, 'result_file': result_file, 'timeout_s': 60.0,
                    'exit_after_run': True, 'end_graph_after_run': True, 'compensation': compensation,
-                   'slow_roll_hz': float(args.slow_roll_hz), 'calibration': args.calibration,
+                   'slow_roll_hz': float(args.slow_roll_hz or 0.0), 'calibration': args.calibration,
                    'speed_rate_hz_s': rate_hz_s})
     duration = graph_duration_s(args, profile, start_s, settle_s, rate_hz_s)
     doc = {'scenario': {
@@ -270,7 +283,8 @@ def graph_duration_s(args, profile, start_s: float, settle_s: float, rate_hz_s: 
         first = lead + settle_s + ((pilot or length.pilot) + 1) / speed_hz
         return first + 2 * (lead + settle_s + (length.max_revolutions(speed_hz, pilot) + 1) / speed_hz) + 0.5
 
-    roll = float(args.slow_roll_hz)
+    # the automatic slow roll (procedure.auto_slow_roll_hz) may be below 30 Hz: bound it at half of that
+    roll = float(args.slow_roll_hz or 0.5 * SLOW_ROLL_HZ)
     total = start_s + capture_s(args.speed_hz)
     if graph_compensation(args) == 'slow_roll':     # down to the slow roll, its PID capture, and back up
         total += 2 * (lead + abs(args.speed_hz - roll) / rate_hz_s) + capture_s(roll, 10, 10)
@@ -282,8 +296,10 @@ def graph_duration_s(args, profile, start_s: float, settle_s: float, rate_hz_s: 
         per_offset = lead + RAMP_S + (n_settle + n_avg) / profile.control_rate_hz
         total += (2 * (lead + abs(args.speed_hz - roll) / rate_hz_s) + len(sc.static_offsets(profile)) * per_offset
                   + lead + RAMP_S)
-    if args.calibration == 'response':     # two injection captures and the possible recapture at the new gain
+    if args.calibration in ('response', 'measured'):  # two injection captures and the possible recapture
         total += 3 * capture_s(args.speed_hz)
+    if args.calibration == 'measured' and graph_compensation(args) == 'slow_roll':   # two PID injections there
+        total += 2 * capture_s(roll)
     return total + lead + 0.1
 
 
@@ -326,7 +342,7 @@ def report_calibration(res, truth, radius_m: float, out: dict) -> None:
     if truth is None:
         return
     out['error_variants'] = {}
-    for name in ('nominal', 'stiffness'):
+    for name in ('nominal', 'stiffness', 'response'):
         if name in res.variants:
             err = bal.compare(res.variants[name], truth)
             out['error_variants'][name] = err
@@ -370,8 +386,11 @@ def report_correction(out: dict, truth, corr, rounded) -> None:
 
 def graph_compensation(args) -> str:
     """The graph's runout compensation: slow roll or none (two-speed needs a second zero-current run)."""
-    if args.compensation == 'two_speed':
+    if args.compensation in ('two_speed', 'multi_speed'):
         raise bal.BalancingRefused('--graph supports --compensation slow_roll or none', 'graph_compensation')
+    if getattr(args, 'injection_current_a', None) is not None:
+        raise bal.BalancingRefused('--graph: --injection-current-a is in-process only (balancing_node designs its '
+                                   'injections)', 'graph_injection')
     return args.compensation
 
 
@@ -424,12 +443,24 @@ def build_parser() -> argparse.ArgumentParser:
                     help="initial mass on plane A, e.g. '596mg@-140' ('' for none)")
     ap.add_argument('--mass-b', type=mass_argument, default='559mg@-125')
     ap.add_argument('--method', choices=('zorc', 'notch', 'influence'), default='zorc')
-    ap.add_argument('--compensation', choices=('slow_roll', 'two_speed', 'none'), default='slow_roll')
-    ap.add_argument('--calibration', choices=CALIBRATIONS, default='nominal',
+    ap.add_argument('--compensation', choices=COMPENSATIONS, default='slow_roll',
+                    help='runout: a PID slow roll, a second zero-current speed (two_speed), the zero-current '
+                         'speeds of --runout-speeds-hz (multi_speed) or none')
+    ap.add_argument('--runout-speeds-hz', type=sweep_argument, default=[],
+                    help="--compensation multi_speed: comma-separated zero-current speeds [Hz] besides --speed-hz "
+                         "(at least one)")
+    ap.add_argument('--calibration', choices=CALIBRATIONS, default=None,
                     help='zero-current methods: identify with the nominal loop model, with k_i/k_x identified on '
-                         'the rig first (stiffness), or with the loop response measured by injection (response)')
+                         'the rig first (stiffness), with the loop response measured by injection (response), or '
+                         'with the runout separated on measured maps too (measured: the default for zorc and '
+                         'notch; influence: nominal)')
+    ap.add_argument('--injection-current-a', type=cli.positive_float, default=None,
+                    help='response / measured: the 1× coil current of each injection [A] (default: 10 %% of the '
+                         'limit, at most 5 %% of the clearance; refused above saturation or 20 %% of the clearance)')
     ap.add_argument('--two-speed', action='store_true', help='influence method: use two speeds (§4.1.2)')
-    ap.add_argument('--slow-roll-hz', type=cli.positive_float, default=30.0, help='slow roll / second IC speed [Hz]')
+    ap.add_argument('--slow-roll-hz', type=cli.positive_float, default=None,
+                    help='slow roll / second IC speed [Hz] (default: 30 Hz if clear of the loop\'s modes and S0 '
+                         'peaks, else 0.75 of the lowest; a speed given is checked and refused near one)')
     ap.add_argument('--second-speed-hz', type=cli.positive_float, default=40.0,
                     help='second speed of the two-speed variants')
     ap.add_argument('--ic-control', choices=('pid', 'zorc', 'notch'), default='pid',

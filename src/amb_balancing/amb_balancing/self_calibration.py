@@ -50,6 +50,38 @@ What can be identified at all (forward phasors, per bearing plane; g the sensor 
   the static means are then refitted with these absolute gains (true k_x, exact bearing displacements) and
   ĝ fitted again on that model (:data:`GAIN_PASSES` passes; the dependence is weak, two suffice).
 
+The measured calibration (``measured``: procedure.balance_without_trial_weights)
+-----------------------------------------------------------------------------
+What ``response`` still took from models, found by experiment on thesis_rig (250 Hz, Table 4.2 masses, 0.5 µm 1×
+runout, no noise, one draw): ``response`` with the slow roll 7.1 % (worst plane), without runout 0.4 %.  Two
+pieces carried the 7 %: (1) the measured rows were matched to a capture's *measured* mean speed to 1e-6, and
+thesis_rig's drive wanders (249.98 Hz for 250), so with a runout fit they were silently dropped and the
+stiffness-calibrated model used (3.2 % once matched within 1 %: balancing.measured_speed); (2) the slow roll's
+PID rows, the rigid loop model at 30 Hz, just below the calibrated loop's S0 peaks at 33–49 Hz.  ``measured``
+replaces every one of those pieces by a measurement:
+
+* the slow roll: the PID capture and two forward-circle injections under the PID at the slow-roll speed give
+  the plant's current-to-sensor map there (:func:`measure_current_response`: ΔS = M·ΔI under any controller),
+  and its row is the general one (balancing.identify_with_runout): no S0, no loop model, the sensor filter,
+  delay, eddy lag, bending mode and angle sensor are in S, I and M by construction;
+* forces per channel: F_P = (k_i,x·I_x + j·k_i,y·I_y)/2 (balancing.bearing_forces) rather than a mean k_i on the
+  forward current, which under the PID (loop gains differing per channel, non-circular currents) is not the
+  force;
+* k_i of the unloaded axis without the sensor gain: per axis the injections' map H_axis = ΔS_axis·ΔI_axis⁻¹
+  (x scaled by the orbit's ρ) is g_y·H·K_axis with one rotor map H (the rotor is axisymmetric and, the
+  currents being nearly forward circles, both axes see the same forward dynamics), so
+  H_y⁻¹·H_x = K_y⁻¹·K_x: k_i,x = k_i,y·ratio, k_i,y the weight's (:func:`measured_channel_stiffness`).  The
+  static fit's x channels went through k_x and the model-fitted ĝ (±11 % on the campaign's draws);
+* the bending mode between the correction planes and the bearings: the injections measure the map from
+  bearing forces, the unbalance acts at the correction planes; the declared modes give the difference
+  (balancing.modal_correction, −2.2 % on thesis_rig at 250 Hz).
+What stays declared: the force lag E(Ω) (:func:`force_lag`, no measurement separates it), the geometry T_b,
+T_c, the modes' shapes for that last correction.  Measured on the same draw, no noise: 0.4–1.4 % on the
+campaign's first draws (its p50/p95 in the README).  The slow-roll speed must be clear of the calibrated
+loop's modes and S0 peaks (balancing.check_clear_of_loop; ``None``: chosen, procedure.auto_slow_roll_hz).
+Injections are checked before the run (:func:`check_injection`: amplifier current and voltage, ≤ 20 % of
+the clearance).
+
 The calibrated loop (:func:`loop_model`): the PID slow-roll rows need the PID loop at the slow-roll
 speed, where the runout map −S0 and the unbalance map depend on each channel's loop gain g_c·k_i,c and on
 each bearing's k_x.  The loop model (amb_controller.loop_model.LoopModel) therefore carries k_i per
@@ -73,6 +105,7 @@ SI units throughout; channels xa, xb, ya, yb; planes/bearings A, B.
 """
 from __future__ import annotations
 
+import functools
 import math
 from dataclasses import dataclass, field
 
@@ -249,6 +282,7 @@ class ResponseCalibration:
     injected_current_a: float
     captures: list = field(default_factory=list)
     stiffness: StiffnessCalibration | None = None   # the static means refitted with the absolute channel gains
+    injections: 'Injections | None' = None
 
     def as_dict(self) -> dict:
         return {'speed_hz': self.speed_hz, 'sensor_gain': dict(zip('AB', self.sensor_gain)),
@@ -282,12 +316,78 @@ def force_lag(profile, speed_hz: float) -> complex:
 
     # the profile's own declaration only, never its truth file: what the rig's maker states, not what it is
     params = {k: v for k, v in profile.extra.items() if k.startswith('imperfections.')}
-    tau = imperfections_from_parameters(params, profile).eddy_time_constant_s if params else 0.0
+    declared = imperfections_from_parameters(params, profile) if params else None
+    tau = declared.eddy_time_constant_s if declared is not None else 0.0
     w, t = 2.0 * math.pi * speed_hz, profile.control_period_s
     wa = 2.0 * math.pi * profile.amplifier_bandwidth_hz
     s, z, a = 1j * w, np.exp(1j * w * t), math.exp(-wa * t)
     sampling = (wa / (s + wa)) * ((1.0 - np.exp(-s * t)) / (s * t)) / ((1.0 - a) / (z - a))
-    return complex(sampling / (1.0 + s * tau))
+    # a declared first-order low-pass of the current reading (imperfections.current_sensor.lowpass_corner_hz):
+    # the force is k_i times the coil current, the reading H·i, so per reading 1/H
+    sensor = getattr(declared, 'current_sensor', None)
+    reading = 1.0 if sensor is None or sensor.pole == 0.0 else (1.0 - sensor.pole) / (1.0 - sensor.pole / z)
+    return complex(sampling / (1.0 + s * tau) / reading)
+
+
+ANGLE_REFERENCE_REVOLUTIONS = 200   # angle_reference: revolutions simulated per start phase
+ANGLE_REFERENCE_PHASES = 8          # angle_reference: start phases, evenly over one control step
+
+
+@functools.lru_cache(maxsize=64)
+def _angle_reference(sensor, period_s: float, speed_hz: float) -> complex:
+    from amb_common.angle_sensing import AngleReader
+    from amb_plant.angle_sensor import OUT_ANGLE, OUT_LAST_PULSE, OUT_PULSES, OUT_REVS, OUT_SPEED, PlantAngleSensor
+
+    w = 2.0 * math.pi * speed_hz
+    n = int(math.ceil(ANGLE_REFERENCE_REVOLUTIONS / (speed_hz * period_s)))
+    warm = int(math.ceil(3.0 / (speed_hz * period_s)))          # the reader's first intervals
+    acc, count = 0j, 0
+    for k in range(ANGLE_REFERENCE_PHASES):
+        theta0 = w * period_s * (k + 0.5) / ANGLE_REFERENCE_PHASES
+        plant, reader = PlantAngleSensor(sensor, np.random.default_rng(k)), AngleReader(sensor)
+        for step in range(n):
+            theta = theta0 + w * period_s * step
+            out = plant.read(step, theta, w)
+            angle, revs, _ = reader(out[OUT_ANGLE], int(out[OUT_REVS]), out[OUT_SPEED], step, int(out[OUT_PULSES]),
+                                    int(out[OUT_LAST_PULSE]))
+            if step >= warm and math.isfinite(angle):
+                acc += complex(math.cos(theta - angle), math.sin(theta - angle))
+                count += 1
+    return acc / count if count else 1.0 + 0j
+
+
+def angle_reference(profile, speed_hz: float) -> complex:
+    """c(Ω) = E[e^{j(θ − θ̂)}]: what the declared rotor-angle sensor (``angle_sensor.*``,
+    amb_common.angle_sensing) does to every 1× phasor fitted on its reading θ̂ at a steady ``speed_hz``: a
+    rotor-fixed X·cos(θ + φ) fits as X̂ = X·c (its 1× against e^{−jθ̂}).  A keyphasor seen on the control clock
+    is late by a fraction λ of a step and its interpolation runs on the last interval counted in steps, so c has
+    the phase of about Ω·T/2 (3.6° at 250 Hz, 12.5 kHz); the encoder's quantisation gives π/N.  No measurement
+    at one speed separates it from the unbalance's own phase (a rotor-fixed reference of known phase would be
+    a calibration mass), so it is the declared sensor's, like :func:`force_lag`: the plant's sensor and the
+    reader (amb_plant.angle_sensor, amb_common.angle_sensing) run on a rotor at exactly ``speed_hz`` for
+    :data:`ANGLE_REFERENCE_REVOLUTIONS` revolutions from :data:`ANGLE_REFERENCE_PHASES` start phases spread
+    over one step (the lateness of a real start, or of a drive whose speed drifts, is anywhere in it).
+    1 for the ideal sensor."""
+    from amb_common.angle_sensing import angle_sensor_of
+
+    sensor = angle_sensor_of(profile)
+    if sensor.kind in ('ideal', 'none'):
+        return 1.0 + 0j
+    return _angle_reference(sensor, float(profile.control_period_s), float(speed_hz))
+
+
+def in_rotor_frame(capture: bal.SyncCapture, profile) -> bal.SyncCapture:
+    """``capture`` with its 1× displacement and current phasors divided by :func:`angle_reference` at its speed:
+    the phasors against the true rotor angle (what the unbalance and the runout are fixed to)."""
+    import dataclasses
+    c = angle_reference(profile, capture.speed_hz)
+    if c == 1.0:
+        return capture
+    j = capture.orders.index(1)
+    disp, cur = capture.displacement_phasors.copy(), capture.current_phasors.copy()
+    disp[j] /= c
+    cur[j] /= c
+    return dataclasses.replace(capture, displacement_phasors=disp, current_phasors=cur)
 
 
 def injection_current_a(profile, speed_hz: float) -> float:
@@ -298,43 +398,192 @@ def injection_current_a(profile, speed_hz: float) -> float:
     return min(current, INJECTION_CLEARANCE_FRACTION * profile.backup_clearance_m / disp_per_a)
 
 
-def injection_amplitude_m(profile, speed_hz: float) -> float:
-    """Peak d [m] of the injection: :func:`injection_current_a` over the PID's gain |G_c| at 1×."""
+def pid_injection_response(loop, speed_hz: float) -> tuple[np.ndarray, np.ndarray]:
+    """Under the PID alone, per unit forward circle d at plane A, then B (columns): the 1× coil-current and
+    the 1× measured-displacement channel phasors (4 × 2 each) of ``loop`` (amb_controller.loop_model: d enters
+    the error like the runout, e = d − y; the coil current is L0·d, the measured signal T·d = (I − S0)·d)."""
+    r = loop.responses([speed_hz])
+    d = np.column_stack([bal.channel_phasors(np.eye(2)[p]) for p in (0, 1)])
+    return r['L0'][0] @ d, (np.eye(4) - r['S0'][0]) @ d
+
+
+def injection_amplitude_m(profile, speed_hz: float, control: str = 'zero_current', loop=None,
+                          current_a: float | None = None) -> float:
+    """Peak d [m] of the injection at ``speed_hz``.  Zero-current control (the loop is open at 1×): the coil
+    current is G_c·d, so d = :func:`injection_current_a` (or ``current_a``) over the PID's |G_c| at 1×.  PID
+    (``control`` 'pid', e.g. the slow roll of the measured calibration): d gives L0·d and T·d
+    (:func:`pid_injection_response` on ``loop``, default the profile's), so d is the largest with
+    max|L0·d| ≤ 10 % of the current limit (or = ``current_a``) and max|T·d| ≤ 5 % of the clearance."""
     from amb_controller.loop_model import LoopModel, filter_response
-    loop = LoopModel(profile, speed_hz)
-    gc = abs(filter_response(*loop.pid, loop.z_of([speed_hz]))[0])
-    return injection_current_a(profile, speed_hz) / gc
+    loop = LoopModel(profile, speed_hz) if loop is None else loop
+    if control != 'pid':
+        gc = abs(filter_response(*loop.pid, loop.z_of([speed_hz]))[0])
+        return (injection_current_a(profile, speed_hz) if current_a is None else current_a) / gc
+    cur, disp = pid_injection_response(loop, speed_hz)
+    per_m = float(np.max(np.abs(cur)))
+    if current_a is not None:
+        return current_a / per_m
+    return min(INJECTION_CURRENT_FRACTION * profile.current_limit_a / per_m,
+               INJECTION_CLEARANCE_FRACTION * profile.backup_clearance_m / float(np.max(np.abs(disp))))
 
 
-def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: StiffnessCalibration,
-                       base: bal.SyncCapture, revolutions: int | None = 20, log: list | None = None,
-                       length=None) -> ResponseCalibration:
-    """Two injection captures (forward circular d at plane A, then B) against ``base`` -> M, ĝ.
+INJECTION_REFUSE_CLEARANCE_FRACTION = 0.2    # check_injection: a 1× displacement above this fraction is refused
 
-    Their length: ``revolutions``, or with ``revolutions`` None the adaptive rule of
-    :mod:`amb_balancing.capture_rule` (``length``: its CaptureLength, default the declared one) on ΔS, each
-    entry appended to ``log``."""
+
+def check_injection(profile, speed_hz: float, current_a: float, control: str = 'zero_current',
+                    what: str = 'injection') -> dict:
+    """Refuse (BalancingRefused, code ``injection``) before the run an injection of peak 1× coil current
+    ``current_a`` [A] at ``speed_hz`` that the nominal model says would
+
+    * saturate the amplifier: the weight's static current of the most loaded channel (its bearing's share of
+      m·g over k_i) plus ``current_a`` above the current limit, or, where the profile declares the coil
+      (``imperfections.amplifier.inductance_h`` and ``supply_voltage_v``), a voltage |R + jΩL|·I + R·i_static
+      above the supply (the slew a 1× current needs);
+    * move the rotor by more than :data:`INJECTION_REFUSE_CLEARANCE_FRACTION` of the backup clearance: the
+      predicted 1× measured displacement (zero-current: the model map M·I; PID: T·d for that current).
+    Returns the predicted {'current_a', 'static_current_a', 'displacement_m', 'voltage_v'}."""
+    from amb_controller.loop_model import LoopModel
+    if not (math.isfinite(current_a) and current_a > 0.0):
+        raise bal.BalancingRefused(f'{what}: the injected 1× current must be > 0 A, got {current_a!r}', 'injection')
+    static = float(np.max(bearing_weights_n(profile))) / profile.current_stiffness_n_per_a \
+        if profile.gravity_m_s2 > 0 else 0.0
+    if control == 'pid':
+        loop = LoopModel(profile, speed_hz)
+        cur, disp = pid_injection_response(loop, speed_hz)
+        displacement = current_a * float(np.max(np.abs(disp))) / float(np.max(np.abs(cur)))
+    else:
+        displacement = current_a * float(np.max(np.abs(zero_current_current_response(profile, speed_hz))))
+    limit = profile.current_limit_a
+    if static + current_a > limit:
+        raise bal.BalancingRefused(
+            f'{what} of {current_a:.3g} A at {speed_hz:g} Hz would saturate the amplifier: with the weight\'s '
+            f'{static:.3g} A it needs {static + current_a:.3g} A of the {limit:g} A current limit', 'injection')
+    extra = profile.extra
+    inductance = extra.get('imperfections.amplifier.inductance_h')
+    supply = extra.get('imperfections.amplifier.supply_voltage_v')
+    voltage = float('nan')
+    if inductance and supply:
+        resistance = float(getattr(profile, 'coil_resistance_ohm', 0.0) or 0.0)
+        voltage = abs(resistance + 2j * math.pi * speed_hz * float(inductance)) * current_a + resistance * static
+        if voltage > float(supply):
+            raise bal.BalancingRefused(
+                f'{what} of {current_a:.3g} A at {speed_hz:g} Hz would saturate the amplifier: it needs '
+                f'{voltage:.3g} V of the {float(supply):g} V supply (coil {float(inductance) * 1e3:.3g} mH)',
+                'injection')
+    bound = INJECTION_REFUSE_CLEARANCE_FRACTION * profile.backup_clearance_m
+    if displacement > bound:
+        raise bal.BalancingRefused(
+            f'{what} of {current_a:.3g} A at {speed_hz:g} Hz would move the rotor by {displacement * 1e6:.3g} µm, '
+            f'more than {INJECTION_REFUSE_CLEARANCE_FRACTION:.0%} of the {profile.backup_clearance_m * 1e6:g} µm '
+            'clearance', 'injection')
+    return {'current_a': current_a, 'static_current_a': static, 'displacement_m': displacement,
+            'voltage_v': voltage}
+
+
+def measure_current_response(rig, speed_hz: float, control: str, base: bal.SyncCapture, amplitude_m: float,
+                             length, log: list | None = None, label: str = '') -> tuple:
+    """Two injection captures under ``control`` (a forward circle of peak ``amplitude_m`` at plane A, then B)
+    against ``base`` (the same control, no injection): the plant's measured current-to-sensor map
+    M = ΔS·ΔI⁻¹ (2×2, coil-current forward phasors -> measured sensor forward phasors) -> (M, ΔI, captures).
+
+    M is the plant's own (sensor gain and filter, k_x, eddy lag, bending mode between the bearing forces and
+    the sensors), whatever the controller: under zero-current control ΔI = G_c·d, under the PID the loop's
+    L0·d, and ΔS = M·ΔI either way.  Capture lengths: :mod:`amb_balancing.capture_rule` on ΔS."""
     from amb_balancing import capture_rule as cr
-
-    if length is None:
-        length = cr.CaptureLength(revolutions)
-    amp = injection_amplitude_m(profile, speed_hz)
 
     def error_of(cap):     # ΔS against its own standard error (the reference's and the currents': capture_rule)
         return cr.relative_stderr(cap, 'displacement', base)
 
-    ds, di, caps = [], [], []
+    ds, dc, dsc, caps = [], [], [], []
     for plane in (0, 1):
-        cap = cr.capture(rig, length, speed_hz, method, f'{method} injection {"AB"[plane]} @ {speed_hz:g} Hz',
-                         error_of, log, injection={'plane': plane, 'amplitude_m': amp})
+        cap = cr.capture(rig, length, speed_hz, control,
+                         f'{label or control} injection {"AB"[plane]} @ {speed_hz:g} Hz', error_of, log,
+                         injection={'plane': plane, 'amplitude_m': amplitude_m})
         caps.append(cap)
         ds.append(cap.displacement_forward - base.displacement_forward)
-        di.append(cap.current_forward - base.current_forward)
-    ds, di = np.column_stack(ds), np.column_stack(di)
+        dc.append(cap.of(1, 'current')[:4] - base.of(1, 'current')[:4])
+        dsc.append(cap.of(1, 'displacement')[:4] - base.of(1, 'displacement')[:4])
+    ds, dc, dsc = np.column_stack(ds), np.column_stack(dc), np.column_stack(dsc)
+    di = np.vstack([bal.forward_phasors(dc[:, j]) for j in range(2)]).T
     if np.linalg.cond(di) > 1e3:
         raise bal.BalancingRefused(f'the injections at {speed_hz:g} Hz did not move the coil currents '
                                    f'independently (condition {np.linalg.cond(di):.3g})', 'calibration')
-    measured = ds @ np.linalg.inv(di)
+    return Injections(speed_hz, control, ds, di, dc, amplitude_m, caps, dsc)
+
+
+@dataclass
+class Injections:
+    """Two injections against their base capture (:func:`measure_current_response`)."""
+
+    speed_hz: float
+    control: str
+    ds: np.ndarray           # 2×2 forward sensor-phasor changes, one column per injection (A, B) [m]
+    di: np.ndarray           # 2×2 forward coil-current changes [A]
+    di_channels: np.ndarray  # 4×2 coil-current channel-phasor changes (xa, xb, ya, yb) [A]
+    amplitude_m: float
+    captures: list
+    ds_channels: np.ndarray | None = None   # 4×2 measured-displacement channel-phasor changes [m]
+
+    @property
+    def current_map(self) -> np.ndarray:
+        """M = ΔS·ΔI⁻¹: coil-current forward phasors -> sensor forward phasors [m/A]."""
+        return self.ds @ np.linalg.inv(self.di)
+
+    def axis_ratio(self, rho) -> np.ndarray:
+        """k_i,x / k_i,y per bearing A, B from the two injections (module docstring, "The measured
+        calibration"): per axis the map from that axis' coil currents to that axis' sensors,
+        H_x = ρ·ΔX·ΔI_x⁻¹ and H_y = ΔY·ΔI_y⁻¹ (ρ = g_y/g_x per plane brings x to the y sensors' units), is
+        g_y·H·K_axis for one and the same rotor map H of both axes, so H_y⁻¹·H_x = K_y⁻¹·K_x, whose diagonal
+        is the ratio (its real part; the off-diagonal and imaginary parts measure how far the premise holds,
+        :attr:`axis_ratio_misfit`)."""
+        q = self._axis_quotient(rho)
+        return np.real(np.diag(q))
+
+    def axis_ratio_misfit(self, rho) -> float:
+        """‖H_y⁻¹·H_x − diag(ratio)‖ / ‖diag(ratio)‖ of :meth:`axis_ratio`."""
+        q = self._axis_quotient(rho)
+        return float(np.linalg.norm(q - np.diag(np.real(np.diag(q)))) / np.linalg.norm(np.real(np.diag(q))))
+
+    def _axis_quotient(self, rho) -> np.ndarray:
+        rho = np.asarray(rho, dtype=float).reshape(2)
+        hx = (rho[:, None] * self.ds_channels[:2]) @ np.linalg.inv(self.di_channels[:2])
+        hy = self.ds_channels[2:] @ np.linalg.inv(self.di_channels[2:])
+        return np.linalg.solve(hy, hx)
+
+
+def measured_channel_stiffness(stiffness: StiffnessCalibration, injections: 'Injections') -> np.ndarray:
+    """k_i per channel (xa, xb, ya, yb) of the measured calibration: the weight-loaded channels' own k_i from
+    the static means (seed 001 eq 6/10: the weight is the one known force, no sensor gain in it), the
+    other axis of the same bearing through the injections' axis ratio (:meth:`Injections.axis_ratio`, with
+    the zero-current orbit's ρ).  A bearing whose both channels carry weight keeps both static values."""
+    k = np.array(stiffness.current_stiffness_n_per_a, dtype=float)
+    loaded = np.isfinite(stiffness.residual_rms_n)
+    ratio = injections.axis_ratio(stiffness.orbit_gain_ratio)        # k_x-axis / k_y-axis per bearing
+    for b in (0, 1):
+        x, y = b, b + 2
+        if loaded[y] and not loaded[x]:
+            k[x] = k[y] * ratio[b]
+        elif loaded[x] and not loaded[y]:
+            k[y] = k[x] / ratio[b]
+    return k
+
+
+def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: StiffnessCalibration,
+                       base: bal.SyncCapture, revolutions: int | None = 20, log: list | None = None,
+                       length=None, current_a: float | None = None) -> ResponseCalibration:
+    """Two injection captures (forward circular d at plane A, then B) against ``base`` -> M, ĝ.
+
+    Their length: ``revolutions``, or with ``revolutions`` None the adaptive rule of
+    :mod:`amb_balancing.capture_rule` (``length``: its CaptureLength, default the declared one) on ΔS, each
+    entry appended to ``log``.  ``current_a``: the injected 1× coil current (default
+    :func:`injection_current_a`)."""
+    from amb_balancing import capture_rule as cr
+
+    if length is None:
+        length = cr.CaptureLength(revolutions)
+    amp = injection_amplitude_m(profile, speed_hz, current_a=current_a)
+    inj = measure_current_response(rig, speed_hz, method, base, amp, length, log, method)
+    measured, di, caps = inj.current_map, inj.di, inj.captures
     lag = force_lag(profile, speed_hz)
     rho = stiffness.orbit_gain_ratio
     for _ in range(GAIN_PASSES):       # ĝ on the model of the last fit, then the static means with those gains
@@ -346,7 +595,7 @@ def calibrate_response(rig, profile, speed_hz: float, method: str, stiffness: St
     residual = float(np.linalg.norm(measured - np.diag(gain) @ model) / np.linalg.norm(measured))
     return ResponseCalibration(speed_hz, measured, model, gain, residual,
                                stiffness.current_stiffness_per_bearing * lag, float(np.max(np.abs(di))), caps,
-                               stiffness)
+                               stiffness, inj)
 
 
 # -------------------------------------------------------------------------------------- ZORC gain
