@@ -429,8 +429,11 @@ def fit_s0_peaks(profile: RigProfile, targets_db: Mapping[str, float], free: lis
     names = [f's0_peak.{ch}' for ch in targets_db]
     target = np.array([float(v) for v in targets_db.values()])
 
+    def peaks_at(x):
+        return S0Model(profile, parameters_with(base, free, x)).peaks()
+
     def model(x):
-        peaks = S0Model(profile, parameters_with(base, free, x)).peaks()
+        peaks = peaks_at(x)
         return np.array([peaks[ch][0] for ch in targets_db])
 
     x0 = np.array([p.start for p in free])
@@ -440,7 +443,8 @@ def fit_s0_peaks(profile: RigProfile, targets_db: Mapping[str, float], free: lis
     result = scipy.optimize.least_squares(lambda x: (model(x) - target) / sigma_db, x0, bounds=(lo, hi),
                                           x_scale=hi - lo, diff_step=1e-4, xtol=1e-10, ftol=1e-10, gtol=1e-10)
     x = result.x
-    achieved = model(x)
+    peaks = peaks_at(x)
+    achieved = np.array([peaks[ch][0] for ch in targets_db])
     jac = _jacobian(model, x, free) / sigma_db
     identifiability(free, jac, names)
     cov = np.linalg.pinv(jac.T @ jac)
@@ -454,7 +458,6 @@ def fit_s0_peaks(profile: RigProfile, targets_db: Mapping[str, float], free: lis
         bound_note = f'; at its bound: {", ".join(at_bound)}' if at_bound else ''
         raise ProfileError(name, f'target {t:.1f} dB cannot be reached with {", ".join(p.name for p in free)} in '
                            f'their declared ranges (best {a:.2f} dB{bound_note})')
-    peaks = S0Model(profile, parameters_with(base, free, x)).peaks()
     return ParameterFit(free, x, sigma, corr, names, target, achieved, np.full(target.size, sigma_db),
                         parameters_with(base, free, x), {'peak_hz': {ch: peaks[ch][1] for ch in targets_db}})
 
