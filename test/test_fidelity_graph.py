@@ -93,13 +93,13 @@ def plugin_in_process(path: Path, compiled: bool) -> dict:
 PULSE_FIELDS = ('pulse_count', 'last_pulse_step')
 
 
-@pytest.mark.parametrize('case', list(PLUGIN_CONTROLLERS))
-def test_graph_equals_both_in_process_paths_for_every_plugin(tmp_path, ros_env, case):
-    doc = yaml.safe_load(SCENARIO.read_text())
+def run_three_ways(tmp_path, ros_env, doc, case, controller):
+    """The scenario ``doc`` with ``controller``, 0.3 s of a run-up to 250 Hz: run as a graph (run_scenario, the
+    plant's trace), then in-process per step and compiled.  Returns (scenario path, graph, per-step, compiled)."""
     sc = doc['scenario']
     sc['duration_s'] = 0.3
     sc['disturbances']['speed'] = {'times_s': [0.0, 0.08, 0.16], 'speeds_hz': [0.0, 0.0, 250.0]}
-    sc['controller'] = PLUGIN_CONTROLLERS[case]
+    sc['controller'] = controller
     trace = tmp_path / 'trace.npz'
     sc['plant']['trace_file'] = str(trace)
     path = tmp_path / f'{case}.yaml'
@@ -107,8 +107,14 @@ def test_graph_equals_both_in_process_paths_for_every_plugin(tmp_path, ros_env, 
     proc = subprocess.run(['run_scenario', str(path), '--run-dir', str(tmp_path / 'run'), '--timeout-s', '240'],
                           env=ros_env, capture_output=True, text=True, timeout=300)
     assert proc.returncode == 0, proc.stdout + proc.stderr
-    graph = dict(np.load(trace))
-    per_step, compiled = plugin_in_process(path, compiled=False), plugin_in_process(path, compiled=True)
+    return path, dict(np.load(trace)), plugin_in_process(path, compiled=False), plugin_in_process(path, compiled=True)
+
+
+@pytest.mark.parametrize('case', list(PLUGIN_CONTROLLERS))
+def test_graph_equals_both_in_process_paths_for_every_plugin(tmp_path, ros_env, case):
+    doc = yaml.safe_load(SCENARIO.read_text())
+    sc = doc['scenario']
+    path, graph, per_step, compiled = run_three_ways(tmp_path, ros_env, doc, case, PLUGIN_CONTROLLERS[case])
     for key in TRACE_FIELDS:
         assert np.array_equal(graph[key], per_step[key]), key
         assert np.array_equal(graph[key], compiled[key]), key
@@ -146,18 +152,7 @@ def test_graph_equals_both_in_process_paths_with_the_angle_sensors_on(tmp_path, 
     profile_path = tmp_path / 'sensed.yaml'
     profile_path.write_text(yaml.safe_dump(profile_doc))
     sc['profile'] = str(profile_path)
-    sc['duration_s'] = 0.3
-    sc['disturbances']['speed'] = {'times_s': [0.0, 0.08, 0.16], 'speeds_hz': [0.0, 0.0, 250.0]}
-    sc['controller'] = controller
-    trace = tmp_path / 'trace.npz'
-    sc['plant']['trace_file'] = str(trace)
-    path = tmp_path / f'{case}.yaml'
-    path.write_text(yaml.safe_dump(doc))
-    proc = subprocess.run(['run_scenario', str(path), '--run-dir', str(tmp_path / 'run'), '--timeout-s', '240'],
-                          env=ros_env, capture_output=True, text=True, timeout=300)
-    assert proc.returncode == 0, proc.stdout + proc.stderr
-    graph = dict(np.load(trace))
-    per_step, compiled = plugin_in_process(path, compiled=False), plugin_in_process(path, compiled=True)
+    path, graph, per_step, compiled = run_three_ways(tmp_path, ros_env, doc, case, controller)
     # the plant's reading, decoded as the controller decodes it (for an encoder the reading itself)
     reader = AngleReader(angle_sensor_of(load_profile(str(profile_path))))
     decoded = dict(zip(('angle_rad', 'revolutions', 'speed_hz'),
