@@ -82,14 +82,19 @@ class FakePlant:
         self.rclpy.shutdown()
 
 
-@pytest.fixture
-def controller(tmp_path, ros_env, ros_proc, ros_exe):
-    params = write_params(tmp_path / 'c.yaml', profile_params(stale_timeout_s=0.3))
+def _controller_and_fake_plant(tmp_path, ros_proc, ros_exe, stale_timeout_s):
+    """A controller_node with ``stale_timeout_s`` and a FakePlant it has found; yields (plant, process)."""
+    params = write_params(tmp_path / 'c.yaml', profile_params(stale_timeout_s=stale_timeout_s))
     proc = ros_proc([ros_exe('amb_controller', 'controller_node'), '--ros-args', '--params-file', str(params)])
     plant = FakePlant()
     plant.wait_for_controller()
     yield plant, proc
     plant.close()
+
+
+@pytest.fixture
+def controller(tmp_path, ros_env, ros_proc, ros_exe):
+    yield from _controller_and_fake_plant(tmp_path, ros_proc, ros_exe, 0.3)
 
 
 def test_nan_displacement_gives_zero_current_and_a_reason(controller):
@@ -327,12 +332,7 @@ def test_sched_fifo_without_permission_stops_the_node_with_one_line(tmp_path, ro
 
 @pytest.fixture
 def slow_stale_controller(tmp_path, ros_env, ros_proc, ros_exe):
-    params = write_params(tmp_path / 'c.yaml', profile_params(stale_timeout_s=1.5))
-    proc = ros_proc([ros_exe('amb_controller', 'controller_node'), '--ros-args', '--params-file', str(params)])
-    plant = FakePlant()
-    plant.wait_for_controller()
-    yield plant, proc
-    plant.close()
+    yield from _controller_and_fake_plant(tmp_path, ros_proc, ros_exe, 1.5)
 
 
 def _set(plant, *parameters):
